@@ -1,0 +1,1 @@
+"""The ``kasumi`` command line (see :mod:`.main`)."""

@@ -1,0 +1,117 @@
+"""
+The ``kasumi`` command line
+===========================
+
+One entry point, :func:`main`, with sub-commands registered by their own
+modules (each exposes ``add_parser(subparsers)`` and sets ``func`` on its
+parser). Every sub-command returns a JSON-able dict; the dispatcher prints it
+(``--json``) or a short human summary, and turns Kasumi errors into a one-line
+reason on stderr plus an exit code:
+
+- 0: success;
+- 2: bad input (unreadable file, bad option, value out of range);
+- 3: the estimate or render is impossible from this input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+import warnings
+
+from ..errors import EXIT_BAD_INPUT, KasumiError
+
+__all__ = ["main", "build_parser", "SUBCOMMAND_MODULES"]
+
+SUBCOMMAND_MODULES = ("estimate", "attenuation", "composite", "bench")
+"""Modules of :mod:`core.cli` that register a sub-command each."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (exit 2) instead of usage + error."""
+
+    def error(self, message):  # noqa: D401
+        sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = _Parser(
+        prog="kasumi",
+        description="Turbidity estimation from fisheye sky photos and spectral aerial perspective.",
+    )
+    parser.add_argument("--version", action="version", version=f"kasumi {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in SUBCOMMAND_MODULES:
+        try:
+            mod = importlib.import_module(f".{name}", __package__)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.endswith(f"cli.{name}"):
+                continue  # sub-command not built yet
+            raise
+        mod.add_parser(sub)
+    return parser
+
+
+def _json_default(obj):
+    try:
+        import numpy as np  # noqa: PLC0415
+
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _clean(obj):
+    """Replace non-finite floats by None so the JSON stays standard."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+def dumps(result: dict) -> str:
+    """Standard JSON (no NaN/Infinity tokens) of a result dict."""
+    return json.dumps(_clean(json.loads(json.dumps(result, default=_json_default))), allow_nan=False)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``kasumi`` command line; returns the exit code."""
+    warnings.filterwarnings("ignore", message=".*Matplotlib.*")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.func(args)
+    except KasumiError as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        sys.stderr.write(f"kasumi {args.command}: error: {msg}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("kasumi: interrupted\n")
+        return 130
+    except MemoryError:
+        sys.stderr.write(f"kasumi {args.command}: error: out of memory; use a smaller image\n")
+        return EXIT_BAD_INPUT
+    if isinstance(result, int):
+        return result
+    if result is None:
+        return 0
+    if getattr(args, "json", False):
+        sys.stdout.write(dumps(result) + "\n")
+    else:
+        summary = getattr(args, "summary", None)
+        sys.stdout.write((summary(result) if summary else dumps(result)) + "\n")
+    return 0

@@ -1,0 +1,556 @@
+"""
+Image input and output
+======================
+
+Reads every image a Kasumi user hands in and writes every image Kasumi makes,
+atomically.
+
+- :func:`read_image`: any sky or background photo -> linear float32 RGB plus
+  masks of saturated and invalid pixels.
+- :func:`read_exr_channels`: all channels of a (multi-layer) OpenEXR file.
+- :func:`exr_layer_rgba`, :func:`exr_find_channel`: pick a layer/pass out of
+  the channels Blender writes (``ViewLayer.Combined.R``, ``Depth.Z``, ...).
+- :func:`srgb_to_linear`, :func:`gamma_to_linear`: transfer-function decoding
+  (tabulated for integer images, so decoding a 2048x2048 JPEG is one lookup).
+- :func:`rgb_luminance`: CIE Y from linear RGB in a named colourspace.
+- :func:`write_exr`, :func:`write_png`, :func:`write_image`,
+  :func:`write_bytes_atomic`: atomic writes that never leave a half-written
+  file and refuse to overwrite an input.
+
+References
+----------
+- IEC 61966-2-1:1999, sRGB transfer function (via colour-science).
+- OpenEXR Python bindings 3.3, ``OpenEXR.File``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from ..errors import KasumiInputError
+
+__all__ = [
+    "SkyImage",
+    "read_image",
+    "read_exr_channels",
+    "exr_layer_rgba",
+    "exr_find_channel",
+    "srgb_to_linear",
+    "gamma_to_linear",
+    "rgb_luminance",
+    "rgb_to_XYZ_matrix",
+    "write_bytes_atomic",
+    "write_exr",
+    "write_png",
+    "write_image",
+    "check_output_path",
+    "LDR_EXTENSIONS",
+    "HDR_EXTENSIONS",
+]
+
+LDR_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
+"""Integer-coded formats, decoded with OpenCV (8 or 16 bit)."""
+
+HDR_EXTENSIONS = (".exr", ".hdr", ".pic")
+"""Linear floating-point formats."""
+
+SATURATION_FRACTION = 0.98
+"""An integer pixel whose largest channel reaches this fraction of full scale
+is treated as saturated (JPEG ringing keeps a clipped sun a few codes below
+the maximum)."""
+
+
+@dataclass
+class SkyImage:
+    """A decoded image in linear light.
+
+    Attributes
+    ----------
+    rgb : ndarray, (H, W, 3) float32
+        Linear RGB (relative; exposure is unknown).
+    saturated : ndarray, (H, W) bool
+        Pixels clipped by the sensor or the encoding.
+    invalid : ndarray, (H, W) bool
+        NaN, infinite or negative pixels (never used for measurement).
+    alpha : ndarray or None
+        Alpha channel when the file has one.
+    path : str
+    is_hdr : bool
+        True for floating-point formats.
+    bit_depth : int
+        8 or 16 for integer images, 16 or 32 for EXR/HDR.
+    channels_in_file : int
+        1 for grey-scale files (replicated to RGB here).
+    """
+
+    rgb: np.ndarray
+    saturated: np.ndarray
+    invalid: np.ndarray
+    alpha: np.ndarray | None = None
+    path: str = ""
+    is_hdr: bool = False
+    bit_depth: int = 8
+    channels_in_file: int = 3
+    notes: list = field(default_factory=list)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.rgb.shape[:2]
+
+
+# --------------------------------------------------------------------------
+# Transfer functions
+# --------------------------------------------------------------------------
+
+_LUT_CACHE: dict = {}
+
+
+def srgb_to_linear(values: np.ndarray) -> np.ndarray:
+    """Decode sRGB-encoded values in [0, 1] to linear light (IEC 61966-2-1).
+
+    Uses colour-science's ``cctf_decoding`` when it is importable and the
+    closed form otherwise (identical: both are the piecewise IEC formula).
+
+    Examples
+    --------
+    >>> float(srgb_to_linear(np.array(0.5)))  # doctest: +ELLIPSIS
+    0.2140...
+    """
+    v = np.asarray(values, dtype=np.float64)
+    try:
+        import colour  # noqa: PLC0415  (lazy: heavy import)
+
+        return np.asarray(colour.cctf_decoding(v, function="sRGB"), dtype=np.float64)
+    except ImportError:  # pragma: no cover - colour is a pinned dependency
+        return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
+
+
+def gamma_to_linear(values: np.ndarray, gamma: float) -> np.ndarray:
+    """Decode a pure power-law encoding: ``linear = value ** gamma``."""
+    v = np.clip(np.asarray(values, dtype=np.float64), 0.0, None)
+    return v**gamma
+
+
+def _decode_lut(bits: int, transfer: str, gamma: float | None) -> np.ndarray:
+    key = (bits, transfer, gamma)
+    lut = _LUT_CACHE.get(key)
+    if lut is None:
+        codes = np.arange(2**bits, dtype=np.float64) / (2**bits - 1)
+        if transfer == "linear":
+            lut = codes
+        elif transfer == "gamma":
+            lut = gamma_to_linear(codes, float(gamma))
+        else:
+            lut = srgb_to_linear(codes)
+        lut = lut.astype(np.float32)
+        _LUT_CACHE[key] = lut
+    return lut
+
+
+# --------------------------------------------------------------------------
+# Colourimetry
+# --------------------------------------------------------------------------
+
+
+def rgb_to_XYZ_matrix(colourspace: str = "sRGB") -> np.ndarray:
+    """The 3x3 linear RGB -> CIE XYZ matrix of a colour-science colourspace.
+
+    Parameters
+    ----------
+    colourspace : str
+        Any key of ``colour.RGB_COLOURSPACES`` (``"sRGB"``, ``"ITU-R BT.709"``,
+        ``"ACEScg"``, ``"Adobe RGB (1998)"``, ...).
+
+    Raises
+    ------
+    KasumiInputError
+        For an unknown colourspace name.
+    """
+    import colour  # noqa: PLC0415
+
+    try:
+        cs = colour.RGB_COLOURSPACES[colourspace]
+    except KeyError:
+        raise KasumiInputError(
+            f"unknown colourspace {colourspace!r}; use one of colour.RGB_COLOURSPACES, "
+            "e.g. 'sRGB', 'ITU-R BT.709', 'ACEScg'"
+        ) from None
+    return np.asarray(cs.matrix_RGB_to_XYZ, dtype=np.float64)
+
+
+def rgb_luminance(rgb: np.ndarray, colourspace: str = "sRGB") -> np.ndarray:
+    """CIE Y of linear RGB pixels (float32 for float32 input).
+
+    Examples
+    --------
+    >>> y = rgb_luminance(np.array([[1.0, 1.0, 1.0]], dtype=np.float32))
+    >>> round(float(y[0]), 4)
+    1.0
+    """
+    w = rgb_to_XYZ_matrix(colourspace)[1].astype(np.float32)
+    rgb = np.asarray(rgb)
+    return rgb[..., 0] * w[0] + rgb[..., 1] * w[1] + rgb[..., 2] * w[2]
+
+
+# --------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------
+
+
+def _check_readable(path: str | os.PathLike) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise KasumiInputError(f"{p}: no such file; check the path")
+    if p.is_dir():
+        raise KasumiInputError(f"{p}: is a folder, expected an image file")
+    if p.stat().st_size == 0:
+        raise KasumiInputError(f"{p}: the file is empty (0 bytes); re-export or copy it again")
+    return p
+
+
+def read_exr_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read every channel of an OpenEXR file as float32 2-D arrays.
+
+    Handles half and float channels, single- and multi-layer files and the
+    first part of multi-part files (what Blender writes).
+
+    Raises
+    ------
+    KasumiInputError
+        When the file is missing, empty, truncated or not an EXR.
+    """
+    p = _check_readable(path)
+    try:
+        import OpenEXR  # noqa: PLC0415
+
+        f = OpenEXR.File(str(p), separate_channels=True)
+        channels = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+    except KasumiInputError:
+        raise
+    except Exception as exc:  # OpenEXR raises plain RuntimeError/ValueError
+        raise KasumiInputError(
+            f"{p}: cannot read as OpenEXR ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__}); "
+            "the file may be truncated or not an EXR"
+        ) from None
+    out = {}
+    for name, px in channels.items():
+        if px.ndim != 2:
+            continue
+        if px.dtype.kind == "u":  # UINT channels (object index etc.)
+            px = px.astype(np.float32)
+        out[name] = px.astype(np.float32, copy=False)
+    if not out:
+        raise KasumiInputError(f"{p}: the EXR has no image channels")
+    return out
+
+
+def exr_find_channel(channels: Mapping[str, np.ndarray], *names: str) -> str | None:
+    """Name of the first channel whose full name or dotted suffix matches.
+
+    ``exr_find_channel(ch, "Depth.Z", "Z")`` finds ``ViewLayer.Depth.Z`` in a
+    Blender multi-layer file and ``Z`` in a plain one.
+    """
+    for want in names:
+        if want in channels:
+            return want
+        for key in channels:
+            if key.endswith("." + want):
+                return key
+    return None
+
+
+def exr_layer_rgba(
+    channels: Mapping[str, np.ndarray], layer: str | None = None
+) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """Assemble an (H, W, 3) RGB image and optional alpha from EXR channels.
+
+    Looks for, in order: the named ``layer`` (e.g. ``"Combined"``), Blender's
+    ``*.Combined.*`` / ``*.Image.*``, plain ``R,G,B``, any ``*.R,*.G,*.B``
+    triple, and finally a single luminance channel (``Y`` or the only one).
+
+    Returns
+    -------
+    rgb, alpha, prefix
+        ``prefix`` is the channel-name prefix that was used ("" for plain).
+    """
+    candidates = []
+    if layer:
+        candidates.append(layer)
+    candidates += ["Combined", "Image", ""]
+    keys = list(channels)
+    prefixes = []
+    for cand in candidates:
+        for key in keys:
+            if key.endswith(".R") or key == "R":
+                pre = key[:-1]
+                if cand == "" and pre == "" or (cand and (pre == cand + "." or pre.endswith("." + cand + "."))):
+                    if pre not in prefixes:
+                        prefixes.append(pre)
+    for key in keys:  # any remaining RGB triple
+        if key.endswith("R") and (key == "R" or key.endswith(".R")):
+            pre = key[:-1]
+            if pre not in prefixes:
+                prefixes.append(pre)
+    for pre in prefixes:
+        if all(pre + c in channels for c in "RGB"):
+            rgb = np.stack([channels[pre + c] for c in "RGB"], axis=-1)
+            alpha = channels.get(pre + "A")
+            return rgb.astype(np.float32, copy=False), alpha, pre
+    mono = exr_find_channel(channels, "Y", "V")
+    if mono is None and len(channels) == 1:
+        mono = next(iter(channels))
+    if mono is not None:
+        y = channels[mono]
+        return np.repeat(y[..., None], 3, axis=-1), None, mono[:-1] if mono.endswith(("Y", "V")) else ""
+    raise KasumiInputError(
+        "the EXR has no RGB layer (channels: " + ", ".join(sorted(channels)[:8]) + "); "
+        "save the Combined pass or an RGB(A) image"
+    )
+
+
+def read_image(
+    path: str | os.PathLike,
+    *,
+    gamma: float | None = None,
+    linear: bool = False,
+    layer: str | None = None,
+) -> SkyImage:
+    """Read a photo or render into linear float32 RGB.
+
+    Parameters
+    ----------
+    path : path-like
+        OpenEXR (half/float, any layer layout Blender writes), Radiance HDR,
+        or 8/16-bit PNG, JPEG, TIFF, BMP, WebP (colour or grey-scale).
+    gamma : float, optional
+        Decode integer images as ``linear = code ** gamma`` instead of sRGB.
+    linear : bool
+        Integer images are already linear (no decoding, only scaling to 1).
+    layer : str, optional
+        EXR layer to read (default: Combined / Image / plain RGB).
+
+    Returns
+    -------
+    SkyImage
+
+    Raises
+    ------
+    KasumiInputError
+        Missing, empty, truncated or undecodable file, or an image too small
+        to use.
+
+    Notes
+    -----
+    Saturation is detected on the *encoded* values (before decoding): an
+    integer pixel is saturated when its largest channel reaches
+    :data:`SATURATION_FRACTION` of full scale. Float images have no clipping
+    level, so only NaN/inf/negative pixels are flagged (as ``invalid``).
+    """
+    if gamma is not None and linear:
+        raise KasumiInputError("give either --gamma or --linear, not both")
+    if gamma is not None and not (0.1 <= float(gamma) <= 10.0):
+        raise KasumiInputError(f"--gamma {gamma}: expected a value between 0.1 and 10 (sRGB is about 2.2)")
+    p = _check_readable(path)
+    ext = p.suffix.lower()
+    notes: list[str] = []
+    if ext == ".exr":
+        channels = read_exr_channels(p)
+        rgb, alpha, _ = exr_layer_rgba(channels, layer)
+        n_in = 1 if rgb.shape[-1] == 3 and len(channels) == 1 else 3
+        img = _finish_float(rgb, alpha, p, bit_depth=32, channels_in_file=n_in)
+    else:
+        import cv2  # noqa: PLC0415
+
+        data = np.fromfile(str(p), dtype=np.uint8)
+        arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+        if arr is None:
+            raise KasumiInputError(
+                f"{p}: cannot decode the image (not an image, truncated or an unsupported format); "
+                "use EXR, HDR, PNG, JPEG or TIFF"
+            )
+        alpha = None
+        n_in = 1 if arr.ndim == 2 else arr.shape[2]
+        if arr.ndim == 2:
+            arr = arr[..., None]
+        if arr.shape[2] == 4:
+            alpha_raw = arr[..., 3]
+            arr = arr[..., :3]
+        else:
+            alpha_raw = None
+            if arr.shape[2] == 2:  # grey + alpha
+                alpha_raw = arr[..., 1]
+                arr = arr[..., :1]
+        if arr.shape[2] == 1:
+            arr = np.repeat(arr, 3, axis=2)
+        else:
+            arr = arr[..., ::-1]  # OpenCV's BGR -> RGB
+        if arr.dtype.kind == "f":
+            img = _finish_float(np.ascontiguousarray(arr, dtype=np.float32), None, p, 32, n_in)
+        else:
+            if arr.dtype == np.uint8:
+                bits = 8
+            elif arr.dtype == np.uint16:
+                bits = 16
+            else:
+                raise KasumiInputError(f"{p}: unsupported pixel type {arr.dtype}; save as 8/16-bit or EXR")
+            full = 2**bits - 1
+            saturated = arr.max(axis=2) >= SATURATION_FRACTION * full
+            transfer = "linear" if linear else ("gamma" if gamma is not None else "srgb")
+            lut = _decode_lut(bits, transfer, gamma)
+            rgb = lut[arr]
+            if alpha_raw is not None:
+                alpha = alpha_raw.astype(np.float32) / full
+            invalid = np.zeros(saturated.shape, dtype=bool)
+            img = SkyImage(rgb, saturated, invalid, alpha, str(p), False, bits, n_in)
+    if min(img.shape) < 16:
+        raise KasumiInputError(
+            f"{p}: the image is only {img.shape[1]}x{img.shape[0]} pixels; "
+            "Kasumi needs at least 16x16 (a sky photo should be hundreds of pixels across)"
+        )
+    img.notes.extend(notes)
+    return img
+
+
+def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
+    finite = np.isfinite(rgb).all(axis=-1)
+    invalid = ~finite | (np.where(finite[..., None], rgb, 0.0) < 0).any(axis=-1)
+    if invalid.any():
+        rgb = np.where(invalid[..., None], 0.0, rgb).astype(np.float32)
+    saturated = np.zeros(invalid.shape, dtype=bool)
+    return SkyImage(rgb, saturated, invalid, alpha, str(p), True, bit_depth, channels_in_file)
+
+
+# --------------------------------------------------------------------------
+# Writing
+# --------------------------------------------------------------------------
+
+
+def check_output_path(out: str | os.PathLike, inputs: Iterable[str | os.PathLike | None] = ()) -> Path:
+    """Validate an output path: its folder exists and it is not an input.
+
+    Raises
+    ------
+    KasumiInputError
+        When ``out`` is one of ``inputs`` or its folder does not exist.
+    """
+    o = Path(out)
+    parent = o.resolve().parent
+    if not parent.is_dir():
+        raise KasumiInputError(f"{o}: the folder {parent} does not exist; create it first")
+    for i in inputs:
+        if i is None:
+            continue
+        ip = Path(i)
+        if ip.exists() and o.exists() and os.path.samefile(ip, o):
+            raise KasumiInputError(f"{o}: refusing to overwrite the input file; choose another --out")
+        if ip.resolve() == o.resolve():
+            raise KasumiInputError(f"{o}: refusing to overwrite the input file; choose another --out")
+    return o
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+    """Write bytes to ``path`` via a temporary file in the same folder and
+    an atomic rename, so readers never see a partial file."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.resolve().parent))
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return p
+
+
+def write_exr(
+    path: str | os.PathLike,
+    channels: Mapping[str, np.ndarray] | np.ndarray,
+    *,
+    half: bool = False,
+) -> Path:
+    """Write an OpenEXR file atomically.
+
+    Parameters
+    ----------
+    channels : mapping or ndarray
+        Either ``{name: (H, W) array}`` or an (H, W, 3|4) RGB(A) array.
+    half : bool
+        Store 16-bit half floats instead of 32-bit floats.
+    """
+    import OpenEXR  # noqa: PLC0415
+
+    p = Path(path)
+    dtype = np.float16 if half else np.float32
+    if isinstance(channels, np.ndarray):
+        arr = channels
+        names = "RGBA"[: arr.shape[-1]] if arr.ndim == 3 else "Y"
+        chans = {n: np.ascontiguousarray(arr[..., i] if arr.ndim == 3 else arr, dtype=dtype) for i, n in enumerate(names)}
+    else:
+        chans = {n: np.ascontiguousarray(a, dtype=dtype) for n, a in channels.items()}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".part.exr", dir=str(p.resolve().parent))
+    os.close(fd)
+    try:
+        OpenEXR.File(header, chans).write(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return p
+
+
+def write_png(path: str | os.PathLike, image: np.ndarray, *, encode_srgb: bool = True, bits: int = 8) -> Path:
+    """Write an RGB(A) image as PNG atomically.
+
+    Parameters
+    ----------
+    image : ndarray
+        (H, W, 3|4) float in [0, 1] (linear when ``encode_srgb``) or uint8.
+    encode_srgb : bool
+        Apply the sRGB encoding to float input (alpha stays linear).
+    bits : int
+        8 or 16.
+    """
+    import cv2  # noqa: PLC0415
+
+    arr = np.asarray(image)
+    if arr.dtype != np.uint8 and arr.dtype != np.uint16:
+        x = np.nan_to_num(arr.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+        x = np.clip(x, 0.0, 1.0)
+        if encode_srgb:
+            c = x[..., :3]
+            c = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
+            x = np.concatenate([c, x[..., 3:]], axis=-1) if x.shape[-1] == 4 else c
+        full = 255 if bits == 8 else 65535
+        arr = np.round(x * full).astype(np.uint8 if bits == 8 else np.uint16)
+    if arr.ndim == 3:
+        arr = arr[..., [2, 1, 0, 3][: arr.shape[-1]]] if arr.shape[-1] == 4 else arr[..., ::-1]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr))
+    if not ok:  # pragma: no cover
+        raise KasumiInputError(f"{path}: PNG encoding failed")
+    return write_bytes_atomic(path, buf.tobytes())
+
+
+def write_image(path: str | os.PathLike, rgba: np.ndarray, inputs: Iterable = ()) -> Path:
+    """Write linear RGB(A) to ``.exr`` (float) or ``.png`` (sRGB 8-bit)
+    depending on the extension, refusing to overwrite any of ``inputs``."""
+    p = check_output_path(path, inputs)
+    ext = p.suffix.lower()
+    if ext == ".exr":
+        return write_exr(p, rgba)
+    if ext == ".png":
+        return write_png(p, rgba)
+    raise KasumiInputError(f"{p}: unsupported output type {ext!r}; use .exr or .png")
