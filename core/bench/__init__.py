@@ -1,0 +1,1 @@
+"""Benchmarks: ``kasumi bench estimate|composite|recomposite`` (see :mod:`core.cli.bench`)."""
