@@ -29,18 +29,18 @@ find_python() {
 # make_venv DIR REQUIREMENTS [editable]: (re)create DIR only when the pins changed.
 make_venv() {
   local dir=$1 req=$2 editable=${3:-}
-  local stamp="$dir/.kasumi-stamp" want
+  local stamp="$dir/.kasumi-stamp" want log
   want=$(cat "$req" requirements/core.txt pyproject.toml 2>/dev/null | sha256sum | cut -c1-16)
   if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then return 0; fi
-  echo "== setting up $dir from $req" >&2
+  echo "== setting up $dir from $req (first run downloads ~0.5 GB)" >&2
   local py; py=$(find_python)
-  [ -x "$dir/bin/python" ] || "$py" -m venv "$dir"
-  "$dir/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip >&2
-  "$dir/bin/python" -m pip install -q --disable-pip-version-check -r "$req" >&2
-  if [ -n "$editable" ]; then
-    "$dir/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . >&2 \
-      || "$dir/bin/python" -m pip install -q --disable-pip-version-check --no-deps -e . >&2
-  fi
+  if ! "$dir/bin/python" -m pip --version >/dev/null 2>&1; then rm -rf "$dir"; "$py" -m venv "$dir"; fi
+  log="$dir/.kasumi-setup.log"
+  {
+    "$dir/bin/python" -m pip install --disable-pip-version-check --upgrade pip &&
+    "$dir/bin/python" -m pip install --disable-pip-version-check -r "$req" &&
+    if [ -n "$editable" ]; then "$dir/bin/python" -m pip install --disable-pip-version-check --no-deps -e .; fi
+  } >"$log" 2>&1 || { tail -20 "$log" >&2; echo "error: installing into $dir failed (log: $log)" >&2; exit 2; }
   echo "$want" > "$stamp"
 }
 

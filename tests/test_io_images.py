@@ -1,0 +1,171 @@
+"""Image I/O: decoding, channel layouts, masks, atomic writes, bad input."""
+
+import os
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core.errors import KasumiInputError
+from core.io import images as io
+
+
+def _srgb_decode_reference(v):
+    # IEC 61966-2-1 closed form, written independently of colour-science.
+    v = np.asarray(v, dtype=np.float64)
+    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
+
+
+def test_srgb_decoding_matches_iec_formula():
+    v = np.linspace(0, 1, 1001)
+    np.testing.assert_allclose(io.srgb_to_linear(v), _srgb_decode_reference(v), atol=1e-12)
+
+
+def test_8bit_png_decodes_srgb_to_linear_and_rgb_order(tmp_path):
+    img = np.zeros((20, 30, 3), np.uint8)
+    img[..., 0] = 200  # R
+    img[..., 1] = 100  # G
+    img[..., 2] = 10  # B
+    p = tmp_path / "a.png"
+    cv2.imwrite(str(p), img[..., ::-1])  # OpenCV writes BGR
+    si = io.read_image(p)
+    assert si.rgb.dtype == np.float32 and si.rgb.shape == (20, 30, 3)
+    np.testing.assert_allclose(si.rgb[0, 0], _srgb_decode_reference(np.array([200, 100, 10]) / 255), rtol=1e-6)
+    assert not si.saturated.any() and not si.is_hdr and si.bit_depth == 8
+
+
+def test_gamma_and_linear_overrides(tmp_path):
+    img = np.full((16, 16, 3), 128, np.uint8)
+    p = tmp_path / "g.png"
+    cv2.imwrite(str(p), img)
+    assert io.read_image(p, linear=True).rgb[0, 0, 0] == pytest.approx(128 / 255, rel=1e-6)
+    assert io.read_image(p, gamma=2.2).rgb[0, 0, 0] == pytest.approx((128 / 255) ** 2.2, rel=1e-5)
+    with pytest.raises(KasumiInputError):
+        io.read_image(p, gamma=2.2, linear=True)
+
+
+def test_16bit_and_greyscale(tmp_path):
+    grey = (np.arange(16 * 16).reshape(16, 16) * 250).astype(np.uint16)
+    p = tmp_path / "g16.png"
+    cv2.imwrite(str(p), grey)
+    si = io.read_image(p, linear=True)
+    assert si.bit_depth == 16 and si.channels_in_file == 1
+    np.testing.assert_allclose(si.rgb[..., 0], si.rgb[..., 2])
+    assert si.rgb[3, 5, 1] == pytest.approx(grey[3, 5] / 65535, rel=1e-6)
+    assert si.saturated.sum() == 0
+
+
+def test_saturated_mask_on_clipped_pixels(tmp_path):
+    img = np.full((32, 32, 3), 90, np.uint8)
+    img[10:14, 10:14] = 255
+    img[20, 20] = (255, 120, 120)  # one clipped channel is enough
+    p = tmp_path / "s.jpg"
+    cv2.imwrite(str(p), img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    si = io.read_image(p)
+    assert si.saturated[11, 11] and si.saturated[12, 12]
+    assert not si.saturated[0, 0]
+
+
+def test_exr_multilayer_blender_names_and_bad_pixels(tmp_path):
+    h, w = 18, 24
+    rng = np.random.default_rng(0)
+    rgb = rng.random((h, w, 3)).astype(np.float32)
+    rgb[2, 3, 1] = np.nan
+    rgb[4, 5, 0] = np.inf
+    rgb[6, 7, 2] = -0.5
+    chans = {f"ViewLayer.Combined.{c}": rgb[..., i] for i, c in enumerate("RGB")}
+    chans["ViewLayer.Combined.A"] = np.ones((h, w), np.float32)
+    chans["ViewLayer.Depth.Z"] = np.full((h, w), 1e10, np.float32)
+    p = tmp_path / "ml.exr"
+    io.write_exr(p, chans)
+    ch = io.read_exr_channels(p)
+    assert io.exr_find_channel(ch, "Depth.Z", "Z") == "ViewLayer.Depth.Z"
+    si = io.read_image(p)
+    assert si.is_hdr and si.alpha is not None
+    assert si.invalid[2, 3] and si.invalid[4, 5] and si.invalid[6, 7]
+    assert si.invalid.sum() == 3
+    assert np.isfinite(si.rgb).all() and (si.rgb >= 0).all()
+    np.testing.assert_allclose(si.rgb[0, 0], rgb[0, 0])
+
+
+def test_exr_half_plain_rgb_and_single_channel(tmp_path):
+    rgb = np.linspace(0, 4, 16 * 20 * 3, dtype=np.float32).reshape(16, 20, 3)
+    p = tmp_path / "half.exr"
+    io.write_exr(p, rgb, half=True)
+    si = io.read_image(p)
+    np.testing.assert_allclose(si.rgb, rgb, rtol=1e-3, atol=1e-3)
+    q = tmp_path / "y.exr"
+    io.write_exr(q, {"Y": rgb[..., 0]})
+    np.testing.assert_allclose(io.read_image(q).rgb[..., 2], rgb[..., 0])
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (b"", "empty"),
+        (b"this is not an image at all" * 10, "cannot decode"),
+    ],
+)
+def test_unreadable_files_raise_input_error(tmp_path, content, match):
+    p = tmp_path / "bad.jpg"
+    p.write_bytes(content)
+    with pytest.raises(KasumiInputError, match=match):
+        io.read_image(p)
+
+
+def test_truncated_exr_and_missing_file(tmp_path):
+    p = tmp_path / "t.exr"
+    io.write_exr(p, np.ones((32, 32, 3), np.float32))
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 3])
+    with pytest.raises(KasumiInputError):
+        io.read_image(p)
+    with pytest.raises(KasumiInputError, match="no such file"):
+        io.read_image(tmp_path / "missing.png")
+
+
+def test_tiny_image_rejected(tmp_path):
+    p = tmp_path / "tiny.png"
+    cv2.imwrite(str(p), np.zeros((8, 8, 3), np.uint8))
+    with pytest.raises(KasumiInputError, match="8x8"):
+        io.read_image(p)
+
+
+def test_write_refuses_to_overwrite_input_and_is_atomic(tmp_path):
+    src = tmp_path / "in.png"
+    cv2.imwrite(str(src), np.zeros((16, 16, 3), np.uint8))
+    before = src.read_bytes()
+    with pytest.raises(KasumiInputError, match="overwrite"):
+        io.write_image(src, np.ones((16, 16, 3), np.float32), inputs=[src])
+    assert src.read_bytes() == before
+    with pytest.raises(KasumiInputError, match="does not exist"):
+        io.write_image(tmp_path / "nope" / "x.png", np.ones((16, 16, 3), np.float32))
+    out = io.write_image(tmp_path / "o.exr", np.ones((16, 16, 4), np.float32), inputs=[src])
+    assert out.exists()
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".part") or ".part." in f]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 255), st.integers(0, 255), st.integers(0, 255))
+def test_png_write_read_round_trip_within_one_code(r, g, b):
+    import tempfile
+
+    lin = _srgb_decode_reference(np.array([r, g, b]) / 255).astype(np.float32)
+    img = np.broadcast_to(lin, (16, 16, 3)).copy()
+    with tempfile.TemporaryDirectory() as d:
+        p = io.write_png(os.path.join(d, "rt.png"), img)
+        back = io.read_image(p).rgb[0, 0]
+    enc = lambda x: 255 * np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)  # noqa: E731
+    assert np.abs(enc(back.astype(np.float64)) - np.array([r, g, b])).max() <= 1.0
+
+
+def test_luminance_uses_colourspace_primaries():
+    rgb = np.eye(3, dtype=np.float32)
+    y709 = io.rgb_luminance(rgb, "sRGB")
+    np.testing.assert_allclose(y709, [0.2126, 0.7152, 0.0722], atol=1e-4)
+    yacescg = io.rgb_luminance(rgb, "ACEScg")
+    assert abs(float(yacescg[0]) - 0.2722) < 1e-3
+    with pytest.raises(KasumiInputError, match="colourspace"):
+        io.rgb_luminance(rgb, "NoSuchSpace")
