@@ -383,7 +383,7 @@ def valid_turbidity_range(sun_zenith, lower: float = TURBIDITY_RANGE[0], upper: 
     >>> round(lo, 2), round(hi, 2)
     (1.65, 12.48)
     """
-    lo = max(float(lower), np.ceil(PEREZ_Y_MIN_TURBIDITY * 100) / 100)
+    lo = max(float(lower), round(float(np.ceil(PEREZ_Y_MIN_TURBIDITY * 100)) / 100, 2))
     hi = float(max_valid_turbidity(float(sun_zenith), upper))
     if not np.isfinite(hi) or hi < lo:
         return None
