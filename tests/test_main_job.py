@@ -1,0 +1,114 @@
+"""The main job end to end at a tiny resolution (sample_scenes/main_job.py).
+
+One run (module-scoped fixture, a subprocess under a timeout: bpy work runs
+in child processes of the job) and checks on what it wrote:
+
+- the CG temple moves towards the airlight as T grows (mean distance to the
+  per-pixel airlight of Eq. 4 strictly decreasing over T = 2.10, 2.94, 4.36);
+- background pixels (render alpha 0) are the background photo, untouched;
+- the estimated T of each generated sky is within issue 2's accuracy for
+  skies with 15-35 % cloud cover (|dT| <= 0.3; the generated skies have ~20 %);
+- the Figure 1 panel, diagnostics and summary exist and agree.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+JOB = REPO / "sample_scenes" / "main_job.py"
+TIMEOUT_S = 240
+
+CLOUDY_SKY_TOLERANCE = 0.3
+"""Issue 2: procedural clouds over 15-35 % of the sky -> |dT| <= 0.3."""
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    cmd = [sys.executable, str(JOB), "--out", str(out), "--resolution", "192", "108", "--samples", "4",
+           "--sky-size", "512", "--skip-real", "--json"]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT_S, cwd=str(REPO))
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"main job did not finish in {TIMEOUT_S} s")
+    assert p.returncode == 0, f"main job failed ({p.returncode}): {p.stderr[-2000:]}"
+    summary = json.loads(p.stdout.strip().splitlines()[-1])
+    return out, summary, p
+
+
+def _passes(summary):
+    from core.io.images import exr_layer_rgba, read_exr_channels
+
+    rgb, alpha, _ = exr_layer_rgba(read_exr_channels(summary["passes"]))
+    assert alpha is not None, "the render has no alpha"
+    return rgb, alpha
+
+
+def test_outputs_exist(demo):
+    out, s, p = demo
+    assert (out / "figure1.png").is_file() and (out / "summary.json").is_file()
+    assert len(s["composites"]) == 3
+    for c in s["composites"]:
+        assert Path(c["exr"]).is_file() and Path(c["png"]).is_file()
+    for e in s["estimates"]:
+        assert Path(e["diagnostics"]).is_file(), e["diagnostics"]
+    assert "%" in p.stderr, "no progress bar on stderr"
+    import cv2
+
+    panel = cv2.imread(str(out / "figure1.png"))
+    assert panel is not None and panel.shape[1] > 3 * panel.shape[0] / 2
+
+
+def test_estimates_within_issue_accuracy(demo):
+    _, s, _ = demo
+    trues = sorted(e["true_turbidity"] for e in s["estimates"] if e["figure"])
+    assert trues == [2.10, 2.94, 4.36]
+    for e in s["estimates"]:
+        assert abs(e["turbidity"] - e["true_turbidity"]) <= CLOUDY_SKY_TOLERANCE, e
+
+
+def test_temple_moves_towards_airlight(demo):
+    from core.compositing import CameraView, airlight_map
+    from core.io.images import read_image
+
+    out, s, _ = demo
+    _, alpha = _passes(s)
+    covered = alpha > 0.999
+    assert covered.sum() >= 50, "the temple covers too few pixels to measure"
+    view_path = Path(s["passes"]).parent / "camera_view.json"
+    view = CameraView.from_dict(json.loads(view_path.read_text())) if hasattr(CameraView, "from_dict") \
+        else CameraView(**json.loads(view_path.read_text()))
+    dists = []
+    comps = sorted(s["composites"], key=lambda c: c["turbidity"])
+    for c in comps:
+        img = read_image(c["exr"]).rgb
+        air = np.asarray(airlight_map(airlight_from="background", source=s["background"],
+                                      turbidity=c["turbidity"], view=view), np.float64)
+        dists.append(float(np.linalg.norm(img[covered] - air[covered], axis=-1).mean()))
+    plain = read_image(str(out / "no_aerial_perspective.exr")).rgb
+    air0 = np.asarray(airlight_map(airlight_from="background", source=s["background"],
+                                   turbidity=comps[0]["turbidity"], view=view), np.float64)
+    d0 = float(np.linalg.norm(plain[covered] - air0[covered], axis=-1).mean())
+    assert d0 > dists[0] > dists[1] > dists[2], (d0, dists)
+
+
+def test_background_untouched(demo):
+    from core.io.images import read_image
+
+    out, s, _ = demo
+    _, alpha = _passes(s)
+    empty = alpha <= 0.0
+    assert empty.sum() > 0.5 * alpha.size
+    bg = read_image(s["background"]).rgb
+    for c in s["composites"] + [{"exr": str(out / "no_aerial_perspective.exr")}]:
+        img = read_image(c["exr"]).rgb
+        assert img.shape == bg.shape
+        err = np.abs(img[empty] - bg[empty]).max()
+        assert err <= 1e-3, (c["exr"], err)
