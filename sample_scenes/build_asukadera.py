@@ -78,6 +78,13 @@ south-south-east (bearing 160 degrees from the temple) so that the morning sun
 lights the faces it sees. ``sky_turbidity`` is the turbidity of the world's
 Preetham sky that lights the temple and fills the background plate."""
 
+SKY_STRENGTH = 0.6
+"""Strength of the world's Preetham sky texture. With the 5 W/m^2 sun lamp
+this puts the horizon sky at about a third of the luminance of a sunlit white
+wall, roughly the ratio in daylight (sky 5-10 kcd/m^2, sunlit plaster about
+25 kcd/m^2), so the sky in the background plate (and the airlight drawn from
+it) is not overexposed relative to the temple."""
+
 TEMPLE_CENTRE = (0.0, 22.0)
 """Centre of the temple complex (between the pagoda and the lecture hall),
 the point the camera aims at."""
@@ -567,7 +574,7 @@ def build_scene(opts) -> dict:
     if sun_zen >= 89.5:
         raise SystemExit(f"error: the sun is below the horizon at {opts.time} (zenith {sun_zen:.1f} deg)")
     sun_data = bpy.data.lights.new("Sun", "SUN")
-    sun_data.energy = 4.0
+    sun_data.energy = 5.0
     sun_data.angle = math.radians(0.53)
     sun = bpy.data.objects.new("Sun", sun_data)
     scene.collection.objects.link(sun)
@@ -586,7 +593,7 @@ def build_scene(opts) -> dict:
     sky.turbidity = opts.sky_turbidity
     sky.sun_direction = d
     nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
-    bg.inputs["Strength"].default_value = 1.0
+    bg.inputs["Strength"].default_value = SKY_STRENGTH
     world.mist_settings.start = 0.0
     world.mist_settings.depth = 20000.0
     world.mist_settings.falloff = "LINEAR"

@@ -270,6 +270,8 @@ def stage_estimate(args, out: Path, skies: list[dict], progress: Progress) -> li
                 raise
             rec.update({"turbidity": None, "error": str(exc)})
         rec["seconds"] = round(time.perf_counter() - t0, 3)
+        if not diag.is_file():
+            rec["diagnostics"] = None
         results.append(rec)
     progress.finish(f"{len(results)} skies")
     return results
