@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import KasumiInputError
+
 __all__ = [
     "SunDetection",
     "detect_sun",
@@ -86,6 +88,7 @@ RIM_MARGIN = 0.006
 vignetting edges, JPEG ringing and burned-in labels touch the disc."""
 
 _MIN_AREA_PX = 3
+_MIN_SHAPE_AREA_PX = 30
 _MAX_CANDIDATES = 24
 
 
@@ -137,10 +140,23 @@ class SunDetection:
         return (self.x, self.y)
 
 
+_LUMA = np.array([[0.2126, 0.7152, 0.0722]], dtype=np.float32)  # Rec. 709 / sRGB Y
+
+
 def _luminance(rgb: np.ndarray) -> np.ndarray:
-    # Rec. 709 / sRGB weights: only relative brightness matters here.
-    y = rgb[..., 0] * np.float32(0.2126) + rgb[..., 1] * np.float32(0.7152) + rgb[..., 2] * np.float32(0.0722)
-    return np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
+    """Relative luminance, NaN/inf -> 0 (only relative brightness matters)."""
+    import cv2  # noqa: PLC0415
+
+    rgb = np.ascontiguousarray(rgb, dtype=np.float32)
+    if rgb.size == 0:
+        return np.zeros(rgb.shape[:2], np.float32)
+    y = cv2.transform(rgb, _LUMA)  # one pass, several times faster than numpy
+    y = y.reshape(rgb.shape[:2])
+    m = float(y.max())
+    if not np.isfinite(m) or float(y.min()) < 0.0:
+        y = np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
+        np.maximum(y, 0.0, out=y)
+    return y
 
 
 def _sky_disc_mask(camera, shape) -> tuple[np.ndarray, float]:
@@ -311,6 +327,11 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
         diffuse bright region, only text or flare, an empty sky). Never
         raises for image content.
 
+    Raises
+    ------
+    KasumiInputError
+        When ``camera`` or ``valid_mask`` do not match the image size.
+
     Examples
     --------
     >>> from core.io.images import SkyImage
@@ -330,6 +351,13 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
     if rgb.ndim != 3 or rgb.shape[0] < 4 or rgb.shape[1] < 4:
         return None
     H, W = rgb.shape[:2]
+    if (int(camera.width), int(camera.height)) != (W, H):
+        raise KasumiInputError(
+            f"the fisheye camera is for a {camera.width}x{camera.height} image but the image is {W}x{H}; "
+            "build the camera for this image (or rescale --center/--radius)"
+        )
+    if valid_mask is not None and np.shape(valid_mask) != (H, W):
+        raise KasumiInputError(f"the valid-pixel mask has shape {np.shape(valid_mask)}, expected ({H}, {W})")
     lum = _Luminance(rgb.astype(np.float32, copy=False))
     disc, r_use = _sky_disc_mask(camera, (H, W))
     if r_use < 3:
@@ -352,8 +380,7 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
         peak = float("nan")  # the clip level, per blob below
     else:
         method = "peak"
-        vals = lum.all()[allowed]
-        peak = float(vals.max())
+        peak = float(np.max(lum.all(), where=allowed, initial=0.0))
         if not (peak > 0 and peak >= HDR_MIN_PEAK_CONTRAST * max(sky_median, 1e-30)):
             return None
         cand_mask = allowed & (lum.all() >= 0.5 * peak)
@@ -389,11 +416,15 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
         cx_full, cy_full = X0 + ccx, Y0 + ccy
         ppd = _pixels_per_degree(camera, cx_full, cy_full)
         ang_r = r_eq / ppd
-        if method == "saturated" and a >= 12:
-            if compact < MIN_COMPACTNESS or solidity < MIN_SOLIDITY or elong > MAX_ELONGATION:
-                continue
-        elif a >= 12 and (compact < 0.3 or elong > MAX_ELONGATION):
+        # below about 30 pixels (radius 3) the pixel grid dominates the shape
+        # measures; only elongation is meaningful there
+        if a >= 12 and elong > MAX_ELONGATION:
             continue
+        if a >= _MIN_SHAPE_AREA_PX:
+            if method == "saturated" and (compact < MIN_COMPACTNESS or solidity < MIN_SOLIDITY):
+                continue
+            if method == "peak" and compact < 0.3:
+                continue
         if ang_r > MAX_SUN_BLOB_RADIUS_DEG:
             continue
         # glow: the aureole around the true sun, measured over about one degree
