@@ -90,7 +90,7 @@ def _blender_camera() -> FisheyeCamera:
     return FisheyeCamera.centered(SIZE, SIZE, projection="equidistant", fov_deg=180.0, north_offset_deg=180.0)
 
 
-def _separation_deg(z1, a1, z2, a2) -> float:
+def _separation_deg(z1, a1, z2, a2) -> float:  # independent of core.sun (spherical law of cosines)
     z1, a1, z2, a2 = map(math.radians, (z1, a1, z2, a2))
     c = math.cos(z1) * math.cos(z2) + math.sin(z1) * math.sin(z2) * math.cos(a1 - a2)
     return math.degrees(math.acos(max(-1.0, min(1.0, c))))

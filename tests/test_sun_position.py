@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 from core.errors import KasumiInputError
 from core.sun.position import (
+    angular_separation_deg,
     delta_t_espenak_meeus,
     julian_day,
     parse_iso_time,
@@ -338,3 +339,14 @@ def test_naive_datetime_is_rejected():
 def test_out_of_range_inputs(kwargs, match):
     with pytest.raises(KasumiInputError, match=match):
         solar_position(NREL_TIME, **kwargs)
+
+
+def test_angular_separation_matches_unit_vectors():
+    rng = np.random.default_rng(7)
+    z1, z2 = rng.uniform(0, 180, 200), rng.uniform(0, 180, 200)
+    a1, a2 = rng.uniform(0, 360, 200), rng.uniform(0, 360, 200)
+    v1, v2 = _unit(90 - z1, a1), _unit(90 - z2, a2)
+    ref = np.degrees(np.arctan2(np.linalg.norm(np.cross(v1, v2), axis=-1), np.sum(v1 * v2, axis=-1)))
+    assert np.allclose(angular_separation_deg(z1, a1, z2, a2), ref, atol=1e-9)
+    # 1 arcsecond apart stays resolvable (no acos cancellation)
+    assert angular_separation_deg(45.0, 100.0, 45.0 + 1 / 3600, 100.0) == pytest.approx(1 / 3600, rel=1e-6)

@@ -3,7 +3,8 @@ Sun: position and detection
 ===========================
 
 - :func:`solar_position`, :func:`parse_iso_time` (:mod:`core.sun.position`):
-  where the sun is for a place and time (NREL SPA).
+  where the sun is for a place and time (NREL SPA);
+  :func:`angular_separation_deg` compares two sun directions.
 - :func:`detect_sun` (:mod:`core.sun.detect`): where the sun is in a fisheye
   sky photo (centroid of the clipped disc, robust to bloom, flare and text).
 """
@@ -11,7 +12,7 @@ Sun: position and detection
 from __future__ import annotations
 
 from .detect import SunDetection, detect_sun
-from .position import SolarPosition, julian_day, parse_iso_time, solar_position, spa_julian
+from .position import SolarPosition, angular_separation_deg, julian_day, parse_iso_time, solar_position, spa_julian
 
 __all__ = [
     "SolarPosition",
@@ -19,6 +20,7 @@ __all__ = [
     "spa_julian",
     "parse_iso_time",
     "julian_day",
+    "angular_separation_deg",
     "SunDetection",
     "detect_sun",
 ]

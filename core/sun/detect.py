@@ -374,7 +374,7 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
 
     sat = np.asarray(image.saturated, dtype=bool) & allowed
     n_sat = int(sat.sum())
-    if n_sat >= _MIN_AREA_PX and not (getattr(image, "is_hdr", False) and n_sat == 0):
+    if n_sat >= _MIN_AREA_PX:  # clipped pixels (8/16-bit photos, clipped HDR merges)
         method = "saturated"
         cand_mask = sat
         peak = float("nan")  # the clip level, per blob below
@@ -385,16 +385,15 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
             return None
         cand_mask = allowed & (lum.all() >= 0.5 * peak)
 
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(cand_mask.astype(np.uint8), connectivity=8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(cand_mask.astype(np.uint8), connectivity=8)
     if n <= 1:
         return None
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     bw = stats[1:, cv2.CC_STAT_WIDTH].astype(np.float64)
     bh = stats[1:, cv2.CC_STAT_HEIGHT].astype(np.float64)
     # cheap pre-filter on the bounding box: glyph strokes and lines are sparse or thin
-    ok = (area >= _MIN_AREA_PX) & (area / (bw * bh) >= 0.3) & (np.maximum(bw, bh) <= 3.0 * np.minimum(bw, bh))
-    if method == "peak":
-        ok |= area >= 1  # a small HDR disc may be one or two pixels
+    min_area = 1 if method == "peak" else _MIN_AREA_PX  # an HDR disc may cover one or two pixels
+    ok = (area >= min_area) & (area / (bw * bh) >= 0.3) & (np.maximum(bw, bh) <= 3.0 * np.minimum(bw, bh))
     idx = np.nonzero(ok)[0]
     if idx.size == 0:
         return None

@@ -14,6 +14,8 @@ vectorised over times (and places) with numpy.
   with an error that says exactly what to type when the offset is missing.
 - :func:`julian_day`: aware datetime(s) -> Julian day (UT).
 - :func:`delta_t_espenak_meeus`: the default model of Delta T = TT - UT.
+- :func:`angular_separation_deg`: great-circle angle between two sky
+  directions (e.g. the geo/time sun vs the sun found in the image).
 
 Time scale: ``when`` is taken as UTC (after applying its offset); UT1 - UTC
 (< 0.9 s, at most 0.004 deg of hour angle) is ignored. Leap seconds are not
@@ -47,6 +49,7 @@ __all__ = [
     "parse_iso_time",
     "julian_day",
     "delta_t_espenak_meeus",
+    "angular_separation_deg",
     "SUN_RADIUS_DEG",
     "ATMOSPHERIC_REFRACTION_AT_SUNRISE_DEG",
     "PRESSURE_RANGE_HPA",
@@ -595,3 +598,23 @@ def solar_position(
     """
     jd = julian_day(when)
     return spa_julian(jd, latitude_deg, longitude_deg, elevation_m, pressure_hpa, temperature_c, delta_t_s)
+
+
+def angular_separation_deg(zenith1_deg, azimuth1_deg, zenith2_deg, azimuth2_deg) -> float | np.ndarray:
+    """Great-circle angle (degrees) between two sky directions given as
+    zenith and azimuth in degrees; vectorised (haversine form, accurate for
+    small angles).
+
+    Examples
+    --------
+    >>> round(float(angular_separation_deg(90.0, 0.0, 90.0, 90.0)), 9)
+    90.0
+    >>> round(float(angular_separation_deg(0.0, 10.0, 0.0, 250.0)), 9)  # both at the zenith
+    0.0
+    """
+    e1 = np.radians(90.0 - np.asarray(zenith1_deg, dtype=np.float64))
+    e2 = np.radians(90.0 - np.asarray(zenith2_deg, dtype=np.float64))
+    da = np.radians(np.asarray(azimuth2_deg, dtype=np.float64) - np.asarray(azimuth1_deg, dtype=np.float64))
+    h = np.sin((e2 - e1) / 2) ** 2 + np.cos(e1) * np.cos(e2) * np.sin(da / 2) ** 2
+    out = np.degrees(2 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0))))
+    return float(out) if out.ndim == 0 else out
