@@ -1,0 +1,142 @@
+"""
+Diagnostics image of a turbidity estimate
+=========================================
+
+- :func:`write_diagnostics`: a PNG an artist can read at a glance. Left: the
+  photo with the image circle, the clear-sky samples (green), the rejected
+  samples (red: cloud, obstacle, flare), the excluded candidates (small grey
+  dots), the sun (yellow cross) and its excluded aureole. Right: the
+  photo-vs-model residual ln(Y_photo / Y_model) over the sampled dome (red:
+  brighter than the fitted clear sky, e.g. cloud; blue: darker, e.g.
+  obstacles), with a colour bar. A title line gives T, its 1-sigma, the clear
+  fraction and the residual RMS.
+- :func:`diverging_colours`: the blue-white-red colour map used.
+
+Drawn with OpenCV (no matplotlib); written atomically.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["write_diagnostics", "diverging_colours", "RESIDUAL_RANGE"]
+
+RESIDUAL_RANGE = 0.3
+"""|ln ratio| mapped to full colour on the residual panel."""
+
+
+def diverging_colours(t: np.ndarray) -> np.ndarray:
+    """Blue (-1) - white (0) - red (+1) colours, uint8 RGB, shape (..., 3).
+
+    Examples
+    --------
+    >>> diverging_colours(np.array([-1.0, 0.0, 1.0])).tolist()
+    [[40, 70, 200], [245, 245, 245], [200, 40, 40]]
+    """
+    t = np.clip(np.asarray(t, dtype=np.float64), -1, 1)[..., None]
+    white = np.array([245.0, 245.0, 245.0])
+    blue = np.array([40.0, 70.0, 200.0])
+    red = np.array([200.0, 40.0, 40.0])
+    c = np.where(t < 0, white + (blue - white) * (-t), white + (red - white) * t)
+    return np.rint(c).astype(np.uint8)
+
+
+def _srgb8(lin):
+    x = np.clip(lin, 0.0, 1.0)
+    x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.rint(x * 255).astype(np.uint8)
+
+
+def write_diagnostics(path, img, camera, samples, used, ransac_result, result, xyz_to_rgb=None, *, inputs=(), width: int = 640):
+    """Draw and write the diagnostics PNG; returns the path written.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.png`` output (refuses to overwrite an input).
+    img : SkyImage
+    camera : FisheyeCamera
+    samples : Samples
+        All candidates (with exclusion reasons).
+    used : ndarray of bool
+        Candidates that entered RANSAC.
+    ransac_result : RansacResult
+    result : dict
+        The estimate (for the title and the sun).
+    """
+    import cv2  # noqa: PLC0415
+
+    from ..errors import KasumiInputError  # noqa: PLC0415
+    from ..io.images import check_output_path, write_png  # noqa: PLC0415
+    from ..sky.preetham import angle_between  # noqa: PLC0415
+    from .fit import log_luminance_model  # noqa: PLC0415
+
+    p = check_output_path(path, inputs)
+    if p.suffix.lower() != ".png":
+        raise KasumiInputError(f"{p}: the diagnostics image is a PNG; use a .png path")
+    H, W = img.rgb.shape[:2]
+    s = width / max(H, W)
+    w2, h2 = max(1, int(round(W * s))), max(1, int(round(H * s)))
+    small = cv2.resize(img.rgb, (w2, h2), interpolation=cv2.INTER_AREA)
+    lum_used = samples.luminance[used]
+    expo = 0.8 / max(float(np.percentile(lum_used, 95)), 1e-12)
+    left = np.ascontiguousarray(_srgb8(small * expo)[..., ::-1])  # BGR for drawing
+    # residual panel on the same grid
+    yy, xx = np.mgrid[0:h2, 0:w2].astype(np.float64)
+    fx, fy = (xx + 0.5) / s - 0.5, (yy + 0.5) / s - 0.5
+    zen, az, inside = camera.pixel_to_direction(fx, fy)
+    sz, sa = np.radians(result["sun_zenith_deg"]), np.radians(result["sun_azimuth_deg"])
+    dome = inside & (zen <= np.radians(89.0))
+    gam = angle_between(zen, az, sz, sa)
+    T = result["turbidity"]
+    w = np.array([0.2126, 0.7152, 0.0722]) if xyz_to_rgb is None else np.linalg.inv(xyz_to_rgb)[1]
+    ylum = small.astype(np.float64) @ w
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lres = np.log(ylum) - log_luminance_model(T, np.where(dome, zen, 0.0), gam)
+    inl = ransac_result.inliers
+    off = float(np.mean(np.log(lum_used[inl]) - log_luminance_model(T, samples.zenith[used][inl], samples.gamma[used][inl])))
+    lres = lres - off
+    okpix = dome & np.isfinite(lres) & ~cv2.resize(img.saturated.astype(np.uint8), (w2, h2), interpolation=cv2.INTER_NEAREST).astype(bool)
+    right = np.full((h2, w2, 3), 30, np.uint8)
+    right[okpix] = diverging_colours(lres[okpix] / RESIDUAL_RANGE)[..., ::-1]
+    # circle, samples and sun on both panels
+    c = (int(round((camera.cx + 0.5) * s - 0.5)), int(round((camera.cy + 0.5) * s - 0.5)))
+    for panel in (left, right):
+        cv2.circle(panel, c, int(round(camera.radius * s)), (160, 160, 160), 1, cv2.LINE_AA)
+    ux, uy = samples.x * s, samples.y * s
+    for i in np.flatnonzero(~used):
+        if samples.reason[i] != "outside":
+            cv2.circle(left, (int(ux[i]), int(uy[i])), 1, (150, 150, 150), -1)
+    idx_used = np.flatnonzero(used)
+    for k, i in enumerate(idx_used):
+        pt = (int(round(ux[i])), int(round(uy[i])))
+        if inl[k]:
+            cv2.circle(left, pt, 3, (60, 220, 60), -1, cv2.LINE_AA)
+        else:
+            cv2.line(left, (pt[0] - 3, pt[1] - 3), (pt[0] + 3, pt[1] + 3), (40, 40, 230), 2)
+            cv2.line(left, (pt[0] - 3, pt[1] + 3), (pt[0] + 3, pt[1] - 3), (40, 40, 230), 2)
+    spx, spy = result["sun_pixel"]
+    sp = (int(round((spx + 0.5) * s - 0.5)), int(round((spy + 0.5) * s - 0.5)))
+    for panel in (left, right):
+        cv2.drawMarker(panel, sp, (0, 230, 255), cv2.MARKER_CROSS, 22, 2)
+        cv2.circle(panel, sp, 9, (0, 230, 255), 1, cv2.LINE_AA)
+    # colour bar
+    bar = diverging_colours(np.linspace(-1, 1, 200))[None, :, ::-1].repeat(10, axis=0)
+    by = h2 - 24
+    bx = max(0, (w2 - 200) // 2)
+    if by > 10 and w2 >= 200:
+        right[by : by + 10, bx : bx + 200] = bar
+        for txt, x in ((f"-{RESIDUAL_RANGE:g}", bx - 34), ("0", bx + 96), (f"+{RESIDUAL_RANGE:g}", bx + 204)):
+            cv2.putText(right, txt, (max(0, x), by + 9), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (230, 230, 230), 1, cv2.LINE_AA)
+        cv2.putText(right, "ln(photo / model)", (bx + 45, by - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (230, 230, 230), 1, cv2.LINE_AA)
+    body = np.concatenate([left, np.full((h2, 6, 3), 255, np.uint8), right], axis=1)
+    head = np.full((52, body.shape[1], 3), 255, np.uint8)
+    title = (
+        f"T = {T:.3f} +- {result['turbidity_sigma']:.3f}   clear sky {100 * result['inlier_fraction']:.0f} % of "
+        f"{result['samples_used']} samples   RMS {result['residual_rms']:.3f}   sun: {result['sun_source']}"
+    )
+    cv2.putText(head, title, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    legend = "green: clear sky (inlier)   red x: rejected (cloud/obstacle)   grey: excluded   yellow: sun"
+    cv2.putText(head, legend, (8, 42), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (60, 60, 60), 1, cv2.LINE_AA)
+    out = np.concatenate([head, body], axis=0)
+    return write_png(p, out[..., ::-1].copy(), encode_srgb=False)

@@ -1,0 +1,456 @@
+"""
+Turbidity fit
+=============
+
+Eq. 1 of the Kasumi paper, made robust: the luminance ratio of every sky
+sample to a reference is compared with the Preetham sky's, over T in the
+model's valid part of [1, 20].
+
+- :func:`log_luminance_model`: ln F_Y(theta, gamma; T), the model's log
+  luminance up to the per-image constant.
+- :func:`chroma_model`: ln(R/G), ln(B/G) the Preetham sky predicts (up to a
+  per-image white balance).
+- :func:`projected_residual`: Eq. 1's residuals in log form with the
+  reference eliminated.
+- :func:`coarse_scan`: cost over a T grid (the start for LM; it escapes the
+  local minima of the non-monotone ratio curves).
+- :func:`fit_lm`: scipy Levenberg-Marquardt from the coarse minimum, with a
+  1-sigma uncertainty (Gauss-Newton and spatial jackknife).
+- :func:`ransac`: clear-sky (inlier) / cloud (outlier) separation with an
+  adaptive number of iterations, using luminance and chromaticity.
+- :class:`FitResult`, :class:`RansacResult`.
+
+The reference
+-------------
+Eq. 1 divides by the luminance of one reference point. A single pixel is
+fragile (it may be a cloud, noise or flare), so the reference here is the
+*geometric mean of the inlier samples*: with l_i = ln Y_i (photo) and
+m_i(T) = ln F_Y (model), the residual is
+
+    r_i(T) = [l_i - m_i(T)] - mean_inliers[l - m(T)],
+
+which is ln(Y_i / Y_ref) - ln(Y_i(T) / Y_ref(T)) for that virtual reference:
+the unknown exposure cancels, every inlier contributes to the reference, and
+the reference is recomputed after RANSAC has removed clouds. Working with
+log ratios makes the residual a relative error, the natural scale of
+photometric noise.
+
+References
+----------
+- C. Morales, T. Oishi and K. Ikeuchi, Turbidity-based aerial perspective
+  rendering for mixed reality (Eq. 1).
+- M. A. Fischler and R. C. Bolles, "Random sample consensus", CACM 24(6),
+  1981 (adaptive iteration count N = log(1-p) / log(1-w^s)).
+- O. Chum, J. Matas and J. Kittler, "Locally optimized RANSAC", DAGM 2003.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..sky.preetham import (
+    perez_coefficients,
+    perez_function,
+    zenith_chromaticity,
+)
+
+__all__ = [
+    "log_luminance_model",
+    "chroma_model",
+    "projected_residual",
+    "turbidity_grid",
+    "coarse_scan",
+    "FitResult",
+    "fit_lm",
+    "RansacResult",
+    "ransac",
+    "LUMINANCE_TOLERANCE",
+    "CHROMA_TOLERANCE",
+]
+
+LUMINANCE_TOLERANCE = (0.015, 0.08, 0.12)
+"""(floor, first pass, ceiling) of the inlier threshold on |ln-ratio residual|.
+The first RANSAC pass uses the middle value; refinements set 3.5 robust
+sigmas of the inlier residuals, clipped to [floor, ceiling]."""
+
+CHROMA_TOLERANCE = (0.012, 0.06, 0.10)
+"""The same for the log-chromaticity residuals ln(R/G), ln(B/G)."""
+
+_MIN_SET = 3  # minimal RANSAC set: T plus the per-image reference (2 unknowns), one spare against ambiguity
+
+
+def log_luminance_model(T, theta, gamma) -> np.ndarray:
+    """ln F_Y(theta, gamma; T): the model's log luminance up to a constant.
+
+    The caller restricts T to the model's valid range; F is floored at 1e-12
+    anyway so the value stays finite.
+
+    Examples
+    --------
+    >>> v = log_luminance_model(np.array([[2.0], [3.0]]), np.array([0.1, 0.5]), np.array([0.8, 1.2]))
+    >>> v.shape
+    (2, 2)
+    """
+    c = perez_coefficients(np.asarray(T, dtype=np.float64))["Y"]
+    return np.log(np.maximum(perez_function(theta, gamma, c), 1e-12))
+
+
+def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> np.ndarray:
+    """ln(R/G), ln(B/G) of the Preetham sky (shape (..., 2)).
+
+    Depends on the chromaticity only, so neither exposure nor Y_z matter;
+    an unknown white balance adds a constant per channel ratio (eliminated by
+    the caller). Non-positive RGB (the model's chromaticity leaves the gamut
+    at very high T) is floored, which makes such skies fit badly, as they
+    should.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    cx = perez_coefficients(T)["x"]
+    cy = perez_coefficients(T)["y"]
+    xz, yz = zenith_chromaticity(T, sun_zenith)
+    zero = np.zeros_like(T)
+    x = xz * perez_function(theta, gamma, cx) / perez_function(zero, sun_zenith, cx)
+    y = yz * perez_function(theta, gamma, cy) / perez_function(zero, sun_zenith, cy)
+    X = x / y
+    Z = (1.0 - x - y) / y
+    M = xyz_to_rgb
+    r = M[0, 0] * X + M[0, 1] + M[0, 2] * Z
+    g = M[1, 0] * X + M[1, 1] + M[1, 2] * Z
+    b = M[2, 0] * X + M[2, 1] + M[2, 2] * Z
+    g = np.maximum(g, 1e-6)
+    return np.stack([np.log(np.maximum(r, 1e-3 * g) / g), np.log(np.maximum(b, 1e-3 * g) / g)], axis=-1)
+
+
+def projected_residual(T, l, theta, gamma) -> np.ndarray:
+    """Residuals r_i(T) of Eq. 1 in log form, reference = geometric mean.
+
+    Examples
+    --------
+    >>> th, ga = np.array([0.2, 0.6, 1.0]), np.array([0.9, 0.5, 1.4])
+    >>> l = log_luminance_model(3.0, th, ga) + 1.7  # exposure is arbitrary
+    >>> bool(np.abs(projected_residual(3.0, l, th, ga)).max() < 1e-12)
+    True
+    """
+    u = l - log_luminance_model(T, theta, gamma)
+    return u - u.mean(axis=-1, keepdims=True)
+
+
+def turbidity_grid(lo: float, hi: float, n: int = 121) -> np.ndarray:
+    """Geometric grid on [lo, hi] (the ratio curves change fastest at low T).
+
+    Examples
+    --------
+    >>> g = turbidity_grid(1.65, 20.0, 5)
+    >>> round(float(g[0]), 2), round(float(g[-1]), 2)
+    (1.65, 20.0)
+    """
+    return np.geomspace(lo, hi, int(n))
+
+
+def coarse_scan(grid, l, theta, gamma):
+    """Sum of squared projected residuals for every T of ``grid``.
+
+    Returns
+    -------
+    cost : ndarray (len(grid),)
+    """
+    r = projected_residual(grid[:, None], l[None, :], theta[None, :], gamma[None, :])
+    return np.sum(r * r, axis=1)
+
+
+@dataclass
+class FitResult:
+    """Levenberg-Marquardt fit of T on a set of samples.
+
+    Attributes
+    ----------
+    turbidity, sigma : float
+        Estimate and 1-sigma uncertainty (max of the Gauss-Newton and the
+        spatial jackknife standard errors).
+    sigma_gauss_newton, sigma_jackknife : float
+    residual_rms : float
+        RMS of the ln-ratio residuals (about the relative error).
+    at_bound : str or None
+        "lower" / "upper" when the optimum is at the edge of the allowed range.
+    secondary_minimum : float or None
+        Turbidity of another local minimum of the coarse scan whose cost is
+        within the noise of the best (the estimate is ambiguous).
+    nfev : int
+    """
+
+    turbidity: float
+    sigma: float
+    sigma_gauss_newton: float
+    sigma_jackknife: float
+    residual_rms: float
+    at_bound: str | None = None
+    secondary_minimum: float | None = None
+    nfev: int = 0
+    start: float = float("nan")
+
+
+def _jackknife_sigma(T, l, theta, gamma, blocks, h=1e-4) -> float:
+    """Delete-one-block jackknife standard error, one Gauss-Newton step per block."""
+    u = l - log_luminance_model(T, theta, gamma)
+    du = -(log_luminance_model(T + h, theta, gamma) - log_luminance_model(T - h, theta, gamma)) / (2 * h)
+    ids = np.unique(blocks)
+    if len(ids) < 4:
+        return float("nan")
+    ests = []
+    for b in ids:
+        keep = blocks != b
+        if keep.sum() < 5:
+            continue
+        uk = u[keep] - u[keep].mean()
+        jk = du[keep] - du[keep].mean()
+        den = float(jk @ jk)
+        if den <= 0:
+            continue
+        ests.append(T - float(jk @ uk) / den)
+    ests = np.asarray(ests)
+    k = len(ests)
+    if k < 4:
+        return float("nan")
+    return float(np.sqrt((k - 1) / k * np.sum((ests - ests.mean()) ** 2)))
+
+
+def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None) -> FitResult:
+    """Fit T in [lo, hi] to log luminances ``l`` at (theta, gamma).
+
+    A coarse scan over a geometric grid picks the start, scipy's
+    Levenberg-Marquardt (``least_squares(method="lm")``) refines it; an
+    optimum outside [lo, hi] is clipped to the bound and reported.
+
+    Parameters
+    ----------
+    l, theta, gamma : ndarray (n,)
+        Photo log luminance and sample geometry (radians).
+    lo, hi : float
+        Allowed turbidity range (the model's valid range within [1, 20]).
+    blocks : ndarray of int, optional
+        Spatial block label per sample for the jackknife uncertainty.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> th, ga = rng.uniform(0, 1.3, 300), rng.uniform(0.3, 2.5, 300)
+    >>> l = log_luminance_model(2.7, th, ga)
+    >>> round(fit_lm(l, th, ga, 1.65, 20.0).turbidity, 6)
+    2.7
+    """
+    from scipy.optimize import least_squares  # noqa: PLC0415
+
+    l = np.asarray(l, dtype=np.float64)
+    n = len(l)
+    if grid is None:
+        grid = turbidity_grid(lo, hi)
+    cost = coarse_scan(grid, l, theta, gamma)
+    i0 = int(np.argmin(cost))
+    T0 = float(grid[i0])
+
+    def fun(p):
+        return projected_residual(p[0], l, theta, gamma)
+
+    span = hi - lo
+    try:
+        res = least_squares(fun, [T0], method="lm", x_scale=[max(T0, 1.0)], xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+        T = float(res.x[0])
+        nfev = int(res.nfev)
+    except Exception:  # pragma: no cover - LM failure falls back to the scan
+        T, nfev = T0, 0
+    at_bound = None
+    if not np.isfinite(T) or T < lo or T > hi or abs(T - T0) > 0.25 * span:
+        # LM left the valid range or jumped to a far basin: keep the bounded optimum
+        from scipy.optimize import minimize_scalar  # noqa: PLC0415
+
+        a = float(grid[max(i0 - 1, 0)])
+        b = float(grid[min(i0 + 1, len(grid) - 1)])
+        m = minimize_scalar(lambda t: float(np.sum(fun([t]) ** 2)), bounds=(a, b), method="bounded", options={"xatol": 1e-10})
+        T = float(m.x)
+    if T <= lo + 1e-6:
+        T, at_bound = lo, "lower"
+    elif T >= hi - 1e-6:
+        T, at_bound = hi, "upper"
+    r = fun([T])
+    h = 1e-5 * max(T, 1.0)
+    J = (projected_residual(T + h, l, theta, gamma) - projected_residual(T - h, l, theta, gamma)) / (2 * h)
+    dof = max(n - 2, 1)
+    s2 = float(r @ r) / dof
+    jj = float(J @ J)
+    sig_gn = float(np.sqrt(s2 / jj)) if jj > 0 else float("inf")
+    sig_jk = _jackknife_sigma(T, l, theta, gamma, blocks) if blocks is not None else float("nan")
+    sigma = float(np.nanmax([sig_gn, sig_jk]))
+    # another basin as good as the best within the noise: report it
+    second = None
+    best = float(np.sum(r * r))
+    interior = (cost[1:-1] <= cost[:-2]) & (cost[1:-1] <= cost[2:])
+    mins = np.flatnonzero(interior) + 1
+    for j in mins:
+        if abs(grid[j] - T) > max(3 * sigma, 0.15 * T) and cost[j] <= best + 4.0 * s2:
+            second = float(grid[j])
+            break
+    return FitResult(T, sigma, sig_gn, sig_jk, float(np.sqrt(np.mean(r * r))), at_bound, second, nfev, T0)
+
+
+@dataclass
+class RansacResult:
+    """Clear-sky / cloud split.
+
+    Attributes
+    ----------
+    inliers : ndarray of bool
+    turbidity : float
+        Best hypothesis (grid value) before the final fit.
+    iterations : int
+        Hypotheses drawn (adaptive).
+    required_iterations : int
+        The adaptive bound N = log(1-p)/log(1-w^s) at the end.
+    tolerance, chroma_tolerance : float
+        Final inlier thresholds.
+    residual, chroma_residual : ndarray
+        Residuals of all samples at the final estimate.
+    """
+
+    inliers: np.ndarray
+    turbidity: float
+    iterations: int
+    required_iterations: int
+    tolerance: float
+    chroma_tolerance: float
+    residual: np.ndarray = field(repr=False, default=None)
+    chroma_residual: np.ndarray = field(repr=False, default=None)
+    fit: FitResult | None = None
+
+
+def ransac(
+    l,
+    chroma,
+    theta,
+    gamma,
+    sun_zenith: float,
+    lo: float,
+    hi: float,
+    *,
+    xyz_to_rgb: np.ndarray | None = None,
+    use_chroma: bool = True,
+    confidence: float = 0.999,
+    max_iterations: int = 1000,
+    batch: int = 64,
+    refinements: int = 3,
+    seed: int = 0,
+    blocks=None,
+    grid_size: int = 121,
+) -> RansacResult:
+    """Separate clear-sky samples (inliers) from clouds and obstacles.
+
+    Each hypothesis takes 3 random samples, finds the grid T that explains
+    their luminance ratios best (the reference is their geometric mean) and
+    counts the samples that agree within the luminance tolerance and, when
+    ``use_chroma``, whose chromaticity ratios (ln R/G, ln B/G, relative to the
+    same 3 samples so the white balance cancels) also agree with the
+    Preetham chromaticity. Hypotheses are drawn in batches until
+    N = log(1-p)/log(1-w^3) is reached (w: best inlier ratio so far) or
+    ``max_iterations``. The consensus set is then refined: LM fit, new
+    thresholds from the inliers' robust spread, new inliers, repeated.
+
+    Parameters
+    ----------
+    l : ndarray (n,)
+        ln Y of the samples.
+    chroma : ndarray (n, 2)
+        ln(R/G), ln(B/G) of the samples (NaN allowed where unknown).
+    theta, gamma : ndarray (n,)
+    sun_zenith : float
+    lo, hi : float
+        Allowed T range.
+    xyz_to_rgb : ndarray (3, 3)
+        Of the photo's colourspace (required when ``use_chroma``).
+    """
+    rng = np.random.default_rng(seed)
+    l = np.asarray(l, dtype=np.float64)
+    n = len(l)
+    grid = turbidity_grid(lo, hi, grid_size)
+    Mt = log_luminance_model(grid[:, None], theta[None, :], gamma[None, :])  # (G, n)
+    chroma_ok = use_chroma and xyz_to_rgb is not None
+    if chroma_ok:
+        cvalid = np.isfinite(chroma).all(axis=1)
+        cgrid_idx = np.arange(0, len(grid), 4)
+        if cgrid_idx[-1] != len(grid) - 1:
+            cgrid_idx = np.append(cgrid_idx, len(grid) - 1)
+        Ct = chroma_model(grid[cgrid_idx][:, None], theta[None, :], gamma[None, :], sun_zenith, xyz_to_rgb)  # (Gc, n, 2)
+        # nearest chroma-grid row for every luminance-grid row
+        nearest = np.abs(np.log(grid)[:, None] - np.log(grid[cgrid_idx])[None, :]).argmin(axis=1)
+        cobs = np.where(np.isfinite(chroma), chroma, 0.0)
+    tolL = LUMINANCE_TOLERANCE[1]
+    tolC = CHROMA_TOLERANCE[1]
+    best_score = -1.0
+    best = None
+    it = 0
+    need = max_iterations
+    logp = np.log(1.0 - confidence)
+    while it < min(need, max_iterations):
+        B = min(batch, max_iterations - it)
+        idx = np.argsort(rng.random((B, n)), axis=1)[:, :_MIN_SET] if n > _MIN_SET else np.tile(np.arange(n), (B, 1))
+        D = l[idx][None, :, :] - Mt[:, idx]  # (G, B, s)
+        Dc = D - D.mean(axis=2, keepdims=True)
+        sse = np.sum(Dc * Dc, axis=2)  # (G, B)
+        g = np.argmin(sse, axis=0)  # (B,)
+        off = D[g, np.arange(B)].mean(axis=1)  # (B,)
+        d = l[None, :] - Mt[g] - off[:, None]  # (B, n)
+        inl = np.abs(d) < tolL
+        score = np.sum(np.minimum(d * d, tolL * tolL), axis=1)
+        if chroma_ok:
+            Cg = Ct[nearest[g]]  # (B, n, 2)
+            ci = cobs[idx]  # (B, s, 2)
+            cm = np.take_along_axis(Cg, idx[:, :, None], axis=1)
+            coff = (ci - cm).mean(axis=1)  # (B, 2)
+            dc = cobs[None] - Cg - coff[:, None, :]
+            cbad = (np.abs(dc) >= tolC).any(axis=2) & cvalid[None, :]
+            inl &= ~cbad
+            score = score + np.sum(np.minimum(np.sum(dc * dc, axis=2), tolC * tolC), axis=1) * (tolL / tolC) ** 2
+        # most inliers wins; the truncated (MSAC) cost, scaled below 1, breaks ties
+        counts = inl.sum(axis=1)
+        key = counts - 0.5 * score / (score.max() + 1e-300)
+        j = int(np.argmax(key))
+        if counts[j] > best_score:
+            best_score = float(counts[j])
+            best = (int(g[j]), inl[j].copy())
+            w = best_score / n
+            if w >= 1.0:
+                need = it + B
+            elif w > 0:
+                need = int(np.ceil(logp / np.log(1.0 - w**_MIN_SET)))
+        it += B
+    required = need
+    inliers = best[1] if best is not None else np.ones(n, dtype=bool)
+    T_h = float(grid[best[0]]) if best is not None else float(grid[len(grid) // 2])
+    fit = None
+    resid = np.zeros(n)
+    cres = np.zeros((n, 2))
+    for _ in range(refinements):
+        if inliers.sum() < 5:
+            break
+        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid)
+        T = fit.turbidity
+        u = l - log_luminance_model(T, theta, gamma)
+        resid = u - u[inliers].mean()
+        sL = 1.4826 * np.median(np.abs(resid[inliers] - np.median(resid[inliers])))
+        tolL = float(np.clip(3.5 * sL, LUMINANCE_TOLERANCE[0], LUMINANCE_TOLERANCE[2]))
+        new = np.abs(resid) < tolL
+        if chroma_ok:
+            cm = chroma_model(T, theta, gamma, sun_zenith, xyz_to_rgb)
+            cu = cobs - cm
+            sel = inliers & cvalid
+            if sel.sum() >= 5:
+                cres = cu - np.median(cu[sel], axis=0)
+                sC = 1.4826 * np.median(np.abs(cres[sel]), axis=0).max()
+                tolC = float(np.clip(3.5 * sC, CHROMA_TOLERANCE[0], CHROMA_TOLERANCE[2]))
+                new &= ~((np.abs(cres) >= tolC).any(axis=1) & cvalid)
+        if np.array_equal(new, inliers):
+            break
+        inliers = new
+    if inliers.sum() >= 5:
+        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, blocks=None if blocks is None else blocks[inliers])
+    return RansacResult(inliers, T_h, it, int(min(required, 10**9)), tolL, tolC, resid, cres, fit)

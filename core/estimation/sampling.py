@@ -1,0 +1,223 @@
+"""
+Sky sampling
+============
+
+Where on the sky dome the estimator measures, and what it reads there.
+
+- :func:`dome_directions`: directions spread evenly (in solid angle) over the
+  visible dome (a Fibonacci lattice on a spherical cap).
+- :func:`patch_half_size`: the box-filter size that stands in for
+  downsampling the image before sampling.
+- :func:`gather_samples`: box-averaged linear RGB, luminance and log
+  chromaticity at sample directions, with the reason each excluded sample
+  was dropped.
+- :class:`Samples`: the result.
+
+Only the pixels of the sample patches are touched, so the cost does not
+grow with the image size (a 2048 x 2048 photo reads a few 10^4 pixels).
+
+References
+----------
+- A. Gonzalez, "Measurement of areas on a sphere using Fibonacci and
+  latitude-longitude lattices", Math. Geosci. 42, 2010.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "GOLDEN_ANGLE",
+    "EXCLUSION_REASONS",
+    "dome_directions",
+    "patch_half_size",
+    "Samples",
+    "gather_samples",
+]
+
+GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
+"""Azimuth increment of the Fibonacci lattice (radians)."""
+
+EXCLUSION_REASONS = ("outside", "horizon", "sun", "saturated", "invalid", "dark")
+"""Why a candidate sample is not used: outside the image circle or frame,
+too close to the horizon, in the sun's aureole, saturated, NaN/inf/negative,
+near-black."""
+
+
+def dome_directions(n: int, max_zenith: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` directions evenly spread in solid angle over zenith <= max_zenith.
+
+    Parameters
+    ----------
+    n : int
+        Number of directions.
+    max_zenith : float
+        Radians.
+    seed : int
+        Rotates the lattice in azimuth (different seeds, different points).
+
+    Returns
+    -------
+    zenith, azimuth : ndarray
+        Radians.
+
+    Examples
+    --------
+    >>> z, a = dome_directions(1000, np.pi / 2)
+    >>> bool(abs(np.mean(np.cos(z)) - 0.5) < 1e-3)  # uniform on the hemisphere
+    True
+    """
+    n = int(n)
+    k = np.arange(n, dtype=np.float64) + 0.5
+    cz = 1.0 - k / n * (1.0 - np.cos(max_zenith))
+    phase = np.random.default_rng(seed).uniform(0, 2 * np.pi) if seed else 0.0
+    az = np.mod(k * GOLDEN_ANGLE + phase, 2 * np.pi)
+    return np.arccos(np.clip(cz, -1.0, 1.0)), az
+
+
+def patch_half_size(radius_px: float, n_samples: int) -> int:
+    """Half size h of the (2h+1)^2 box averaged around each sample.
+
+    About one 256-pixel-radius "downsampled pixel" (radius / 256), bounded so
+    that neighbouring patches never overlap.
+
+    Examples
+    --------
+    >>> patch_half_size(1024.0, 600), patch_half_size(192.0, 600)
+    (2, 0)
+    """
+    spacing = radius_px * np.sqrt(np.pi / max(int(n_samples), 1))
+    h = int(round(radius_px / 256.0 / 2.0))
+    return int(max(0, min(h, spacing / 4.0, 8)))
+
+
+@dataclass
+class Samples:
+    """Sky samples.
+
+    Attributes
+    ----------
+    x, y : ndarray
+        Pixel positions of all candidates.
+    zenith, azimuth, gamma : ndarray
+        Direction and angle to the sun (radians) of all candidates.
+    rgb : ndarray (n, 3)
+        Box-averaged linear RGB (float64).
+    luminance : ndarray (n,)
+        CIE Y of ``rgb`` in the given colourspace.
+    chroma : ndarray (n, 2)
+        ln(R/G), ln(B/G) (NaN where a channel is not positive).
+    reason : ndarray of object (n,)
+        "" for usable samples, else one of :data:`EXCLUSION_REASONS`.
+    patch : int
+        Half size of the averaging box.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    zenith: np.ndarray
+    azimuth: np.ndarray
+    gamma: np.ndarray
+    rgb: np.ndarray
+    luminance: np.ndarray
+    chroma: np.ndarray
+    reason: np.ndarray
+    patch: int
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def usable(self) -> np.ndarray:
+        return self.reason == ""
+
+
+def gather_samples(
+    image,
+    camera,
+    zenith: np.ndarray,
+    azimuth: np.ndarray,
+    sun_zenith: float,
+    sun_azimuth: float,
+    *,
+    max_zenith: float,
+    sun_exclusion: float,
+    colourspace: str = "sRGB",
+    patch: int | None = None,
+    dark_fraction: float = 0.01,
+) -> Samples:
+    """Read box-averaged sky values at sample directions.
+
+    Parameters
+    ----------
+    image : SkyImage
+        Linear RGB with saturated/invalid masks.
+    camera : FisheyeCamera
+    zenith, azimuth : ndarray
+        Candidate directions (radians).
+    sun_zenith, sun_azimuth : float
+        Radians.
+    max_zenith : float
+        Samples further from the zenith are dropped ("horizon").
+    sun_exclusion : float
+        Samples closer to the sun are dropped ("sun"; radians).
+    colourspace : str
+        Primaries of the linear RGB, for the luminance.
+    patch : int, optional
+        Box half size (default :func:`patch_half_size`).
+    dark_fraction : float
+        Samples darker than this fraction of the median usable luminance,
+        or within the first 2 % of the code range of an integer image, are
+        "dark" (obstacles, the lens rim, quantisation noise).
+    """
+    from ..io.images import rgb_to_XYZ_matrix  # noqa: PLC0415
+    from ..sky.preetham import angle_between  # noqa: PLC0415
+
+    rgb_img = image.rgb
+    H, W = rgb_img.shape[:2]
+    n = len(zenith)
+    if patch is None:
+        patch = patch_half_size(camera.radius, n)
+    x, y = camera.direction_to_pixel(zenith, azimuth)
+    gamma = angle_between(zenith, azimuth, sun_zenith, sun_azimuth)
+    reason = np.full(n, "", dtype=object)
+    xi = np.rint(x).astype(np.int64)
+    yi = np.rint(y).astype(np.int64)
+    rho = np.hypot(x - camera.cx, y - camera.cy) / camera.radius
+    margin = (patch + 1.5) / camera.radius
+    outside = (xi - patch < 0) | (yi - patch < 0) | (xi + patch > W - 1) | (yi + patch > H - 1) | (rho > 1.0 - margin)
+    reason[zenith > max_zenith] = "horizon"
+    reason[(gamma < sun_exclusion) & (reason == "")] = "sun"
+    reason[outside] = "outside"
+    ok = reason == ""
+    offs = np.arange(-patch, patch + 1)
+    oy, ox = np.meshgrid(offs, offs, indexing="ij")
+    xs = np.clip(xi[:, None] + ox.ravel()[None, :], 0, W - 1)
+    ys = np.clip(yi[:, None] + oy.ravel()[None, :], 0, H - 1)
+    xs[~ok] = 0
+    ys[~ok] = 0
+    vals = rgb_img[ys, xs].astype(np.float64)  # (n, P, 3)
+    rgb = vals.mean(axis=1)
+    sat = image.saturated[ys, xs].any(axis=1)
+    inv = image.invalid[ys, xs].any(axis=1) | ~np.isfinite(rgb).all(axis=1)
+    reason[ok & sat] = "saturated"
+    reason[ok & ~sat & inv] = "invalid"
+    w = rgb_to_XYZ_matrix(colourspace)[1]
+    lum = rgb @ w
+    good = reason == ""
+    floor = 0.0
+    if not image.is_hdr:
+        # 2 % of the code range: sRGB code ~5 (8 bit); quantisation dominates below
+        from ..io.images import srgb_to_linear  # noqa: PLC0415
+
+        floor = float(srgb_to_linear(np.array(0.02)))
+    if good.any():
+        floor = max(floor, dark_fraction * float(np.median(lum[good])))
+    dark = good & ~(lum > floor)
+    reason[dark] = "dark"
+    with np.errstate(divide="ignore", invalid="ignore"):
+        chroma = np.stack([np.log(rgb[:, 0] / rgb[:, 1]), np.log(rgb[:, 2] / rgb[:, 1])], axis=1)
+    chroma[~np.isfinite(chroma)] = np.nan
+    counts = {r: int(np.sum(reason == r)) for r in EXCLUSION_REASONS}
+    counts["usable"] = int(np.sum(reason == ""))
+    return Samples(x, y, zenith, azimuth, gamma, rgb, lum, chroma, reason, int(patch), counts)
