@@ -1,0 +1,80 @@
+"""
+``kasumi attenuation``: Gamma_c(T, s) and the coefficients behind it
+====================================================================
+
+- :func:`add_parser`: registers the sub-command.
+- :func:`run`: returns ``{"gamma": [r, g, b], "beta_rayleigh_550",
+  "beta_mie_550" (m^-1), "visibility_km", "camera"}``; gamma is the 1 nm
+  reference integral of Eq. 3.
+- :func:`summary`: one human-readable line.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["add_parser", "run", "summary"]
+
+
+def _float(text: str) -> float:
+    import argparse  # noqa: PLC0415
+
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "attenuation",
+        help="spectral attenuation Gamma (r, g, b) for a turbidity and a distance",
+        description=(
+            "Evaluate Eq. 3 of the paper (1 nm trapezoid integral over 380-780 nm of exp(-beta(lambda) s) "
+            "against the camera's sensitivities) and report the Rayleigh/Mie coefficients at 550 nm and "
+            "Koschmieder's visibility. Exit 2: bad input."
+        ),
+    )
+    p.add_argument("--turbidity", type=_float, required=True, metavar="T", help="turbidity in [1, 20]")
+    p.add_argument("--distance", type=_float, required=True, metavar="METRES", help="path length s (>= 0; inf allowed)")
+    p.add_argument("--height", type=_float, default=0.0, metavar="METRES", help="observer height h0 (default 0)")
+    p.add_argument("--camera", default=None, metavar="NAME|CSV", help="camera sensitivities (default 'Canon EOS 5D')")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run, summary=summary)
+
+
+def run(args) -> dict:
+    from ..errors import KasumiInputError  # noqa: PLC0415
+    from ..scattering import (  # noqa: PLC0415
+        beta_mie,
+        beta_rayleigh,
+        check_height,
+        check_turbidity,
+        gamma_spectral,
+        load_camera,
+        visibility_km,
+    )
+
+    t = check_turbidity(args.turbidity)
+    h = check_height(args.height)
+    s = float(args.distance)
+    if math.isnan(s) or s < 0:
+        raise KasumiInputError(f"--distance {args.distance}: expected a distance >= 0 metres (inf for the sky)")
+    cam = load_camera(args.camera)
+    g = gamma_spectral(t, s, h, cam)
+    return {
+        "gamma": [float(x) for x in g],
+        "beta_rayleigh_550": beta_rayleigh(550e-9, h),
+        "beta_mie_550": beta_mie(550e-9, t, h),
+        "visibility_km": visibility_km(t, h),
+        "camera": cam.name,
+    }
+
+
+def summary(result: dict) -> str:
+    r, g, b = result["gamma"]
+    return (
+        f"Gamma = ({r:.6f}, {g:.6f}, {b:.6f})  beta_R(550) = {result['beta_rayleigh_550']:.4e} /m  "
+        f"beta_M(550) = {result['beta_mie_550']:.4e} /m  visibility = {result['visibility_km']:.2f} km  "
+        f"[{result['camera']}]"
+    )

@@ -1,0 +1,108 @@
+"""
+``kasumi composite``: aerial perspective for a render over a photo
+=================================================================
+
+- :func:`add_parser`: registers the sub-command.
+- :func:`run`: calls :func:`core.compositing.composite_files` and returns its
+  JSON summary.
+- :func:`summary`: one human-readable line.
+
+Exit codes: 0 success, 2 bad input, 3 impossible (e.g. no clear sky for the
+airlight).
+"""
+
+from __future__ import annotations
+
+import json
+
+__all__ = ["add_parser", "run", "summary"]
+
+
+def _float(text: str) -> float:
+    import argparse  # noqa: PLC0415
+
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "composite",
+        help="apply spectral aerial perspective to a Blender render and composite it over a photo",
+        description=(
+            "Eq. 2-4 of the paper on a Blender render: RENDER.exr is Blender's multilayer EXR "
+            "(Combined RGBA + Depth and/or Mist) or a plain RGBA EXR with --depth. Pass --view CAMERA.json "
+            "(the Blender camera) for exact ray distances and airlight geometry. Exit 2: bad input; "
+            "3: impossible (no clear sky for the airlight)."
+        ),
+    )
+    p.add_argument("--render", required=True, metavar="RENDER.exr", help="premultiplied RGBA render with Depth/Mist")
+    p.add_argument("--background", required=True, metavar="PHOTO", help="background photo (PNG/JPEG/TIFF/EXR)")
+    p.add_argument("--turbidity", type=_float, required=True, metavar="T", help="turbidity in [1, 20]")
+    p.add_argument("--height", type=_float, default=0.0, metavar="M", help="observer height h0 in metres (default 0)")
+    p.add_argument("--camera", default=None, metavar="NAME|CSV", help="camera sensitivities (default 'Canon EOS 5D')")
+    p.add_argument("--view", default=None, metavar="CAMERA.json", help="Blender camera JSON (recommended)")
+    p.add_argument("--depth", default=None, metavar="DEPTH.exr", help="planar depth EXR for a plain RGBA render")
+    p.add_argument(
+        "--airlight-from", default="background", choices=("background", "sky", "color"), help="airlight source (default background)"
+    )
+    p.add_argument("--sky", default=None, metavar="SKY", help="fisheye sky photo (for --airlight-from sky)")
+    p.add_argument(
+        "--sky-options",
+        default=None,
+        metavar="JSON",
+        help='fisheye settings for --sky, e.g. \'{"north_offset_deg": 180, "projection": "equidistant", "exposure": 1.0}\'',
+    )
+    p.add_argument("--airlight-color", type=_float, nargs=3, metavar=("R", "G", "B"), help="linear RGB airlight")
+    p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
+    p.add_argument("--out", required=True, metavar="OUT.exr|OUT.png", help="output image (never an input file)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run, summary=summary)
+
+
+def run(args) -> dict:
+    from ..compositing import composite_files  # noqa: PLC0415
+    from ..errors import KasumiInputError  # noqa: PLC0415
+
+    sky_options = None
+    if args.sky_options:
+        try:
+            sky_options = json.loads(args.sky_options)
+        except json.JSONDecodeError as exc:
+            raise KasumiInputError(f"--sky-options: invalid JSON ({exc.msg})") from None
+        if not isinstance(sky_options, dict):
+            raise KasumiInputError("--sky-options must be a JSON object")
+    if args.airlight_color is not None and args.airlight_from != "color":
+        raise KasumiInputError("--airlight-color is only used with --airlight-from color")
+    if args.sky is not None and args.airlight_from != "sky":
+        raise KasumiInputError("--sky is only used with --airlight-from sky")
+    if args.threads is not None and args.threads < 1:
+        raise KasumiInputError("--threads must be at least 1")
+    return composite_files(
+        args.render,
+        args.background,
+        args.turbidity,
+        args.out,
+        depth=args.depth,
+        height_m=args.height,
+        camera=args.camera,
+        view=args.view,
+        airlight_from=args.airlight_from,
+        sky=args.sky,
+        sky_options=sky_options,
+        airlight_color=args.airlight_color,
+        threads=args.threads,
+    )
+
+
+def summary(result: dict) -> str:
+    g = result["gamma_range"]
+    gr = "n/a" if g["min"] is None else f"{min(g['min']):.3f}..{max(g['max']):.3f}"
+    a = result["airlight"]
+    return (
+        f"wrote {result['output']} ({result['width']}x{result['height']}): T = {result['turbidity']:g}, "
+        f"Gamma {gr}, airlight ({a[0]:.3f}, {a[1]:.3f}, {a[2]:.3f}) from {result['airlight_from']}, "
+        f"{result['pixels_processed']} px processed, {result['pixels_skipped']} skipped, {result['seconds']:.2f} s"
+    )

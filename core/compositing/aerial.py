@@ -1,0 +1,374 @@
+"""
+Aerial perspective compositing (Eq. 2)
+======================================
+
+The paper's Eq. 2, I = I0 Gamma + I_inf (1 - Gamma), for a render with
+premultiplied alpha a, and the alpha-over onto the background photo.
+
+- :func:`composite_aerial`: out = a I_inf + Gamma (I0 - a I_inf), alpha kept
+  (premultiplied in, premultiplied out). With a = 1 this is Eq. 2; with a = 0
+  the pixel stays empty, so the photo is never fogged where there is no object.
+- :func:`alpha_over`: fg + (1 - a) bg for premultiplied fg.
+- :func:`composite_over`: both in one fused, blocked, multi-threaded pass with
+  the fast attenuation table (what the CLI, the batch script and the benchmark
+  use). Skips empty rows/columns (alpha = 0) and, optionally, blocks whose
+  largest distance changes no pixel by more than ``tolerance``.
+- :func:`composite_numpy_baseline`: a plain, straightforward numpy version of
+  Eq. 2 + over (the benchmark's baseline).
+
+Why premultiplied: Cycles' Combined pass is premultiplied; applying Eq. 2 to
+the colour of an empty pixel (I0 = 0, a = 0) with the naive formula would
+paste I_inf over the photo (blender_notes.md, pitfall 1).
+
+References
+----------
+- Morales, Oishi, Ikeuchi, Eq. 2.
+- T. Porter, T. Duff, "Compositing digital images", SIGGRAPH 1984 (over).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ..errors import KasumiInputError
+
+__all__ = [
+    "composite_aerial",
+    "alpha_over",
+    "composite_over",
+    "composite_numpy_baseline",
+    "to_planes",
+    "BLOCK_PIXELS",
+]
+
+BLOCK_PIXELS = 131072
+"""Pixels per work block of :func:`composite_over`: large enough that the
+Python overhead per ufunc call (held under the GIL) does not serialise two
+threads, small enough that the scratch buffers stay in a 2 MB L2 (measured
+best at 64k-130k on the 2-core dev machine)."""
+
+_LOCAL = threading.local()
+
+
+def _gamma_of(gamma_table, distance: np.ndarray) -> np.ndarray:
+    g = gamma_table(distance)
+    g = np.asarray(g, dtype=np.float32)
+    if g.shape != distance.shape + (3,):
+        raise KasumiInputError("gamma_table must map (H, W) distances to (H, W, 3)")
+    return g
+
+
+def _airlight_array(airlight, shape) -> np.ndarray:
+    al = np.asarray(airlight, dtype=np.float32)
+    h, w = shape
+    if al.shape == (3,):
+        return al
+    if al.shape == (h, w, 3):
+        return al
+    if al.shape == (w, 3):
+        return al[None, :, :]
+    raise KasumiInputError(f"airlight must be an RGB triple, (W, 3) or (H, W, 3); got shape {al.shape}")
+
+
+def _check_rgba(rgba) -> np.ndarray:
+    arr = np.asarray(rgba)
+    if arr.ndim != 3 or arr.shape[2] != 4:
+        raise KasumiInputError(f"the render must be RGBA (H, W, 4), got shape {arr.shape}")
+    return arr
+
+
+def composite_aerial(rgba_premultiplied, distance_m, gamma_table, airlight) -> np.ndarray:
+    """Apply Eq. 2 to a premultiplied RGBA render.
+
+    Parameters
+    ----------
+    rgba_premultiplied : ndarray (H, W, 4)
+        Linear premultiplied render (Cycles' Combined).
+    distance_m : ndarray (H, W)
+        Ray distance per pixel (metres; inf = no hit).
+    gamma_table : callable
+        Distances -> (H, W, 3) attenuation, e.g. an
+        :class:`~core.scattering.AttenuationTable`.
+    airlight : array_like
+        I_inf: an RGB triple, a per-column (W, 3) or per-pixel (H, W, 3) map.
+
+    Returns
+    -------
+    ndarray (H, W, 4) float32
+        Premultiplied; alpha unchanged.
+
+    Examples
+    --------
+    >>> px = np.array([[[0.5, 0.5, 0.5, 1.0]]], np.float32)
+    >>> out = composite_aerial(px, np.array([[100.0]]), lambda s: np.full(s.shape + (3,), 0.25), (1.0, 1.0, 1.0))
+    >>> out.tolist()  # 0.25 * 0.5 + 0.75 * 1
+    [[[0.875, 0.875, 0.875, 1.0]]]
+    """
+    fg = _check_rgba(rgba_premultiplied).astype(np.float32, copy=False)
+    s = np.asarray(distance_m, dtype=np.float32)
+    if s.shape != fg.shape[:2]:
+        raise KasumiInputError(f"distance {s.shape} and render {fg.shape[:2]} differ in size")
+    g = _gamma_of(gamma_table, s)
+    a = fg[..., 3:4]
+    aa = a * _airlight_array(airlight, s.shape)
+    out = np.empty_like(fg)
+    out[..., :3] = aa + g * (fg[..., :3] - aa)
+    out[..., 3] = fg[..., 3]
+    return out
+
+
+def alpha_over(fg_rgba_premult, background_rgb) -> np.ndarray:
+    """Porter-Duff over for a premultiplied foreground: fg + (1 - a) bg.
+
+    Returns
+    -------
+    ndarray (H, W, 3) float32
+
+    Examples
+    --------
+    >>> alpha_over(np.array([[[0.2, 0.2, 0.2, 0.5]]]), np.array([[[1.0, 0.0, 0.0]]])).tolist()
+    [[[0.7, 0.2, 0.2]]]
+    """
+    fg = _check_rgba(fg_rgba_premult).astype(np.float32, copy=False)
+    bg = np.asarray(background_rgb, dtype=np.float32)
+    if bg.shape[:2] != fg.shape[:2] or bg.shape[-1] < 3:
+        raise KasumiInputError(
+            f"background {bg.shape[1]}x{bg.shape[0]} and render {fg.shape[1]}x{fg.shape[0]} differ; "
+            "resize the photo to the render resolution"
+        )
+    return fg[..., :3] + (1.0 - fg[..., 3:4]) * bg[..., :3]
+
+
+def composite_numpy_baseline(rgba, distance_m, gamma_table, airlight, background) -> np.ndarray:
+    """A plain numpy Eq. 2 + over, the straightforward way (benchmark baseline).
+
+    ``gamma_table`` is called on the whole frame; no blocking, no skipping.
+    """
+    fg = np.asarray(rgba, dtype=np.float32)
+    g = gamma_table(np.asarray(distance_m, dtype=np.float32))
+    a = fg[..., 3:4]
+    al = np.asarray(airlight, dtype=np.float32)
+    out = a * al + g * (fg[..., :3] - a * al)
+    return out + (1.0 - a) * background[..., :3]
+
+
+# --------------------------------------------------------------------------
+# Fast fused path
+# --------------------------------------------------------------------------
+
+
+def _buffers(nr: int, nc: int):
+    """Per-thread scratch planes (nr, nc): 6 float32 and one int32."""
+    n = nr * nc
+    buf = getattr(_LOCAL, "buf", None)
+    if buf is None or buf[0] < n:
+        buf = (n, [np.empty(n, np.float32) for _ in range(6)], np.empty(n, np.int32))
+        _LOCAL.buf = buf
+    return [f[:n].reshape(nr, nc) for f in buf[1]] + [buf[2][:n].reshape(nr, nc)]
+
+
+def _planes(img, k: int, name: str):
+    if isinstance(img, (list, tuple)):
+        if len(img) < k:
+            raise KasumiInputError(f"{name}: expected {k} planes")
+        return [np.asarray(p, dtype=np.float32) for p in img[:k]]
+    arr = np.asarray(img)
+    if arr.ndim != 3 or arr.shape[2] < k:
+        raise KasumiInputError(f"{name}: expected (H, W, {k}) or {k} planes, got shape {arr.shape}")
+    if arr.dtype != np.float32:
+        arr = arr.astype(np.float32)
+    return [arr[..., c] for c in range(k)]
+
+
+def to_planes(img) -> list:
+    """Contiguous float32 planes of an (H, W, C) image (the fast kernel's layout)."""
+    arr = np.asarray(img, dtype=np.float32)
+    return [np.ascontiguousarray(arr[..., c]) for c in range(arr.shape[2])]
+
+
+def _row_col_spans(alpha: np.ndarray, block_rows: int):
+    """Per block of rows: (r0, r1, c0, c1) of the columns holding alpha > 0."""
+    h = alpha.shape[0]
+    spans = []
+    for r0 in range(0, h, block_rows):
+        r1 = min(r0 + block_rows, h)
+        cols = np.flatnonzero(np.maximum.reduce(alpha[r0:r1], axis=0) > 0)
+        if cols.size == 0:
+            spans.append((r0, r1, 0, 0))
+        else:
+            spans.append((r0, r1, int(cols[0]), int(cols[-1]) + 1))
+    return spans
+
+
+def composite_over(
+    rgba,
+    distance_m,
+    table,
+    airlight,
+    background,
+    *,
+    out=None,
+    threads: int | None = None,
+    tolerance: float = 0.0,
+    block_pixels: int = BLOCK_PIXELS,
+):
+    """Eq. 2 (premultiplied) and alpha-over in one fast pass.
+
+    Computes ``out = Gamma (I0 - a I_inf) + a I_inf + (1 - a) bg`` per channel
+    with the table lookup, in row blocks over the columns that hold any
+    coverage, on ``threads`` threads (numpy releases the GIL in its loops).
+
+    Parameters
+    ----------
+    rgba : 4 planes (H, W) or ndarray (H, W, 4)
+        Premultiplied linear render. Contiguous planes (:func:`to_planes`) are
+        about 2x faster than an interleaved array.
+    distance_m : ndarray (H, W) float32
+        Non-negative metres; inf and NaN mean no hit (Gamma = 0), as from
+        :func:`~core.compositing.distance.prepare_distance`.
+    table : AttenuationTable
+        The fast Gamma table (:func:`core.scattering.attenuation_table`).
+    airlight : array_like
+        RGB triple, 3 planes or an (H, W, 3) map of I_inf.
+    background : 3 planes or ndarray (H, W, 3)
+        Linear background photo at the render resolution.
+    out : 3 planes or ndarray (H, W, 3), optional
+        Output; may be the ``background`` planes themselves (in place, the
+        fastest), must not alias the render.
+    threads : int, optional
+        Worker threads (default: the CPU count, at most 8).
+    tolerance : float
+        Skip the attenuation in a block when 1 - Gamma stays below this at
+        the block's largest distance (for values <= 1 that bounds the change
+        of every pixel); 0 computes every covered pixel.
+    block_pixels : int
+        Work block size (pixels).
+
+    Returns
+    -------
+    out
+        An (H, W, 3) float32 array, or the ``out`` given.
+    stats : dict
+        ``pixels_processed``; ``pixels_skipped`` (empty or below tolerance).
+    """
+    fr, fgc, fb, fa = _planes(rgba, 4, "render")
+    h, w = fa.shape
+    s_all = np.asarray(distance_m, dtype=np.float32)
+    if s_all.shape != (h, w):
+        raise KasumiInputError(f"distance {s_all.shape} and render {(h, w)} differ in size")
+    bgp = _planes(background, 3, "background")
+    if bgp[0].shape != (h, w):
+        raise KasumiInputError(
+            f"background {bgp[0].shape[1]}x{bgp[0].shape[0]} and render {w}x{h} differ; "
+            "resize the photo to the render resolution"
+        )
+    al = airlight
+    if isinstance(al, (list, tuple)) and len(al) == 3 and np.ndim(al[0]) == 2:
+        alp = [np.asarray(p, dtype=np.float32) for p in al]
+        al_const = None
+    else:
+        arr = np.asarray(al, dtype=np.float32)
+        if arr.shape == (3,):
+            al_const = [np.float32(x) for x in arr]
+            alp = None
+        elif arr.shape == (h, w, 3):
+            alp = [arr[..., c] for c in range(3)]
+            al_const = None
+        else:
+            raise KasumiInputError(f"airlight must be an RGB triple or an (H, W, 3) map; got {arr.shape}")
+    if alp is not None and alp[0].shape != (h, w):
+        raise KasumiInputError("the airlight map and the render differ in size")
+    if out is None:
+        out_arr = np.empty((h, w, 3), np.float32)
+        outp = [out_arr[..., c] for c in range(3)]
+        ret = out_arr
+    else:
+        outp = _planes(out, 3, "out")
+        ret = out
+        if outp[0].shape != (h, w):
+            raise KasumiInputError("out and the render differ in size")
+    inplace = [outp[c] is bgp[c] or (outp[c].__array_interface__["data"] == bgp[c].__array_interface__["data"]) for c in range(3)]
+    block_rows = max(1, int(block_pixels) // max(w, 1))
+    spans = _row_col_spans(fa, block_rows)
+    tabs = table.channels
+    scale = np.float32(table.scale)
+    kmax = np.float32(table.cells)
+    skip_s = table.skip_distance(tolerance) if tolerance > 0 else -1.0
+    counts = np.zeros((len(spans), 2), np.int64)
+    planes_f = (fr, fgc, fb)
+
+    def work(i):
+        r0, r1, c0, c1 = spans[i]
+        # Columns outside the covered span are the photo.
+        for c in range(3):
+            if inplace[c]:
+                continue
+            if c1 <= c0:
+                outp[c][r0:r1] = bgp[c][r0:r1]
+                continue
+            if c0 > 0:
+                outp[c][r0:r1, :c0] = bgp[c][r0:r1, :c0]
+            if c1 < w:
+                outp[c][r0:r1, c1:] = bgp[c][r0:r1, c1:]
+        if c1 <= c0:
+            counts[i, 1] = (r1 - r0) * w
+            return
+        nr, nc = r1 - r0, c1 - c0
+        n = nr * nc
+        u, g0, g1, g2, t1, t2, idx = _buffers(nr, nc)
+        a = fa[r0:r1, c0:c1]
+        s = s_all[r0:r1, c0:c1]
+        if skip_s > 0:
+            np.copyto(u, s)
+            u[a <= 0] = 0
+            if float(np.fmax.reduce(u, axis=None)) < skip_s:
+                for c in range(3):
+                    bg = bgp[c][r0:r1, c0:c1]
+                    np.multiply(a, bg, out=t1)
+                    np.subtract(bg, t1, out=t1)
+                    np.add(planes_f[c][r0:r1, c0:c1], t1, out=outp[c][r0:r1, c0:c1])
+                counts[i] = (0, n + (r1 - r0) * (w - nc))
+                return
+        np.sqrt(s, out=u)
+        np.multiply(u, scale, out=u)
+        np.fmin(u, kmax, out=u)  # inf and NaN -> the "beyond" cell (Gamma = 0)
+        np.copyto(idx, u, casting="unsafe")
+        gs = (g0, g1, g2)
+        for c in range(3):
+            tabs[c].take(idx, mode="clip", out=gs[c])
+        for c in range(3):
+            ac = al_const[c] if al_const is not None else alp[c][r0:r1, c0:c1]
+            bg = bgp[c][r0:r1, c0:c1]
+            np.multiply(a, ac, out=t1)  # a I_inf
+            np.subtract(planes_f[c][r0:r1, c0:c1], t1, out=t2)
+            np.multiply(t2, gs[c], out=t2)
+            np.add(t2, t1, out=t2)  # Eq. 2, premultiplied
+            np.multiply(a, bg, out=t1)
+            np.subtract(bg, t1, out=t1)  # (1 - a) bg
+            np.add(t2, t1, out=outp[c][r0:r1, c0:c1])
+        counts[i] = (n, (r1 - r0) * (w - nc))
+
+    nthreads = threads if threads is not None else min(os.cpu_count() or 1, 8)
+    with np.errstate(invalid="ignore", over="ignore"):
+        if nthreads <= 1 or len(spans) == 1:
+            for i in range(len(spans)):
+                work(i)
+        else:
+            list(_pool(nthreads).map(work, range(len(spans))))
+    stats = {"pixels_processed": int(counts[:, 0].sum()), "pixels_skipped": int(counts[:, 1].sum())}
+    return ret, stats
+
+
+_POOLS: dict = {}
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    p = _POOLS.get(n)
+    if p is None:
+        p = ThreadPoolExecutor(max_workers=n, thread_name_prefix="kasumi-composite")
+        _POOLS[n] = p
+    return p

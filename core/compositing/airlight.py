@@ -1,0 +1,399 @@
+"""
+Airlight (Eq. 4)
+================
+
+I_inf, the colour of the horizon-path light a distant object fades to, per
+pixel of the render. The paper's Eq. 4 transfers a clear-sky pixel b to the
+object's pixel a at the same azimuth with the Preetham luminance gradation:
+
+    I_inf^a = I_inf^b * F(theta_a) / F(theta_b),   F(theta) = 1 + A_Y(T) exp(B_Y(T) / cos theta)
+
+(:func:`core.sky.preetham.perez_luminance_gradient`; view zenith angles are
+clamped just above the horizon, so objects seen level or below get the
+horizon value.)
+
+- :func:`airlight_map`: the per-pixel I_inf from one of three sources.
+- :func:`sky_reference_from_background`: the clear-sky pixel above the
+  skyline in each column of a perspective background photo.
+- :func:`sky_reference_from_fisheye`: clear-sky colours per azimuth from a
+  fisheye sky photo.
+- :func:`gradient_ratio`: F(theta_a) / F(theta_b) with its validity guard.
+
+Which source to use
+-------------------
+- ``background`` (default): the background photo shows sky above the objects'
+  skyline. Best match: same camera, same exposure, same white balance as
+  the photo the object is composited into. Needs the view (``--view``) for
+  the zenith angle of every pixel; without it a level camera is assumed.
+- ``sky``: the background shows no usable sky (tele shot of a hillside,
+  overcast band at the top) but a fisheye sky photo from the same time and
+  place exists. The fisheye's exposure must match the background's (or set
+  ``sky_options={"exposure": k}``), and its orientation (``north_offset_deg``,
+  ``mirror``) must be right, since the colour is taken at the object's azimuth.
+- ``color``: neither photo has clear sky at the object's azimuth (clouds,
+  sun glare), or you want art direction: one constant RGB, no gradient.
+
+References
+----------
+- Morales, Oishi, Ikeuchi, Eq. 4.
+- Preetham, Shirley, Smits 1999, Perez luminance distribution.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import KasumiEstimationError, KasumiInputError
+from .camera_view import CameraView, view_directions
+
+__all__ = [
+    "airlight_map",
+    "gradient_ratio",
+    "sky_reference_from_background",
+    "sky_reference_from_fisheye",
+    "AIRLIGHT_SOURCES",
+    "HORIZON_MARGIN_RAD",
+]
+
+AIRLIGHT_SOURCES = ("background", "sky", "color")
+"""Values of ``--airlight-from``."""
+
+HORIZON_MARGIN_RAD = math.radians(0.3)
+"""Sky reference pixels must be at least this far above the horizon."""
+
+_REC709_Y = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+_DIRECTIONS_CACHE: dict = {}
+
+
+def _directions(view: CameraView):
+    key = view.to_json()
+    hit = _DIRECTIONS_CACHE.get(key)
+    if hit is None:
+        zen, az = view_directions(view)
+        hit = (zen.astype(np.float32), az.astype(np.float32))
+        if len(_DIRECTIONS_CACHE) > 4:
+            _DIRECTIONS_CACHE.clear()
+        _DIRECTIONS_CACHE[key] = hit
+    return hit
+
+
+def _gradient(turbidity: float, theta) -> np.ndarray:
+    from ..sky.preetham import perez_luminance_gradient  # noqa: PLC0415
+
+    return np.asarray(perez_luminance_gradient(turbidity, theta), dtype=np.float64)
+
+
+def gradient_ratio(turbidity: float, theta_a, theta_b):
+    """F(theta_a) / F(theta_b) of Eq. 4, or None where the model is invalid.
+
+    The Perez Y gradation is negative near the zenith for T < 1.643 and
+    unreliable below T = 1.7 (:data:`core.sky.preetham.SAFE_MIN_TURBIDITY`);
+    there this returns None and the caller uses the sky pixel's colour without
+    the gradient.
+
+    Examples
+    --------
+    >>> r = gradient_ratio(3.0, np.radians(89.0), np.radians(80.0))
+    >>> bool(r > 1.0)  # the sky brightens towards the horizon
+    True
+    """
+    from ..sky.preetham import SAFE_MIN_TURBIDITY  # noqa: PLC0415
+
+    if turbidity < SAFE_MIN_TURBIDITY:
+        return None
+    fa = _gradient(turbidity, np.asarray(theta_a, dtype=np.float64))
+    fb = _gradient(turbidity, np.asarray(theta_b, dtype=np.float64))
+    if np.any(fb <= 0) or np.any(fa <= 0) or not (np.all(np.isfinite(fa)) and np.all(np.isfinite(fb))):
+        return None
+    return fa / fb
+
+
+def _box_fill(values: np.ndarray, found: np.ndarray, window: int) -> np.ndarray:
+    """Smooth (W, C) values over columns with a normalised box filter that
+    ignores missing columns, then fill gaps by linear interpolation."""
+    w = values.shape[0]
+    k = np.ones(max(1, window | 1))
+    wsum = np.convolve(found.astype(np.float64), k, mode="same")
+    out = np.empty_like(values, dtype=np.float64)
+    idx = np.arange(w)
+    good = wsum > 0
+    for c in range(values.shape[1]):
+        v = np.convolve(np.where(found, values[:, c], 0.0), k, mode="same")
+        sm = np.where(good, v / np.maximum(wsum, 1e-12), np.nan)
+        ok = np.isfinite(sm)
+        out[:, c] = np.interp(idx, idx[ok], sm[ok])
+    return out
+
+
+def sky_reference_from_background(rgb, view: CameraView, *, unusable=None, sky_mask=None):
+    """Clear-sky colour and zenith angle per column of a perspective photo.
+
+    In every column the sky is the run of pixels from the top of the image
+    that are above the horizon, usable (not saturated or invalid) and
+    sky-like: luminance within a factor 2 of the column's top and no step
+    above 20 % between neighbouring rows (a skyline is a sharp edge). The
+    reference is the mean of a few rows just above where that run ends (the
+    sky closest to the horizon), smoothed over neighbouring columns; columns
+    without sky borrow from their neighbours.
+
+    Parameters
+    ----------
+    rgb : ndarray (H, W, 3)
+        Linear background photo.
+    view : CameraView
+        The photo's camera (its size must match).
+    unusable : ndarray (H, W) bool, optional
+        Saturated or invalid pixels.
+    sky_mask : ndarray (H, W) bool, optional
+        User mask of clear sky (replaces the automatic sky-likeness test).
+
+    Returns
+    -------
+    colour : ndarray (W, 3) float64
+    theta : ndarray (W,) float64
+        Zenith angle of the reference in each column (radians).
+    columns_found : int
+
+    Raises
+    ------
+    KasumiEstimationError
+        When no column shows clear sky.
+    """
+    img = np.asarray(rgb, dtype=np.float32)
+    h, w = img.shape[:2]
+    if (view.width, view.height) != (w, h):
+        raise KasumiInputError(f"the view is {view.width}x{view.height} but the background is {w}x{h}")
+    zen, _ = _directions(view)
+    y = img[..., :3] @ _REC709_Y
+    ok = (zen < (np.pi / 2 - HORIZON_MARGIN_RAD)) & np.isfinite(y) & (y > 0)
+    if unusable is not None:
+        ok &= ~np.asarray(unusable, dtype=bool)
+    if sky_mask is not None:
+        m = np.asarray(sky_mask, dtype=bool)
+        if m.shape != (h, w):
+            raise KasumiInputError("the sky mask and the background differ in size")
+        skylike = ok & m
+    else:
+        top_rows = max(3, h // 100)
+        ytop = np.nanmedian(np.where(ok[:top_rows], y[:top_rows], np.nan), axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rel = y / ytop[None, :]
+            step = np.ones_like(y)
+            step[1:] = y[1:] / np.maximum(y[:-1], 1e-30)
+            skylike = ok & (rel >= 0.5) & (rel <= 2.0) & (step >= 0.8) & (step <= 1.25)
+    run = np.logical_and.accumulate(skylike, axis=0)
+    count = run.sum(axis=0)
+    margin = max(2, h // 200)
+    band = max(3, h // 100)
+    found = count >= margin + band
+    colour = np.zeros((w, 3))
+    theta = np.zeros(w)
+    cols = np.flatnonzero(found)
+    if cols.size == 0:
+        raise KasumiEstimationError(
+            "no clear sky found above the skyline in the background photo; "
+            "use --airlight-from sky (fisheye photo) or --airlight-from color R G B"
+        )
+    ends = count[cols] - margin
+    for k in range(band):
+        rows = ends - band + k
+        colour[cols] += img[rows, cols, :3]
+        theta[cols] += zen[rows, cols]
+    colour[cols] /= band
+    theta[cols] /= band
+    window = max(5, w // 50)
+    smoothed = _box_fill(np.concatenate([colour, theta[:, None]], axis=1), found, window)
+    return smoothed[:, :3], smoothed[:, 3], int(cols.size)
+
+
+def sky_reference_from_fisheye(sky_rgb, camera, *, unusable=None, reference_zenith=None, n_azimuths: int = 360):
+    """Clear-sky colour per azimuth near the horizon of a fisheye sky photo.
+
+    Samples a 5 x 5 patch (zenith +-2 deg, azimuth +-1.5 deg) around
+    ``reference_zenith`` at every azimuth bin and takes the per-channel median
+    of the usable samples (robust to a stray cloud edge or a flare).
+
+    Parameters
+    ----------
+    sky_rgb : ndarray (H, W, 3)
+        Linear fisheye photo.
+    camera : core.fisheye.FisheyeCamera
+    unusable : ndarray (H, W) bool, optional
+    reference_zenith : float, optional
+        Radians; default min(80 deg, field-of-view edge - 3 deg).
+
+    Returns
+    -------
+    azimuths : ndarray (n,) radians
+    colour : ndarray (n, 3)
+    theta_b : float (radians)
+    """
+    img = np.asarray(sky_rgb, dtype=np.float32)
+    h, w = img.shape[:2]
+    if reference_zenith is None:
+        reference_zenith = min(math.radians(80.0), camera.max_zenith - math.radians(3.0))
+    theta_b = float(reference_zenith)
+    if not (0 < theta_b < min(camera.max_zenith, np.pi / 2)):
+        raise KasumiInputError("the sky reference zenith must lie inside the fisheye's field of view, above the horizon")
+    az = np.arange(n_azimuths) * (2 * np.pi / n_azimuths)
+    dz = np.radians(np.linspace(-2.0, 2.0, 5))
+    da = np.radians(np.linspace(-1.5, 1.5, 5))
+    zz = theta_b + dz[None, :, None] + 0 * da[None, None, :] + 0 * az[:, None, None]
+    aa = az[:, None, None] + da[None, None, :] + 0 * dz[None, :, None]
+    x, y = camera.direction_to_pixel(zz, aa)
+    xi = np.rint(x).astype(np.int64)
+    yi = np.rint(y).astype(np.int64)
+    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    xi = np.clip(xi, 0, w - 1)
+    yi = np.clip(yi, 0, h - 1)
+    samples = img[yi, xi, :3].astype(np.float64)
+    good = inside & np.all(np.isfinite(samples), axis=-1) & (samples.sum(axis=-1) > 0)
+    if unusable is not None:
+        good &= ~np.asarray(unusable, dtype=bool)[yi, xi]
+    samples[~good] = np.nan
+    flat = samples.reshape(n_azimuths, -1, 3)
+    with np.errstate(all="ignore"):
+        import warnings  # noqa: PLC0415
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            colour = np.nanmedian(flat, axis=1)
+    found = np.all(np.isfinite(colour), axis=1)
+    if not found.any():
+        raise KasumiEstimationError(
+            "no usable sky pixels near the horizon of the fisheye photo; "
+            "check its image circle/orientation or use --airlight-from color R G B"
+        )
+    if not found.all():
+        # circular interpolation over the missing azimuths
+        idx = np.arange(n_azimuths)
+        good_idx = idx[found]
+        ext = np.concatenate([good_idx - n_azimuths, good_idx, good_idx + n_azimuths])
+        for c in range(3):
+            vals = np.tile(colour[found, c], 3)
+            colour[:, c] = np.interp(idx, ext, vals)
+    return az, colour, theta_b
+
+
+def _camera_from_options(sky_shape, options: dict):
+    from ..fisheye import FisheyeCamera  # noqa: PLC0415
+
+    h, w = sky_shape
+    opts = dict(options or {})
+    keys = {"projection", "fov_deg", "north_offset_deg", "mirror"}
+    kw = {k: opts[k] for k in keys if k in opts}
+    cam = FisheyeCamera.centered(w, h, **kw)
+    if any(k in opts for k in ("cx", "cy", "radius")):
+        cam = cam.with_circle(opts.get("cx", cam.cx), opts.get("cy", cam.cy), opts.get("radius", cam.radius))
+    return cam
+
+
+_SKY_OPTION_KEYS = {"projection", "fov_deg", "north_offset_deg", "mirror", "cx", "cy", "radius", "exposure", "reference_zenith_deg"}
+
+
+def airlight_map(
+    view: CameraView,
+    turbidity: float,
+    *,
+    source: str = "background",
+    background=None,
+    background_unusable=None,
+    sky_mask=None,
+    sky=None,
+    sky_unusable=None,
+    sky_options: dict | None = None,
+    color=None,
+    region=None,
+):
+    """Per-pixel airlight I_inf (Eq. 4) for the render's pixels.
+
+    Parameters
+    ----------
+    view : CameraView
+        The render's (and background photo's) camera.
+    turbidity : float
+    source : {'background', 'sky', 'color'}
+        See the module notes.
+    background : ndarray (H, W, 3), for ``source='background'``
+        Linear background photo.
+    background_unusable, sky_mask : ndarray (H, W) bool, optional
+    sky : ndarray (h, w, 3), for ``source='sky'``
+        Linear fisheye sky photo.
+    sky_unusable : ndarray (h, w) bool, optional
+    sky_options : dict, optional
+        For ``sky``: FisheyeCamera settings (``projection``, ``fov_deg``,
+        ``north_offset_deg``, ``mirror``, ``cx``, ``cy``, ``radius``) plus
+        ``exposure`` (scale applied to the fisheye colours) and
+        ``reference_zenith_deg``.
+    color : RGB triple, for ``source='color'``
+    region : ndarray (H, W) bool, optional
+        Pixels whose airlight is reported in ``info["mean"]`` (e.g. alpha > 0).
+
+    Returns
+    -------
+    airlight : ndarray (3,) or list of 3 (H, W) float32 planes
+    info : dict
+        ``source``, ``mean`` (RGB over ``region``), ``gradient`` (bool), ``notes``.
+    """
+    from ..scattering import check_turbidity  # noqa: PLC0415
+
+    t = check_turbidity(turbidity)
+    notes: list[str] = []
+    if source not in AIRLIGHT_SOURCES:
+        raise KasumiInputError(f"--airlight-from {source!r}: use one of {', '.join(AIRLIGHT_SOURCES)}")
+    if source == "color":
+        if color is None:
+            raise KasumiInputError("--airlight-from color needs --airlight-color R G B (linear values)")
+        c = np.asarray(color, dtype=np.float64).reshape(-1)
+        if c.shape != (3,) or not np.all(np.isfinite(c)) or np.any(c < 0):
+            raise KasumiInputError("--airlight-color needs three finite non-negative numbers (linear RGB)")
+        return c.astype(np.float32), {"source": "color", "mean": c.tolist(), "gradient": False, "notes": notes}
+    zen, az = _directions(view)
+    if source == "background":
+        if background is None:
+            raise KasumiInputError("--airlight-from background needs the background photo")
+        col_rgb, col_theta, nfound = sky_reference_from_background(
+            background, view, unusable=background_unusable, sky_mask=sky_mask
+        )
+        notes.append(f"sky reference found in {nfound} of {view.width} columns")
+        ref = col_rgb[None, :, :]
+        theta_b = col_theta[None, :]
+    else:
+        if sky is None:
+            raise KasumiInputError("--airlight-from sky needs --sky SKY (a fisheye sky photo)")
+        opts = dict(sky_options or {})
+        unknown = set(opts) - _SKY_OPTION_KEYS
+        if unknown:
+            raise KasumiInputError(f"unknown sky option(s) {', '.join(sorted(unknown))}")
+        sky_arr = np.asarray(sky, dtype=np.float32)
+        cam = _camera_from_options(sky_arr.shape[:2], opts)
+        rz = opts.get("reference_zenith_deg")
+        azs, colours, tb = sky_reference_from_fisheye(
+            sky_arr, cam, unusable=sky_unusable, reference_zenith=None if rz is None else math.radians(float(rz))
+        )
+        exposure = float(opts.get("exposure", 1.0))
+        if not (math.isfinite(exposure) and exposure > 0):
+            raise KasumiInputError("sky option exposure must be a positive number")
+        n = azs.size
+        k = np.rint(az.astype(np.float64) / (2 * np.pi) * n).astype(np.int64) % n
+        ref = colours[k] * exposure
+        theta_b = np.full(zen.shape, tb)
+        notes.append("airlight from the fisheye sky photo at the object's azimuth")
+    ratio = gradient_ratio(t, zen.astype(np.float64), theta_b)
+    if ratio is None:
+        notes.append("Eq. 4 gradient not applied: the Perez Y gradation is invalid for T < 1.7")
+        ratio = 1.0
+        grad = False
+    else:
+        grad = True
+    amap = np.asarray(ref * (np.asarray(ratio)[..., None] if np.ndim(ratio) else ratio), dtype=np.float32)
+    amap = np.broadcast_to(amap, zen.shape + (3,))
+    planes = [np.ascontiguousarray(amap[..., c]) for c in range(3)]
+    if region is not None and np.any(region):
+        mean = [float(p[region].mean()) for p in planes]
+    else:
+        mean = [float(p.mean()) for p in planes]
+    return planes, {"source": source, "mean": mean, "gradient": grad, "notes": notes}

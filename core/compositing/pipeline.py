@@ -1,0 +1,283 @@
+"""
+File-level compositing
+======================
+
+:func:`composite_files` reads a Blender render (multilayer EXR with Combined
+RGBA and Depth and/or Mist, or a plain RGBA EXR plus a separate depth EXR),
+the background photo and optionally a fisheye sky photo, applies the spectral
+aerial perspective (Eqs. 2-4) and writes the composite. It is what
+``kasumi composite`` and the Blender batch script call.
+
+The render's colour is taken as premultiplied linear RGBA (Cycles' Combined
+pass). The background photo is decoded to linear light
+(:func:`core.io.images.read_image`: sRGB for 8/16-bit files, as is for EXR).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KasumiInputError
+from ..io.images import (
+    check_output_path,
+    exr_find_channel,
+    exr_layer_rgba,
+    read_exr_channels,
+    read_image,
+    write_exr,
+    write_png,
+)
+from .aerial import composite_over
+from .airlight import AIRLIGHT_SOURCES, airlight_map
+from .camera_view import CameraView
+from .distance import prepare_distance
+
+__all__ = ["composite_files", "load_render", "PNG_TOLERANCE"]
+
+PNG_TOLERANCE = 0.5 / 255.0 / 12.92
+"""Half an 8-bit sRGB code value at black, in linear light (1.5e-4): for PNG
+output a block whose attenuation changes no pixel by more than this is copied
+unchanged (it could not change a code value)."""
+
+
+def _render_planes(path, depth_path=None):
+    channels = read_exr_channels(path)
+    rgb, alpha, prefix = exr_layer_rgba(channels)
+    notes = []
+    h, w = rgb.shape[:2]
+    if alpha is None:
+        alpha = np.ones((h, w), np.float32)
+        notes.append("the render has no alpha channel: treated as fully opaque (enable Film > Transparent)")
+    kind = "depth"
+    if depth_path is not None:
+        dch = read_exr_channels(depth_path)
+        name = exr_find_channel(dch, "Depth.Z", "Z", "Depth.V", "V", "Y", "R")
+        if name is None:
+            if len(dch) == 1:
+                name = next(iter(dch))
+            else:
+                raise KasumiInputError(f"{depth_path}: no depth channel (expected Z, Depth.Z, V or a single channel)")
+        dpass = dch[name]
+    else:
+        name = exr_find_channel(channels, "Depth.Z", "Z", "Depth.V")
+        if name is None:
+            name = exr_find_channel(channels, "Mist.Z", "Mist.V")
+            kind = "mist"
+        if name is None:
+            raise KasumiInputError(
+                f"{path}: no Depth (Z) or Mist pass in the render; enable the Z pass or pass --depth DEPTH.exr"
+            )
+        dpass = channels[name]
+    if dpass.shape != (h, w):
+        raise KasumiInputError(f"the depth ({dpass.shape[1]}x{dpass.shape[0]}) and the render ({w}x{h}) differ in size")
+    planes = [np.ascontiguousarray(rgb[..., c], dtype=np.float32) for c in range(3)]
+    planes.append(np.ascontiguousarray(alpha, dtype=np.float32))
+    bad = np.zeros((h, w), bool)
+    for p in planes:
+        bad |= ~np.isfinite(p)
+    if bad.any():
+        for p in planes:
+            p[bad] = 0.0
+        notes.append(f"{int(bad.sum())} render pixels with NaN/inf colour set to empty")
+    np.clip(planes[3], 0.0, 1.0, out=planes[3])
+    return planes, dpass, kind, notes
+
+
+def load_render(path, depth=None):
+    """Read a render: (4 float32 planes R, G, B, A premultiplied, depth pass, kind, notes)."""
+    return _render_planes(path, depth)
+
+
+def _fit_background(rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes: list):
+    bh, bw = rgb.shape[:2]
+    if (bw, bh) == (w, h):
+        return rgb, unusable
+    if abs(bw / bh - w / h) > 0.01 * (w / h):
+        raise KasumiInputError(
+            f"the background is {bw}x{bh} but the render is {w}x{h} (another aspect ratio); "
+            "crop the photo or set the render resolution to match"
+        )
+    import cv2  # noqa: PLC0415
+
+    interp = cv2.INTER_AREA if bw > w else cv2.INTER_LINEAR
+    out = cv2.resize(rgb, (w, h), interpolation=interp)
+    un = cv2.resize(unusable.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+    notes.append(f"background resized from {bw}x{bh} to {w}x{h}")
+    return out, un
+
+
+def composite_files(
+    render,
+    background,
+    turbidity,
+    out,
+    *,
+    depth=None,
+    height_m: float = 0.0,
+    camera=None,
+    view=None,
+    airlight_from: str = "background",
+    sky=None,
+    sky_options: dict | None = None,
+    airlight_color=None,
+    threads: int | None = None,
+) -> dict:
+    """Composite a render over a photo with spectral aerial perspective.
+
+    Parameters
+    ----------
+    render : path
+        Blender multilayer EXR (``ViewLayer.Combined.*`` + ``ViewLayer.Depth.Z``
+        and/or ``ViewLayer.Mist.Z``) or a plain RGBA EXR (with ``depth``).
+    background : path
+        The photo (PNG/JPEG/TIFF/EXR/HDR) at the render's resolution (or the
+        same aspect ratio: it is resized).
+    turbidity : float
+        T in [1, 20].
+    out : path
+        ``.exr`` (float RGB) or ``.png`` (8-bit sRGB); never an input file.
+    depth : path, optional
+        Depth EXR for a plain RGBA render (planar Z, or a single channel).
+    height_m : float
+        Observer height h0 (m).
+    camera : str or path, optional
+        Camera sensitivities (default Canon EOS 5D).
+    view : path or dict or CameraView, optional
+        The camera JSON (strongly recommended; see
+        :mod:`core.compositing.camera_view`).
+    airlight_from : {'background', 'sky', 'color'}
+    sky : path, optional
+        Fisheye sky photo for ``airlight_from='sky'``.
+    sky_options : dict, optional
+        Fisheye settings for ``sky`` (see :func:`~core.compositing.airlight.airlight_map`).
+    airlight_color : RGB triple, optional
+        For ``airlight_from='color'`` (linear).
+    threads : int, optional
+
+    Returns
+    -------
+    dict
+        The JSON summary: ``output``, ``width``, ``height``, ``turbidity``,
+        ``height_m``, ``camera``, ``visibility_km``, ``gamma_range``
+        (``{"min": [r, g, b], "max": [r, g, b]}`` over covered pixels),
+        ``distance_m`` (min/max over covered pixels), ``airlight`` (mean
+        RGB over covered pixels), ``airlight_from``, ``pixels_processed``,
+        ``pixels_skipped``, ``edge_pixels``, ``pixels_without_depth``,
+        ``invalid_depth_pixels``, ``seconds``, ``seconds_composite``, ``notes``.
+
+    Raises
+    ------
+    KasumiInputError
+        Bad files or options (exit 2).
+    KasumiEstimationError
+        No usable sky for the airlight (exit 3).
+    """
+    from ..scattering import attenuation_table, check_height, check_turbidity, load_camera, visibility_km  # noqa: PLC0415
+
+    t_start = time.perf_counter()
+    t = check_turbidity(turbidity)
+    h0 = check_height(height_m)
+    cam = load_camera(camera)
+    if airlight_from not in AIRLIGHT_SOURCES:
+        raise KasumiInputError(f"--airlight-from {airlight_from!r}: use one of {', '.join(AIRLIGHT_SOURCES)}")
+    if airlight_from == "sky" and sky is None:
+        raise KasumiInputError("--airlight-from sky needs --sky SKY (a fisheye sky photo)")
+    if airlight_from == "color" and airlight_color is None:
+        raise KasumiInputError("--airlight-from color needs --airlight-color R G B")
+    out_p = check_output_path(out, [render, background, depth, sky, view if isinstance(view, (str, Path)) else None])
+    ext = out_p.suffix.lower()
+    if ext not in (".exr", ".png"):
+        raise KasumiInputError(f"{out_p}: unsupported output type {ext!r}; use .exr or .png")
+    notes: list[str] = []
+    vw = CameraView.from_json(view) if view is not None else None
+
+    planes, dpass, kind, rnotes = _render_planes(render, depth)
+    notes += rnotes
+    hgt, wid = planes[3].shape
+    if vw is not None and (vw.width, vw.height) != (wid, hgt):
+        raise KasumiInputError(
+            f"the view is {vw.width}x{vw.height} but the render is {wid}x{hgt}; export the view at the render resolution"
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dist, dstats = prepare_distance(dpass, vw, alpha=planes[3], kind=kind)
+    notes += dstats.pop("notes")
+    eff_view = vw
+    if vw is None:
+        eff_view = CameraView(width=wid, height=hgt)
+        notes.append("no --view: assumed a level 50 mm full-frame camera looking north for the airlight geometry")
+
+    bg = read_image(background)
+    bg_rgb, bg_un = _fit_background(bg.rgb, bg.saturated | bg.invalid, wid, hgt, notes)
+
+    sky_rgb = sky_un = None
+    if airlight_from == "sky":
+        si = read_image(sky)
+        sky_rgb, sky_un = si.rgb, si.saturated | si.invalid
+    covered = planes[3] > 0
+    al, ainfo = airlight_map(
+        eff_view,
+        t,
+        source=airlight_from,
+        background=bg_rgb,
+        background_unusable=bg_un,
+        sky=sky_rgb,
+        sky_unusable=sky_un,
+        sky_options=sky_options,
+        color=airlight_color,
+        region=covered,
+    )
+    notes += ainfo["notes"]
+
+    table = attenuation_table(t, h0, cam)
+    bg_planes = [np.ascontiguousarray(bg_rgb[..., c], dtype=np.float32) for c in range(3)]
+    tol = PNG_TOLERANCE if ext == ".png" else 0.0
+    t_comp = time.perf_counter()
+    result, kstats = composite_over(planes, dist, table, al, bg_planes, out=bg_planes, threads=threads, tolerance=tol)
+    seconds_composite = time.perf_counter() - t_comp
+
+    if ext == ".exr":
+        write_exr(out_p, {"R": result[0], "G": result[1], "B": result[2]})
+    else:
+        write_png(out_p, np.stack(result, axis=-1))
+
+    if covered.any():
+        dcov = dist[covered]
+        finite = dcov[np.isfinite(dcov)]
+        dmin = float(finite.min()) if finite.size else math.inf
+        dmax = float(dcov.max())
+        g_hi = table(np.array([dmin], np.float32))[0]
+        g_lo = table(np.array([dmax if math.isfinite(dmax) else np.inf], np.float32))[0]
+        gamma_range = {"min": [float(x) for x in g_lo], "max": [float(x) for x in g_hi]}
+        distance = {"min": dmin, "max": dmax}
+    else:
+        gamma_range = {"min": None, "max": None}
+        distance = {"min": None, "max": None}
+        notes.append("the render is empty (alpha = 0 everywhere): the output is the background")
+    return {
+        "output": str(out_p),
+        "width": wid,
+        "height": hgt,
+        "turbidity": t,
+        "height_m": h0,
+        "camera": cam.name,
+        "visibility_km": visibility_km(t, h0),
+        "gamma_range": gamma_range,
+        "distance_m": distance,
+        "airlight": ainfo["mean"],
+        "airlight_from": airlight_from,
+        "pass": kind,
+        "pixels_processed": kstats["pixels_processed"],
+        "pixels_skipped": kstats["pixels_skipped"],
+        "edge_pixels": dstats["edge_pixels"],
+        "pixels_without_depth": dstats["pixels_without_depth"],
+        "invalid_depth_pixels": dstats["invalid_depth_pixels"],
+        "seconds_composite": seconds_composite,
+        "seconds": time.perf_counter() - t_start,
+        "notes": notes,
+    }
