@@ -433,3 +433,55 @@ def test_mismatched_camera_or_mask_is_a_clear_input_error():
         detect_sun(img, FisheyeCamera.centered(SYN * 2, SYN * 2))
     with pytest.raises(KasumiInputError, match="mask"):
         detect_sun(img, FisheyeCamera.centered(SYN, SYN), valid_mask=np.ones((3, 3), bool))
+
+
+@pytest.mark.bpy
+@pytest.mark.parametrize("i", [0, 1])
+def test_nishita_jpeg_with_clipped_clouds_elsewhere(nishita_renders, tmp_path, i):
+    """Clipped bright cloud fragments (ragged, some larger than the sun's
+    blob) elsewhere in the sky do not pull the detection away."""
+    import cv2
+
+    out, cases = nishita_renders
+    case = cases[i]
+    cam = _blender_camera()
+    path = _jpeg_from_exr(out / f"sky_{i}.exr", case, cam, True, tmp_path)
+    bgr = cv2.imread(str(path))
+    tx, ty = _truth_pixel(cam, case["elevation"], case["azimuth"])
+    c = (SIZE - 1) / 2
+    rng = np.random.default_rng(11 + i)
+    noise = cv2.GaussianBlur(rng.standard_normal((SIZE, SIZE)), (0, 0), 5.0)
+    yy, xx = np.mgrid[:SIZE, :SIZE]
+    for k, (dx, dy, rad) in enumerate([(-0.45, 0.35, 35), (0.4, -0.4, 22), (0.0, 0.55, 15)]):
+        px, py = c + dx * SIZE * 0.8 * np.sign(c - tx + 1e-9), c + dy * SIZE * 0.8 * np.sign(c - ty + 1e-9)
+        patch = (np.hypot(xx - px, yy - py) < rad) & (noise > np.percentile(noise, 45))
+        bgr[patch] = 255
+    path2 = _write(tmp_path / "clouds.jpg", bgr)
+    img = read_image(path2)
+    d = detect_sun(img, cam)
+    assert d is not None
+    err = _separation_deg(d.zenith_deg, d.azimuth_deg, 90.0 - case["elevation"], case["azimuth"])
+    print(f"JPEG case {i} + clipped clouds: angular error {err:.4f} deg")
+    assert err <= 0.5
+
+
+def test_real_photo_skippd_with_extra_ghost_and_text_inside():
+    import cv2
+
+    name = "stanford_skippd_20170520080000.jpg"
+    if not (PHOTOS / name).exists():
+        pytest.skip("shared sky photos are not available")
+    img = read_image(PHOTOS / name)
+    cam = _photo_camera(img)
+    base = detect_sun(img, cam)
+    code = np.zeros(img.rgb.shape, np.uint8)
+    cv2.putText(code, "2017-05-20 08:00:00 Camera 01", (700, 1200), cv2.FONT_HERSHEY_SIMPLEX, 2.0, (255, 255, 255), 5)
+    cv2.circle(code, (1500, 1150), 40, (255, 255, 255), -1)  # a clipped ghost, no glow around it
+    cv2.line(code, (400, 700), (900, 900), (255, 255, 255), 4)  # a flare streak out of the sun
+    mark = code[..., 0] > 0
+    rgb = img.rgb.copy()
+    rgb[mark] = 1.0
+    spoiled = SkyImage(rgb=rgb, saturated=img.saturated | mark, invalid=img.invalid)
+    d = detect_sun(spoiled, cam)
+    assert d is not None and base is not None
+    assert math.hypot(d.x - base.x, d.y - base.y) <= 2.0

@@ -89,6 +89,7 @@ vignetting edges, JPEG ringing and burned-in labels touch the disc."""
 
 _MIN_AREA_PX = 3
 _MIN_SHAPE_AREA_PX = 30
+_LARGE_BLOB_PX = 200
 _MAX_CANDIDATES = 24
 
 
@@ -391,9 +392,12 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     bw = stats[1:, cv2.CC_STAT_WIDTH].astype(np.float64)
     bh = stats[1:, cv2.CC_STAT_HEIGHT].astype(np.float64)
-    # cheap pre-filter on the bounding box: glyph strokes and lines are sparse or thin
+    # cheap pre-filter on the bounding box for small blobs: glyph strokes and
+    # lines are sparse or thin. Large blobs always get the full shape test (a
+    # flare streak attached to the sun's bloom makes its bounding box sparse).
     min_area = 1 if method == "peak" else _MIN_AREA_PX  # an HDR disc may cover one or two pixels
-    ok = (area >= min_area) & (area / (bw * bh) >= 0.3) & (np.maximum(bw, bh) <= 3.0 * np.minimum(bw, bh))
+    boxy = (area / (bw * bh) >= 0.3) & (np.maximum(bw, bh) <= 3.0 * np.minimum(bw, bh))
+    ok = (area >= min_area) & (boxy | (area >= _LARGE_BLOB_PX))
     idx = np.nonzero(ok)[0]
     if idx.size == 0:
         return None
