@@ -1,0 +1,331 @@
+"""
+``kasumi bench composite``: attenuation accuracy and compositing speed
+======================================================================
+
+Two measurements, each with its baseline timed in the same run:
+
+1. **Run time against error of Gamma_c(T, s)** for s in [0, 100 km] on a
+   grid of (T, h0): the 1 nm reference integral (Eq. 3), coarser quadratures
+   (5 and 10 nm), the fast table (:class:`core.scattering.AttenuationTable`)
+   and the 3-term exponential mixture (the Blender node group's model).
+   Errors are the maximum absolute difference from the 1 nm reference.
+2. **Pixels per second for a 1920x1080 frame** (Eq. 2 + alpha-over, excluding
+   file I/O): a plain numpy baseline (whole-frame arrays, ``np.interp`` on a
+   Gamma table), the exact spectral integral per pixel (timed on a subset),
+   and the fast fused kernel (:func:`core.compositing.composite_over`) on
+   interleaved and planar inputs, 1 and 2 threads, in place, for a fully
+   covered frame and a typical frame (an object covering about a third).
+
+Writes ``accuracy.csv``, ``throughput.csv`` and ``composite_bench.png`` to
+``--out`` (default ``out/bench/composite``) and prints the tables.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_parser", "run", "summary", "synthetic_frame"]
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "composite",
+        help="Gamma accuracy vs run time, and Mpx/s of Eq. 2 for a 1080p frame",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+    )
+    p.add_argument("--out", default="out/bench/composite", metavar="DIR", help="folder for CSV/PNG (created)")
+    p.add_argument("--repeat", type=int, default=10, help="timed repetitions per kernel (default 10)")
+    p.add_argument("--width", type=int, default=1920)
+    p.add_argument("--height", type=int, default=1080)
+    p.add_argument("--quick", action="store_true", help="fewer (T, h0) cases and repetitions")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run, summary=summary)
+
+
+def _best(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def synthetic_frame(width: int = 1920, height: int = 1080, coverage: str = "typical", seed: int = 0):
+    """A render-like frame: premultiplied RGBA planes, distance (m), background.
+
+    ``coverage``: ``"full"`` (every pixel covered at 500 m - 20 km),
+    ``"typical"`` (a temple-like block covering about a third of the frame,
+    soft edges, 3-4 km away), ``"empty"``.
+    """
+    rng = np.random.default_rng(seed)
+    h, w = height, width
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    if coverage == "full":
+        alpha = np.ones((h, w), np.float32)
+        dist = (500.0 + 19500.0 * (1.0 - yy / h)).astype(np.float32)
+    elif coverage == "typical":
+        # A stepped roof silhouette: soft 1-px edges.
+        top = 0.35 * h + 0.08 * h * np.abs(np.sin(xx[0] / w * 3 * np.pi))
+        alpha = np.clip(yy - top[None, :], 0, 1) * np.clip((0.8 * w - xx) / 2, 0, 1) * np.clip((xx - 0.25 * w) / 2, 0, 1)
+        alpha = alpha * (yy < 0.9 * h)
+        alpha = alpha.astype(np.float32)
+        dist = np.where(alpha > 0, 3000 + 800 * (xx / w), np.inf).astype(np.float32)
+    elif coverage == "empty":
+        alpha = np.zeros((h, w), np.float32)
+        dist = np.full((h, w), np.inf, np.float32)
+    else:  # pragma: no cover - internal
+        raise ValueError(coverage)
+    colour = rng.random((3, h, w), dtype=np.float32) * 0.5 + 0.1
+    fg = [np.ascontiguousarray(colour[c] * alpha) for c in range(3)] + [alpha]
+    bg = [np.ascontiguousarray(rng.random((h, w), dtype=np.float32)) for _ in range(3)]
+    return fg, dist, bg
+
+
+def _accuracy(quick: bool):
+    from ..scattering import attenuation_table, exponential_mixture, gamma_spectral  # noqa: PLC0415
+    from ..scattering.attenuation import AttenuationTable  # noqa: PLC0415
+
+    cases = [(1.0, 0.0), (2.0, 40.0), (7.0, 0.0), (20.0, 0.0), (20.0, 3000.0), (1.0, 3000.0)]
+    if quick:
+        cases = cases[:3]
+    s = np.unique(
+        np.concatenate(
+            [np.linspace(0, 1e5, 20001), np.geomspace(1e-3, 1e5, 3000), np.random.default_rng(1).uniform(0, 1e5, 20000)]
+        )
+    )
+    n = s.size
+    rows = []
+    for t, h in cases:
+        gamma_spectral(t, s[:100], h)  # warm-up (camera load, caches)
+        t0 = time.perf_counter()
+        ref = gamma_spectral(t, s, h)
+        t_ref = time.perf_counter() - t0
+        rows.append(dict(method="reference 1 nm", T=t, h0=h, max_abs_error=0.0, ns_per_value=t_ref / n * 1e9, build_s=0.0))
+        for step in (5.0, 10.0):
+            t0 = time.perf_counter()
+            g = gamma_spectral(t, s, h, step_nm=step)
+            dt = time.perf_counter() - t0
+            rows.append(
+                dict(method=f"trapezoid {step:g} nm", T=t, h0=h, max_abs_error=float(np.abs(g - ref).max()),
+                     ns_per_value=dt / n * 1e9, build_s=0.0)
+            )
+        t0 = time.perf_counter()
+        tab = AttenuationTable(t, h)
+        build = time.perf_counter() - t0
+        attenuation_table(t, h)
+        s32 = s.astype(np.float32)
+        dt = _best(lambda: tab(s32), 5)
+        g = tab(s32)
+        # The table's error against the reference at the float32 distances it saw.
+        ref32 = gamma_spectral(t, s32.astype(np.float64), h)
+        rows.append(
+            dict(method=f"table sqrt-uniform ({tab.cells} cells)", T=t, h0=h, max_abs_error=float(np.abs(g - ref32).max()),
+                 ns_per_value=dt / n * 1e9, build_s=build)
+        )
+        t0 = time.perf_counter()
+        wts, rates, _ = exponential_mixture(t, h)
+        build = time.perf_counter() - t0
+        s32e = s.astype(np.float32)
+
+        def mix():
+            out = np.zeros((n, 3), np.float32)
+            for c in range(3):
+                for k in range(wts.shape[0]):
+                    out[:, c] += np.float32(wts[k, c]) * np.exp(np.float32(-rates[k, c]) * s32e)
+            return out
+
+        dt = _best(mix, 3)
+        rows.append(
+            dict(method="exp mixture 3 terms (float32)", T=t, h0=h, max_abs_error=float(np.abs(mix() - ref32).max()),
+                 ns_per_value=dt / n * 1e9, build_s=build)
+        )
+    return rows
+
+
+def _throughput(width: int, height: int, repeat: int, quick: bool):
+    from ..compositing import composite_numpy_baseline, composite_over  # noqa: PLC0415
+    from ..scattering import attenuation_table, gamma_spectral  # noqa: PLC0415
+
+    tab = attenuation_table(3.0, 40.0)
+    airlight = np.array([0.62, 0.70, 0.85], np.float32)
+    npx = width * height
+    rows = []
+    # Gamma table for the baseline: what a straightforward implementation would do.
+    s_grid = np.linspace(0.0, 30000.0, 1024)
+    g_grid = gamma_spectral(3.0, s_grid, 40.0).astype(np.float32)
+
+    def interp_gamma(d):
+        dd = np.where(np.isfinite(d), d, s_grid[-1])
+        return np.stack([np.interp(dd, s_grid, g_grid[:, c]) for c in range(3)], axis=-1).astype(np.float32)
+
+    coverages = ("full", "typical", "empty") if not quick else ("full", "typical")
+    for cov in coverages:
+        fg, dist, bg = synthetic_frame(width, height, cov)
+        fg_i = np.stack(fg, axis=-1)
+        bg_i = np.stack(bg, axis=-1)
+        covered = int(np.count_nonzero(fg[3] > 0))
+
+        def add(method, seconds, note="", short=""):
+            rows.append(dict(frame=cov, method=method, short=short or method[:20], ms=seconds * 1e3,
+                             mpx_per_s=npx / seconds / 1e6, covered_px=covered, note=note))
+
+        base_rep = max(2, repeat // 4)
+        add("numpy baseline (np.interp Gamma, whole frame)",
+            _best(lambda: composite_numpy_baseline(fg_i, dist, interp_gamma, airlight, bg_i), base_rep),
+            short="baseline np.interp")
+        add("numpy baseline with the fast table lookup (whole frame)",
+            _best(lambda: composite_numpy_baseline(fg_i, dist, tab, airlight, bg_i), base_rep),
+            short="baseline + table")
+        if cov == "full":
+            # The exact spectral integral per pixel, timed on 20k pixels.
+            sub = dist.reshape(-1)[:20000].astype(np.float64)
+            dt = _best(lambda: gamma_spectral(3.0, sub, 40.0), 1)
+            add("exact 1 nm integral per pixel (Gamma only, extrapolated)", dt * npx / sub.size, "timed on 20k px",
+                short="exact 1 nm per pixel")
+        out_i = np.empty((height, width, 3), np.float32)
+        for th in (1, 2):
+            add(f"fast kernel, interleaved (H,W,4), {th} thread(s)",
+                _best(lambda: composite_over(fg_i, dist, tab, airlight, bg_i, out=out_i, threads=th), repeat),
+                short=f"fast interleaved {th}t")
+        out_p = [np.empty((height, width), np.float32) for _ in range(3)]
+        for th in (1, 2):
+            add(f"fast kernel, planar, {th} thread(s)",
+                _best(lambda: composite_over(fg, dist, tab, airlight, bg, out=out_p, threads=th), repeat),
+                short=f"fast planar {th}t")
+        work = [p.copy() for p in bg]
+        add("fast kernel, planar, in place into the background, 2 threads",
+            _best(lambda: composite_over(fg, dist, tab, airlight, work, out=work, threads=2), repeat),
+            "what composite_files does", short="fast in place 2t")
+        # Agreement of the fast kernel with the straightforward formula (same table).
+        ref = composite_numpy_baseline(fg_i, dist, tab, airlight, bg_i)
+        composite_over(fg, dist, tab, airlight, bg, out=out_p, threads=2)
+        err = float(np.abs(np.stack(out_p, axis=-1) - ref).max())
+        rows[-1]["note"] += f"; max |fast - baseline formula| = {err:.2e}"
+    return rows
+
+
+def _plot(acc, thr, path: Path) -> None:
+    import cv2  # noqa: PLC0415
+
+    img = np.full((620, 1300, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    # Left: error vs ns/value (log-log).
+    x0, y0, x1, y1 = 70, 40, 600, 540
+    cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
+    cv2.putText(img, "Gamma: max abs error vs ns per value", (x0, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    colours = {"reference": (0, 0, 0), "trapezoid": (200, 120, 0), "table": (0, 0, 220), "exp": (0, 160, 0)}
+    emin, emax = 1e-9, 1e-1
+    tmin = max(min(r["ns_per_value"] for r in acc) / 2, 0.1)
+    tmax = max(r["ns_per_value"] for r in acc) * 2
+
+    def px(ns, err):
+        e = min(max(err, emin), emax)
+        u = (math.log10(ns) - math.log10(tmin)) / (math.log10(tmax) - math.log10(tmin))
+        v = (math.log10(e) - math.log10(emin)) / (math.log10(emax) - math.log10(emin))
+        return int(x0 + u * (x1 - x0)), int(y1 - v * (y1 - y0))
+
+    for e in (1e-8, 1e-6, 1e-4, 1e-2):
+        _, yy = px(tmin, e)
+        cv2.line(img, (x0, yy), (x1, yy), (220, 220, 220), 1)
+        cv2.putText(img, f"{e:.0e}", (8, yy + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    _, ytol = px(tmin, 1e-4)
+    cv2.line(img, (x0, ytol), (x1, ytol), (0, 0, 255), 1)
+    cv2.putText(img, "1e-4 requirement", (x1 - 140, ytol - 5), font, 0.4, (0, 0, 255), 1, cv2.LINE_AA)
+    for r in acc:
+        key = r["method"].split()[0]
+        cx, cy = px(r["ns_per_value"], r["max_abs_error"] if r["max_abs_error"] > 0 else emin)
+        cv2.circle(img, (cx, cy), 5, colours.get(key, (100, 100, 100)), -1, cv2.LINE_AA)
+    for i, (k, c) in enumerate(colours.items()):
+        cv2.circle(img, (x0 + 10, y1 + 25 + 0 * i), 1, c, -1)
+        cv2.putText(img, k, (x0 + 10 + 110 * i, y1 + 30), font, 0.45, c, 1, cv2.LINE_AA)
+    cv2.putText(img, f"ns/value (log, {tmin:.2g}..{tmax:.2g})", (x0 + 150, y1 + 60), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    # Right: Mpx/s bars.
+    bx0, by0 = 660, 40
+    cv2.putText(img, "1920x1080 Eq. 2 + over: Mpx/s (log)", (bx0, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    top = max(r["mpx_per_s"] for r in thr)
+    lmin = math.log10(max(min(r["mpx_per_s"] for r in thr) / 2, 1e-4))
+    lmax = math.log10(top * 1.2)
+    bh = max(8, int(520 / max(len(thr), 1)) - 4)
+    for i, r in enumerate(thr):
+        y = by0 + i * (bh + 4)
+        frac = (math.log10(max(r["mpx_per_s"], 1e-4)) - lmin) / (lmax - lmin)
+        col = (0, 0, 220) if "fast" in r["method"] else ((0, 0, 0) if "exact" in r["method"] else (200, 120, 0))
+        cv2.rectangle(img, (bx0 + 200, y), (bx0 + 200 + int(frac * 400), y + bh), col, -1)
+        label = f"{r['frame']}: {r['short']}"
+        cv2.putText(img, label, (bx0 - 10, y + bh - 2), font, 0.3, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, f"{r['mpx_per_s']:.3g}", (bx0 + 205 + int(frac * 400), y + bh - 2), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+    frac100 = (2.0 - lmin) / (lmax - lmin)
+    if 0 <= frac100 <= 1:
+        xg = bx0 + 200 + int(frac100 * 400)
+        cv2.line(img, (xg, by0), (xg, by0 + len(thr) * (bh + 4)), (0, 0, 255), 1)
+        cv2.putText(img, "100 Mpx/s goal", (xg - 50, by0 + len(thr) * (bh + 4) + 15), font, 0.4, (0, 0, 255), 1, cv2.LINE_AA)
+    ok, buf = cv2.imencode(".png", img)
+    path.write_bytes(buf.tobytes())
+
+
+def _write_csv(rows, path: Path) -> None:
+    with path.open("w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)
+
+
+def run(args) -> dict:
+    from ..errors import KasumiInputError  # noqa: PLC0415
+
+    if args.width < 16 or args.height < 16 or args.repeat < 1:
+        raise KasumiInputError("--width/--height must be >= 16 and --repeat >= 1")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise KasumiInputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    repeat = 3 if args.quick else args.repeat
+    t0 = time.perf_counter()
+    acc = _accuracy(args.quick)
+    thr = _throughput(args.width, args.height, repeat, args.quick)
+    _write_csv(acc, out / "accuracy.csv")
+    _write_csv(thr, out / "throughput.csv")
+    _plot(acc, thr, out / "composite_bench.png")
+    fast = [r for r in acc if r["method"].startswith("table")]
+    best = {}
+    for r in thr:
+        if r["method"].startswith("fast"):
+            best[r["frame"]] = max(best.get(r["frame"], 0.0), r["mpx_per_s"])
+    base = {r["frame"]: r["mpx_per_s"] for r in thr if r["method"].startswith("numpy baseline")}
+    return {
+        "accuracy": acc,
+        "throughput": thr,
+        "table_max_abs_error": max(r["max_abs_error"] for r in fast),
+        "fast_mpx_per_s": best,
+        "baseline_mpx_per_s": base,
+        "cpu_count": os.cpu_count(),
+        "seconds": time.perf_counter() - t0,
+        "outputs": [str(out / n) for n in ("accuracy.csv", "throughput.csv", "composite_bench.png")],
+    }
+
+
+def summary(result: dict) -> str:
+    lines = ["Gamma_c(T, s), s in [0, 100 km]: max abs error vs the 1 nm reference, ns per value"]
+    lines.append(f"  {'method':<36} {'T':>5} {'h0':>6} {'max err':>10} {'ns/value':>10} {'build s':>8}")
+    for r in result["accuracy"]:
+        lines.append(
+            f"  {r['method']:<36} {r['T']:5.1f} {r['h0']:6.0f} {r['max_abs_error']:10.2e} {r['ns_per_value']:10.1f} {r['build_s']:8.3f}"
+        )
+    lines.append("1920x1080 Eq. 2 + alpha over (no file I/O)")
+    lines.append(f"  {'frame':<8} {'method':<64} {'ms':>9} {'Mpx/s':>8}")
+    for r in result["throughput"]:
+        lines.append(f"  {r['frame']:<8} {r['method']:<64} {r['ms']:9.2f} {r['mpx_per_s']:8.1f}  {r['note']}")
+    lines.append(
+        f"table max error {result['table_max_abs_error']:.2e}; fast Mpx/s {result['fast_mpx_per_s']}; "
+        f"baseline Mpx/s {result['baseline_mpx_per_s']}; wrote {', '.join(result['outputs'])}"
+    )
+    return "\n".join(lines)
