@@ -466,11 +466,6 @@ def build_environment(B: Builder, collection, rng) -> None:
     # 80 km x 80 km ground: the level camera sees it up to the horizon
     B.box("ground", (cx, cy, -0.5), (80000.0, 80000.0, 0.5), "ground", collection)
     _texture_ground(bpy, B.mats["ground"], B.mats["field"])
-    # paddy / field patches around the temple
-    for i in range(40):
-        x = cx + rng.uniform(-2500, 2500)
-        y = cy + rng.uniform(-800, 3000)
-        B.box(f"field_{i:02d}", (x, y, 0.0), (rng.uniform(80, 300), rng.uniform(60, 200), 0.05), "field", collection)
     # hills north, north-west and north-east behind the temple, 2-12 km away
     # (x, y, radius x, radius y, height): their tops reach 0.1-0.5 deg above the observer's eye level,
     # so a band of sky stays in the telephoto frame

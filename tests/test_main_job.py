@@ -82,20 +82,20 @@ def test_temple_moves_towards_airlight(demo):
     _, alpha = _passes(s)
     covered = alpha > 0.999
     assert covered.sum() >= 50, "the temple covers too few pixels to measure"
-    view_path = Path(s["passes"]).parent / "camera_view.json"
-    view = CameraView.from_dict(json.loads(view_path.read_text())) if hasattr(CameraView, "from_dict") \
-        else CameraView(**json.loads(view_path.read_text()))
-    dists = []
+    view = CameraView.from_json(Path(s["passes"]).parent / "camera_view.json")
+    bg = read_image(s["background"]).rgb
+
+    def airlight(t):
+        planes, _ = airlight_map(view, t, source="background", background=bg)
+        return np.dstack(planes).astype(np.float64) if isinstance(planes, list) else np.broadcast_to(planes, bg.shape)
+
     comps = sorted(s["composites"], key=lambda c: c["turbidity"])
+    dists = []
     for c in comps:
         img = read_image(c["exr"]).rgb
-        air = np.asarray(airlight_map(airlight_from="background", source=s["background"],
-                                      turbidity=c["turbidity"], view=view), np.float64)
-        dists.append(float(np.linalg.norm(img[covered] - air[covered], axis=-1).mean()))
+        dists.append(float(np.linalg.norm(img[covered] - airlight(c["turbidity"])[covered], axis=-1).mean()))
     plain = read_image(str(out / "no_aerial_perspective.exr")).rgb
-    air0 = np.asarray(airlight_map(airlight_from="background", source=s["background"],
-                                   turbidity=comps[0]["turbidity"], view=view), np.float64)
-    d0 = float(np.linalg.norm(plain[covered] - air0[covered], axis=-1).mean())
+    d0 = float(np.linalg.norm(plain[covered] - airlight(comps[0]["turbidity"])[covered], axis=-1).mean())
     assert d0 > dists[0] > dists[1] > dists[2], (d0, dists)
 
 
