@@ -182,6 +182,7 @@ def gamma_spectral(
         e = np.exp(-np.multiply.outer(flat[i : i + chunk], beta))
         out[i : i + chunk] = e @ w
     np.clip(out, 0.0, 1.0, out=out)
+    out[flat == 0] = 1.0  # exact, rather than 1 - (rounding of the weights' sum)
     return out.reshape(s.shape + (3,))
 
 
