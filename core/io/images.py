@@ -230,7 +230,18 @@ def read_exr_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
         import OpenEXR  # noqa: PLC0415
 
         f = OpenEXR.File(str(p), separate_channels=True)
-        channels = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+        channels = {}
+        # Blender 5.0 writes multilayer EXRs as multi-part files (one part
+        # per pass); parts of another size (e.g. a preview) are skipped
+        size = None
+        for part in getattr(f, "parts", None) or [None]:
+            chans = part.channels if part is not None else f.channels()
+            for name, ch in chans.items():
+                px = np.asarray(ch.pixels)
+                if size is None and px.ndim == 2:
+                    size = px.shape
+                if px.ndim == 2 and px.shape == size:
+                    channels.setdefault(name, px)
     except KasumiInputError:
         raise
     except Exception as exc:  # OpenEXR raises plain RuntimeError/ValueError
