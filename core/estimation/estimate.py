@@ -185,6 +185,22 @@ class EstimateOptions:
         return cls(**{k: v for k, v in values.items() if k in names})
 
 
+def _check_not_truncated(path) -> None:
+    """OpenCV decodes a truncated JPEG without complaint (the missing part
+    comes out grey), so check for the end-of-image marker ourselves."""
+    p = Path(path)
+    if p.suffix.lower() not in (".jpg", ".jpeg") or not p.is_file():
+        return
+    size = p.stat().st_size
+    if size == 0:
+        return  # read_image reports empty files
+    with open(p, "rb") as fh:
+        fh.seek(max(0, size - 4096))
+        tail = fh.read().rstrip(b"\x00")
+    if b"\xff\xd9" not in tail[-64:]:
+        raise KasumiInputError(f"{p}: the JPEG is truncated (no end-of-image marker); copy the file again")
+
+
 def _load(image_or_path, options: EstimateOptions):
     from ..io.images import SkyImage, read_image  # noqa: PLC0415
 
@@ -192,6 +208,7 @@ def _load(image_or_path, options: EstimateOptions):
     if isinstance(image_or_path, SkyImage):
         img = image_or_path
     elif isinstance(image_or_path, (str, Path)):
+        _check_not_truncated(image_or_path)
         img = read_image(image_or_path, gamma=options.gamma, linear=options.linear)
     else:
         arr = np.asarray(image_or_path)
@@ -307,6 +324,38 @@ def _blocks(zenith, azimuth, sun_azimuth):
     return sector * 2 + ring
 
 
+GREY_SKY_BLUENESS = 0.15
+"""|ln(B/R)| below this is a grey (neutral) sky."""
+
+MIN_MODEL_BLUENESS = 0.4
+"""A fitted clear sky at least this blue (mean ln(B/R) over the inliers)
+cannot be a grey photo sky."""
+
+
+def _check_sky_colour(R, chroma, theta, gamma, sun_zenith, xyz_to_rgb, T):
+    """Refuse a grey 'clear sky': a bright uniform cloud deck mimics a hazy
+    sky in luminance, but the Preetham sky of the fitted T is blue."""
+    from .fit import chroma_model  # noqa: PLC0415
+
+    inl = R.inliers & np.isfinite(chroma).all(axis=1)
+    if inl.sum() < 5:
+        return
+    photo = float(np.mean(chroma[inl, 1] - chroma[inl, 0]))  # ln(B/R)
+    cm = chroma_model(T, theta[inl], gamma[inl], sun_zenith, xyz_to_rgb)
+    ok = np.isfinite(cm).all(axis=1)
+    if not ok.any():
+        raise KasumiEstimationError(
+            f"the best-fitting Preetham sky (T = {T:.2f}) has no physical colour for this sun; "
+            "the photo is probably overcast or fog"
+        )
+    model = float(np.mean(cm[ok, 1] - cm[ok, 0]))
+    if abs(photo) < GREY_SKY_BLUENESS and model > MIN_MODEL_BLUENESS:
+        raise KasumiEstimationError(
+            f"the 'clear sky' is grey (ln B/R = {photo:.2f}) where a Preetham sky of T = {T:.2f} is blue "
+            f"({model:.2f}): an overcast or cloud deck, not a clear sky (or a strong white-balance shift)"
+        )
+
+
 def _refusal_diagnostics(opts, img, camera, S, use, R, sz, sa, sx, sy, source, n_use, frac, xyz_to_rgb, image_or_path):
     """Diagnostics of a refused estimate, so the user can see why."""
     from .diagnostics import write_diagnostics  # noqa: PLC0415
@@ -371,6 +420,13 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
         if progress is not None:
             progress(float(frac), msg)
 
+    if opts.diagnostics:
+        from ..io.images import check_output_path  # noqa: PLC0415
+
+        inputs = [image_or_path] if isinstance(image_or_path, (str, Path)) else []
+        dp = check_output_path(opts.diagnostics, inputs)
+        if dp.suffix.lower() != ".png":
+            raise KasumiInputError(f"--diagnostics {dp}: the diagnostics image is a PNG; use a .png path")
     report(0.0, "reading the photo")
     img, decode_s = _load(image_or_path, opts)
     t_after_decode = _time.perf_counter()
@@ -404,6 +460,15 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
     report(0.4, "sampling the sky")
     zen, az = dome_directions(int(opts.samples), max_zen, int(opts.seed))
     S = gather_samples(img, camera, zen, az, sz, sa, max_zenith=max_zen, sun_exclusion=excl, colourspace=opts.colourspace)
+    # the glare around a clipped sun reaches beyond the clipped pixels: widen the aureole
+    near_sat = (S.reason == "saturated") & (S.gamma < math.radians(25.0))
+    if near_sat.any():
+        wide = min(max(excl, 1.5 * float(S.gamma[near_sat].max())), math.radians(30.0))
+        grow = (S.reason == "") & (S.gamma < wide)
+        S.reason[grow] = "sun"
+        S.counts["sun"] += int(grow.sum())
+        S.counts["usable"] -= int(grow.sum())
+        excl = wide
     use = S.usable
     n_use = int(use.sum())
     if n_use < MIN_USABLE:
@@ -426,10 +491,8 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
     use_chroma = bool(opts.use_chroma) and img.channels_in_file >= 3
     if use_chroma and np.isfinite(ch).all(axis=1).mean() < 0.5:
         use_chroma = False
-    if use_chroma:
-        rg = np.nanstd(ch, axis=0)
-        if not np.all(rg > 1e-4):
-            use_chroma = False  # colour channels identical: a grey image stored as RGB
+    if use_chroma and float(np.nanmax(np.abs(ch))) < 1e-3:
+        use_chroma = False  # R = G = B everywhere: a grey-scale image stored as RGB
     if not use_chroma:
         warnings.append("no colour information: clouds are told from the sky by luminance only")
     xyz_to_rgb = np.linalg.inv(rgb_to_XYZ_matrix(opts.colourspace))
@@ -458,6 +521,8 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
             reason += f" (see {opts.diagnostics})"
         raise KasumiEstimationError(reason)
     fit = R.fit
+    if use_chroma:
+        _check_sky_colour(R, ch, th, ga, sz, xyz_to_rgb, fit.turbidity)
     if fit.at_bound == "lower":
         warnings.append(
             f"T is at the model's lower validity limit {lo:.2f}: the sky is as clear as (or clearer than) the Preetham model can represent"
@@ -488,6 +553,7 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
         "turbidity_range": [lo, hi],
         "sigma_gauss_newton": fit.sigma_gauss_newton,
         "sigma_jackknife": fit.sigma_jackknife,
+        "sigma_split": fit.sigma_split,
         "samples_candidates": int(len(zen)),
         "samples_inliers": n_in,
         "samples_excluded": {k: v for k, v in S.counts.items() if k != "usable"},

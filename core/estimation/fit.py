@@ -102,9 +102,8 @@ def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> 
 
     Depends on the chromaticity only, so neither exposure nor Y_z matter;
     an unknown white balance adds a constant per channel ratio (eliminated by
-    the caller). Non-positive RGB (the model's chromaticity leaves the gamut
-    at very high T) is floored, which makes such skies fit badly, as they
-    should.
+    the caller). Where the model's RGB has a non-positive channel (its
+    chromaticity leaves the gamut at very high T) the result is NaN.
     """
     T = np.asarray(T, dtype=np.float64)
     cx = perez_coefficients(T)["x"]
@@ -119,8 +118,13 @@ def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> 
     r = M[0, 0] * X + M[0, 1] + M[0, 2] * Z
     g = M[1, 0] * X + M[1, 1] + M[1, 2] * Z
     b = M[2, 0] * X + M[2, 1] + M[2, 2] * Z
-    g = np.maximum(g, 1e-6)
-    return np.stack([np.log(np.maximum(r, 1e-3 * g) / g), np.log(np.maximum(b, 1e-3 * g) / g)], axis=-1)
+    # out of gamut (a channel <= 0): the model's colour is not physical there,
+    # so it predicts nothing (NaN) and such samples cannot pass the colour test
+    bad = (r <= 0) | (g <= 0) | (b <= 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.stack([np.log(r / g), np.log(b / g)], axis=-1)
+    out[bad] = np.nan
+    return out
 
 
 def projected_residual(T, l, theta, gamma) -> np.ndarray:
@@ -167,9 +171,10 @@ class FitResult:
     Attributes
     ----------
     turbidity, sigma : float
-        Estimate and 1-sigma uncertainty (max of the Gauss-Newton and the
-        spatial jackknife standard errors).
-    sigma_gauss_newton, sigma_jackknife : float
+        Estimate and 1-sigma uncertainty: the largest of the Gauss-Newton
+        and spatial-jackknife standard errors and (after RANSAC) the
+        split-half model-consistency term.
+    sigma_gauss_newton, sigma_jackknife, sigma_split : float
     residual_rms : float
         RMS of the ln-ratio residuals (about the relative error).
     at_bound : str or None
@@ -189,6 +194,7 @@ class FitResult:
     secondary_minimum: float | None = None
     nfev: int = 0
     start: float = float("nan")
+    sigma_split: float = float("nan")
 
 
 def _jackknife_sigma(T, l, theta, gamma, blocks, h=1e-4) -> float:
@@ -292,6 +298,30 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None) -> 
             second = float(grid[j])
             break
     return FitResult(T, sigma, sig_gn, sig_jk, float(np.sqrt(np.mean(r * r))), at_bound, second, nfev, T0)
+
+
+def _with_split_sigma(fit: FitResult, l, theta, gamma, lo, hi, grid, min_half: int = 30) -> FitResult:
+    """Add a model-consistency term to the uncertainty.
+
+    The inliers are split in halves near/far from the sun and high/low in
+    the sky, each half is fitted alone; half the largest disagreement is a
+    systematic error (lens vignetting, tone curve, model mismatch) that the
+    statistical errors miss. For a sky the model explains, it is at the
+    noise level.
+    """
+    diffs = []
+    for key in (gamma, theta):
+        med = np.median(key)
+        a, b = key <= med, key > med
+        if a.sum() >= min_half and b.sum() >= min_half:
+            ta = fit_lm(l[a], theta[a], gamma[a], lo, hi, grid=grid).turbidity
+            tb = fit_lm(l[b], theta[b], gamma[b], lo, hi, grid=grid).turbidity
+            diffs.append(abs(ta - tb))
+    if not diffs:
+        return fit
+    fit.sigma_split = 0.5 * max(diffs)
+    fit.sigma = float(max(fit.sigma, fit.sigma_split))
+    return fit
 
 
 @dataclass
@@ -405,9 +435,10 @@ def ransac(
             Cg = Ct[nearest[g]]  # (B, n, 2)
             ci = cobs[idx]  # (B, s, 2)
             cm = np.take_along_axis(Cg, idx[:, :, None], axis=1)
-            coff = (ci - cm).mean(axis=1)  # (B, 2)
+            coff = np.nan_to_num((ci - cm).mean(axis=1), nan=0.0)  # (B, 2)
             dc = cobs[None] - Cg - coff[:, None, :]
-            cbad = (np.abs(dc) >= tolC).any(axis=2) & cvalid[None, :]
+            cbad = ~(np.abs(dc) < tolC).all(axis=2) & cvalid[None, :]
+            dc = np.nan_to_num(dc, nan=10.0 * tolC)
             inl &= ~cbad
             score = score + np.sum(np.minimum(np.sum(dc * dc, axis=2), tolC * tolC), axis=1) * (tolL / tolC) ** 2
         # most inliers wins; the truncated (MSAC) cost, scaled below 1, breaks ties
@@ -442,15 +473,18 @@ def ransac(
         if chroma_ok:
             cm = chroma_model(T, theta, gamma, sun_zenith, xyz_to_rgb)
             cu = cobs - cm
-            sel = inliers & cvalid
+            sel = inliers & cvalid & np.isfinite(cu).all(axis=1)
             if sel.sum() >= 5:
                 cres = cu - np.median(cu[sel], axis=0)
                 sC = 1.4826 * np.median(np.abs(cres[sel]), axis=0).max()
                 tolC = float(np.clip(3.5 * sC, CHROMA_TOLERANCE[0], CHROMA_TOLERANCE[2]))
-                new &= ~((np.abs(cres) >= tolC).any(axis=1) & cvalid)
+                new &= ~(~(np.abs(cres) < tolC).all(axis=1) & cvalid)
+            else:
+                new &= ~cvalid
         if np.array_equal(new, inliers):
             break
         inliers = new
     if inliers.sum() >= 5:
         fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, blocks=None if blocks is None else blocks[inliers])
+        fit = _with_split_sigma(fit, l[inliers], theta[inliers], gamma[inliers], lo, hi, grid)
     return RansacResult(inliers, T_h, it, int(min(required, 10**9)), tolL, tolC, resid, cres, fit)

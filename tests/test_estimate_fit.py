@@ -1,0 +1,150 @@
+"""The fit: Eq. 1 residuals, LM with coarse scan, guards, RANSAC, sampling."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from core.errors import KasumiEstimationError
+from core.estimation import EstimateOptions, estimate_turbidity
+from core.estimation.fit import chroma_model, fit_lm, log_luminance_model, projected_residual, ransac
+from core.estimation.sampling import dome_directions, patch_half_size
+from core.fisheye import FisheyeCamera
+from core.io.images import rgb_to_XYZ_matrix
+from core.sky import angle_between, render_fisheye_sky, sky_xyY, valid_turbidity_range
+
+XYZ_TO_RGB = np.linalg.inv(rgb_to_XYZ_matrix("sRGB"))
+
+
+def geometry(n, sun_zenith, sun_azimuth=0.3, max_zenith=np.radians(80), seed=0, min_gamma=np.radians(10)):
+    z, a = dome_directions(n, max_zenith, seed)
+    g = angle_between(z, a, sun_zenith, sun_azimuth)
+    keep = g > min_gamma
+    return z[keep], a[keep], g[keep]
+
+
+def test_dome_directions_cover_cap_uniformly():
+    z, a = dome_directions(4000, np.radians(60), seed=3)
+    assert z.max() <= np.radians(60) + 1e-12
+    # equal solid angle: half the points above the cap's half-area zenith
+    half = math.acos(1 - (1 - math.cos(math.radians(60))) / 2)
+    assert abs(np.mean(z < half) - 0.5) < 0.01
+    assert abs(np.mean(a < np.pi) - 0.5) < 0.02
+
+
+def test_patch_half_size_scales_with_image():
+    assert patch_half_size(192, 600) == 0
+    assert patch_half_size(1024, 600) == 2
+    assert patch_half_size(4096, 600) == 8
+
+
+def test_chroma_model_matches_xyY_through_colour_science():
+    import colour
+
+    T, sz = 3.5, math.radians(35)
+    z, a, g = geometry(50, sz)
+    xyY = sky_xyY(T, z, a, sz, 0.3)
+    rgb = colour.XYZ_to_RGB(colour.xyY_to_XYZ(xyY), colour.RGB_COLOURSPACES["sRGB"], chromatic_adaptation_transform=None)
+    ref = np.stack([np.log(rgb[:, 0] / rgb[:, 1]), np.log(rgb[:, 2] / rgb[:, 1])], axis=1)
+    np.testing.assert_allclose(chroma_model(T, z, g, sz, XYZ_TO_RGB), ref, atol=2e-4)
+
+
+def test_chroma_model_nan_out_of_gamut():
+    z, a, g = geometry(200, math.radians(30))
+    c = chroma_model(20.0, z, g, math.radians(30), XYZ_TO_RGB)
+    assert np.isnan(c).any()  # T = 20: the model's sky colour leaves the gamut
+
+
+def test_projected_residual_is_exposure_free():
+    z, a, g = geometry(100, 0.7)
+    l = log_luminance_model(4.0, z, g)
+    np.testing.assert_allclose(projected_residual(4.0, l + 3.0, z, g), 0.0, atol=1e-12)
+    assert np.abs(projected_residual(5.0, l, z, g)).max() > 1e-3
+
+
+def test_fit_escapes_non_monotone_minimum():
+    """Sun at 70 deg: T = 3 and T ~ 13.5 give similar ratios (background.md);
+    the coarse scan starts LM in the right basin."""
+    sz = math.radians(70)
+    z, a, g = geometry(500, sz)
+    l = log_luminance_model(3.0, z, g)
+    f = fit_lm(l, z, g, 1.65, 20.0)
+    assert f.turbidity == pytest.approx(3.0, abs=1e-6)
+
+
+def test_fit_reports_lower_bound_below_validity():
+    """A sky 'clearer' than the model can represent (its ratios extrapolate
+    past T = 1.65, where the Perez Y factor turns negative): the fit stops at
+    the bound and says so instead of fitting garbage."""
+    z, a, g = geometry(300, 0.6)
+    m0, m1 = log_luminance_model(1.65, z, g), log_luminance_model(1.9, z, g)
+    l = m0 + 0.5 * (m0 - m1)
+    f = fit_lm(l, z, g, 1.65, 20.0)
+    assert f.at_bound == "lower" and f.turbidity == 1.65
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    T=st.floats(1.0, 20.0),
+    sun_zen=st.floats(0.0, math.radians(90.0)),
+    max_zen=st.floats(math.radians(30), math.radians(90.0)),
+    noise=st.sampled_from([0.0, 0.01]),
+    seed=st.integers(0, 1000),
+)
+def test_property_fit_recovers_T_and_guards_hold(T, sun_zen, max_zen, noise, seed):
+    rng = np.random.default_rng(seed)
+    z, a, g = geometry(400, sun_zen, max_zenith=max_zen, seed=seed + 1, min_gamma=0.0)
+    rngT = valid_turbidity_range(sun_zen)
+    assert rngT is not None
+    lo, hi = rngT
+    l = log_luminance_model(T, z, g) + noise * rng.standard_normal(len(z))
+    f = fit_lm(l, z, g, lo, hi, blocks=rng.integers(0, 8, len(z)))
+    vals = [f.turbidity, f.sigma, f.residual_rms, f.sigma_gauss_newton]
+    assert all(math.isfinite(v) for v in vals)
+    assert lo <= f.turbidity <= hi  # the guard: never a T where the model is invalid
+    if lo + 0.01 <= T <= hi - 0.01 and noise == 0.0:
+        assert f.turbidity == pytest.approx(T, rel=1e-4, abs=1e-4)
+    if noise and lo <= T <= hi:
+        assert abs(f.turbidity - T) <= max(5 * f.sigma, 0.02)  # the 1-sigma is honest
+
+
+def test_ransac_rejects_bright_outliers():
+    rng = np.random.default_rng(5)
+    sz = math.radians(45)
+    z, a, g = geometry(600, sz)
+    T = 2.6
+    l = log_luminance_model(T, z, g) + 0.005 * rng.standard_normal(len(z))
+    c = chroma_model(T, z, g, sz, XYZ_TO_RGB) + np.array([0.1, -0.2])  # any white balance
+    bad = rng.random(len(z)) < 0.4
+    l[bad] += np.log(rng.uniform(1.5, 3.0, bad.sum()))
+    c[bad] = np.array([0.0, 0.0])  # neutral cloud colour
+    r = ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB, seed=1)
+    assert r.fit.turbidity == pytest.approx(T, abs=0.01)
+    assert np.mean(~r.inliers[bad]) > 0.97 and np.mean(r.inliers[~bad]) > 0.9
+    assert r.iterations < 1000  # stopped adaptively
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    T=st.floats(1.7, 12.0),
+    sun_zen=st.floats(0.0, 85.0),
+    sun_az=st.floats(0.0, 360.0),
+    north=st.sampled_from([0.0, 90.0, 180.0]),
+    mirror=st.booleans(),
+)
+def test_property_end_to_end_on_model_skies(T, sun_zen, sun_az, north, mirror):
+    rng = valid_turbidity_range(math.radians(sun_zen))
+    assume(rng[0] + 0.05 <= T <= rng[1] - 0.05)
+    cam = FisheyeCamera.centered(160, 160, north_offset_deg=north, mirror=mirror)
+    img = render_fisheye_sky(cam, T, math.radians(sun_zen), math.radians(sun_az), luminance_scale=0.06)
+    o = EstimateOptions(sun_zenith_deg=sun_zen, sun_azimuth_deg=sun_az, north_offset_deg=north, mirror=mirror, center=(cam.cx, cam.cy), radius=cam.radius)
+    try:
+        r = estimate_turbidity(img, o)
+    except KasumiEstimationError as exc:
+        # only a sun so high that its aureole covers the dome may leave too little sky
+        pytest.fail(f"refused a clean model sky: {exc}")
+    for k in ("turbidity", "turbidity_sigma", "residual_rms", "inlier_fraction"):
+        assert math.isfinite(r[k])
+    assert abs(r["turbidity"] - T) <= max(0.01 * T, 3 * r["turbidity_sigma"])

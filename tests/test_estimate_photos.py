@@ -1,0 +1,93 @@
+"""The two real fisheye sky photos in shared/data/sky_photos: a plausible T
+(1.7-8 for a clear sky) with its uncertainty, or a clear refusal; never a crash."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from core.errors import KasumiEstimationError, KasumiInputError
+from core.estimation import RESULT_KEYS, EstimateOptions, estimate_turbidity
+
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sky_photos"
+if not DATA.is_dir():
+    DATA = Path("/work/shared/data/sky_photos")
+META = json.loads((DATA / "metadata.json").read_text()) if (DATA / "metadata.json").exists() else {"images": []}
+pytestmark = pytest.mark.skipif(not META["images"], reason="real sky photos not available")
+
+
+def photo(name):
+    for m in META["images"]:
+        if m["file"].startswith(name):
+            return DATA / m["file"], m
+    pytest.skip(f"{name} not found")
+
+
+def check_plausible_or_refused(path, options, tmp_path):
+    options.diagnostics = str(tmp_path / "diag.png")
+    try:
+        r = estimate_turbidity(path, options)
+    except KasumiEstimationError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and len(msg) > 20
+        return None
+    for k in RESULT_KEYS:
+        assert k in r
+    assert 1.7 - 2 * r["turbidity_sigma"] <= r["turbidity"] <= 8.0 + 2 * r["turbidity_sigma"], r
+    assert math.isfinite(r["turbidity_sigma"]) and r["turbidity_sigma"] > 0
+    assert Path(r["diagnostics"]).stat().st_size > 1000
+    return r
+
+
+def test_stanford_clear_sky_with_sun_pixel(tmp_path):
+    path, meta = photo("stanford")
+    r = check_plausible_or_refused(path, EstimateOptions(sun_pixel=tuple(meta["sun_pixel"])), tmp_path)
+    if r is not None:
+        assert r["sun_source"] == "pixel"
+        # an 8-bit camera JPEG: the output says the result may be biased
+        assert any("tone curve" in w for w in r["warnings"])
+
+
+def test_stanford_sun_detected_in_image(tmp_path):
+    path, meta = photo("stanford")
+    try:
+        r = estimate_turbidity(path, EstimateOptions())
+    except KasumiEstimationError:
+        return
+    assert r["sun_source"] == "image"
+    sx, sy = meta["sun_pixel"]
+    assert math.hypot(r["sun_pixel"][0] - sx, r["sun_pixel"][1] - sy) < 40  # metadata pixel is approximate
+    check_plausible_or_refused(path, EstimateOptions(), tmp_path)
+
+
+def test_stanford_geo_time_reports_disagreement(tmp_path):
+    """Place and time (PDT per the metadata) plus a detected sun: the
+    disagreement (the camera's unknown north offset) is reported."""
+    path, meta = photo("stanford")
+    loc = meta["location_approx"]
+    opts = EstimateOptions(latitude=loc["lat"], longitude=loc["lon"], time="2017-05-20T08:00:00-07:00")
+    try:
+        r = estimate_turbidity(path, opts)
+    except KasumiEstimationError:
+        return
+    assert r["sun_source"] == "geo"
+    assert r["sun_zenith_deg"] == pytest.approx(90 - 22.7, abs=0.5)  # metadata: NOAA elevation 22.7 deg
+    assert "sun_disagreement_deg" in r
+
+
+def test_uceeb_partly_cloudy(tmp_path):
+    path, meta = photo("uceeb")
+    r = check_plausible_or_refused(path, EstimateOptions(sun_pixel=(415.0, 1235.0)), tmp_path)
+    if r is not None:
+        assert r["inlier_fraction"] < 0.8  # cumulus clouds are rejected
+
+
+def test_uceeb_without_sun(tmp_path):
+    """The sun is hidden in a saturated cloud: refuse (no sun) or, if some sun
+    is found, still a plausible answer."""
+    path, _ = photo("uceeb")
+    try:
+        check_plausible_or_refused(path, EstimateOptions(), tmp_path)
+    except KasumiInputError as exc:  # pragma: no cover - the photo is readable
+        pytest.fail(str(exc))
