@@ -35,9 +35,10 @@ Depth is not anti-aliased: a partially covered silhouette pixel (0 < alpha < 1)
 holds either the object's depth or the background's 1e10. With 1e10 it would
 get Gamma = 0 and turn into pure airlight (a bright or dark rim). Kasumi gives
 every partially covered pixel, and every covered pixel without a valid depth
-(NaN, negative, background), the **smallest finite distance in its 3x3
-neighbourhood** (a min filter, i.e. the nearest covered neighbour's distance,
-repeated up to :data:`EDGE_RADIUS` times). Covered pixels that still have no
+(NaN, negative, background), the **smallest finite planar depth in its 3x3
+neighbourhood** (a min filter, i.e. the nearest covered neighbour; 5x5 when
+the 3x3 window has none, up to :data:`EDGE_RADIUS`), converted to a distance
+along the edge pixel's own ray. Covered pixels that still have no
 distance after that are counted and left infinitely far.
 """
 
@@ -124,17 +125,22 @@ def _invalid_to_inf(s: np.ndarray) -> np.ndarray:
     return s
 
 
-def fix_edge_distances(distance: np.ndarray, alpha, radius: int = EDGE_RADIUS):
+def fix_edge_distances(distance: np.ndarray, alpha, radius: int = EDGE_RADIUS, factor=None):
     """Give partially covered pixels the nearest covered neighbour's distance.
 
     Parameters
     ----------
     distance : ndarray (H, W) float32
-        Metres, inf for no hit (modified copy returned).
+        Metres, inf for no hit (a modified copy is returned).
     alpha : ndarray (H, W)
         Coverage in [0, 1].
     radius : int
-        Passes of the 3x3 min filter.
+        Largest window half-width tried (3x3 first, then 5x5, ...).
+    factor : ndarray (H, W), optional
+        The ray-length factor the distances were made with. The min filter
+        then runs on planar depth (distance / factor) and the result is scaled
+        by the edge pixel's own factor: a flat-fronted object keeps its exact
+        radial distance at the silhouette.
 
     Returns
     -------
@@ -155,16 +161,24 @@ def fix_edge_distances(distance: np.ndarray, alpha, radius: int = EDGE_RADIUS):
     if not need.any():
         return s, stats
     kernel = np.ones((3, 3), np.uint8)
-    # Only rows that need it: a min filter over the whole frame is wasted work.
+    # Only the rows that need it: a min filter over the whole frame is wasted work.
     rows = np.nonzero(need.any(axis=1))[0]
     r0, r1 = max(int(rows[0]) - radius - 1, 0), min(int(rows[-1]) + radius + 2, s.shape[0])
     sub = s[r0:r1]
+    fac = None if factor is None else np.asarray(factor, dtype=np.float32)[r0:r1]
     src = np.where(np.isfinite(sub), sub, np.float32(np.inf)).astype(np.float32)
+    if fac is not None:
+        src = src / fac
+    fill = np.full_like(src, np.inf)
     m = src
     for _ in range(max(int(radius), 1)):
         m = cv2.erode(m, kernel, borderType=cv2.BORDER_REPLICATE)
+        # the smallest window that finds a distance wins
+        np.copyto(fill, m, where=~np.isfinite(fill))
+    if fac is not None:
+        fill *= fac
     sub_need = need[r0:r1]
-    sub[sub_need] = np.minimum(sub[sub_need], m[sub_need])
+    sub[sub_need] = np.minimum(sub[sub_need], fill[sub_need])
     stats["pixels_without_depth"] = int(np.count_nonzero(covered & ~np.isfinite(s)))
     return s, stats
 
@@ -181,6 +195,7 @@ def prepare_distance(pass_values, view: CameraView | None = None, *, alpha=None,
     """
     v = _as_plane(pass_values, kind)
     notes = []
+    factor = None
     h, w = v.shape
     if view is not None and (view.width, view.height) != (w, h):
         raise KasumiInputError(
@@ -198,7 +213,8 @@ def prepare_distance(pass_values, view: CameraView | None = None, *, alpha=None,
             notes.append("no view: planar depth used as distance (pass --view for the exact ray length)")
             s = v.copy()
         else:
-            s = v * ray_length_factor(view)
+            factor = ray_length_factor(view)
+            s = v * factor
         with np.errstate(invalid="ignore"):
             s[v >= BACKGROUND_DEPTH] = np.inf
         if unit != 1.0:
@@ -217,7 +233,7 @@ def prepare_distance(pass_values, view: CameraView | None = None, *, alpha=None,
     s = _invalid_to_inf(s.astype(np.float32, copy=False))
     stats = {"invalid_depth_pixels": n_invalid, "edge_pixels": 0, "pixels_without_depth": 0, "notes": notes}
     if alpha is not None:
-        s, st = fix_edge_distances(s, alpha)
+        s, st = fix_edge_distances(s, alpha, factor=factor)
         stats.update(st)
     if n_invalid:
         notes.append(f"{n_invalid} pixels had NaN or negative {kind}; treated as no hit (edge-filled where covered)")
