@@ -234,9 +234,6 @@ def resolve_camera(img, options: EstimateOptions):
         cx, cy = (float(v) for v in options.center)
         r = float(options.radius)
     else:
-        valid = img.rgb[~img.invalid] if img.invalid.any() else img.rgb
-        if valid.size == 0:
-            raise KasumiInputError("every pixel is NaN, infinite or negative; this is not a usable sky image")
         (dcx, dcy, dr), det = detect_image_circle(img.rgb, return_details=True)
         cx, cy = (float(v) for v in options.center) if options.center is not None else (dcx, dcy)
         r = float(options.radius) if options.radius is not None else dr
@@ -482,7 +479,7 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
     ch = S.chroma[use]
     # a clear sky always has a luminance gradient (aureole, horizon): compare the spreads
     spread = float(np.subtract(*np.percentile(l, [95, 5])))
-    model_spreads = [float(np.subtract(*np.percentile(log_luminance_model(t, th, ga), [95, 5]))) for t in np.linspace(lo, hi, 12)]
+    model_spreads = [float(np.subtract(*np.percentile(log_luminance_model(t, th, ga), [95, 5]))) for t in np.geomspace(lo, hi, 5)]
     if spread < 0.25 * min(model_spreads):
         raise KasumiEstimationError(
             f"the sky is nearly uniform (luminance spread {spread:.3f} vs >= {min(model_spreads):.3f} for any clear sky): "

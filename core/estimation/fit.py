@@ -222,7 +222,7 @@ def _jackknife_sigma(T, l, theta, gamma, blocks, h=1e-4) -> float:
     return float(np.sqrt((k - 1) / k * np.sum((ests - ests.mean()) ** 2)))
 
 
-def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None) -> FitResult:
+def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, table=None, quick: bool = False) -> FitResult:
     """Fit T in [lo, hi] to log luminances ``l`` at (theta, gamma).
 
     A coarse scan over a geometric grid picks the start, scipy's
@@ -237,6 +237,14 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None) -> 
         Allowed turbidity range (the model's valid range within [1, 20]).
     blocks : ndarray of int, optional
         Spatial block label per sample for the jackknife uncertainty.
+    grid, table : ndarray, optional
+        The coarse-scan T grid and, to skip recomputing it, the model's log
+        luminance on it, ``log_luminance_model(grid[:, None], theta, gamma)``.
+    quick : bool
+        Refine the coarse minimum by a parabola through the three grid
+        points around it instead of running LM, and skip the uncertainty
+        (for RANSAC's intermediate refits and the split-half checks; the
+        reported estimate always comes from LM).
 
     Examples
     --------
@@ -252,12 +260,27 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None) -> 
     n = len(l)
     if grid is None:
         grid = turbidity_grid(lo, hi)
-    cost = coarse_scan(grid, l, theta, gamma)
+    if table is None:
+        cost = coarse_scan(grid, l, theta, gamma)
+    else:
+        u = l[None, :] - table
+        u = u - u.mean(axis=1, keepdims=True)
+        cost = np.sum(u * u, axis=1)
     i0 = int(np.argmin(cost))
     T0 = float(grid[i0])
 
     def fun(p):
         return projected_residual(p[0], l, theta, gamma)
+
+    if quick:
+        T = T0
+        if 0 < i0 < len(grid) - 1:
+            x = np.log(grid[i0 - 1 : i0 + 2])
+            c2, c1, _ = np.polyfit(x - x[1], cost[i0 - 1 : i0 + 2], 2)
+            if c2 > 0:
+                T = float(np.exp(x[1] + np.clip(-c1 / (2 * c2), x[0] - x[1], x[2] - x[1])))
+        r = fun([T])
+        return FitResult(T, float("nan"), float("nan"), float("nan"), float(np.sqrt(np.mean(r * r))), None, None, 0, T0)
 
     span = hi - lo
     try:
@@ -300,7 +323,7 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None) -> 
     return FitResult(T, sigma, sig_gn, sig_jk, float(np.sqrt(np.mean(r * r))), at_bound, second, nfev, T0)
 
 
-def _with_split_sigma(fit: FitResult, l, theta, gamma, lo, hi, grid, min_half: int = 30) -> FitResult:
+def _with_split_sigma(fit: FitResult, l, theta, gamma, lo, hi, grid, table=None, min_half: int = 30) -> FitResult:
     """Add a model-consistency term to the uncertainty.
 
     The inliers are split in halves near/far from the sun and high/low in
@@ -314,8 +337,8 @@ def _with_split_sigma(fit: FitResult, l, theta, gamma, lo, hi, grid, min_half: i
         med = np.median(key)
         a, b = key <= med, key > med
         if a.sum() >= min_half and b.sum() >= min_half:
-            ta = fit_lm(l[a], theta[a], gamma[a], lo, hi, grid=grid).turbidity
-            tb = fit_lm(l[b], theta[b], gamma[b], lo, hi, grid=grid).turbidity
+            ta = fit_lm(l[a], theta[a], gamma[a], lo, hi, grid=grid, table=None if table is None else table[:, a], quick=True).turbidity
+            tb = fit_lm(l[b], theta[b], gamma[b], lo, hi, grid=grid, table=None if table is None else table[:, b], quick=True).turbidity
             diffs.append(abs(ta - tb))
     if not diffs:
         return fit
@@ -463,7 +486,7 @@ def ransac(
     for _ in range(refinements):
         if inliers.sum() < 5:
             break
-        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid)
+        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], quick=True)
         T = fit.turbidity
         u = l - log_luminance_model(T, theta, gamma)
         resid = u - u[inliers].mean()
@@ -485,6 +508,6 @@ def ransac(
             break
         inliers = new
     if inliers.sum() >= 5:
-        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, blocks=None if blocks is None else blocks[inliers])
-        fit = _with_split_sigma(fit, l[inliers], theta[inliers], gamma[inliers], lo, hi, grid)
+        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], blocks=None if blocks is None else blocks[inliers])
+        fit = _with_split_sigma(fit, l[inliers], theta[inliers], gamma[inliers], lo, hi, grid, Mt[:, inliers])
     return RansacResult(inliers, T_h, it, int(min(required, 10**9)), tolL, tolC, resid, cres, fit)

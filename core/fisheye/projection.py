@@ -255,7 +255,7 @@ def fit_circle(x, y) -> tuple[float, float, float]:
     return float(cx + mx), float(cy + my), float(r)
 
 
-def _circle_ransac(x, y, tol: float, trials: int = 400, seed: int = 0):
+def _circle_ransac(x, y, tol: float, trials: int = 250, seed: int = 0):
     """Best 3-point circle by inlier count (vectorised RANSAC)."""
     rng = np.random.default_rng(seed)
     n = len(x)
@@ -323,11 +323,17 @@ def detect_image_circle(image, *, return_details: bool = False):
 
     rgb = getattr(image, "rgb", image)
     arr = np.asarray(rgb, dtype=np.float32)
-    lum = arr if arr.ndim == 2 else arr[..., 0] * 0.2126 + arr[..., 1] * 0.7152 + arr[..., 2] * 0.0722
-    lum = np.nan_to_num(lum, nan=0.0, posinf=0.0, neginf=0.0)
-    H, W = lum.shape
+    H, W = arr.shape[:2]
     scale = max(1, int(np.ceil(max(H, W) / 512)))
-    small = cv2.resize(lum, (max(1, W // scale), max(1, H // scale)), interpolation=cv2.INTER_AREA) if scale > 1 else lum
+
+    def luminance(a):
+        y = a if a.ndim == 2 else a[..., 0] * 0.2126 + a[..., 1] * 0.7152 + a[..., 2] * 0.0722
+        return np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
+
+    # a strided grid: the full image is never filtered (speed); the opening
+    # below removes the isolated noisy pixels this lets through
+    small = luminance(arr[scale // 2 :: scale, scale // 2 :: scale]) if scale > 1 else luminance(arr)
+    small = np.ascontiguousarray(small, dtype=np.float32)
     sh, sw = small.shape
     dark, bright = np.percentile(small, [1, 60])
     fail = KasumiInputError(
@@ -352,10 +358,10 @@ def detect_image_circle(image, *, return_details: bool = False):
     if len(pts) < 20 or stats[big, cv2.CC_STAT_AREA] < 0.05 * sh * sw:
         raise fail
     # a point of the small grid covers scale x scale full-resolution pixels
-    fx = (pts[:, 0] + 0.5) * scale - 0.5
-    fy = (pts[:, 1] + 0.5) * scale - 0.5
-    if len(fx) > 1500:  # the RANSAC cost grows with the outline length
-        sel = np.linspace(0, len(fx) - 1, 1500).astype(int)
+    fx = pts[:, 0] * scale + scale // 2
+    fy = pts[:, 1] * scale + scale // 2
+    if len(fx) > 600:  # the RANSAC cost grows with the outline length
+        sel = np.linspace(0, len(fx) - 1, 600).astype(int)
         fx, fy = fx[sel], fy[sel]
     cx, cy, r, keep = _robust_circle(fx, fy, tol=1.5 * scale)
     if not (np.isfinite(r) and r > 0.05 * min(H, W)):
@@ -372,7 +378,8 @@ def detect_image_circle(image, *, return_details: bool = False):
     if valid_ray.any():
         xs = px[valid_ray].astype(np.float32)
         ys = py[valid_ray].astype(np.float32)
-        prof = cv2.remap(lum, xs, ys, cv2.INTER_LINEAR)
+        src = arr if arr.ndim == 2 or arr.shape[2] in (1, 3, 4) else arr[..., :3]
+        prof = luminance(cv2.remap(np.ascontiguousarray(src), xs, ys, cv2.INTER_LINEAR))
         m = len(steps)
         inner = np.median(prof[:, : m // 5], axis=1)
         outer = np.median(prof[:, -m // 5 :], axis=1)

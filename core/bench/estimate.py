@@ -1,0 +1,262 @@
+"""
+``kasumi bench estimate``: run time against turbidity error
+===========================================================
+
+Sweeps the sample count and the RANSAC effort (iteration cap) of
+:func:`core.estimation.estimate_turbidity` on 2048 x 2048 fisheye skies
+(model skies, clear and with procedural clouds), and reports the median
+time per estimate (decoding excluded, reported separately for EXR and JPEG)
+against the turbidity error. Writes ``bench_estimate.csv`` and
+``bench_estimate.png`` (drawn with OpenCV).
+
+- :func:`add_parser`: registers the benchmark.
+- :func:`run_benchmark`: the sweep (returns a dict).
+- :func:`synthetic_clouds`: the cloud layer used (thresholded fractal noise).
+
+The baseline is the default configuration (600 samples, 1000 iterations),
+measured in the same run.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_parser", "run_benchmark", "synthetic_clouds", "DEFAULT_SAMPLES", "DEFAULT_EFFORTS"]
+
+DEFAULT_SAMPLES = (150, 300, 600, 1200, 2400)
+"""Sample counts swept."""
+
+DEFAULT_EFFORTS = (64, 256, 1000)
+"""RANSAC iteration caps swept (the adaptive stop usually ends earlier)."""
+
+
+def synthetic_clouds(rgb: np.ndarray, cover: float, seed: int = 0) -> np.ndarray:
+    """Composite a neutral white/grey cloud layer over ``cover`` of the frame.
+
+    Multi-octave value noise, thresholded at the (1 - cover) quantile with a
+    soft edge; cloud brightness 1-3x the median sky.
+    """
+    import cv2  # noqa: PLC0415
+
+    H, W = rgb.shape[:2]
+    rng = np.random.default_rng(seed)
+    n = np.zeros((H, W), np.float32)
+    amp = 1.0
+    for o in range(5):
+        g = 4 * 2**o
+        n += amp * cv2.resize(rng.random((g, g)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC)
+        amp *= 0.5
+    lit = rgb.sum(axis=2) > 0
+    thr = np.quantile(n[lit], 1.0 - cover)
+    alpha = np.clip((n - thr) / (0.05 * (n.max() - n.min())) + 0.5, 0, 1)[..., None] * lit[..., None]
+    lum = rgb @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    level = float(np.median(lum[lit])) * (1.0 + 2.0 * (n - n.min()) / (n.max() - n.min()))
+    return (rgb * (1 - alpha) + level[..., None] * alpha).astype(np.float32)
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("estimate", help="sample count and RANSAC effort against run time and T error")
+    p.add_argument("--size", type=int, default=2048, help="sky image size in pixels (default 2048)")
+    p.add_argument("--samples", type=int, nargs="+", default=list(DEFAULT_SAMPLES))
+    p.add_argument("--efforts", type=int, nargs="+", default=list(DEFAULT_EFFORTS), help="RANSAC iteration caps")
+    p.add_argument("--turbidities", type=float, nargs="+", default=[2.0, 4.0, 8.0])
+    p.add_argument("--cover", type=float, default=0.3, help="cloud cover of the cloudy skies (default 0.3)")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--given-circle", action="store_true", help="pass --center/--radius instead of detecting the circle")
+    p.add_argument("--out", default="out/bench", help="folder for the CSV and PNG (default out/bench)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_run, summary=_summary)
+
+
+def _run(args):
+    return run_benchmark(
+        size=args.size,
+        samples=args.samples,
+        efforts=args.efforts,
+        turbidities=args.turbidities,
+        cover=args.cover,
+        repeats=args.repeats,
+        given_circle=args.given_circle,
+        out=args.out,
+    )
+
+
+def _time_decode(rgb, repeats):
+    import cv2  # noqa: PLC0415
+
+    from ..io.images import read_image, write_exr  # noqa: PLC0415
+
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        exr = Path(d) / "sky.exr"
+        write_exr(exr, rgb, half=True)
+        x = np.clip(rgb / float(np.percentile(rgb, 99.5)), 0, 1)
+        enc = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+        jpg = Path(d) / "sky.jpg"
+        jpg.write_bytes(cv2.imencode(".jpg", np.rint(enc[..., ::-1] * 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes())
+        for name, path in (("exr_half", exr), ("jpeg_q90", jpg)):
+            ts = []
+            for _ in range(max(1, repeats)):
+                t = time.perf_counter()
+                read_image(path)
+                ts.append(time.perf_counter() - t)
+            out[name] = statistics.median(ts)
+    return out
+
+
+def run_benchmark(
+    *,
+    size: int = 2048,
+    samples=DEFAULT_SAMPLES,
+    efforts=DEFAULT_EFFORTS,
+    turbidities=(2.0, 4.0, 8.0),
+    cover: float = 0.3,
+    repeats: int = 3,
+    given_circle: bool = False,
+    out: str = "out/bench",
+) -> dict:
+    """Run the sweep; returns ``{"rows": [...], "decode_seconds": {...}, "csv": path, "png": path}``."""
+    from ..errors import KasumiError, KasumiInputError  # noqa: PLC0415
+    from ..estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
+    from ..fisheye import FisheyeCamera  # noqa: PLC0415
+    from ..io.images import SkyImage  # noqa: PLC0415
+    from ..sky import render_fisheye_sky  # noqa: PLC0415
+
+    if not (64 <= size <= 8192):
+        raise KasumiInputError("--size must be between 64 and 8192")
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    cam = FisheyeCamera.centered(size, size)
+    sun = (50.0, 135.0)
+    skies = []
+    for k, T in enumerate(turbidities):
+        rgb = render_fisheye_sky(cam, T, math.radians(sun[0]), math.radians(sun[1]), luminance_scale=0.06)
+        for cloudy in (False, True):
+            img = synthetic_clouds(rgb, cover, seed=k) if cloudy else rgb
+            z = np.zeros(img.shape[:2], bool)
+            skies.append((T, cloudy, SkyImage(img, z, z.copy(), None, "<bench>", True, 32, 3)))
+    decode = _time_decode(skies[0][2].rgb, repeats)
+    rows = []
+    for n in samples:
+        for eff in efforts:
+            times, errs, fails = [], [], 0
+            for T, cloudy, img in skies:
+                opts = EstimateOptions(sun_zenith_deg=sun[0], sun_azimuth_deg=sun[1], samples=int(n), ransac_max_iterations=int(eff))
+                if given_circle:
+                    opts.center, opts.radius = (cam.cx, cam.cy), cam.radius
+                for r in range(repeats):
+                    opts.seed = r
+                    try:
+                        res = estimate_turbidity(img, opts)
+                    except KasumiError:
+                        fails += 1
+                        continue
+                    times.append(res["estimate_seconds"])
+                    errs.append(abs(res["turbidity"] - T))
+            rows.append(
+                {
+                    "samples": int(n),
+                    "ransac_max_iterations": int(eff),
+                    "median_ms": 1000 * statistics.median(times) if times else float("nan"),
+                    "p90_ms": 1000 * float(np.percentile(times, 90)) if times else float("nan"),
+                    "median_abs_dT": statistics.median(errs) if errs else float("nan"),
+                    "max_abs_dT": max(errs) if errs else float("nan"),
+                    "failures": fails,
+                    "baseline": int(n) == 600 and int(eff) == 1000,
+                }
+            )
+    csv = outdir / "bench_estimate.csv"
+    keys = list(rows[0].keys())
+    lines = [",".join(keys)] + [",".join(f"{r[k]:.6g}" if isinstance(r[k], float) else str(r[k]) for k in keys) for r in rows]
+    from ..io.images import write_bytes_atomic  # noqa: PLC0415
+
+    write_bytes_atomic(csv, ("\n".join(lines) + "\n").encode())
+    png = _plot(rows, outdir / "bench_estimate.png", size, decode)
+    return {
+        "size": size,
+        "skies": [{"turbidity": T, "cloudy": c} for T, c, _ in skies],
+        "cloud_cover": cover,
+        "circle": "given" if given_circle else "detected",
+        "decode_seconds": decode,
+        "rows": rows,
+        "csv": str(csv),
+        "png": str(png),
+    }
+
+
+def _plot(rows, path, size, decode):
+    import cv2  # noqa: PLC0415
+
+    from ..io.images import write_png  # noqa: PLC0415
+
+    W, H, m = 760, 520, 70
+    img = np.full((H, W, 3), 255, np.uint8)
+    t = np.array([r["median_ms"] for r in rows])
+    e = np.array([max(r["median_abs_dT"], 1e-5) for r in rows])
+    ok = np.isfinite(t) & np.isfinite(e)
+    if not ok.any():
+        return write_png(path, img, encode_srgb=False)
+    tmax = float(np.nanmax(t[ok])) * 1.1
+    le = np.log10(e[ok])
+    lo, hi = math.floor(le.min()), math.ceil(le.max() + 1e-9)
+    hi = max(hi, lo + 1)
+
+    def xy(tt, ee):
+        x = m + (W - 2 * m) * tt / tmax
+        y = H - m - (H - 2 * m) * (math.log10(max(ee, 1e-5)) - lo) / (hi - lo)
+        return int(round(x)), int(round(y))
+
+    cv2.rectangle(img, (m, m), (W - m, H - m), (0, 0, 0), 1)
+    for k in range(lo, hi + 1):
+        _, y = xy(0, 10.0**k)
+        cv2.line(img, (m - 4, y), (m, y), (0, 0, 0), 1)
+        cv2.putText(img, f"1e{k}", (8, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for k in range(6):
+        tt = tmax * k / 5
+        x, _ = xy(tt, 10.0**lo)
+        cv2.line(img, (x, H - m), (x, H - m + 4), (0, 0, 0), 1)
+        cv2.putText(img, f"{tt:.0f}", (x - 10, H - m + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    x30, _ = xy(30.0, 10.0**lo)
+    if x30 < W - m:
+        cv2.line(img, (x30, m), (x30, H - m), (0, 160, 0), 1)
+        cv2.putText(img, "30 ms goal", (x30 + 4, m + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 130, 0), 1, cv2.LINE_AA)
+    palette = [(200, 60, 40), (40, 120, 200), (40, 170, 60), (150, 60, 170), (30, 30, 30)]
+    efforts = sorted({r["ransac_max_iterations"] for r in rows})
+    for r in rows:
+        if not (np.isfinite(r["median_ms"]) and np.isfinite(r["median_abs_dT"])):
+            continue
+        c = palette[efforts.index(r["ransac_max_iterations"]) % len(palette)]
+        p = xy(r["median_ms"], r["median_abs_dT"])
+        cv2.circle(img, p, 6 if r["baseline"] else 4, c, -1 if not r["baseline"] else 2, cv2.LINE_AA)
+        cv2.putText(img, str(r["samples"]), (p[0] + 6, p[1] - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35, c, 1, cv2.LINE_AA)
+    for i, eff in enumerate(efforts):
+        c = palette[i % len(palette)]
+        cv2.circle(img, (W - m - 150, m + 16 + 16 * i), 4, c, -1)
+        cv2.putText(img, f"RANSAC cap {eff}", (W - m - 140, m + 20 + 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.4, c, 1, cv2.LINE_AA)
+    cv2.putText(img, f"kasumi bench estimate: {size}x{size} skies, median time per estimate (ms) vs median |dT|", (m, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    dec = ", ".join(f"{k} {1000 * v:.0f} ms" for k, v in decode.items())
+    cv2.putText(img, f"labels: sample count; ring: baseline (600, 1000). decode (not included): {dec}", (m, 50), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (60, 60, 60), 1, cv2.LINE_AA)
+    cv2.putText(img, "time per estimate (ms)", (W // 2 - 70, H - 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return write_png(path, img[..., ::-1].copy(), encode_srgb=False)
+
+
+def _summary(r: dict) -> str:
+    lines = [
+        f"kasumi bench estimate: {r['size']}x{r['size']} skies ({len(r['skies'])}: clear and {100 * r['cloud_cover']:.0f} % cloud), circle {r['circle']}",
+        "decode (not in the times below): " + ", ".join(f"{k} {1000 * v:.1f} ms" for k, v in r["decode_seconds"].items()),
+        f"{'samples':>8} {'ransac cap':>10} {'median ms':>10} {'p90 ms':>8} {'median |dT|':>12} {'max |dT|':>9} {'fail':>5}",
+    ]
+    for row in r["rows"]:
+        mark = "  <- baseline" if row["baseline"] else ""
+        lines.append(
+            f"{row['samples']:>8} {row['ransac_max_iterations']:>10} {row['median_ms']:>10.1f} {row['p90_ms']:>8.1f} "
+            f"{row['median_abs_dT']:>12.5f} {row['max_abs_dT']:>9.5f} {row['failures']:>5}{mark}"
+        )
+    lines.append(f"csv: {r['csv']}  plot: {r['png']}")
+    return "\n".join(lines)
