@@ -133,8 +133,10 @@ def sky_reference_from_background(rgb, view: CameraView, *, unusable=None, sky_m
 
     In every column the sky is the run of pixels from the top of the image
     that are above the horizon, usable (not saturated or invalid) and
-    sky-like: luminance within a factor 2 of the column's top and no step
-    above 20 % between neighbouring rows (a skyline is a sharp edge). The
+    sky-like: the column's top is at least 40 % as bright as the brightest
+    tops (90th percentile; a tower reaching the frame edge is not sky), the
+    luminance stays within a factor 2 of the column's top and no step
+    exceeds 20-25 % between neighbouring rows (a skyline is a sharp edge). The
     reference is the mean of a few rows just above where that run ends (the
     sky closest to the horizon), smoothed over neighbouring columns; columns
     without sky borrow from their neighbours.
@@ -178,8 +180,16 @@ def sky_reference_from_background(rgb, view: CameraView, *, unusable=None, sky_m
         skylike = ok & m
     else:
         top_rows = max(3, h // 100)
-        ytop = np.nanmedian(np.where(ok[:top_rows], y[:top_rows], np.nan), axis=0)
+        import warnings  # noqa: PLC0415
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ytop = np.nanmedian(np.where(ok[:top_rows], y[:top_rows], np.nan), axis=0)
+            # Sky is the bright part of the frame top: a column whose top is far darker
+            # than the brightest tops (a tower, a tree reaching the frame edge) has no sky.
+            bright = np.nanpercentile(ytop, 90) if np.isfinite(ytop).any() else np.nan
         with np.errstate(invalid="ignore", divide="ignore"):
+            ytop = np.where(ytop >= 0.4 * bright, ytop, np.nan)
             rel = y / ytop[None, :]
             step = np.ones_like(y)
             step[1:] = y[1:] / np.maximum(y[:-1], 1e-30)

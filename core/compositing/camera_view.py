@@ -245,7 +245,7 @@ def ray_length_factor(view: CameraView, dtype=np.float32) -> np.ndarray:
     Examples
     --------
     >>> v = CameraView(width=3, height=1, focal_mm=18.0, sensor_width_mm=36.0)
-    >>> np.round(ray_length_factor(v), 4).tolist()  # 90 degree horizontal FOV
+    >>> np.round(ray_length_factor(v).astype(float), 4).tolist()  # 90 degree horizontal FOV
     [[1.2019, 1.0, 1.2019]]
     """
     x, y = camera_rays(view)

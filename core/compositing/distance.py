@@ -101,7 +101,7 @@ def ray_distance_from_depth(depth, view: CameraView | None = None, *, alpha=None
     Examples
     --------
     >>> v = CameraView(width=3, height=1, focal_mm=18.0, sensor_width_mm=36.0)
-    >>> np.round(ray_distance_from_depth(np.array([[10.0, 10.0, 1e10]]), v), 3).tolist()
+    >>> np.round(ray_distance_from_depth(np.array([[10.0, 10.0, 1e10]]), v).astype(float), 3).tolist()
     [[12.019, 10.0, inf]]
     """
     return prepare_distance(depth, view, alpha=alpha, kind="depth")[0]

@@ -64,7 +64,8 @@ def _render_planes(path, depth_path=None):
                 raise KasumiInputError(f"{depth_path}: no depth channel (expected Z, Depth.Z, V or a single channel)")
         dpass = dch[name]
     else:
-        name = exr_find_channel(channels, "Depth.Z", "Z", "Depth.V")
+        # "Z" only as a plain channel name: a bare suffix match would also find "Mist.Z".
+        name = exr_find_channel(channels, "Depth.Z", "Depth.V") or ("Z" if "Z" in channels else None)
         if name is None:
             name = exr_find_channel(channels, "Mist.Z", "Mist.V")
             kind = "mist"
