@@ -130,7 +130,7 @@ def alpha_over(fg_rgba_premult, background_rgb) -> np.ndarray:
 
     Examples
     --------
-    >>> np.round(alpha_over(np.array([[[0.2, 0.2, 0.2, 0.5]]]), np.array([[[1.0, 0.0, 0.0]]])), 6).astype(float).tolist()
+    >>> np.round(alpha_over(np.array([[[0.2, 0.2, 0.2, 0.5]]]), np.array([[[1.0, 0.0, 0.0]]])).astype(float), 6).tolist()
     [[[0.7, 0.2, 0.2]]]
     """
     fg = _check_rgba(fg_rgba_premult).astype(np.float32, copy=False)
