@@ -1,0 +1,137 @@
+"""
+Load the repository's Kasumi as a Blender extension without building a zip
+==========================================================================
+
+The extension package is ``kasumi/`` holding ``blender_manifest.toml``,
+``__init__.py`` (``addon/extension_init.py``), ``addon/`` and ``core/``.
+:func:`stage` lays that out with symlinks (copies where links fail) in a
+folder; :func:`load` registers the folder as a local extension repository and
+enables ``bl_ext.<module>.kasumi`` exactly as an installed extension would be
+(relative imports, ``__package__``). :func:`find_enabled` finds a Kasumi that
+is already installed and enabled, so pipelines prefer the user's install.
+
+This module must not import anything from the package: batch.py and the tests
+import it by file path before the package exists.
+
+Public: :data:`PACKAGE_ID`, :data:`DEV_REPO_MODULE`, :func:`repo_root`,
+:func:`stage`, :func:`load`, :func:`find_enabled`, :func:`ensure_kasumi`.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+
+__all__ = ["PACKAGE_ID", "DEV_REPO_MODULE", "repo_root", "stage", "load", "find_enabled", "ensure_kasumi"]
+
+PACKAGE_ID = "kasumi"
+"""The manifest's ``id``: the package is ``bl_ext.<repository module>.kasumi``."""
+
+DEV_REPO_MODULE = "kasumi_dev"
+"""Module name of the local extension repository used for the repo copy."""
+
+
+def repo_root() -> str:
+    """The repository root (the folder holding blender_manifest.toml)."""
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _place(src: str, dst: str) -> None:
+    if os.path.lexists(dst):
+        if os.path.islink(dst) or os.path.isfile(dst):
+            os.unlink(dst)
+        else:
+            shutil.rmtree(dst)
+    try:
+        os.symlink(src, dst, target_is_directory=os.path.isdir(src))
+    except OSError:  # no symlinks (Windows without developer mode): copy
+        if os.path.isdir(src):
+            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copy2(src, dst)
+
+
+def stage(directory: str | None = None, root: str | None = None) -> str:
+    """Lay out ``<directory>/kasumi/`` from the repository; returns ``directory``.
+
+    ``directory`` defaults to a fresh temporary folder.
+    """
+    root = root or repo_root()
+    directory = directory or tempfile.mkdtemp(prefix="kasumi_ext_")
+    pkg = os.path.join(directory, PACKAGE_ID)
+    os.makedirs(pkg, exist_ok=True)
+    _place(os.path.join(root, "blender_manifest.toml"), os.path.join(pkg, "blender_manifest.toml"))
+    _place(os.path.join(root, "addon", "extension_init.py"), os.path.join(pkg, "__init__.py"))
+    _place(os.path.join(root, "addon"), os.path.join(pkg, "addon"))
+    _place(os.path.join(root, "core"), os.path.join(pkg, "core"))
+    return directory
+
+
+def find_enabled():
+    """``(module_name, module)`` of an enabled Kasumi extension, or ``(None, None)``."""
+    import bpy  # noqa: PLC0415
+
+    for name in bpy.context.preferences.addons.keys():
+        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == PACKAGE_ID:
+            mod = sys.modules.get(name)
+            if mod is not None:
+                return name, mod
+    return None, None
+
+
+def _find_installed() -> str | None:
+    """Module name of an installed (not enabled) Kasumi extension, if any."""
+    import addon_utils  # noqa: PLC0415
+
+    for mod in addon_utils.modules(refresh=False):
+        name = mod.__name__
+        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == PACKAGE_ID and DEV_REPO_MODULE not in name:
+            return name
+    return None
+
+
+def load(directory: str, module: str = DEV_REPO_MODULE):
+    """Enable the staged package in ``directory`` as ``bl_ext.<module>.kasumi``.
+
+    Returns ``(module_name, module)``.
+    """
+    import addon_utils  # noqa: PLC0415
+    import bpy  # noqa: PLC0415
+
+    repos = bpy.context.preferences.extensions.repos
+    repo = next((r for r in repos if r.module == module), None)
+    if repo is None:
+        repo = repos.new(name=module, module=module, custom_directory=directory, source="USER")
+    elif os.path.abspath(repo.custom_directory) != os.path.abspath(directory):
+        repo.use_custom_directory = True
+        repo.custom_directory = directory
+    name = f"bl_ext.{module}.{PACKAGE_ID}"
+    mod = addon_utils.enable(name, default_set=True, handle_error=_raise)
+    if mod is None:
+        raise RuntimeError(f"could not enable {name} from {directory}")
+    return name, mod
+
+
+def _raise(exc):
+    raise exc
+
+
+def ensure_kasumi(prefer_installed: bool = True):
+    """An enabled Kasumi: the user's (if ``prefer_installed``) or the staged repo copy.
+
+    Returns ``(module_name, module)``.
+    """
+    if prefer_installed:
+        name, mod = find_enabled()
+        if mod is not None:
+            return name, mod
+        name = _find_installed()
+        if name is not None:
+            import addon_utils  # noqa: PLC0415
+
+            mod = addon_utils.enable(name, default_set=True)
+            if mod is not None:
+                return name, mod
+    return load(stage())

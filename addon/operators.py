@@ -1,0 +1,241 @@
+"""
+Kasumi operators
+================
+
+- :class:`KASUMI_OT_estimate_turbidity`: T from the sky photo. Interactive
+  runs estimate in a worker thread (the core is pure numpy and touches no
+  Blender data) and show progress in the status bar; background runs (batch,
+  tests) estimate synchronously. Failures become an error report and change
+  nothing.
+- :class:`KASUMI_OT_setup_compositor`: passes, maps and the
+  "Kasumi Aerial Perspective" nodes; safe to run again.
+- :class:`KASUMI_OT_recomposite`: re-run only the compositor (no render).
+- :class:`KASUMI_OT_show_diagnostics`: the last estimate's diagnostics image
+  in an Image Editor.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import bpy
+
+__all__ = ["CLASSES"]
+
+
+def _one_line(exc: BaseException) -> str:
+    s = str(exc)
+    return s.splitlines()[0] if s else type(exc).__name__
+
+
+def _status(context, text):
+    ws = getattr(context, "workspace", None)
+    if ws is not None:
+        try:
+            ws.status_text_set(text)
+        except (AttributeError, RuntimeError, TypeError):
+            pass
+
+
+class KASUMI_OT_estimate_turbidity(bpy.types.Operator):
+    """Estimate the atmospheric turbidity from the fisheye sky photo"""
+
+    bl_idname = "kasumi.estimate_turbidity"
+    bl_label = "Estimate Turbidity"
+    bl_options = {"REGISTER", "UNDO"}
+
+    _timer = None
+    _thread = None
+    _state = None
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        from ..core.errors import KasumiError  # noqa: PLC0415
+        from . import pipeline  # noqa: PLC0415
+
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+
+        def progress(fraction, message=""):
+            wm.progress_update(int(100 * min(max(float(fraction), 0.0), 1.0)))
+
+        try:
+            result = pipeline.estimate(context.scene, progress=progress)
+        except KasumiError as exc:
+            self.report({"ERROR"}, _one_line(exc))
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        self.report({"INFO"}, context.scene.kasumi.status or f"T = {result['turbidity']:.3f}")
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        from ..core.errors import KasumiError, KasumiInputError  # noqa: PLC0415
+        from . import pipeline  # noqa: PLC0415
+        from .properties import estimate_options_kwargs  # noqa: PLC0415
+
+        scene = context.scene
+        st = scene.kasumi
+        sky = pipeline.abspath(st.sky_path)
+        if not sky or not os.path.isfile(sky):
+            self.report({"ERROR"}, f"{sky or 'no sky photo'}: choose an existing sky photo in the Kasumi panel")
+            return {"CANCELLED"}
+        diag = os.path.join(pipeline.cache_paths(scene)["dir"], "diagnostics.png") if st.write_diagnostics else None
+        kwargs = estimate_options_kwargs(st, diag)
+        state = {"fraction": 0.0, "message": "starting", "result": None, "error": None}
+
+        def work():
+            try:
+                from ..core.estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
+
+                def progress(fraction, message=""):
+                    state["fraction"], state["message"] = float(fraction), str(message)
+
+                state["result"] = estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+            except KasumiError as exc:
+                state["error"] = exc
+            except Exception as exc:  # noqa: BLE001  (report, never a traceback)
+                state["error"] = KasumiInputError(f"estimation failed: {_one_line(exc)}")
+
+        self._state = state
+        self._diag = diag
+        self._thread = threading.Thread(target=work, daemon=True)
+        self._thread.start()
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        _status(context, "Kasumi: estimating turbidity…")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        st = self._state
+        wm = context.window_manager
+        wm.progress_update(int(100 * min(max(st["fraction"], 0.0), 1.0)))
+        _status(context, f"Kasumi: {st['message']} ({100 * st['fraction']:.0f}%)")
+        if self._thread.is_alive():
+            return {"RUNNING_MODAL"}
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        _status(context, None)
+        if st["error"] is not None:
+            self.report({"ERROR"}, _one_line(st["error"]))
+            return {"CANCELLED"}
+        self._store(context.scene, st["result"])
+        self.report({"INFO"}, context.scene.kasumi.status)
+        return {"FINISHED"}
+
+    def _store(self, scene, result):
+        s = scene.kasumi
+        s.turbidity_sigma = float(result.get("turbidity_sigma") or 0.0)
+        s.inlier_fraction = min(max(float(result.get("inlier_fraction") or 0.0), 0.0), 1.0)
+        s.sun_source = str(result.get("sun_source") or "")
+        s.diagnostics_path = self._diag if self._diag and os.path.isfile(self._diag) else ""
+        s.estimated = True
+        s.status = (f"T = {float(result['turbidity']):.3f} ± {s.turbidity_sigma:.3f}, "
+                    f"{100 * s.inlier_fraction:.0f}% inliers, sun from {s.sun_source}")
+        s.turbidity = min(max(float(result["turbidity"]), 1.0), 20.0)
+
+
+class KASUMI_OT_setup_compositor(bpy.types.Operator):
+    """Render the passes Kasumi needs once and build the aerial-perspective compositor nodes"""
+
+    bl_idname = "kasumi.setup_compositor"
+    bl_label = "Set Up Aerial Perspective"
+    bl_options = {"REGISTER", "UNDO"}
+
+    render: bpy.props.BoolProperty(
+        name="Render Passes", default=True,
+        description="Render Combined and Depth now (off: reuse the cached passes if there are any)",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        from ..core.errors import KasumiError  # noqa: PLC0415
+        from . import pipeline  # noqa: PLC0415
+
+        try:
+            pipeline.setup(context.scene, render=self.render)
+        except KasumiError as exc:
+            self.report({"ERROR"}, _one_line(exc))
+            return {"CANCELLED"}
+        self.report({"INFO"}, "Kasumi aerial perspective is set up; changing T re-runs only the compositor")
+        return {"FINISHED"}
+
+
+class KASUMI_OT_recomposite(bpy.types.Operator):
+    """Re-run only the compositor on the cached passes and write the result"""
+
+    bl_idname = "kasumi.recomposite"
+    bl_label = "Re-composite"
+
+    filepath: bpy.props.StringProperty(subtype="FILE_PATH", default="//kasumi_composite.png")
+
+    def execute(self, context):
+        from ..core.errors import KasumiError  # noqa: PLC0415
+        from . import pipeline  # noqa: PLC0415
+
+        try:
+            res = pipeline.recomposite(context.scene, self.filepath)
+        except KasumiError as exc:
+            self.report({"ERROR"}, _one_line(exc))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"wrote {res['output']} in {res['seconds']:.2f} s")
+        return {"FINISHED"}
+
+
+class KASUMI_OT_show_diagnostics(bpy.types.Operator):
+    """Show the last estimate's diagnostics image in an Image Editor"""
+
+    bl_idname = "kasumi.show_diagnostics"
+    bl_label = "Show Diagnostics"
+
+    @classmethod
+    def poll(cls, context):
+        s = getattr(context.scene, "kasumi", None)
+        return s is not None and bool(s.diagnostics_path)
+
+    def execute(self, context):
+        path = bpy.path.abspath(context.scene.kasumi.diagnostics_path)
+        if not os.path.isfile(path):
+            self.report({"ERROR"}, f"{path}: no diagnostics image; estimate the turbidity first")
+            return {"CANCELLED"}
+        img = next((im for im in bpy.data.images if bpy.path.abspath(im.filepath) == path), None)
+        if img is None:
+            img = bpy.data.images.load(path)
+            img.name = "Kasumi Diagnostics"
+        else:
+            img.reload()
+        area = None
+        screen = getattr(context, "screen", None)
+        if screen is not None:
+            area = next((a for a in screen.areas if a.type == "IMAGE_EDITOR"), None)
+            if area is None and context.window is not None:
+                # a new window with an Image Editor, leaving the user's layout alone
+                bpy.ops.wm.window_new()
+                win = context.window_manager.windows[-1]
+                area = win.screen.areas[0]
+                area.type = "IMAGE_EDITOR"
+        if area is not None:
+            area.spaces.active.image = img
+        self.report({"INFO"}, f"diagnostics: {path}")
+        return {"FINISHED"}
+
+
+CLASSES = (
+    KASUMI_OT_estimate_turbidity,
+    KASUMI_OT_setup_compositor,
+    KASUMI_OT_recomposite,
+    KASUMI_OT_show_diagnostics,
+)

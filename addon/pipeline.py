@@ -1,0 +1,346 @@
+"""
+Kasumi's Blender-side steps, callable from operators and batch scripts
+======================================================================
+
+Each step raises :class:`core.errors.KasumiError` subclasses with a one-line
+message; the operators turn them into reports, :mod:`addon.batch` into exit
+codes.
+
+- :func:`estimate`: run the core's turbidity estimator on ``scene.kasumi``'s
+  sky photo and store T, its uncertainty and the inlier fraction.
+- :func:`camera_view_dict`, :func:`camera_view`: the core's ``CameraView``
+  (intrinsics, camera-to-world matrix, unit scale) of the scene camera.
+- :func:`render_passes`: render Combined + Depth once into the cache
+  (multilayer EXR) and derive the ray-distance map with the core.
+- :func:`refresh_airlight`: the per-pixel airlight map (Eq. 4) for the current T.
+- :func:`setup`: passes, maps and the compositor nodes, idempotent.
+- :func:`recomposite`: re-run only the compositor and write the result.
+
+Public: the functions above and :func:`cache_paths`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+
+import bpy
+
+from ..core.errors import KasumiEstimationError, KasumiInputError
+from . import node_group
+
+__all__ = [
+    "abspath",
+    "cache_paths",
+    "camera_view_dict",
+    "camera_view",
+    "estimate",
+    "render_passes",
+    "refresh_airlight",
+    "setup",
+    "recomposite",
+    "configure_output",
+]
+
+
+def abspath(path: str) -> str:
+    """Absolute path of a Blender path (``//`` relative to the .blend)."""
+    return os.path.abspath(bpy.path.abspath(path)) if path else ""
+
+
+def _cache_dir(scene) -> str:
+    d = scene.kasumi.cache_dir or "//kasumi_cache/"
+    if d.startswith("//") and not bpy.data.filepath:
+        # unsaved file: "//" has no anchor, use a per-session temp folder
+        d = os.path.join(tempfile.gettempdir(), f"kasumi_cache_{os.getpid()}", bpy.path.clean_name(scene.name))
+    d = abspath(d)
+    os.makedirs(d, exist_ok=True)
+    return d
+
+
+def cache_paths(scene) -> dict:
+    """Files of the scene's cache: passes, distance, airlight, view JSON."""
+    d = _cache_dir(scene)
+    return {
+        "dir": d,
+        "render": os.path.join(d, "passes.exr"),
+        "distance": os.path.join(d, "distance.exr"),
+        "airlight": os.path.join(d, "airlight.exr"),
+        "view": os.path.join(d, "camera_view.json"),
+    }
+
+
+def _resolution(scene) -> tuple[int, int]:
+    r = scene.render
+    return (max(1, int(r.resolution_x * r.resolution_percentage / 100)),
+            max(1, int(r.resolution_y * r.resolution_percentage / 100)))
+
+
+def camera_view_dict(scene, camera=None) -> dict:
+    """The ``CameraView`` JSON of the scene camera (the ``--view`` file of ``kasumi composite``)."""
+    cam = camera or scene.camera
+    if cam is None or cam.type != "CAMERA":
+        raise KasumiInputError(f"scene {scene.name!r} has no camera; add one and make it the scene camera")
+    data = cam.data
+    if data.type != "PERSP":
+        raise KasumiInputError(f"camera {cam.name!r} is {data.type.lower()}; Kasumi needs a perspective camera")
+    w, h = _resolution(scene)
+    return {
+        "width": w,
+        "height": h,
+        "focal_mm": float(data.lens),
+        "sensor_width_mm": float(data.sensor_width),
+        "sensor_height_mm": float(data.sensor_height),
+        "sensor_fit": data.sensor_fit,
+        "shift_x": float(data.shift_x),
+        "shift_y": float(data.shift_y),
+        "matrix_world": [[float(v) for v in row] for row in cam.matrix_world],
+        "unit_scale": float(scene.unit_settings.scale_length or 1.0),
+    }
+
+
+def camera_view(scene, camera=None):
+    """``core.compositing.CameraView`` of the scene camera."""
+    from ..core.compositing import CameraView  # noqa: PLC0415
+
+    return CameraView(**camera_view_dict(scene, camera))
+
+
+def estimate(scene, progress=None) -> dict:
+    """Estimate T from ``scene.kasumi.sky_path``; on success store it in the scene.
+
+    Nothing in the scene changes when the core raises.
+    """
+    from ..core.estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
+    from .properties import estimate_options_kwargs  # noqa: PLC0415
+
+    st = scene.kasumi
+    sky = abspath(st.sky_path)
+    if not sky:
+        raise KasumiInputError("no sky photo: choose one in the Kasumi panel (Sky Photo)")
+    if not os.path.isfile(sky):
+        raise KasumiInputError(f"{sky}: sky photo not found")
+    diag = None
+    if st.write_diagnostics:
+        diag = os.path.join(cache_paths(scene)["dir"], "diagnostics.png")
+    opts = EstimateOptions(**estimate_options_kwargs(st, diag))
+    result = estimate_turbidity(sky, opts, progress=progress)
+    T = result.get("turbidity")
+    if T is None or not (1.0 <= float(T) <= 20.0):
+        raise KasumiEstimationError(f"the estimator returned no usable turbidity ({T!r})")
+    st.turbidity_sigma = float(result.get("turbidity_sigma") or 0.0)
+    st.inlier_fraction = min(max(float(result.get("inlier_fraction") or 0.0), 0.0), 1.0)
+    st.sun_source = str(result.get("sun_source") or "")
+    st.diagnostics_path = diag if diag and os.path.isfile(diag) else ""
+    st.estimated = True
+    st.status = (f"T = {float(T):.3f} ± {st.turbidity_sigma:.3f}, "
+                 f"{100 * st.inlier_fraction:.0f}% inliers, sun from {st.sun_source}")
+    st.turbidity = float(T)  # last: its update callback refreshes the node group
+    return result
+
+
+def _set_attr(obj, name, value, saved):
+    saved.append((obj, name, getattr(obj, name)))
+    setattr(obj, name, value)
+
+
+def render_passes(scene) -> dict:
+    """Render Combined + Depth to the cache and write the ray-distance map.
+
+    This is the only step that runs the render engine; every later T change
+    only re-runs the compositor on these files. The distance comes from the
+    core exactly as ``kasumi composite`` derives it (ray length, unit scale,
+    silhouette pixels given their covered neighbour's distance).
+    """
+    import numpy as np  # noqa: PLC0415
+
+    from ..core.compositing import load_render, prepare_distance  # noqa: PLC0415
+    from ..core.io.images import write_exr  # noqa: PLC0415
+
+    view = camera_view(scene)
+    paths = cache_paths(scene)
+    for vl in scene.view_layers:
+        vl.use_pass_z = True
+    scene.render.film_transparent = True
+    saved = []
+    r = scene.render
+    try:
+        _set_attr(r, "use_compositing", False, saved)
+        _set_attr(r, "use_sequencer", False, saved)
+        _set_attr(r, "filepath", paths["render"], saved)
+        _set_attr(r, "use_file_extension", False, saved)
+        if hasattr(r.image_settings, "media_type"):  # 5.0: multilayer is a media type
+            _set_attr(r.image_settings, "media_type", "MULTI_LAYER_IMAGE", saved)
+        _set_attr(r.image_settings, "file_format", "OPEN_EXR_MULTILAYER", saved)
+        _set_attr(r.image_settings, "color_depth", "32", saved)
+        _set_attr(r.image_settings, "exr_codec", "ZIP", saved)
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+    finally:
+        # the media type first (5.0): it decides which file formats are valid
+        saved.sort(key=lambda item: item[1] != "media_type")
+        for obj, name, value in saved[:1] + list(reversed(saved[1:])):
+            try:
+                setattr(obj, name, value)
+            except (TypeError, AttributeError):
+                pass
+    if not os.path.isfile(paths["render"]):
+        raise KasumiEstimationError(f"the pass render did not write {paths['render']}")
+    planes, dpass, kind, _notes = load_render(paths["render"])
+    dist, _stats = prepare_distance(dpass, view, alpha=planes[3], kind=kind)
+    # background rays are infinite; the compositor's float maths wants a
+    # finite "very far" (exp(-r*s) is exactly 0 either way)
+    dist = np.nan_to_num(dist, nan=1e30, posinf=1e30, neginf=0.0).astype(np.float32)
+    write_exr(paths["distance"], {"R": dist, "G": dist, "B": dist})
+    view.to_json(paths["view"])
+    return paths
+
+
+_photo_cache: dict = {}
+
+
+def _read_photo(path: str):
+    """(rgb, unusable) of a photo, cached by path and modification time."""
+    from ..core.io.images import read_image  # noqa: PLC0415
+
+    key = (path, os.path.getmtime(path), os.path.getsize(path))
+    hit = _photo_cache.get(path)
+    if hit is None or hit[0] != key:
+        img = read_image(path)
+        hit = (key, img.rgb, img.saturated | img.invalid)
+        _photo_cache[path] = hit
+    return hit[1], hit[2]
+
+
+def sky_options(st) -> dict:
+    """``sky_options`` of the core's airlight (fisheye settings of the sky photo)."""
+    opts = {"projection": st.projection, "fov_deg": float(st.fov_deg),
+            "north_offset_deg": float(st.north_offset_deg), "mirror": bool(st.mirror)}
+    if not st.auto_circle:
+        opts.update(cx=float(st.center[0]), cy=float(st.center[1]), radius=float(st.radius))
+    return opts
+
+
+def _airlight_planes(scene):
+    """Per-pixel airlight, three (H, W) planes, for the current T (the core's Eq. 4)."""
+    from ..core.compositing import airlight_map  # noqa: PLC0415
+    from ..core.compositing.pipeline import _fit_background  # noqa: PLC0415
+
+    st = scene.kasumi
+    view = camera_view(scene)
+    kw = {}
+    if st.airlight_from == "background":
+        bg = abspath(st.background_path)
+        if not bg or not os.path.isfile(bg):
+            raise KasumiInputError("airlight from the background photo, but none is set; choose one or use a colour")
+        rgb, un = _read_photo(bg)
+        rgb, un = _fit_background(rgb, un, view.width, view.height, [])
+        kw.update(background=rgb, background_unusable=un)
+    else:
+        sky = abspath(st.sky_path)
+        if not sky or not os.path.isfile(sky):
+            raise KasumiInputError("airlight from the sky photo, but none is set; choose one or use a colour")
+        rgb, un = _read_photo(sky)
+        kw.update(sky=rgb, sky_unusable=un, sky_options=sky_options(st))
+    planes, _info = airlight_map(view, float(st.turbidity), source=st.airlight_from, **kw)
+    return planes
+
+
+def refresh_airlight(scene) -> None:
+    """Recompute the per-pixel airlight for the current T and push it to the image."""
+    import numpy as np  # noqa: PLC0415
+
+    from ..core.io.images import write_exr  # noqa: PLC0415
+
+    paths = cache_paths(scene)
+    planes = _airlight_planes(scene)
+    h, w = planes[0].shape
+    write_exr(paths["airlight"], {"R": planes[0], "G": planes[1], "B": planes[2]})
+    img = bpy.data.images.get("Kasumi Airlight")
+    if img is not None:
+        if tuple(img.size) == (w, h) and not img.is_dirty:
+            # in memory as well, so the next compositor run needs no reload;
+            # Blender's pixel rows run bottom-up
+            rgba = np.ones((h, w, 4), np.float32)
+            for c in range(3):
+                rgba[..., c] = planes[c][::-1]
+            img.pixels.foreach_set(rgba.ravel())
+            img.update()
+        else:
+            img.reload()
+
+
+def _prepare_scene(scene) -> None:
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+    scene.render.film_transparent = True
+    try:
+        scene.render.compositor_precision = "FULL"
+    except (AttributeError, TypeError):
+        pass
+    scene.render.use_compositing = True
+
+
+def setup(scene, *, render: bool = True) -> dict:
+    """Passes (rendered unless cached and ``render`` is False), maps and nodes."""
+    st = scene.kasumi
+    bg = abspath(st.background_path)
+    if bg and not os.path.isfile(bg):
+        raise KasumiInputError(f"{bg}: background photo not found")
+    paths = cache_paths(scene)
+    if render or not (os.path.isfile(paths["render"]) and os.path.isfile(paths["distance"])):
+        render_passes(scene)
+    _prepare_scene(scene)
+    airlight = None
+    if st.airlight_from != "color":
+        from ..core.io.images import write_exr  # noqa: PLC0415
+
+        planes = _airlight_planes(scene)
+        write_exr(paths["airlight"], {"R": planes[0], "G": planes[1], "B": planes[2]})
+        airlight = paths["airlight"]
+    node_group.setup_scene_tree(scene, render_exr=paths["render"], distance_exr=paths["distance"],
+                                background=bg or None, airlight_exr=airlight)
+    return paths
+
+
+def configure_output(scene, out_path: str) -> None:
+    """Render output settings for ``out_path`` (.exr: 32-bit RGBA float, .png: 8-bit RGBA)."""
+    ext = os.path.splitext(out_path)[1].lower()
+    s = scene.render.image_settings
+    if ext == ".exr":
+        try:
+            s.media_type = "IMAGE"  # 5.0
+        except (AttributeError, TypeError):
+            pass
+        s.file_format = "OPEN_EXR"
+        s.color_depth = "32"
+        s.color_mode = "RGBA"
+    elif ext == ".png":
+        s.file_format = "PNG"
+        s.color_depth = "8"
+        s.color_mode = "RGBA"
+    elif ext in (".jpg", ".jpeg"):
+        s.file_format = "JPEG"
+        s.color_mode = "RGB"
+    else:
+        raise KasumiInputError(f"{out_path}: unsupported output type {ext!r}; use .exr, .png or .jpg")
+
+
+def recomposite(scene, out_path: str) -> dict:
+    """Re-run only the compositor and write ``out_path``; returns the batch JSON fields."""
+    if node_group.find_group_node(scene) is None:
+        raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
+    out = abspath(out_path)
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    t0 = time.perf_counter()
+    configure_output(scene, out)
+    r = scene.render
+    r.filepath = out
+    r.use_file_extension = False
+    bpy.ops.render.render(write_still=True, scene=scene.name)
+    if not os.path.isfile(out):
+        raise KasumiEstimationError(f"the compositor did not write {out}")
+    return {"turbidity": float(scene.kasumi.turbidity), "output": out, "seconds": time.perf_counter() - t0}

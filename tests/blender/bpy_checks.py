@@ -1,0 +1,286 @@
+"""
+Blender-side halves of the tests in tests/blender/ (run in a subprocess)
+========================================================================
+
+``python bpy_checks.py CHECK [JSON_ARGS]`` with the interpreter that has
+the bpy module under test (4.5 or 5.0). Each check prints one line
+``RESULT {json}`` that the pytest side asserts on; a failed assertion here
+exits non-zero with the traceback on stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+sys.path.insert(0, os.path.join(ROOT, "addon"))
+
+import bpy  # noqa: E402
+
+import devload  # noqa: E402
+
+HEAVY = ("scipy", "colour", "cv2")
+
+
+def _result(**kw):
+    sys.stdout.write("RESULT " + json.dumps(kw) + "\n")
+    sys.stdout.flush()
+
+
+def _load():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return devload.load(devload.stage())
+
+
+# ---------------------------------------------------------------- register
+def check_register(args):
+    import addon_utils
+
+    heavy_before = [m for m in HEAVY if m in sys.modules]
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    directory = devload.stage()
+    t0 = time.perf_counter()
+    name, mod = devload.load(directory)
+    t_register = time.perf_counter() - t0
+    heavy_after = [m for m in HEAVY if m in sys.modules and m not in heavy_before]
+    ids = [c.bl_idname for c in mod.addon._CLASSES if hasattr(c, "bl_idname")]
+    cycles = []
+    for _ in range(2):
+        addon_utils.disable(name, default_set=True)
+        gone = (not hasattr(bpy.types.Scene, "kasumi")
+                and not hasattr(bpy.ops.kasumi, "estimate_turbidity") or
+                "estimate_turbidity" not in dir(bpy.ops.kasumi))
+        panels_gone = all(not hasattr(bpy.types, i) for i in ids if "_PT_" in i)
+        addon_utils.enable(name, default_set=True)
+        back = hasattr(bpy.types.Scene, "kasumi") and "estimate_turbidity" in dir(bpy.ops.kasumi)
+        panels_back = all(hasattr(bpy.types, i) for i in ids if "_PT_" in i)
+        cycles.append([gone, panels_gone, back, panels_back])
+    sc = bpy.context.scene
+    _result(module=name, register_seconds=t_register, heavy=heavy_after, cycles=cycles, ids=ids,
+            turbidity=sc.kasumi.turbidity, package=mod.__name__)
+
+
+# ------------------------------------------------------------------ panels
+class RecordingLayout:
+    """A stand-in for ``UILayout`` that records calls and checks names."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = False
+        self.use_property_decorate = True
+        self.enabled = True
+        self.active = True
+        self.alignment = "EXPAND"
+        self.scale_x = self.scale_y = 1.0
+
+    def _child(self, kind, **kw):
+        self.log.append((kind, kw))
+        return RecordingLayout(self.log)
+
+    def row(self, **kw):
+        return self._child("row", **kw)
+
+    def column(self, **kw):
+        return self._child("column", **kw)
+
+    def box(self):
+        return self._child("box")
+
+    def split(self, **kw):
+        return self._child("split", **kw)
+
+    def separator(self, **kw):
+        self.log.append(("separator", kw))
+
+    def label(self, *, text="", icon="NONE", **kw):
+        self._icon(icon)
+        self.log.append(("label", {"text": text}))
+
+    def _icon(self, icon):
+        if icon != "NONE":
+            valid = bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items.keys()
+            assert icon in valid, f"unknown icon {icon!r}"
+
+    def prop(self, data, prop, **kw):
+        assert prop in data.bl_rna.properties.keys(), f"{type(data).__name__} has no property {prop!r}"
+        self._icon(kw.get("icon", "NONE"))
+        self.log.append(("prop", {"prop": prop}))
+
+    def operator(self, idname, **kw):
+        cat, op = idname.split(".")
+        assert op in dir(getattr(bpy.ops, cat)), f"no operator {idname}"
+        self._icon(kw.get("icon", "NONE"))
+        self.log.append(("operator", {"idname": idname}))
+        rna = getattr(getattr(bpy.ops, cat), op).get_rna_type()
+
+        class Props:
+            def __setattr__(self, k, v):
+                assert k in rna.properties.keys(), f"{idname} has no property {k!r}"
+
+        return Props()
+
+
+class FakeSpace:
+    tree_type = "CompositorNodeTree"
+
+
+class FakeContext:
+    def __init__(self, scene):
+        self.scene = scene
+        self.space_data = FakeSpace()
+
+
+def check_panels(args):
+    name, mod = _load()
+    sc = bpy.context.scene
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    st = sc.kasumi
+    panels = [c for c in mod.addon._CLASSES if "_PT_" in getattr(c, "bl_idname", "")]
+    variants = []
+    for sun in ("IMAGE", "GEO", "MANUAL", "PIXEL"):
+        for decode, circle, estimated, air, hcam in (("SRGB", True, False, "color", True),
+                                                      ("GAMMA", False, True, "background", False),
+                                                      ("LINEAR", True, True, "sky", True)):
+            st.sun_mode, st.decode, st.auto_circle, st.estimated = sun, decode, circle, estimated
+            st.airlight_from, st.height_from_camera = air, hcam
+            st.status = "T = 3.000" if estimated else ""
+            variants.append(sun + decode)
+            for cls in panels:
+                log = []
+                ctx = FakeContext(sc)
+                assert cls.poll(ctx), cls.bl_idname
+                cls.draw(type("P", (), {"layout": RecordingLayout(log)})(), ctx)
+                assert any(k == "prop" for k, _ in log), cls.bl_idname
+    _result(panels=[c.bl_idname for c in panels], spaces=sorted({c.bl_space_type for c in panels}),
+            categories=sorted({c.bl_category for c in panels}), variants=len(variants))
+
+
+# ---------------------------------------------------------------- estimate
+def check_estimate(args):
+    name, mod = _load()
+    sc = bpy.context.scene
+    st = sc.kasumi
+    st.turbidity = 12.0
+    st.cache_dir = args["cache"]
+    # a missing file: an error report, nothing changed
+    st.sky_path = os.path.join(args["cache"], "missing.exr")
+    failed = None
+    try:
+        bpy.ops.kasumi.estimate_turbidity()
+    except RuntimeError as exc:  # background bpy.ops raises on an ERROR report
+        failed = str(exc)
+    t_after_fail = st.turbidity
+    st.sky_path = args["sky"]
+    st.decode = "LINEAR"
+    st.sun_mode = "MANUAL"
+    st.sun_zenith_deg = args["sun_zenith_deg"]
+    st.sun_azimuth_deg = args["sun_azimuth_deg"]
+    st.north_offset_deg = args.get("north_offset_deg", 0.0)
+    t0 = time.perf_counter()
+    ret = bpy.ops.kasumi.estimate_turbidity()
+    seconds = time.perf_counter() - t0
+    _result(ret=sorted(ret), turbidity=st.turbidity, sigma=st.turbidity_sigma, inliers=st.inlier_fraction,
+            sun_source=st.sun_source, failed=failed, t_after_fail=t_after_fail, seconds=seconds,
+            diagnostics=bpy.path.abspath(st.diagnostics_path), status=st.status)
+
+
+# --------------------------------------------------------------- composite
+def build_test_scene(width=64, height=36, samples=4):
+    """A ground plane to the horizon and two boxes, seen from 40 m up."""
+    sc = bpy.context.scene
+    sc.render.engine = "CYCLES"
+    sc.cycles.samples = samples
+    sc.cycles.use_denoising = False
+    sc.cycles.device = "CPU"
+    sc.render.threads_mode = "FIXED"
+    sc.render.threads = 2
+    sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = width, height, 100
+    cam_data = bpy.data.cameras.new("Cam")
+    cam_data.lens = 35.0
+    cam_data.clip_end = 1e6
+    cam = bpy.data.objects.new("Cam", cam_data)
+    cam.location = (0.0, 0.0, 40.0)
+    cam.rotation_euler = (math.radians(88.0), 0.0, math.radians(-10.0))
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    bpy.ops.mesh.primitive_plane_add(size=60000.0, location=(0.0, 20000.0, 0.0))
+    bpy.ops.mesh.primitive_cube_add(size=600.0, location=(-300.0, 3500.0, 300.0))
+    bpy.ops.mesh.primitive_cube_add(size=30.0, location=(40.0, 300.0, 40.0))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.0
+    sun.rotation_euler = (math.radians(40.0), 0.0, math.radians(30.0))
+    sc.collection.objects.link(sun)
+    world = bpy.data.worlds.new("World")
+    sc.world = world
+    return sc
+
+
+def check_composite(args):
+    name, mod = _load()
+    sc = build_test_scene()
+    st = sc.kasumi
+    st.cache_dir = args["cache"]
+    st.background_path = args["background"]
+    st.airlight_from = "color"
+    st.airlight_color = args["airlight_color"]
+    st.turbidity = args["turbidities"][0]
+    stats = []
+    bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
+    t0 = time.perf_counter()
+    ret = bpy.ops.kasumi.setup_compositor()
+    t_setup = time.perf_counter() - t0
+    render_stats = list(stats)
+    n_nodes = len(mod.addon.node_group.compositor_tree(sc).nodes)
+    ret2 = bpy.ops.kasumi.setup_compositor(render=False)  # again: no duplicates
+    n_nodes2 = len(mod.addon.node_group.compositor_tree(sc).nodes)
+    groups = [g.name for g in bpy.data.node_groups if g.name.startswith("Kasumi Aerial")]
+    outs = []
+    for T in args["turbidities"]:
+        stats.clear()
+        st.turbidity = T
+        res = mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], f"blender_T{T:g}.exr"))
+        res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
+        outs.append(res)
+    paths = mod.addon.pipeline.cache_paths(sc)
+    _result(ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, nodes_again=n_nodes2, groups=groups,
+            setup_seconds=t_setup, render_cycles=any("Sample" in s for s in render_stats),
+            outputs=outs, passes=paths["render"], view=paths["view"],
+            height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))
+
+
+def check_estimate_installed(args):
+    """Clean room: install the built zip, enable it, estimate T."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.extensions.package_install_files(filepath=args["zip"], repo="user_default", enable_on_install=True)
+    name = "bl_ext.user_default.kasumi"
+    enabled = name in bpy.context.preferences.addons.keys()
+    sc = bpy.context.scene
+    st = sc.kasumi
+    st.cache_dir = args["cache"]
+    st.sky_path = args["sky"]
+    st.decode = "LINEAR"
+    st.sun_mode = "MANUAL"
+    st.sun_zenith_deg = args["sun_zenith_deg"]
+    st.sun_azimuth_deg = args["sun_azimuth_deg"]
+    ret = bpy.ops.kasumi.estimate_turbidity()
+    mods = {}
+    for m in ("scipy", "cv2", "OpenEXR", "colour"):
+        mm = sys.modules.get(m)
+        mods[m] = getattr(mm, "__file__", None) if mm else None
+    _result(enabled=enabled, ret=sorted(ret), turbidity=st.turbidity, modules=mods,
+            user_resources=os.environ.get("BLENDER_USER_RESOURCES"))
+
+
+if __name__ == "__main__":
+    check = sys.argv[1]
+    arguments = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
+    globals()["check_" + check](arguments)
+    sys.stdout.flush()
+    os._exit(0)  # a pip-bpy process once hung at exit; the result is printed already

@@ -1,0 +1,94 @@
+"""The Blender extension under the pip bpy module (4.5 and 5.0).
+
+Each test runs its Blender half in a subprocess (bpy_checks.py) with a timeout.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import INTERPRETERS, ROOT, run_check
+
+pytestmark = pytest.mark.bpy
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_register_unregister_twice(python):
+    r = run_check(python, "register")
+    assert r["module"] == "bl_ext.kasumi_dev.kasumi"
+    assert r["cycles"] == [[True, True, True, True]] * 2
+    assert r["heavy"] == [], f"register() imported {r['heavy']}"
+    assert r["turbidity"] == pytest.approx(3.0)
+    for idname in ("KASUMI_OT_estimate_turbidity", "KASUMI_OT_setup_compositor"):
+        assert idname.lower().replace("_ot_", ".") in [i.lower() for i in r["ids"]]
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_every_panel_draws(python):
+    r = run_check(python, "panels")
+    assert r["spaces"] == ["NODE_EDITOR", "VIEW_3D"]
+    assert r["categories"] == ["Kasumi"]
+    assert len(r["panels"]) == 6
+    assert r["variants"] == 12
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_estimate_operator_sets_turbidity(python, synthetic_sky, tmp_path):
+    r = run_check(python, "estimate", {"sky": synthetic_sky["path"], "cache": str(tmp_path),
+                                       "sun_zenith_deg": synthetic_sky["sun_zenith_deg"],
+                                       "sun_azimuth_deg": synthetic_sky["sun_azimuth_deg"]})
+    assert r["failed"] and "not found" in r["failed"]
+    assert r["t_after_fail"] == pytest.approx(12.0), "a failed estimate must change nothing"
+    assert r["ret"] == ["FINISHED"]
+    assert r["turbidity"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
+    assert r["sun_source"] == "given"
+    assert 0.5 <= r["inliers"] <= 1.0
+    assert r["diagnostics"].endswith("diagnostics.png")
+
+
+def _read_rgb(path):
+    from core.io.images import exr_layer_rgba, read_exr_channels
+
+    rgb, alpha, _ = exr_layer_rgba(read_exr_channels(path))
+    return rgb
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_compositor_matches_kasumi_composite(python, tmp_path):
+    from core.io.images import write_exr
+
+    h, w = 36, 64
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    bg = np.stack([0.2 + 0.3 * xx / w, 0.4 + 0.2 * yy / h, 0.6 - 0.2 * xx / w], axis=-1).astype(np.float32)
+    write_exr(tmp_path / "background.exr", bg)
+    airlight = [0.55, 0.62, 0.8]
+    Ts = [2.0, 6.0]
+    r = run_check(python, "composite", {"cache": str(tmp_path), "background": str(tmp_path / "background.exr"),
+                                        "airlight_color": airlight, "turbidities": Ts})
+    assert r["ret"] == ["FINISHED"] and r["ret2"] == ["FINISHED"]
+    assert r["nodes"] == r["nodes_again"], "a second setup must not duplicate nodes"
+    assert r["groups"] == ["Kasumi Aerial Perspective"]
+    assert r["render_cycles"], "the first setup renders the passes"
+    assert r["height_m"] == pytest.approx(40.0)
+    outs = {}
+    for T, res in zip(Ts, r["outputs"]):
+        assert not res["cycles"], f"re-compositing at T={T} re-rendered with Cycles"
+        ref = tmp_path / f"core_T{T:g}.exr"
+        proc = subprocess.run(
+            [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--background",
+             str(tmp_path / "background.exr"), "--turbidity", str(T), "--height", str(r["height_m"]),
+             "--view", r["view"], "--airlight-from", "color", "--airlight-color", *map(str, airlight),
+             "--out", str(ref), "--json"], cwd=str(ROOT), capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        ours, theirs = _read_rgb(res["output"]), _read_rgb(ref)
+        assert ours.shape == theirs.shape == (h, w, 3)
+        assert np.abs(ours - theirs).max() <= 1e-3
+        outs[T] = ours
+    # the object is really attenuated: T changed the covered pixels, not the photo
+    diff = np.abs(outs[Ts[0]] - outs[Ts[1]]).max(axis=-1)
+    assert diff.max() > 1e-2
+    assert np.abs(outs[Ts[0]][0] - bg[0]).max() < 1e-5, "the sky rows must show the background photo"
