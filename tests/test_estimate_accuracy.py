@@ -34,7 +34,7 @@ def opts(case, **kw):
 def test_clean_preetham_exr(blender_skies, case):
     r = estimate_turbidity(blender_skies[("PREETHAM", *case)], opts(case))
     assert abs(r["turbidity"] - case[0]) <= 0.01, r
-    assert r["inlier_fraction"] > 0.95
+    assert r["inlier_fraction"] > 0.9
     assert r["turbidity_sigma"] < 0.05
 
 

@@ -179,10 +179,13 @@ def gather_samples(
     if patch is None:
         patch = patch_half_size(camera.radius, n)
     x, y = camera.direction_to_pixel(zenith, azimuth)
-    gamma = angle_between(zenith, azimuth, sun_zenith, sun_azimuth)
     reason = np.full(n, "", dtype=object)
-    xi = np.rint(x).astype(np.int64)
-    yi = np.rint(y).astype(np.int64)
+    xi = np.rint(np.nan_to_num(x, nan=-1e9)).clip(-1e9, 1e9).astype(np.int64)
+    yi = np.rint(np.nan_to_num(y, nan=-1e9)).clip(-1e9, 1e9).astype(np.int64)
+    # the patch is centred on a pixel: measure the model where the photo is read
+    x, y = xi.astype(np.float64), yi.astype(np.float64)
+    zenith, azimuth, _ = camera.pixel_to_direction(x, y)
+    gamma = angle_between(zenith, azimuth, sun_zenith, sun_azimuth)
     rho = np.hypot(x - camera.cx, y - camera.cy) / camera.radius
     margin = (patch + 1.5) / camera.radius
     outside = (xi - patch < 0) | (yi - patch < 0) | (xi + patch > W - 1) | (yi + patch > H - 1) | (rho > 1.0 - margin)

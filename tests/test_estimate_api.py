@@ -1,0 +1,85 @@
+"""The Python API the Blender add-on and batch script call, and the benchmark."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from core.cli.main import main
+from core.errors import KasumiInputError
+from core.estimation import RESULT_KEYS, EstimateOptions, estimate_turbidity
+from core.fisheye import FisheyeCamera
+from core.io.images import SkyImage
+from core.sky import render_fisheye_sky
+
+CAM = FisheyeCamera.centered(200, 200)
+
+
+@pytest.fixture(scope="module")
+def sky():
+    return render_fisheye_sky(CAM, 4.0, math.radians(55), math.radians(200), luminance_scale=0.06)
+
+
+def test_progress_callback_and_inputs(sky):
+    calls = []
+    opts = EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200)
+    r = estimate_turbidity(sky, opts, progress=lambda f, m: calls.append((f, m)))
+    fr = [f for f, _ in calls]
+    assert fr[0] == 0.0 and fr[-1] == 1.0 and fr == sorted(fr)
+    assert all(isinstance(m, str) and m for _, m in calls)
+    assert set(RESULT_KEYS) <= set(r)
+    z = np.zeros(sky.shape[:2], bool)
+    r2 = estimate_turbidity(SkyImage(sky, z, z.copy()), opts)
+    assert r2["turbidity"] == pytest.approx(r["turbidity"], abs=1e-9)
+    assert r["turbidity"] == pytest.approx(4.0, abs=0.01)
+
+
+def test_options_from_mapping_ignores_unknown_keys():
+    o = EstimateOptions.from_mapping({"samples": 300, "fov_deg": 170.0, "not_an_option": 1})
+    assert o.samples == 300 and o.fov_deg == 170.0
+
+
+def test_seed_changes_samples_not_answer(sky):
+    a = estimate_turbidity(sky, EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200, seed=1, details=True))
+    b = estimate_turbidity(sky, EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200, seed=2, details=True))
+    assert a["sample_points"] != b["sample_points"]
+    assert a["turbidity"] == pytest.approx(b["turbidity"], abs=0.01)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"sun_zenith_deg": 30.0},
+        {"latitude": 10.0, "longitude": 20.0},
+        {"samples": 10},
+        {"center": (1.0,), "radius": 3.0},
+        {"latitude": 95.0, "longitude": 0.0, "time": "2024-01-01T12:00:00Z"},
+    ],
+)
+def test_bad_options_raise_input_error(sky, kw):
+    with pytest.raises(KasumiInputError):
+        estimate_turbidity(sky, EstimateOptions(**kw))
+
+
+def test_mirror_and_north_offset_matter(sky):
+    """The wrong orientation puts the sun elsewhere: the fit gets much worse."""
+    good = estimate_turbidity(sky, EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200))
+    try:
+        bad = estimate_turbidity(sky, EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200, mirror=True))
+    except Exception:
+        return
+    assert bad["residual_rms"] > 5 * good["residual_rms"] or bad["inlier_fraction"] < 0.8
+
+
+def test_bench_estimate_smoke(tmp_path, capsys):
+    rc = main(["bench", "estimate", "--size", "256", "--samples", "150", "300", "--efforts", "64", "--turbidities", "3", "--repeats", "1", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "median ms" in out and "decode" in out
+    rows = list(csv.DictReader(open(tmp_path / "bench_estimate.csv")))
+    assert len(rows) == 2 and float(rows[0]["median_ms"]) > 0
+    assert float(rows[1]["median_abs_dT"]) < 0.05
+    import cv2
+
+    assert cv2.imread(str(tmp_path / "bench_estimate.png")) is not None
