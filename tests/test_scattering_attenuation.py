@@ -185,14 +185,17 @@ def test_table_properties(case, dists):
 def test_exponential_mixture_accuracy(T, h):
     w, r, err = exponential_mixture(T, h)
     assert w.shape == (3, 3) and r.shape == (3, 3)
+    w2, r2, _ = exponential_mixture(T, h, n_terms=2)
+    assert w2.shape == (3, 2) and r2.shape == (3, 2)  # (channels, terms)
     assert np.all(w >= 0) and np.all(r > 0)
     assert err <= 1e-4
     # independent check on random distances
     s = np.random.default_rng(0).uniform(0, 1e5, 3000)
-    fit = np.stack([np.exp(-np.multiply.outer(s, r[:, c])) @ w[:, c] for c in range(3)], axis=-1)
+    fit = np.stack([np.exp(-np.multiply.outer(s, r[c])) @ w[c] for c in range(3)], axis=-1)
     ref = gamma_spectral(T, s, h)
     assert np.abs(fit - ref).max() <= max(err, 1e-12) * 1.5 + 1e-9
-    assert np.allclose(w.sum(axis=0), 1.0, atol=1e-4)  # Gamma(0) = 1
+    assert np.allclose(w.sum(axis=1), 1.0, atol=1e-4)  # Gamma(0) = 1
+    assert np.all(np.diff(r, axis=1) > 0)  # rates sorted per channel
 
 
 def test_exponential_mixture_rejects_bad_terms():

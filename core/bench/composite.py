@@ -138,8 +138,8 @@ def _accuracy(quick: bool):
         def mix():
             out = np.zeros((n, 3), np.float32)
             for c in range(3):
-                for k in range(wts.shape[0]):
-                    out[:, c] += np.float32(wts[k, c]) * np.exp(np.float32(-rates[k, c]) * s32e)
+                for k in range(wts.shape[1]):
+                    out[:, c] += np.float32(wts[c, k]) * np.exp(np.float32(-rates[c, k]) * s32e)
             return out
 
         dt = _best(mix, 3)

@@ -319,8 +319,8 @@ def attenuation_table(turbidity, height_m: float = 0.0, camera=DEFAULT_CAMERA) -
 
 
 def _fit_grid(beta_min: float, s_max: float) -> np.ndarray:
-    u = np.linspace(0.0, math.sqrt(s_max), 1200)
-    s = np.concatenate([u * u, np.geomspace(1e-2 / beta_min, s_max, 200)])
+    u = np.linspace(0.0, math.sqrt(s_max), 600)
+    s = np.concatenate([u * u, np.geomspace(1e-2 / beta_min, s_max, 100)])
     return np.unique(s)
 
 
@@ -331,6 +331,7 @@ def exponential_mixture(
     n_terms: int = 3,
     *,
     max_distance_m: float = C.FAST_PATH_MAX_DISTANCE_M,
+    reweight_iterations: int = 0,
 ):
     """Fit Gamma_c(s) ~ sum_k w_ck exp(-r_ck s) for each channel.
 
@@ -338,9 +339,11 @@ def exponential_mixture(
     exponentials per channel with Math nodes but no table lookup.
 
     The rates are optimised in log space (variable projection: for given
-    rates the non-negative weights follow by a linear least-squares solve),
-    then refined towards the minimax error by iteratively re-weighted least
-    squares over s in [0, ``max_distance_m``].
+    rates the non-negative weights follow by a non-negative least-squares
+    solve, with Gamma(0) = 1 as a heavily weighted row) over s in
+    [0, ``max_distance_m``]; optional Lawson re-weighting iterations push the
+    fit towards minimax. The plain least-squares fit already reaches ~1e-6
+    (3 terms, T in [1, 20], h0 in [0, 3000 m]), far below the 1e-4 needed.
 
     Parameters
     ----------
@@ -350,12 +353,15 @@ def exponential_mixture(
         Exponentials per channel (1-6).
     max_distance_m : float
         End of the fitted range (default 100 km).
+    reweight_iterations : int
+        Lawson re-weighting passes (0 = plain least squares, fastest).
 
     Returns
     -------
-    weights : ndarray (n_terms, 3)
-    rates_per_m : ndarray (n_terms, 3)
-        Column c holds channel c's terms.
+    weights : ndarray (3, n_terms)
+    rates_per_m : ndarray (3, n_terms)
+        Row c holds channel c's terms: Gamma_c(s) ~ sum_k weights[c, k] exp(-rates_per_m[c, k] s),
+        rates increasing along k.
     max_abs_error : float
         Largest |fit - reference| over a dense grid on [0, ``max_distance_m``]
         (all channels).
@@ -393,21 +399,19 @@ def exponential_mixture(
             # Row for Gamma(0) = 1, strongly weighted.
             A2 = np.vstack([A * sw[:, None], 1e3 * np.ones((1, n))])
             y2 = np.concatenate([y * sw, [1e3]])
-            wk, _ = nnls(A2, y2)
+            wk = np.linalg.lstsq(A2, y2, rcond=None)[0]
+            if np.any(wk < 0):  # rare: fall back to the constrained solve
+                wk, _ = nnls(A2, y2)
             return r, wk, A @ wk - y
 
-        for _ in range(6):
-            res = least_squares(lambda lr: solve(lr, sample_w)[2] * sample_w, np.log(r0), method="lm", xtol=1e-12)
+        for _ in range(int(reweight_iterations) + 1):
+            res = least_squares(lambda lr: solve(lr, sample_w)[2] * sample_w, np.log(r0), method="lm", xtol=1e-10)
             r0 = np.exp(res.x)
             r, wk, err = solve(res.x, sample_w)
             # Lawson-style re-weighting pushes the least-squares fit towards minimax.
             sample_w = sample_w * (np.abs(err) / max(np.abs(err).max(), 1e-300)) ** 0.5 + 1e-3
             sample_w /= sample_w.mean()
         r, wk, err = solve(np.log(r0), np.ones_like(y))
-        # keep the better of the re-weighted and plain fits
-        r_w, wk_w, err_w = solve(np.log(r0), sample_w)
-        if np.abs(err_w).max() < np.abs(err).max():
-            r, wk, err = r_w, wk_w, err_w
         order = np.argsort(r)
         rates[:, c] = r[order]
         weights[:, c] = wk[order]
@@ -417,4 +421,4 @@ def exponential_mixture(
     ref_chk = np.exp(-np.multiply.outer(s_chk, beta)) @ w
     fit_chk = np.stack([np.exp(-np.multiply.outer(s_chk, rates[:, c])) @ weights[:, c] for c in range(3)], axis=-1)
     worst = float(np.abs(fit_chk - ref_chk).max())
-    return weights, rates, worst
+    return weights.T.copy(), rates.T.copy(), worst
