@@ -92,3 +92,39 @@ def test_compositor_matches_kasumi_composite(python, tmp_path):
     diff = np.abs(outs[Ts[0]] - outs[Ts[1]]).max(axis=-1)
     assert diff.max() > 1e-2
     assert np.abs(outs[Ts[0]][0] - bg[0]).max() < 1e-5, "the sky rows must show the background photo"
+
+
+@pytest.fixture(scope="session")
+def linux_zip(tmp_path_factory):
+    """The linux-x64 extension zip, built once per session (wheels cached in build/wheels-cache/)."""
+    out = tmp_path_factory.mktemp("dist")
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform", "linux-x64",
+                           "--output-dir", str(out)], cwd=str(ROOT), capture_output=True, text=True, timeout=900)
+    if proc.returncode != 0:
+        pytest.fail(f"build_extension.py failed:\n{proc.stderr[-3000:]}\n{proc.stdout[-2000:]}")
+    zips = sorted(out.glob("kasumi-*-linux_x64.zip"))
+    assert len(zips) == 1, proc.stdout
+    return zips[0]
+
+
+def test_clean_room_install_and_estimate(linux_zip, synthetic_sky, tmp_path):
+    import os
+
+    clean = os.environ.get("KASUMI_CLEAN_PYTHON")
+    if not clean:
+        pytest.skip("set KASUMI_CLEAN_PYTHON to the .venv-clean interpreter (./dev.sh test does)")
+    probe = subprocess.run([clean, "-c", "import scipy"], capture_output=True, timeout=60)
+    assert probe.returncode != 0, "the clean-room venv must not have scipy: it would shadow the bundled wheels"
+    user = tmp_path / "user_resources"
+    user.mkdir()
+    r = run_check(clean, "estimate_installed",
+                  {"zip": str(linux_zip), "cache": str(tmp_path), "sky": synthetic_sky["path"],
+                   "sun_zenith_deg": synthetic_sky["sun_zenith_deg"],
+                   "sun_azimuth_deg": synthetic_sky["sun_azimuth_deg"]},
+                  env={"BLENDER_USER_RESOURCES": str(user), "PYTHONNOUSERSITE": "1"}, timeout=400)
+    assert r["enabled"]
+    assert r["ret"] == ["FINISHED"]
+    assert r["turbidity"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
+    for name in ("scipy", "cv2", "OpenEXR"):
+        assert r["modules"][name], f"{name} was not imported"
+        assert r["modules"][name].startswith(str(user)), f"{name} came from {r['modules'][name]}, not the extension"

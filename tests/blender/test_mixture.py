@@ -1,0 +1,67 @@
+"""The node group's exponential sums (addon/mixture.py) against Eq. 3.
+
+addon/mixture.py is pure numpy; it is loaded by path so the test needs no bpy.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import ROOT
+
+_spec = importlib.util.spec_from_file_location("kasumi_mixture", ROOT / "addon" / "mixture.py")
+mixture = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(mixture)
+
+S = np.unique(np.concatenate([np.linspace(0.0, 100_000.0, 4001), np.geomspace(0.1, 1e5, 200)]))
+
+
+def _sum(w, r, s):
+    return np.stack([np.exp(-np.multiply.outer(s, r[c])) @ w[c] for c in range(3)], axis=-1)
+
+
+def test_gauss_rule_is_exact_for_few_points():
+    w, x = mixture.gauss_rule([3e-5, 1e-5, 2e-5], [0.2, 0.5, 0.3], 3)
+    assert np.allclose(np.sort(x), [1e-5, 2e-5, 3e-5], rtol=1e-10)
+    assert np.allclose(w[np.argsort(x)], [0.5, 0.3, 0.2], rtol=1e-10)
+
+
+def test_gauss_rule_matches_moments():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(1.0, 5.0, 200)
+    p = rng.uniform(0.0, 1.0, 200)
+    w, r = mixture.gauss_rule(x, p, 3)
+    for k in range(6):  # an n-point Gauss rule integrates degree <= 2n-1 exactly
+        assert np.sum(w * r**k) == pytest.approx(np.sum(p * x**k), rel=1e-9)
+
+
+@pytest.mark.parametrize("turbidity", [1.0, 1.7, 2.1, 4.36, 10.0, 20.0])
+@pytest.mark.parametrize("height_m", [0.0, 40.0, 3000.0])
+def test_three_terms_within_1e4_of_the_spectral_integral(turbidity, height_m):
+    from core.scattering import beta_total, gamma_spectral, spectral_weights
+
+    lam, wq = spectral_weights()
+    w, r = mixture.exponential_sum(beta_total(lam * 1e-9, turbidity, height_m), wq, 3)
+    assert w.shape == r.shape == (3, 3)
+    assert np.allclose(w.sum(axis=1), 1.0, atol=1e-12)  # Gamma(0) = 1
+    ref = gamma_spectral(turbidity, S, height_m)
+    assert np.abs(_sum(w, r, S) - ref).max() <= 1e-4
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(1.0, 20.0), st.floats(0.0, 3000.0))
+def test_sums_are_valid_attenuations(turbidity, height_m):
+    from core.scattering import beta_total, spectral_weights
+
+    lam, wq = spectral_weights()
+    beta = beta_total(lam * 1e-9, turbidity, height_m)
+    w, r = mixture.exponential_sum(beta, wq, 3)
+    assert np.all(w >= 0) and np.all(r >= beta.min() * (1 - 1e-9)) and np.all(r <= beta.max() * (1 + 1e-9))
+    g = _sum(w, r, S)
+    assert np.all(np.diff(g, axis=0) <= 1e-15)  # decreasing in s
+    assert np.all((g >= 0) & (g <= 1 + 1e-12))
