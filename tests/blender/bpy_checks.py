@@ -255,6 +255,17 @@ def check_composite(args):
             height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))
 
 
+def check_save_scene(args):
+    """Save the test scene (and a camera-less one) as .blend files, without Kasumi."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    build_test_scene()
+    bpy.ops.wm.save_as_mainfile(filepath=args["blend"])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.mesh.primitive_cube_add()
+    bpy.ops.wm.save_as_mainfile(filepath=args["blend_nocam"])
+    _result(saved=[args["blend"], args["blend_nocam"]])
+
+
 def check_estimate_installed(args):
     """Clean room: install the built zip, enable it, estimate T."""
     bpy.ops.wm.read_factory_settings(use_empty=True)

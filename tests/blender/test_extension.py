@@ -128,3 +128,60 @@ def test_clean_room_install_and_estimate(linux_zip, synthetic_sky, tmp_path):
     for name in ("scipy", "cv2", "OpenEXR"):
         assert r["modules"][name], f"{name} was not imported"
         assert r["modules"][name].startswith(str(user)), f"{name} came from {r['modules'][name]}, not the extension"
+
+
+@pytest.fixture(scope="session")
+def test_blends(tmp_path_factory):
+    d = tmp_path_factory.mktemp("blends")
+    args = {"blend": str(d / "scene.blend"), "blend_nocam": str(d / "nocam.blend")}
+    run_check(sys.executable, "save_scene", args)
+    return args
+
+
+def _batch(python, *args, timeout=300):
+    proc = subprocess.run([python, str(ROOT / "addon" / "batch.py"), *map(str, args)], cwd=str(ROOT),
+                          capture_output=True, text=True, timeout=timeout)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    return proc, lines
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_batch_renders_frames_with_json_lines(python, test_blends, synthetic_sky, tmp_path):
+    import json
+
+    from core.io.images import write_exr
+
+    if not python:
+        pytest.skip("no interpreter")
+    write_exr(tmp_path / "bg.exr", np.full((36, 64, 3), 0.3, np.float32))
+    out = tmp_path / "out" / "frame_##.png"
+    proc, lines = _batch(python, "--blend", test_blends["blend"], "--sky", synthetic_sky["path"], "--linear",
+                         "--sun-zenith", synthetic_sky["sun_zenith_deg"], "--sun-azimuth",
+                         synthetic_sky["sun_azimuth_deg"], "--background", tmp_path / "bg.exr", "--output", out,
+                         "--airlight-from", "color", "--airlight-color", "0.6", "0.65", "0.8", "--frames", "1-2")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    recs = [json.loads(ln) for ln in lines]  # stdout holds nothing but the JSON lines
+    assert [r["frame"] for r in recs] == [1, 2]
+    for r in recs:
+        assert r["turbidity"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
+        assert r["seconds"] > 0 and r["output"].endswith(f"frame_{r['frame']:02d}.png")
+        assert (tmp_path / "out" / f"frame_{r['frame']:02d}.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_batch_exit_codes(python, test_blends, tmp_path):
+    from core.io.images import write_exr
+
+    if not python:
+        pytest.skip("no interpreter")
+    write_exr(tmp_path / "bg.exr", np.full((36, 64, 3), 0.3, np.float32))
+    common = ["--turbidity", "3", "--airlight-from", "color", "--airlight-color", "0.6", "0.65", "0.8",
+              "--output", tmp_path / "o.png"]
+    proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "missing.png", *common)
+    assert proc.returncode == 2 and lines == []
+    assert "background photo not found" in proc.stderr and "Traceback" not in proc.stderr
+    proc, _ = _batch(python, "--blend", test_blends["blend_nocam"], "--background", tmp_path / "bg.exr", *common)
+    assert proc.returncode == 2 and "no camera" in proc.stderr
+    proc, _ = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
+                     "--turbidity", "30", "--output", tmp_path / "o.png")
+    assert proc.returncode == 2 and "turbidity" in proc.stderr

@@ -1,0 +1,286 @@
+"""
+Kasumi batch renders: estimate T, set up the compositor, render, write
+=====================================================================
+
+Runs inside Blender::
+
+    blender --background SCENE.blend --python addon/batch.py -- \\
+        --sky SKY --background PHOTO --output OUT [--turbidity T] \\
+        [--airlight-from background|sky|color] [--airlight-color R G B] [--frames A-B]
+
+or with the pip bpy module (same options plus ``--blend``)::
+
+    .venv/bin/python addon/batch.py --blend SCENE.blend --sky SKY --background PHOTO --output OUT
+
+It prefers an installed and enabled Kasumi extension and otherwise loads the
+repository's copy as a local extension (:mod:`addon.devload`). For every
+frame it renders the passes once (Combined + Depth), composites with the
+"Kasumi Aerial Perspective" node group over the background photo and writes
+``OUT`` (``#`` in the name becomes the zero-padded frame number; several
+frames without ``#`` get ``_NNNN`` before the extension). stdout carries only
+one JSON line per frame (``frame``, ``turbidity``, ``seconds``, ``output``,
+...); Blender's own render log goes to stderr. Exit codes as in the
+``kasumi`` CLI: 0 success, 2 bad input, 3 impossible.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import os
+import re
+import sys
+import time
+
+__all__ = ["main", "build_parser", "output_path", "parse_frames"]
+
+EXIT_BAD_INPUT = 2
+EXIT_IMPOSSIBLE = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        sys.stderr.write(f"kasumi batch: error: {message} (see --help)\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="kasumi batch", description="Estimate T, composite with aerial perspective, render frames.")
+    p.add_argument("--blend", help="the .blend to render (required with the pip bpy module)")
+    p.add_argument("--sky", help="fisheye sky photo (for estimating T or --airlight-from sky)")
+    p.add_argument("--background", required=True, help="background photo the render is composited over")
+    p.add_argument("--output", required=True, help="output image (.png, .exr or .jpg); '#' -> frame number")
+    p.add_argument("--turbidity", type=float, help="use this T instead of estimating it from --sky")
+    p.add_argument("--airlight-from", choices=("background", "sky", "color"), default="background")
+    p.add_argument("--airlight-color", type=float, nargs=3, metavar=("R", "G", "B"),
+                   help="linear airlight colour for --airlight-from color")
+    p.add_argument("--frames", help="frame or range A-B (default: the current frame)")
+    p.add_argument("--scene", help="scene name (default: the active scene)")
+    p.add_argument("--height", type=float, help="observer height h0 in metres (default: the camera's height)")
+    p.add_argument("--camera", help="camera sensitivity name (default Canon EOS 5D)")
+    p.add_argument("--cache", help="folder for the cached passes (default: next to the output)")
+    g = p.add_argument_group("sky photo (as for kasumi estimate)")
+    g.add_argument("--projection", choices=("equidistant", "equisolid", "orthographic", "stereographic"))
+    g.add_argument("--fov", type=float)
+    g.add_argument("--center", type=float, nargs=2, metavar=("X", "Y"))
+    g.add_argument("--radius", type=float)
+    g.add_argument("--north-offset", type=float)
+    g.add_argument("--mirror", action="store_true", default=None)
+    g.add_argument("--sun-pixel", type=float, nargs=2, metavar=("X", "Y"))
+    g.add_argument("--sun-zenith", type=float)
+    g.add_argument("--sun-azimuth", type=float)
+    g.add_argument("--lat", type=float)
+    g.add_argument("--lon", type=float)
+    g.add_argument("--time", help="ISO 8601 with UTC offset, e.g. 2026-05-01T10:30:00+09:00")
+    g.add_argument("--elevation", type=float)
+    g.add_argument("--gamma", type=float)
+    g.add_argument("--linear", action="store_true", default=None)
+    g.add_argument("--samples", type=int)
+    g.add_argument("--seed", type=int)
+    return p
+
+
+def parse_frames(spec: str | None, current: int) -> list[int]:
+    """``"12"`` -> [12]; ``"1-4"`` -> [1, 2, 3, 4]; None -> [current]."""
+    if not spec:
+        return [current]
+    m = re.fullmatch(r"\s*(-?\d+)\s*(?:-\s*(-?\d+)\s*)?", spec)
+    if not m:
+        raise ValueError(f"--frames {spec!r}: use a frame number or a range A-B")
+    a = int(m.group(1))
+    b = int(m.group(2)) if m.group(2) is not None else a
+    if b < a:
+        raise ValueError(f"--frames {spec!r}: the range ends before it starts")
+    return list(range(a, b + 1))
+
+
+def output_path(template: str, frame: int, several: bool) -> str:
+    """The output file of ``frame``."""
+    if "#" in template:
+        return re.sub(r"#+", lambda m: f"{frame:0{len(m.group(0))}d}", template)
+    if several:
+        stem, ext = os.path.splitext(template)
+        return f"{stem}_{frame:04d}{ext}"
+    return template
+
+
+def _argv() -> list[str]:
+    argv = sys.argv
+    if "--" in argv:
+        return argv[argv.index("--") + 1:]
+    import bpy  # noqa: PLC0415
+
+    if bpy.app.background and getattr(bpy.app, "binary_path", "") and os.path.basename(argv[0]).startswith("blender"):
+        return []  # inside Blender without "--": no options
+    return argv[1:]
+
+
+def _load_devload():
+    here = os.path.dirname(os.path.abspath(__file__))
+    spec = importlib.util.spec_from_file_location("kasumi_devload", os.path.join(here, "devload.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _apply(st, a) -> None:
+    """Command-line options onto ``scene.kasumi`` (only those given)."""
+    from os.path import abspath  # noqa: PLC0415
+
+    if a.sky:
+        st.sky_path = abspath(a.sky)
+    st.background_path = abspath(a.background)
+    st.airlight_from = a.airlight_from
+    if a.airlight_color is not None:
+        st.airlight_color = a.airlight_color
+    if a.height is not None:
+        st.height_from_camera = False
+        st.height_m = a.height
+    if a.camera:
+        st.camera = a.camera
+    if a.projection:
+        st.projection = a.projection
+    if a.fov is not None:
+        st.fov_deg = a.fov
+    if a.center is not None or a.radius is not None:
+        if a.center is None or a.radius is None:
+            raise ValueError("--center and --radius go together")
+        st.auto_circle = False
+        st.center = a.center
+        st.radius = a.radius
+    if a.north_offset is not None:
+        st.north_offset_deg = a.north_offset
+    if a.mirror:
+        st.mirror = True
+    if a.linear:
+        st.decode = "LINEAR"
+    elif a.gamma is not None:
+        st.decode = "GAMMA"
+        st.gamma = a.gamma
+    if a.samples is not None:
+        st.samples = a.samples
+    if a.seed is not None:
+        st.seed = a.seed
+    if a.sun_pixel is not None:
+        st.sun_mode = "PIXEL"
+        st.sun_pixel = a.sun_pixel
+    elif a.sun_zenith is not None or a.sun_azimuth is not None:
+        if a.sun_zenith is None or a.sun_azimuth is None:
+            raise ValueError("give both --sun-zenith and --sun-azimuth")
+        st.sun_mode = "MANUAL"
+        st.sun_zenith_deg = a.sun_zenith
+        st.sun_azimuth_deg = a.sun_azimuth
+    elif a.lat is not None or a.lon is not None or a.time is not None:
+        if a.lat is None or a.lon is None or a.time is None:
+            raise ValueError("the sun from place and time needs --lat, --lon and --time")
+        m = re.fullmatch(r"(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}(?::\d{2}(?:\.\d+)?)?)(Z|[+-]\d{2}:?\d{2})", a.time.strip())
+        if not m:
+            raise ValueError(f"--time {a.time!r}: use ISO 8601 with a UTC offset, e.g. 2026-05-01T10:30:00+09:00")
+        off = m.group(3)
+        hours = 0.0 if off == "Z" else (1 if off[0] == "+" else -1) * (int(off[1:3]) + int(off[-2:]) / 60.0)
+        st.sun_mode = "GEO"
+        st.latitude, st.longitude = a.lat, a.lon
+        st.date, st.time, st.utc_offset_h = m.group(1), m.group(2), hours
+        if a.elevation is not None:
+            st.site_elevation_m = a.elevation
+    else:
+        st.sun_mode = "IMAGE"
+
+
+def run(a, emit) -> int:
+    import bpy  # noqa: PLC0415
+
+    if a.blend:
+        if not os.path.isfile(a.blend):
+            raise FileNotFoundError(f"{a.blend}: no such .blend")
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(a.blend), load_ui=False)
+    elif not bpy.data.filepath and not bpy.app.binary_path:
+        raise ValueError("give --blend SCENE.blend (the pip bpy module starts with an empty scene)")
+    devload = _load_devload()
+    name, _mod = devload.ensure_kasumi()
+    pipeline = importlib.import_module(name + ".addon.pipeline")
+    errors = importlib.import_module(name + ".core.errors")
+    scene = bpy.data.scenes.get(a.scene) if a.scene else bpy.context.scene
+    if scene is None:
+        raise errors.KasumiInputError(f"--scene {a.scene!r}: no such scene")
+    try:
+        st = scene.kasumi
+        _apply(st, a)
+        frames = parse_frames(a.frames, scene.frame_current)
+    except (ValueError, TypeError) as exc:
+        raise errors.KasumiInputError(str(exc).splitlines()[0]) from None
+    out_abs = os.path.abspath(a.output)
+    st.cache_dir = os.path.abspath(a.cache) if a.cache else os.path.join(os.path.dirname(out_abs), "kasumi_cache", "")
+    if not os.path.isfile(st.background_path):
+        raise errors.KasumiInputError(f"{a.background}: background photo not found")
+    pipeline.camera_view_dict(scene)  # a perspective camera, or exit 2 now
+    if (a.turbidity is None or a.airlight_from == "sky") and not a.sky:
+        raise errors.KasumiInputError("give --sky SKY (to estimate T) or --turbidity T")
+    if a.sky and not os.path.isfile(st.sky_path):
+        raise errors.KasumiInputError(f"{a.sky}: sky photo not found")
+    if a.airlight_from == "color" and a.airlight_color is None:
+        raise errors.KasumiInputError("--airlight-from color needs --airlight-color R G B")
+    estimate = None
+    if a.turbidity is not None:
+        if not (1.0 <= a.turbidity <= 20.0):
+            raise errors.KasumiInputError(f"--turbidity {a.turbidity}: expected a value in [1, 20]")
+        st.turbidity = a.turbidity
+    else:
+        t0 = time.perf_counter()
+        estimate = pipeline.estimate(scene)
+        estimate = {"turbidity_sigma": estimate.get("turbidity_sigma"), "inlier_fraction": estimate.get("inlier_fraction"),
+                    "sun_source": estimate.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
+    several = len(frames) > 1
+    for f in frames:
+        t0 = time.perf_counter()
+        scene.frame_set(f)
+        pipeline.setup(scene, render=True)
+        res = pipeline.recomposite(scene, output_path(out_abs, f, several))
+        line = {"frame": f, "turbidity": float(st.turbidity), "seconds": time.perf_counter() - t0,
+                "output": res["output"], "seconds_composite": res["seconds"],
+                "airlight_from": st.airlight_from, "height_m": pipeline.node_group.observer_height(scene),
+                "blender": ".".join(map(str, bpy.app.version))}
+        if estimate:
+            line.update(estimate)
+        emit(line)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(_argv() if argv is None else argv)
+    # stdout is for the JSON lines only: send Blender's render log to stderr
+    sys.stdout.flush()
+    json_fd = os.dup(1)
+    os.dup2(2, 1)
+
+    def emit(obj):
+        os.write(json_fd, (json.dumps(obj) + "\n").encode())
+
+    try:
+        return run(a, emit)
+    except Exception as exc:  # noqa: BLE001  (one line and an exit code, never a traceback)
+        code = getattr(exc, "exit_code", None)
+        if code is None:
+            code = EXIT_BAD_INPUT if isinstance(exc, (FileNotFoundError, ValueError)) else EXIT_IMPOSSIBLE
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        sys.stderr.write(f"kasumi batch: error: {msg}\n")
+        if os.environ.get("KASUMI_DEBUG"):
+            import traceback  # noqa: PLC0415
+
+            traceback.print_exc()
+        return int(code)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+
+
+if __name__ == "__main__":
+    try:
+        rc = main()
+    except SystemExit as e:  # argparse
+        rc = e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)  # skip interpreter teardown: a pip-bpy process once hung at exit
