@@ -207,3 +207,21 @@ def test_camera_object_accepted_everywhere():
     cam = load_camera("Nikon D850")
     assert np.allclose(gamma_spectral(4.0, 1000.0, 0.0, cam), gamma_spectral(4.0, 1000.0, 0.0, "Nikon D850"))
     assert math.isfinite(attenuation_table(4.0, 0.0, cam).max_distance_m)
+
+
+def test_blender_side_needs_numpy_only():
+    # The add-on builds its node group from exponential_mixture and may use the table:
+    # neither may pull in scipy, colour-science, OpenCV or OpenEXR.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from core.scattering import load_camera, attenuation_table, exponential_mixture, gamma_spectral, visibility_km\n"
+        "import core.compositing\n"
+        "load_camera(); attenuation_table(3.0, 40.0)(1000.0); exponential_mixture(3.0, 40.0); visibility_km(3.0)\n"
+        "print(sorted(m for m in ('colour', 'scipy', 'cv2', 'OpenEXR') if m in sys.modules))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"

@@ -254,13 +254,18 @@ def load_camera(name_or_csv=DEFAULT_CAMERA) -> CameraSensitivity:
     if name_or_csv is None:
         name_or_csv = DEFAULT_CAMERA
     s = str(name_or_csv)
+    # Shipped names first, so the common case never imports colour-science
+    # (heavy, and not bundled with the Blender extension).
+    shipped = {n.lower(): n for n in SHIPPED_CAMERAS}
+    if s.lower() in shipped:
+        return _load_named(shipped[s.lower()])
+    p = Path(s)
+    if p.suffix.lower() in (".csv", ".txt") or p.exists():
+        return read_camera_csv(p)
     names = list_cameras()
     lower = {n.lower(): n for n in names}
     if s in names or s.lower() in lower:
         return _load_named(s if s in names else lower[s.lower()])
-    p = Path(s)
-    if p.suffix.lower() in (".csv", ".txt") or p.exists():
-        return read_camera_csv(p)
     raise KasumiInputError(
         f"unknown camera {s!r}; use one of: {', '.join(names)}, or a CSV file wavelength_nm,r,g,b"
     )
