@@ -158,3 +158,18 @@ def test_hosek_wilkie_model_mismatch(blender_skies, capsys):
     for case, t, s, f, rms in rows:
         if np.isfinite(t):
             assert f < 0.95 or rms > 0.01  # the mismatch is visible in the output
+
+
+@pytest.mark.parametrize("case", PREETHAM_CASES[::3] + [(6.0, 60.0, 170.0)], ids=lambda c: f"T{c[0]}-sz{c[1]:g}")
+def test_chromaticity_tells_cloud_deck_from_hazy_sky(blender_skies, case):
+    """A bright uniform cloud deck can have the luminance pattern of a hazy
+    sky; luminance alone then 'fits' it. The Preetham chromaticity (a blue
+    sky, bluer away from the sun and the horizon) exposes it: refused."""
+    rgb = read_image(blender_skies[("PREETHAM", *case)]).rgb
+    lum = rgb @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    deck = (lum[..., None] * np.array([1.0, 1.0, 1.0], np.float32)).astype(np.float32)  # neutral grey, same luminance
+    lum_only = estimate_turbidity(deck, opts(case, use_chroma=False))
+    assert abs(lum_only["turbidity"] - case[0]) < 0.05  # luminance cannot tell
+    for tint in ([1.0, 1.0, 1.001], [1.0, 1.0, 1.2], [1.03, 1.0, 0.95]):  # grey, bluish, warm decks
+        with pytest.raises(KasumiEstimationError, match="cloud deck"):
+            estimate_turbidity(deck * np.array(tint, np.float32), opts(case))

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from core.errors import KasumiEstimationError
+from core.errors import KasumiError, KasumiEstimationError
 from core.estimation import EstimateOptions, estimate_turbidity
 from core.estimation.fit import chroma_model, fit_lm, log_luminance_model, projected_residual, ransac
 from core.estimation.sampling import dome_directions, patch_half_size
@@ -148,3 +148,40 @@ def test_property_end_to_end_on_model_skies(T, sun_zen, sun_az, north, mirror):
     for k in ("turbidity", "turbidity_sigma", "residual_rms", "inlier_fraction"):
         assert math.isfinite(r[k])
     assert abs(r["turbidity"] - T) <= max(0.01 * T, 3 * r["turbidity_sigma"])
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    kind=st.sampled_from(["noise", "gradient", "spots", "model+junk"]),
+    seed=st.integers(0, 10_000),
+    sun_zen=st.floats(0.0, 89.0),
+    scale=st.sampled_from([1e-6, 1.0, 1e4]),
+)
+def test_property_any_image_gives_answer_or_kasumi_error(kind, seed, sun_zen, scale):
+    """Whatever the pixels, the result is finite or a one-line Kasumi error."""
+    rng = np.random.default_rng(seed)
+    n = 96
+    cam = FisheyeCamera.centered(n, n)
+    if kind == "noise":
+        img = rng.random((n, n, 3))
+    elif kind == "gradient":
+        yy, xx = np.mgrid[0:n, 0:n] / n
+        img = np.stack([xx, yy, xx * yy], axis=-1) + 0.01
+    elif kind == "spots":
+        img = np.zeros((n, n, 3))
+        img[rng.integers(0, n, 40), rng.integers(0, n, 40)] = rng.random((40, 3)) * 10
+    else:
+        img = render_fisheye_sky(cam, float(rng.uniform(1.7, 10)), math.radians(sun_zen), 1.0).astype(np.float64)
+        m = rng.random((n, n)) < 0.3
+        img[m] = rng.random((int(m.sum()), 3)) * img.max() * 3
+    img = (img * scale).astype(np.float32)
+    opts = EstimateOptions(sun_zenith_deg=sun_zen, sun_azimuth_deg=57.0, center=(cam.cx, cam.cy), radius=cam.radius)
+    try:
+        r = estimate_turbidity(img, opts)
+    except KasumiError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    for k in ("turbidity", "turbidity_sigma", "residual_rms", "inlier_fraction", "sun_zenith_deg"):
+        assert math.isfinite(r[k]), (k, r[k])
+    lo, hi = r["turbidity_range"]
+    assert lo <= r["turbidity"] <= hi

@@ -67,6 +67,14 @@ MIN_INLIER_FRACTION = 0.15
 """Fewest clear-sky samples as a fraction of the usable ones: below this the
 'clear sky' RANSAC found is as likely a cloud structure."""
 
+MAX_COLOUR_MISMATCH = 0.45
+"""Refuse when more than this fraction of the usable samples match the fitted
+sky in luminance but not in colour: luminance alone cannot tell a bright
+uniform cloud deck from a hazy sky, the Preetham chromaticity can (measured:
+<= 0.01 for rendered clear or cloudy Preetham skies, <= 0.20 for Hosek-Wilkie
+skies, 0.22-0.30 for the two real photos, >= 0.53 for neutral or tinted decks
+with a clear sky's luminance pattern)."""
+
 MIN_USABLE = 30
 """Fewest usable samples (after exclusions) before RANSAC is attempted."""
 
@@ -488,7 +496,7 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
     use_chroma = bool(opts.use_chroma) and img.channels_in_file >= 3
     if use_chroma and np.isfinite(ch).all(axis=1).mean() < 0.5:
         use_chroma = False
-    if use_chroma and float(np.nanmax(np.abs(ch))) < 1e-3:
+    if use_chroma and float(np.nanmax(np.abs(ch))) < 1e-6:
         use_chroma = False  # R = G = B everywhere: a grey-scale image stored as RGB
     if not use_chroma:
         warnings.append("no colour information: clouds are told from the sky by luminance only")
@@ -518,8 +526,19 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
             reason += f" (see {opts.diagnostics})"
         raise KasumiEstimationError(reason)
     fit = R.fit
+    colour_mismatch = None
     if use_chroma:
         _check_sky_colour(R, ch, th, ga, sz, xyz_to_rgb, fit.turbidity)
+        lum_ok = np.abs(R.residual) < R.tolerance
+        cbad = ~(np.abs(R.chroma_residual) < R.chroma_tolerance).all(axis=1) & np.isfinite(ch).all(axis=1)
+        colour_mismatch = float(np.mean(lum_ok & cbad))
+        if colour_mismatch > MAX_COLOUR_MISMATCH:
+            raise KasumiEstimationError(
+                f"the sky's luminance follows a clear sky but its colour does not over {100 * colour_mismatch:.0f} % of the samples: "
+                "a uniform cloud deck or fog, or a camera colour far from the --colourspace given"
+            )
+        if colour_mismatch > 0.2:
+            warnings.append(f"the sky colour departs from the Preetham sky over {100 * colour_mismatch:.0f} % of the samples (camera colour or haze)")
     if fit.at_bound == "lower":
         warnings.append(
             f"T is at the model's lower validity limit {lo:.2f}: the sky is as clear as (or clearer than) the Preetham model can represent"
@@ -559,6 +578,7 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
             "samples": n_in,
         },
         "thresholds": {"ln_luminance": R.tolerance, "ln_chroma": R.chroma_tolerance if use_chroma else None},
+        "colour_mismatch_fraction": colour_mismatch,
         "ransac_iterations": R.iterations,
         "circle": circle,
         "model": "Preetham 1999 (paper Appendix A.2 coefficients)",
