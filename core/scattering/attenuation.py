@@ -267,12 +267,12 @@ class AttenuationTable:
         float32 and non-negative for full speed.
         """
         s = np.asarray(distance_m, dtype=np.float32)
-        u = np.sqrt(s)
+        u = np.sqrt(s.reshape(-1))
         np.multiply(u, self.scale, out=u)
         np.fmin(u, np.float32(self.cells), out=u)  # fmin: NaN -> cells too
         if out is None:
-            out = np.empty(u.shape, dtype=np.int32)
-        np.copyto(out, u, casting="unsafe")
+            out = np.empty(s.shape, dtype=np.int32)
+        np.copyto(out.reshape(-1), u, casting="unsafe")
         return out
 
     def __call__(self, distance_m) -> np.ndarray:
