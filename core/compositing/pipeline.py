@@ -237,7 +237,10 @@ def composite_files(
 
     table = attenuation_table(t, h0, cam)
     bg_planes = [np.ascontiguousarray(bg_rgb[..., c], dtype=np.float32) for c in range(3)]
-    tol = PNG_TOLERANCE if ext == ".png" else 0.0
+    # The change of a pixel is (1 - Gamma) |a I_inf - I0|: scale the tolerance by the
+    # brightest airlight so HDR airlight cannot hide a visible change.
+    amax = max(float(np.max(p)) if np.ndim(p) else float(p) for p in (al if isinstance(al, list) else list(al)))
+    tol = PNG_TOLERANCE / max(1.0, amax) if ext == ".png" else 0.0
     t_comp = time.perf_counter()
     result, kstats = composite_over(planes, dist, table, al, bg_planes, out=bg_planes, threads=threads, tolerance=tol)
     seconds_composite = time.perf_counter() - t_comp
