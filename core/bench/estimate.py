@@ -4,7 +4,8 @@
 
 Sweeps the sample count and the RANSAC effort (iteration cap) of
 :func:`core.estimation.estimate_turbidity` on 2048 x 2048 fisheye skies
-(model skies, clear and with procedural clouds), and reports the median
+(model skies with 2 % per-pixel noise, clear and with procedural clouds),
+and reports the median
 time per estimate (decoding excluded, reported separately for EXR and JPEG)
 against the turbidity error. Writes ``bench_estimate.csv`` and
 ``bench_estimate.png`` (drawn with OpenCV).
@@ -32,8 +33,13 @@ __all__ = ["add_parser", "run_benchmark", "synthetic_clouds", "DEFAULT_SAMPLES",
 DEFAULT_SAMPLES = (150, 300, 600, 1200, 2400)
 """Sample counts swept."""
 
-DEFAULT_EFFORTS = (64, 256, 1000)
-"""RANSAC iteration caps swept (the adaptive stop usually ends earlier)."""
+DEFAULT_EFFORTS = (8, 32, 1000)
+"""RANSAC iteration caps swept (the adaptive stop, at 99.9 % confidence,
+usually ends after the first batch of 64 for these skies)."""
+
+NOISE = 0.02
+"""Per-pixel multiplicative Gaussian noise added to the bench skies (a
+camera's photometric noise), so that the sample count matters."""
 
 
 def synthetic_clouds(rgb: np.ndarray, cover: float, seed: int = 0) -> np.ndarray:
@@ -135,8 +141,11 @@ def run_benchmark(
     cam = FisheyeCamera.centered(size, size)
     sun = (50.0, 135.0)
     skies = []
+    rng = np.random.default_rng(0)
     for k, T in enumerate(turbidities):
         rgb = render_fisheye_sky(cam, T, math.radians(sun[0]), math.radians(sun[1]), luminance_scale=0.06)
+        rgb *= (1.0 + NOISE * rng.standard_normal(rgb.shape[:2]).astype(np.float32))[..., None]
+        rgb = np.clip(rgb, 0.0, None)
         for cloudy in (False, True):
             img = synthetic_clouds(rgb, cover, seed=k) if cloudy else rgb
             z = np.zeros(img.shape[:2], bool)

@@ -444,7 +444,7 @@ def ransac(
     need = max_iterations
     logp = np.log(1.0 - confidence)
     while it < min(need, max_iterations):
-        B = min(batch, max_iterations - it)
+        B = min(batch, max_iterations - it)  # a small cap is a small first batch
         idx = np.argsort(rng.random((B, n)), axis=1)[:, :_MIN_SET] if n > _MIN_SET else np.tile(np.arange(n), (B, 1))
         D = l[idx][None, :, :] - Mt[:, idx]  # (G, B, s)
         Dc = D - D.mean(axis=2, keepdims=True)
