@@ -340,16 +340,16 @@ def composite_over(
         gs = (g0, g1, g2)
         for c in range(3):
             tabs[c].take(idx, mode="clip", out=gs[c])
+        np.subtract(np.float32(1.0), a, out=u)  # 1 - a (u is free again)
         for c in range(3):
+            # out = Gamma (I0 - a I_inf) + [a I_inf + (1 - a) bg]
             ac = al_const[c] if al_const is not None else alp[c][r0:r1, c0:c1]
-            bg = bgp[c][r0:r1, c0:c1]
             np.multiply(a, ac, out=t1)  # a I_inf
             np.subtract(planes_f[c][r0:r1, c0:c1], t1, out=t2)
             np.multiply(t2, gs[c], out=t2)
-            np.add(t2, t1, out=t2)  # Eq. 2, premultiplied
-            np.multiply(a, bg, out=t1)
-            np.subtract(bg, t1, out=t1)  # (1 - a) bg
-            np.add(t2, t1, out=outp[c][r0:r1, c0:c1])
+            np.multiply(u, bgp[c][r0:r1, c0:c1], out=gs[c])  # Gamma_c is used up: reuse its plane
+            np.add(gs[c], t1, out=gs[c])
+            np.add(t2, gs[c], out=outp[c][r0:r1, c0:c1])
         counts[i] = (n, (r1 - r0) * (w - nc))
 
     nthreads = threads if threads is not None else min(os.cpu_count() or 1, 8)
