@@ -254,3 +254,14 @@ def test_subprocess_entry_point(sky):
     assert json.loads(r.stdout)["turbidity"] == pytest.approx(3.0, abs=0.005)
     r = subprocess.run([sys.executable, "-m", "core", "estimate", str(p) + ".missing", "--json"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_refusal_still_writes_diagnostics(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    noise = np.where((CAM.pixel_to_direction(*np.meshgrid(np.arange(SIZE), np.arange(SIZE)))[2])[..., None], rng.random((SIZE, SIZE, 3)), 0)
+    p = tmp_path / "noise.exr"
+    write_exr(p, noise.astype(np.float32))
+    png = tmp_path / "why.png"
+    rc, out, err = run_main(["estimate", str(p), *SUN, "--diagnostics", str(png)], capsys)
+    assert_clean_failure(rc, out, err, (3,))
+    assert png.exists() and str(png) in err

@@ -94,7 +94,8 @@ def write_diagnostics(path, img, camera, samples, used, ransac_result, result, x
     with np.errstate(divide="ignore", invalid="ignore"):
         lres = np.log(ylum) - log_luminance_model(T, np.where(dome, zen, 0.0), gam)
     inl = ransac_result.inliers
-    off = float(np.mean(np.log(lum_used[inl]) - log_luminance_model(T, samples.zenith[used][inl], samples.gamma[used][inl])))
+    ref = inl if inl.sum() >= 1 else np.ones_like(inl)
+    off = float(np.mean(np.log(lum_used[ref]) - log_luminance_model(T, samples.zenith[used][ref], samples.gamma[used][ref])))
     lres = lres - off
     okpix = dome & np.isfinite(lres) & ~cv2.resize(img.saturated.astype(np.uint8), (w2, h2), interpolation=cv2.INTER_NEAREST).astype(bool)
     right = np.full((h2, w2, 3), 30, np.uint8)

@@ -176,8 +176,8 @@ class EstimateOptions:
             if v is not None:
                 if len(v) != 2 or not all(math.isfinite(float(c)) for c in v):
                     raise KasumiInputError(f"--{name.replace('_', '-')} needs two finite numbers X Y")
-        if not (int(self.samples) >= 50 and int(self.samples) <= 200000):
-            raise KasumiInputError(f"--samples {self.samples}: use between 50 and 200000 (default 600)")
+        if not (50 <= int(self.samples) <= 20000):
+            raise KasumiInputError(f"--samples {self.samples}: use between 50 and 20000 (default 600)")
         if int(self.ransac_max_iterations) < 1:
             raise KasumiInputError("the RANSAC iteration cap must be at least 1")
         if (self.sun_zenith_deg is None) != (self.sun_azimuth_deg is None):
@@ -366,15 +366,15 @@ def _refusal_diagnostics(opts, img, camera, S, use, R, sz, sa, sx, sy, source, n
     from .diagnostics import write_diagnostics  # noqa: PLC0415
 
     partial = {
-        "turbidity": R.fit.turbidity,
-        "turbidity_sigma": R.fit.sigma,
+        "turbidity": R.fit.turbidity if R.fit is not None else R.turbidity,
+        "turbidity_sigma": R.fit.sigma if R.fit is not None else float("nan"),
         "sun_zenith_deg": math.degrees(sz),
         "sun_azimuth_deg": math.degrees(sa),
         "sun_pixel": [float(sx), float(sy)],
         "sun_source": source + " (REFUSED: too little clear sky)",
         "inlier_fraction": frac,
         "samples_used": n_use,
-        "residual_rms": R.fit.residual_rms,
+        "residual_rms": R.fit.residual_rms if R.fit is not None else float("nan"),
     }
     inputs = [image_or_path if isinstance(image_or_path, (str, Path)) else None]
     write_diagnostics(opts.diagnostics, img, camera, S, use, R, partial, xyz_to_rgb, inputs=inputs)
@@ -521,7 +521,7 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
             f"(need {MIN_INLIERS} and {100 * MIN_INLIER_FRACTION:.0f} %): clouds, obstacles, lens vignetting or a camera "
             "tone curve, or wrong sun/camera settings"
         )
-        if opts.diagnostics and R.fit is not None:
+        if opts.diagnostics:
             _refusal_diagnostics(opts, img, camera, S, use, R, sz, sa, sx, sy, source, n_use, frac, xyz_to_rgb, image_or_path)
             reason += f" (see {opts.diagnostics})"
         raise KasumiEstimationError(reason)
