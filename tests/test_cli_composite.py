@@ -202,3 +202,13 @@ def test_background_other_aspect_rejected_same_aspect_resized(capsys, scene):
                           "--view", scene["view"], "--airlight-from", "color", "--airlight-color", 1, 1, 1,
                           "--out", d / "o.exr", "--json")
     assert rc == 0 and any("resized" in n for n in json.loads(so)["notes"])
+
+
+def test_airlight_source_inferred_and_conflicts(capsys, scene):
+    rc, so, err = run_cli(capsys, "--render", scene["render"], "--background", scene["bg"], "--turbidity", 3,
+                          "--view", scene["view"], "--airlight-color", 0.5, 0.5, 0.5, "--out", scene["dir"] / "c.exr", "--json")
+    assert rc == 0, err
+    assert json.loads(so)["airlight_from"] == "color"
+    rc, _, err = run_cli(capsys, "--render", scene["render"], "--background", scene["bg"], "--turbidity", 3,
+                         "--airlight-from", "background", "--airlight-color", 1, 1, 1, "--out", scene["dir"] / "c.exr")
+    assert rc == 2 and "only used with --airlight-from color" in err

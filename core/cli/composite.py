@@ -46,7 +46,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--view", default=None, metavar="CAMERA.json", help="Blender camera JSON (recommended)")
     p.add_argument("--depth", default=None, metavar="DEPTH.exr", help="planar depth EXR for a plain RGBA render")
     p.add_argument(
-        "--airlight-from", default="background", choices=("background", "sky", "color"), help="airlight source (default background)"
+        "--airlight-from",
+        default=None,
+        choices=("background", "sky", "color"),
+        help="airlight source (default: color with --airlight-color, sky with --sky, else background)",
     )
     p.add_argument("--sky", default=None, metavar="SKY", help="fisheye sky photo (for --airlight-from sky)")
     p.add_argument(
@@ -74,9 +77,12 @@ def run(args) -> dict:
             raise KasumiInputError(f"--sky-options: invalid JSON ({exc.msg})") from None
         if not isinstance(sky_options, dict):
             raise KasumiInputError("--sky-options must be a JSON object")
-    if args.airlight_color is not None and args.airlight_from != "color":
+    source = args.airlight_from
+    if source is None:
+        source = "color" if args.airlight_color is not None else ("sky" if args.sky is not None else "background")
+    if args.airlight_color is not None and source != "color":
         raise KasumiInputError("--airlight-color is only used with --airlight-from color")
-    if args.sky is not None and args.airlight_from != "sky":
+    if args.sky is not None and source != "sky":
         raise KasumiInputError("--sky is only used with --airlight-from sky")
     if args.threads is not None and args.threads < 1:
         raise KasumiInputError("--threads must be at least 1")
@@ -89,7 +95,7 @@ def run(args) -> dict:
         height_m=args.height,
         camera=args.camera,
         view=args.view,
-        airlight_from=args.airlight_from,
+        airlight_from=source,
         sky=args.sky,
         sky_options=sky_options,
         airlight_color=args.airlight_color,
