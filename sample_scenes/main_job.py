@@ -277,14 +277,14 @@ def stage_estimate(args, out: Path, skies: list[dict], progress: Progress) -> li
     return results
 
 
-def stage_render(args, blend: Path, sky: Path, background: Path, turbidity: float, out: Path, cache: Path,
-                 progress: Progress) -> dict:
+def stage_render(args, blend: Path, sky: Path, background: Path, turbidity: float, height_m: float, out: Path,
+                 cache: Path, progress: Progress) -> dict:
     """Render once through addon/batch.py (the extension's pipeline)."""
     progress.start("render")
     first = out / f"composite_T{turbidity:.2f}.exr"
     cmd = [sys.executable, str(REPO / "addon" / "batch.py"), "--blend", str(blend), "--sky", str(sky),
            "--background", str(background), "--output", str(first), "--turbidity", f"{turbidity:.6f}",
-           "--airlight-from", "background"]
+           "--airlight-from", "background", "--height", f"{height_m:g}", "--cache", str(cache / "kasumi")]
     lines = _run_logged(cmd, progress, timeout=RENDER_TIMEOUT_S, log=cache / "render.log")
     recs = _json_lines(lines)
     if not recs:
@@ -294,11 +294,11 @@ def stage_render(args, blend: Path, sky: Path, background: Path, turbidity: floa
     return rec
 
 
-def _passes_path(blend: Path, rec: dict) -> Path:
+def _passes_path(cache: Path, rec: dict) -> Path:
     for key in ("render", "passes", "render_exr"):
         if rec.get(key) and Path(rec[key]).is_file():
             return Path(rec[key])
-    p = blend.parent / "kasumi_cache" / "passes.exr"
+    p = cache / "kasumi" / "passes.exr"   # addon.pipeline.cache_paths under batch.py --cache
     if p.is_file():
         return p
     _fail("cannot find the render passes that addon/batch.py wrote", 3)
@@ -410,9 +410,9 @@ def run(args) -> dict:
     background = stage_background(args, blend, cache, out, progress)
     estimates = stage_estimate(args, out, skies, progress)
     figure = [e for e in estimates if e["figure"]]
-    done = stage_render(args, blend, Path(figure[0]["sky"]), background, float(figure[0]["turbidity"]), out,
-                        cache, progress)
-    passes = _passes_path(blend, done)
+    done = stage_render(args, blend, Path(figure[0]["sky"]), background, float(figure[0]["turbidity"]),
+                        scene_info["observer_height_m"], out, cache, progress)
+    passes = _passes_path(cache, done)
     view_json = passes.parent / "camera_view.json"
     comps = stage_composite(args, passes, view_json if view_json.is_file() else None, background, estimates, done,
                             out, scene_info["observer_height_m"], progress)
@@ -443,8 +443,39 @@ def run(args) -> dict:
         "total_seconds": round(time.perf_counter() - t_all, 2),
         "coverage_pixels": int(np.count_nonzero(alpha > 0)) if alpha is not None else None,
     }
+    if getattr(args, "readme_images", None):
+        summary["readme_images"] = write_readme_images(summary, Path(args.readme_images))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
+
+
+def write_readme_images(summary: dict, folder: Path, max_width: int = 1600) -> list[str]:
+    """Small PNG copies of the Figure 1 panel and the middle sky's diagnostics for the README."""
+    import cv2  # noqa: PLC0415
+
+    from core.io.images import write_bytes_atomic  # noqa: PLC0415
+
+    folder.mkdir(parents=True, exist_ok=True)
+    figure_skies = [e for e in summary["estimates"] if e["figure"] and e.get("diagnostics")]
+    pairs = [(summary["figure"], folder / "figure1.png")]
+    if figure_skies:
+        pairs.append((figure_skies[len(figure_skies) // 2]["diagnostics"], folder / "diagnostics.png"))
+    written = []
+    for src, dst in pairs:
+        img = cv2.imread(str(src), cv2.IMREAD_COLOR)
+        if img is None:
+            continue
+        width = max_width
+        while True:
+            scale = min(1.0, width / img.shape[1])
+            small = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else img
+            ok, buf = cv2.imencode(".png", small, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+            if ok and (buf.nbytes < 1_000_000 or width < 400):
+                break
+            width = int(width * 0.8)
+        write_bytes_atomic(dst, buf.tobytes())
+        written.append(str(dst))
+    return written
 
 
 def print_summary(s: dict, stream=sys.stdout) -> None:
@@ -482,6 +513,9 @@ def parse_args(argv=None):
     p.add_argument("--sky-size", type=int, help="size of the generated sky photos (px)")
     p.add_argument("--time", default=SCENE_DEFAULTS["time"], help="date-time of the view (ISO 8601 with offset)")
     p.add_argument("--skip-real", action="store_true", help="do not estimate the two real sky photos")
+    p.add_argument("--readme-images", metavar="DIR",
+                   help="also write small copies of the panel and one diagnostics image (figure1.png, "
+                        "diagnostics.png, each < 1 MB) into DIR, e.g. docs/img")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = p.parse_args(argv)
     q = QUALITY[a.quality]
