@@ -132,3 +132,25 @@ def test_colour_source_and_errors():
         airlight_map(v, 5.0, source="moon")
     with pytest.raises(KasumiInputError, match="--sky"):
         airlight_map(v, 5.0, source="sky")
+
+
+def _real_sky():
+    from pathlib import Path
+
+    for base in (Path(__file__).resolve().parents[1] / "sample_scenes" / "sky_photos", Path("/work/shared/data/sky_photos")):
+        p = base / "uceeb_20180321085500_11.jpg"
+        if p.is_file():
+            return p
+    pytest.skip("real sky photos not available")
+
+
+def test_real_fisheye_photo_airlight():
+    from core.io.images import read_image
+
+    img = read_image(_real_sky())
+    v = CameraView(width=64, height=36, focal_mm=50.0)  # looking north, level
+    planes, info = airlight_map(v, 3.0, source="sky", sky=img.rgb, sky_unusable=img.saturated | img.invalid)
+    assert any("circle detected" in n for n in info["notes"])
+    mean = np.array(info["mean"])
+    assert np.all(np.isfinite(mean)) and np.all(mean > 0)
+    assert mean[2] >= mean[0]  # near-horizon daylight sky in Prague: not red

@@ -20,7 +20,8 @@ Public API
   :func:`composite_over` (fused fast path), :func:`composite_numpy_baseline`,
   :func:`to_planes` (:mod:`.aerial`).
 - :func:`composite_files` (:mod:`.pipeline`): files in, composite out, JSON
-  summary back (the CLI and the Blender batch script).
+  summary back (the CLI and the Blender batch script); :func:`load_render`,
+  :func:`fit_background`.
 
 References
 ----------
@@ -44,7 +45,7 @@ from .distance import (
     prepare_distance,
     ray_distance_from_depth,
 )
-from .pipeline import composite_files, load_render
+from .pipeline import composite_files, fit_background, load_render
 
 __all__ = [
     "CameraView",
@@ -69,4 +70,5 @@ __all__ = [
     "to_planes",
     "composite_files",
     "load_render",
+    "fit_background",
 ]

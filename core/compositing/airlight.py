@@ -288,17 +288,25 @@ def sky_reference_from_fisheye(sky_rgb, camera, *, unusable=None, reference_zeni
     return az, colour, theta_b
 
 
-def _camera_from_options(sky_shape, options: dict):
-    from ..fisheye import FisheyeCamera  # noqa: PLC0415
+def _camera_from_options(sky_arr: np.ndarray, options: dict, notes: list):
+    """FisheyeCamera of a sky photo: the options given; the image circle is
+    detected when none of cx, cy, radius is given (else the inscribed circle)."""
+    from ..fisheye import FisheyeCamera, detect_image_circle  # noqa: PLC0415
 
-    h, w = sky_shape
+    h, w = sky_arr.shape[:2]
     opts = dict(options or {})
     keys = {"projection", "fov_deg", "north_offset_deg", "mirror"}
     kw = {k: opts[k] for k in keys if k in opts}
     cam = FisheyeCamera.centered(w, h, **kw)
     if any(k in opts for k in ("cx", "cy", "radius")):
-        cam = cam.with_circle(opts.get("cx", cam.cx), opts.get("cy", cam.cy), opts.get("radius", cam.radius))
-    return cam
+        return cam.with_circle(opts.get("cx", cam.cx), opts.get("cy", cam.cy), opts.get("radius", cam.radius))
+    try:
+        cx, cy, r = detect_image_circle(sky_arr)
+        notes.append(f"fisheye image circle detected at ({cx:.1f}, {cy:.1f}), radius {r:.1f} px")
+        return cam.with_circle(cx, cy, r)
+    except KasumiInputError:
+        notes.append("fisheye image circle not detected: the inscribed circle is assumed")
+        return cam
 
 
 _SKY_OPTION_KEYS = {"projection", "fov_deg", "north_offset_deg", "mirror", "cx", "cy", "radius", "exposure", "reference_zenith_deg"}
@@ -335,7 +343,8 @@ def airlight_map(
     sky_unusable : ndarray (h, w) bool, optional
     sky_options : dict, optional
         For ``sky``: FisheyeCamera settings (``projection``, ``fov_deg``,
-        ``north_offset_deg``, ``mirror``, ``cx``, ``cy``, ``radius``) plus
+        ``north_offset_deg``, ``mirror``, ``cx``, ``cy``, ``radius``; without
+        any of the last three the image circle is detected) plus
         ``exposure`` (scale applied to the fisheye colours) and
         ``reference_zenith_deg``.
     color : RGB triple, for ``source='color'``
@@ -379,7 +388,7 @@ def airlight_map(
         if unknown:
             raise KasumiInputError(f"unknown sky option(s) {', '.join(sorted(unknown))}")
         sky_arr = np.asarray(sky, dtype=np.float32)
-        cam = _camera_from_options(sky_arr.shape[:2], opts)
+        cam = _camera_from_options(sky_arr, opts, notes)
         rz = opts.get("reference_zenith_deg")
         azs, colours, tb = sky_reference_from_fisheye(
             sky_arr, cam, unusable=sky_unusable, reference_zenith=None if rz is None else math.radians(float(rz))

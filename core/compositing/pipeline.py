@@ -37,7 +37,7 @@ from .airlight import AIRLIGHT_SOURCES, airlight_map
 from .camera_view import CameraView
 from .distance import prepare_distance
 
-__all__ = ["composite_files", "load_render", "PNG_TOLERANCE"]
+__all__ = ["composite_files", "load_render", "fit_background", "PNG_TOLERANCE"]
 
 PNG_TOLERANCE = 0.5 / 255.0 / 12.92
 """Half an 8-bit sRGB code value at black, in linear light (1.5e-4): for PNG
@@ -94,7 +94,12 @@ def load_render(path, depth=None):
     return _render_planes(path, depth)
 
 
-def _fit_background(rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes: list):
+def fit_background(rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes: list):
+    """The photo (and its unusable-pixel mask) at the render size ``w`` x ``h``.
+
+    Same size: returned as is. Same aspect ratio (within 1 %): resized (area
+    filter when shrinking) and a note appended. Otherwise a KasumiInputError.
+    """
     bh, bw = rgb.shape[:2]
     if (bw, bh) == (w, h):
         return rgb, unusable
@@ -110,6 +115,9 @@ def _fit_background(rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes
     un = cv2.resize(unusable.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     notes.append(f"background resized from {bw}x{bh} to {w}x{h}")
     return out, un
+
+
+_fit_background = fit_background  # the add-on imported the private name first
 
 
 def composite_files(
@@ -214,7 +222,7 @@ def composite_files(
         notes.append("no --view: assumed a level 50 mm full-frame camera looking north for the airlight geometry")
 
     bg = read_image(background)
-    bg_rgb, bg_un = _fit_background(bg.rgb, bg.saturated | bg.invalid, wid, hgt, notes)
+    bg_rgb, bg_un = fit_background(bg.rgb, bg.saturated | bg.invalid, wid, hgt, notes)
 
     sky_rgb = sky_un = None
     if airlight_from == "sky":
