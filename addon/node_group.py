@@ -48,12 +48,13 @@ __all__ = [
 GROUP_NAME = "Kasumi Aerial Perspective"
 """Name of the reusable node group (one per .blend)."""
 
-GROUP_VERSION = 1
+GROUP_VERSION = 2
 """Bumped when the group's layout changes; an older group is rebuilt in place."""
 
-N_TERMS = 3
-"""Exponential terms per channel: a 3-point Gauss rule stays within 8e-5 of
-the spectral integral (Eq. 3) for T in [1, 20], h0 <= 3000 m, s <= 100 km."""
+N_TERMS = 4
+"""Exponential terms per channel: a 4-point Gauss rule stays within 1e-5 of
+the spectral integral (Eq. 3) for T in [1, 20], h0 <= 3000 m, s <= 100 km
+(3 points: 8e-5), so even HDR pixel values of 10 stay well inside 1e-3."""
 
 NODE_PREFIX = "Kasumi "
 """Every node Kasumi adds to the scene's compositor starts with this name,
@@ -256,7 +257,7 @@ def _drop_untouched_default(nt) -> None:
 def has_render_layers(scene) -> bool:
     """True when the compositor has a Render Layers node (re-compositing then re-renders)."""
     nt = compositor_tree(scene, create=False)
-    return nt is not None and any(n.bl_idname == "CompositorNodeRLayers" and not n.mute for n in nt.nodes)
+    return nt is not None and any(n.bl_idname == "CompositorNodeRLayers" for n in nt.nodes)
 
 
 def setup_scene_tree(scene, *, render_exr: str, distance_exr: str, background: str | None,
@@ -365,7 +366,7 @@ def mixture_for(turbidity: float, height_m: float, camera: str):
     """``(weights (3, K), rates (3, K))`` of Gamma_c, cached per (T, h0, camera).
 
     A K-point Gauss rule of each channel's spectral measure
-    (:mod:`addon.mixture`): microseconds per T, within 8e-5 of Eq. 3.
+    (:mod:`addon.mixture`): microseconds per T, within 1e-5 of Eq. 3.
     """
     key = (round(float(turbidity), 9), round(float(height_m), 6), camera)
     hit = _mixture_cache.get(key)

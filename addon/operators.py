@@ -68,6 +68,9 @@ class KASUMI_OT_estimate_turbidity(bpy.types.Operator):
         except KasumiError as exc:
             self.report({"ERROR"}, _one_line(exc))
             return {"CANCELLED"}
+        except Exception as exc:  # noqa: BLE001  (a report, never a traceback)
+            self.report({"ERROR"}, f"estimation failed: {_one_line(exc)}")
+            return {"CANCELLED"}
         finally:
             wm.progress_end()
         self.report({"INFO"}, context.scene.kasumi.status or f"T = {result['turbidity']:.3f}")
@@ -170,6 +173,15 @@ class KASUMI_OT_setup_compositor(bpy.types.Operator):
         except KasumiError as exc:
             self.report({"ERROR"}, _one_line(exc))
             return {"CANCELLED"}
+        except (RuntimeError, OSError) as exc:  # a failed render or an unwritable cache folder
+            self.report({"ERROR"}, f"set-up failed: {_one_line(exc)}")
+            return {"CANCELLED"}
+        from . import node_group  # noqa: PLC0415
+
+        if node_group.has_render_layers(context.scene):
+            self.report({"WARNING"}, "the compositor has a Render Layers node: re-compositing will re-render; "
+                                     "remove it to re-composite from the cached passes")
+            return {"FINISHED"}
         self.report({"INFO"}, "Kasumi aerial perspective is set up; changing T re-runs only the compositor")
         return {"FINISHED"}
 
@@ -190,6 +202,9 @@ class KASUMI_OT_recomposite(bpy.types.Operator):
             res = pipeline.recomposite(context.scene, self.filepath)
         except KasumiError as exc:
             self.report({"ERROR"}, _one_line(exc))
+            return {"CANCELLED"}
+        except (RuntimeError, OSError) as exc:
+            self.report({"ERROR"}, f"re-compositing failed: {_one_line(exc)}")
             return {"CANCELLED"}
         self.report({"INFO"}, f"wrote {res['output']} in {res['seconds']:.2f} s")
         return {"FINISHED"}

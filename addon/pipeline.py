@@ -259,7 +259,7 @@ def refresh_airlight(scene) -> None:
     write_exr(paths["airlight"], {"R": planes[0], "G": planes[1], "B": planes[2]})
     img = bpy.data.images.get("Kasumi Airlight")
     if img is not None:
-        if tuple(img.size) == (w, h) and not img.is_dirty:
+        if tuple(img.size) == (w, h):
             # in memory as well, so the next compositor run needs no reload;
             # Blender's pixel rows run bottom-up
             rgba = np.ones((h, w, 4), np.float32)

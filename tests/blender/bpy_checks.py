@@ -228,8 +228,10 @@ def check_composite(args):
     st = sc.kasumi
     st.cache_dir = args["cache"]
     st.background_path = args["background"]
-    st.airlight_from = "color"
+    st.airlight_from = args.get("airlight_from", "color")
     st.airlight_color = args["airlight_color"]
+    if args.get("sky"):
+        st.sky_path = args["sky"]
     st.turbidity = args["turbidities"][0]
     stats = []
     bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))

@@ -57,8 +57,9 @@ def _read_rgb(path):
     return rgb
 
 
+@pytest.mark.parametrize("airlight_from", ["color", "sky"])
 @pytest.mark.parametrize("python", INTERPRETERS)
-def test_compositor_matches_kasumi_composite(python, tmp_path):
+def test_compositor_matches_kasumi_composite(python, airlight_from, synthetic_sky, tmp_path):
     from core.io.images import write_exr
 
     h, w = 36, 64
@@ -68,12 +69,18 @@ def test_compositor_matches_kasumi_composite(python, tmp_path):
     airlight = [0.55, 0.62, 0.8]
     Ts = [2.0, 6.0]
     r = run_check(python, "composite", {"cache": str(tmp_path), "background": str(tmp_path / "background.exr"),
-                                        "airlight_color": airlight, "turbidities": Ts})
+                                        "airlight_color": airlight, "turbidities": Ts, "airlight_from": airlight_from,
+                                        "sky": synthetic_sky["path"]})
     assert r["ret"] == ["FINISHED"] and r["ret2"] == ["FINISHED"]
     assert r["nodes"] == r["nodes_again"], "a second setup must not duplicate nodes"
     assert r["groups"] == ["Kasumi Aerial Perspective"]
     assert r["render_cycles"], "the first setup renders the passes"
     assert r["height_m"] == pytest.approx(40.0)
+    if airlight_from == "color":
+        airlight_args = ["--airlight-from", "color", "--airlight-color", *map(str, airlight)]
+    else:  # per-pixel Eq. 4 airlight from the fisheye sky, recomputed by the T update
+        airlight_args = ["--airlight-from", "sky", "--sky", synthetic_sky["path"], "--sky-options",
+                         '{"projection": "equidistant", "fov_deg": 180.0, "north_offset_deg": 0.0, "mirror": false}']
     outs = {}
     for T, res in zip(Ts, r["outputs"]):
         assert not res["cycles"], f"re-compositing at T={T} re-rendered with Cycles"
@@ -81,12 +88,13 @@ def test_compositor_matches_kasumi_composite(python, tmp_path):
         proc = subprocess.run(
             [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--background",
              str(tmp_path / "background.exr"), "--turbidity", str(T), "--height", str(r["height_m"]),
-             "--view", r["view"], "--airlight-from", "color", "--airlight-color", *map(str, airlight),
-             "--out", str(ref), "--json"], cwd=str(ROOT), capture_output=True, text=True, timeout=120)
+             "--view", r["view"], *airlight_args, "--out", str(ref), "--json"], cwd=str(ROOT), capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0, proc.stderr
         ours, theirs = _read_rgb(res["output"]), _read_rgb(ref)
         assert ours.shape == theirs.shape == (h, w, 3)
-        assert np.abs(ours - theirs).max() <= 1e-3
+        err = np.abs(ours - theirs).max()
+        print(f"{airlight_from} T={T}: max |blender - kasumi composite| = {err:.2e}")
+        assert err <= 1e-3
         outs[T] = ours
     # the object is really attenuated: T changed the covered pixels, not the photo
     diff = np.abs(outs[Ts[0]] - outs[Ts[1]]).max(axis=-1)

@@ -40,17 +40,18 @@ def test_gauss_rule_matches_moments():
         assert np.sum(w * r**k) == pytest.approx(np.sum(p * x**k), rel=1e-9)
 
 
+@pytest.mark.parametrize("n_terms, bound", [(3, 1e-4), (4, 2e-5)])
 @pytest.mark.parametrize("turbidity", [1.0, 1.7, 2.1, 4.36, 10.0, 20.0])
 @pytest.mark.parametrize("height_m", [0.0, 40.0, 3000.0])
-def test_three_terms_within_1e4_of_the_spectral_integral(turbidity, height_m):
+def test_gauss_sums_match_the_spectral_integral(turbidity, height_m, n_terms, bound):
     from core.scattering import beta_total, gamma_spectral, spectral_weights
 
     lam, wq = spectral_weights()
-    w, r = mixture.exponential_sum(beta_total(lam * 1e-9, turbidity, height_m), wq, 3)
-    assert w.shape == r.shape == (3, 3)
+    w, r = mixture.exponential_sum(beta_total(lam * 1e-9, turbidity, height_m), wq, n_terms)
+    assert w.shape == r.shape == (3, n_terms)
     assert np.allclose(w.sum(axis=1), 1.0, atol=1e-12)  # Gamma(0) = 1
     ref = gamma_spectral(turbidity, S, height_m)
-    assert np.abs(_sum(w, r, S) - ref).max() <= 1e-4
+    assert np.abs(_sum(w, r, S) - ref).max() <= bound
 
 
 @settings(max_examples=25, deadline=None)
@@ -60,7 +61,7 @@ def test_sums_are_valid_attenuations(turbidity, height_m):
 
     lam, wq = spectral_weights()
     beta = beta_total(lam * 1e-9, turbidity, height_m)
-    w, r = mixture.exponential_sum(beta, wq, 3)
+    w, r = mixture.exponential_sum(beta, wq, 4)
     assert np.all(w >= 0) and np.all(r >= beta.min() * (1 - 1e-9)) and np.all(r <= beta.max() * (1 + 1e-9))
     g = _sum(w, r, S)
     assert np.all(np.diff(g, axis=0) <= 1e-15)  # decreasing in s
