@@ -169,3 +169,15 @@ def test_luminance_uses_colourspace_primaries():
     assert abs(float(yacescg[0]) - 0.2722) < 1e-3
     with pytest.raises(KasumiInputError, match="colourspace"):
         io.rgb_luminance(rgb, "NoSuchSpace")
+
+
+def test_truncated_jpeg_is_reported(tmp_path):
+    img = (np.random.default_rng(1).random((64, 64, 3)) * 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", img)
+    p = tmp_path / "cut.jpg"
+    p.write_bytes(buf.tobytes()[: len(buf) // 2])
+    with pytest.raises(KasumiInputError, match="truncated"):
+        io.read_image(p)
+    q = tmp_path / "whole.dat"  # a JPEG under any name is checked by its magic bytes
+    q.write_bytes(buf.tobytes())
+    assert io.read_image(q).shape == (64, 64)

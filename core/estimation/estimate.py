@@ -193,22 +193,6 @@ class EstimateOptions:
         return cls(**{k: v for k, v in values.items() if k in names})
 
 
-def _check_not_truncated(path) -> None:
-    """OpenCV decodes a truncated JPEG without complaint (the missing part
-    comes out grey), so check for the end-of-image marker ourselves."""
-    p = Path(path)
-    if p.suffix.lower() not in (".jpg", ".jpeg") or not p.is_file():
-        return
-    size = p.stat().st_size
-    if size == 0:
-        return  # read_image reports empty files
-    with open(p, "rb") as fh:
-        fh.seek(max(0, size - 4096))
-        tail = fh.read().rstrip(b"\x00")
-    if b"\xff\xd9" not in tail[-64:]:
-        raise KasumiInputError(f"{p}: the JPEG is truncated (no end-of-image marker); copy the file again")
-
-
 def _load(image_or_path, options: EstimateOptions):
     from ..io.images import SkyImage, read_image  # noqa: PLC0415
 
@@ -216,7 +200,6 @@ def _load(image_or_path, options: EstimateOptions):
     if isinstance(image_or_path, SkyImage):
         img = image_or_path
     elif isinstance(image_or_path, (str, Path)):
-        _check_not_truncated(image_or_path)
         img = read_image(image_or_path, gamma=options.gamma, linear=options.linear)
     else:
         arr = np.asarray(image_or_path)

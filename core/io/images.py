@@ -379,6 +379,7 @@ def read_image(
         import cv2  # noqa: PLC0415
 
         data = np.fromfile(str(p), dtype=np.uint8)
+        _check_jpeg_complete(data, p)
         arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
         if arr is None:
             raise KasumiInputError(
@@ -426,6 +427,16 @@ def read_image(
         )
     img.notes.extend(notes)
     return img
+
+
+def _check_jpeg_complete(data: np.ndarray, p: Path) -> None:
+    """OpenCV decodes a truncated JPEG without complaint (the missing part
+    comes out grey), so look for the end-of-image marker ourselves."""
+    if data.size < 4 or data[0] != 0xFF or data[1] != 0xD8:
+        return  # not a JPEG
+    tail = bytes(data[-4096:]).rstrip(b"\x00")
+    if b"\xff\xd9" not in tail[-64:]:
+        raise KasumiInputError(f"{p}: the JPEG is truncated (no end-of-image marker); copy the file again")
 
 
 def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
