@@ -233,6 +233,11 @@ def check_composite(args):
     if args.get("sky"):
         st.sky_path = args["sky"]
     st.turbidity = args["turbidities"][0]
+    # the user's own compositor node, which must survive the set-up
+    nt = mod.addon.node_group.compositor_tree(sc)
+    nt.nodes.clear()
+    mine = nt.nodes.new("CompositorNodeBlur")
+    mine.name = "My Blur"
     stats = []
     bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
     t0 = time.perf_counter()
@@ -243,6 +248,7 @@ def check_composite(args):
     ret2 = bpy.ops.kasumi.setup_compositor(render=False)  # again: no duplicates
     n_nodes2 = len(mod.addon.node_group.compositor_tree(sc).nodes)
     groups = [g.name for g in bpy.data.node_groups if g.name.startswith("Kasumi Aerial")]
+    user_node_kept = "My Blur" in mod.addon.node_group.compositor_tree(sc).nodes
     outs = []
     for T in args["turbidities"]:
         stats.clear()
@@ -251,7 +257,7 @@ def check_composite(args):
         res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
         outs.append(res)
     paths = mod.addon.pipeline.cache_paths(sc)
-    _result(ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, nodes_again=n_nodes2, groups=groups,
+    _result(ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, user_node_kept=user_node_kept, nodes_again=n_nodes2, groups=groups,
             setup_seconds=t_setup, render_cycles=any("Sample" in s for s in render_stats),
             outputs=outs, passes=paths["render"], view=paths["view"],
             height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))

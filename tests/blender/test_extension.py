@@ -57,7 +57,7 @@ def _read_rgb(path):
     return rgb
 
 
-@pytest.mark.parametrize("airlight_from", ["color", "sky"])
+@pytest.mark.parametrize("airlight_from", ["color", "sky", "background"])
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_compositor_matches_kasumi_composite(python, airlight_from, synthetic_sky, tmp_path):
     from core.io.images import write_exr
@@ -73,11 +73,14 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, synthetic_sk
                                         "sky": synthetic_sky["path"]})
     assert r["ret"] == ["FINISHED"] and r["ret2"] == ["FINISHED"]
     assert r["nodes"] == r["nodes_again"], "a second setup must not duplicate nodes"
+    assert r["user_node_kept"], "the user's own compositor nodes must stay"
     assert r["groups"] == ["Kasumi Aerial Perspective"]
     assert r["render_cycles"], "the first setup renders the passes"
     assert r["height_m"] == pytest.approx(40.0)
     if airlight_from == "color":
         airlight_args = ["--airlight-from", "color", "--airlight-color", *map(str, airlight)]
+    elif airlight_from == "background":  # Eq. 4 from the photo's sky rows, recomputed by the T update
+        airlight_args = ["--airlight-from", "background"]
     else:  # per-pixel Eq. 4 airlight from the fisheye sky, recomputed by the T update
         airlight_args = ["--airlight-from", "sky", "--sky", synthetic_sky["path"], "--sky-options",
                          '{"projection": "equidistant", "fov_deg": 180.0, "north_offset_deg": 0.0, "mirror": false}']
