@@ -401,7 +401,7 @@ def read_image(
         if arr.shape[2] == 1:
             arr = np.repeat(arr, 3, axis=2)
         else:
-            arr = arr[..., ::-1]  # OpenCV's BGR -> RGB
+            arr = cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)  # contiguous, unlike arr[..., ::-1]
         if arr.dtype.kind == "f":
             img = _finish_float(np.ascontiguousarray(arr, dtype=np.float32), None, p, 32, n_in)
         else:
@@ -412,10 +412,12 @@ def read_image(
             else:
                 raise KasumiInputError(f"{p}: unsupported pixel type {arr.dtype}; save as 8/16-bit or EXR")
             full = 2**bits - 1
-            saturated = arr.max(axis=2) >= SATURATION_FRACTION * full
+            # per-channel maximum via two ufunc passes: much faster than arr.max(axis=2)
+            peak = np.maximum(np.maximum(arr[..., 0], arr[..., 1]), arr[..., 2])
+            saturated = peak >= SATURATION_FRACTION * full
             transfer = "linear" if linear else ("gamma" if gamma is not None else "srgb")
             lut = _decode_lut(bits, transfer, gamma)
-            rgb = lut[arr]
+            rgb = cv2.LUT(arr, lut) if bits == 8 else lut[arr]
             if alpha_raw is not None:
                 alpha = alpha_raw.astype(np.float32) / full
             invalid = np.zeros(saturated.shape, dtype=bool)
