@@ -119,4 +119,5 @@ def test_bad_shapes():
         ray_distance_from_depth(np.ones((4, 4, 3), np.float32))
     with pytest.raises(KasumiInputError, match="differ"):
         fix_edge_distances(np.ones((4, 4), np.float32), np.ones((5, 4), np.float32))
-    assert math.isinf(float(prepare_distance(np.full((2, 2), 1e10), None)[0][0, 0]))
+    with pytest.warns(UserWarning, match="no camera view"):
+        assert math.isinf(float(prepare_distance(np.full((2, 2), 1e10), None)[0][0, 0]))
