@@ -408,9 +408,13 @@ def airlight_map(
         grad = False
     else:
         grad = True
-    amap = np.asarray(ref * (np.asarray(ratio)[..., None] if np.ndim(ratio) else ratio), dtype=np.float32)
-    amap = np.broadcast_to(amap, zen.shape + (3,))
-    planes = [np.ascontiguousarray(amap[..., c]) for c in range(3)]
+    ref32 = np.asarray(ref, dtype=np.float32)
+    r32 = np.asarray(ratio, dtype=np.float32)
+    planes = []
+    for c in range(3):
+        plane = np.empty(zen.shape, np.float32)
+        np.multiply(ref32[..., c], r32, out=plane)  # broadcasts (1, W) or (H, W) against (H, W)
+        planes.append(plane)
     if region is not None and np.any(region):
         mean = [float(p[region].mean()) for p in planes]
     else:
