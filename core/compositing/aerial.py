@@ -287,7 +287,10 @@ def composite_over(
         outp = [out_arr[..., c] for c in range(3)]
         ret = out_arr
     else:
-        outp = _planes(out, 3, "out")
+        raw = list(out[:3]) if isinstance(out, (list, tuple)) else [np.asarray(out)[..., c] for c in range(3)]
+        if any(not isinstance(p, np.ndarray) or p.dtype != np.float32 or not p.flags.writeable for p in raw):
+            raise KasumiInputError("out must be writeable float32 planes or an (H, W, 3) float32 array")
+        outp = raw
         ret = out
         if outp[0].shape != (h, w):
             raise KasumiInputError("out and the render differ in size")
