@@ -96,6 +96,22 @@ def main(args):
             t_update.append(t1 - t0)
         rows.append({"case": f"kasumi_{ext}", "median_s": statistics.median(times), "min_s": min(times),
                      "max_s": max(times), "update_median_s": statistics.median(t_update), "n": len(times)})
+    # per-pixel airlight (Eq. 4 from the photo's sky): a T change also recomputes the airlight map
+    st.airlight_from = "background"
+    pipeline.setup(sc, render=False)
+    times, t_update = [], []
+    for i, T in enumerate(Ts):
+        t0 = time.perf_counter()
+        st.turbidity = T + 0.11
+        t1 = time.perf_counter()
+        pipeline.recomposite(sc, os.path.join(out, "kasumi_airlight_bg.png"))
+        if i:
+            times.append(time.perf_counter() - t0)
+            t_update.append(t1 - t0)
+    rows.append({"case": "kasumi_png_airlight_photo", "median_s": statistics.median(times), "min_s": min(times),
+                 "max_s": max(times), "update_median_s": statistics.median(t_update), "n": len(times)})
+    st.airlight_from = "color"
+    pipeline.setup(sc, render=False)
     # baseline: the stock path (cached passes -> output), no Kasumi group
     nt = node_group.compositor_tree(sc)
     gn = node_group.find_group_node(sc)

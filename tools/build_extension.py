@@ -49,9 +49,10 @@ PLATFORM_TAGS = {
     "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],
     "windows-x64": ["win_amd64"],
     "macos-arm64": ["macosx_12_0_arm64", "macosx_11_0_arm64"],
-    "macos-x64": ["macosx_11_0_x86_64", "macosx_10_13_x86_64"],
+    "macos-x64": ["macosx_11_0_x86_64", "macosx_10_13_x86_64", "macosx_12_0_x86_64"],
 }
-"""pip platform tags per Blender platform (Blender 4.2+: glibc 2.28, macOS 11.2+)."""
+"""pip platform tags per Blender platform, preferred first (Blender 4.2+: glibc
+2.28, macOS 11.2+; opencv 4.10 ships Intel-mac wheels for macOS 12+ only)."""
 
 EXCLUDE = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache", "*.part", "*.part.exr")
 
@@ -110,7 +111,9 @@ def fetch_wheels(platform: str, cache_root: Path, pins: dict[str, str], offline:
                 cmd.append(f"--platform={tag}")
             cmd.append(f"{pkg}=={version}")
             print(f"  downloading {pkg}=={version} for {platform}", flush=True)
-            subprocess.run(cmd, check=True)
+            if subprocess.run(cmd).returncode != 0:
+                raise SystemExit(f"error: pip could not download {pkg}=={version} for {platform} "
+                                 f"(tags {', '.join(PLATFORM_TAGS[platform])}); see pip's message above")
             hit = _cached(cache, pkg, version)
             if not hit:
                 raise SystemExit(f"error: pip did not leave a {pkg}=={version} wheel in {cache}")
@@ -155,9 +158,9 @@ def build(platforms: list[str], output_dir: Path, cache_dir: Path, offline: bool
     output_dir.mkdir(parents=True, exist_ok=True)
     before = set(output_dir.glob("*.zip"))
     cmd = [sys.executable, str(cli), "build", "--source-dir", str(pkg), "--output-dir", str(output_dir)]
-    if len(platforms) > 1 or platforms:
-        cmd.append("--split-platforms")
-    subprocess.run(cmd, check=True)
+    cmd.append("--split-platforms")
+    if subprocess.run(cmd).returncode != 0:
+        raise SystemExit("error: blender_ext.py build failed (see above)")
     version = re.search(r'^version\s*=\s*"([^"]+)"', (pkg / "blender_manifest.toml").read_text(), re.M).group(1)
     zips = [output_dir / f"kasumi-{version}-{p.replace('-', '_')}.zip" for p in platforms]
     missing = [z for z in zips if not z.is_file()]
@@ -165,7 +168,8 @@ def build(platforms: list[str], output_dir: Path, cache_dir: Path, offline: bool
         made = sorted(set(output_dir.glob("*.zip")) - before)
         raise SystemExit(f"error: expected {', '.join(map(str, missing))}; the build wrote {made}")
     for z in zips:
-        subprocess.run([sys.executable, str(cli), "validate", str(z)], check=True)
+        if subprocess.run([sys.executable, str(cli), "validate", str(z)]).returncode != 0:
+            raise SystemExit(f"error: {z} did not validate (see above)")
         print(f"built {z} ({z.stat().st_size / 1e6:.1f} MB)", flush=True)
     return zips
 
