@@ -76,6 +76,27 @@ def main(args):
     st.airlight_from = "color"
     st.airlight_color = (0.6, 0.66, 0.8)
     res = {"blender": ".".join(map(str, bpy.app.version)), "width": args["width"], "height": args["height"]}
+    # Estimate turbidity first, click (operator) to result: cold (nothing heavy imported yet), then warm
+    if args.get("sky"):
+        st.sky_path = args["sky"]
+        st.sun_mode = "MANUAL"
+        st.sun_zenith_deg, st.sun_azimuth_deg = args["sun_zenith_deg"], args["sun_azimuth_deg"]
+        st.write_diagnostics = False
+        res["heavy_before_estimate"] = [m for m in ("scipy", "cv2", "colour") if m in sys.modules]
+        clicks = []
+        for _ in range(args["repeat"] // 2 + 2):
+            t0 = time.perf_counter()
+            bpy.ops.kasumi.estimate_turbidity()
+            clicks.append(time.perf_counter() - t0)
+        opts = est.EstimateOptions(sun_zenith_deg=args["sun_zenith_deg"], sun_azimuth_deg=args["sun_azimuth_deg"])
+        direct = []
+        for _ in range(args["repeat"] // 2 + 1):
+            t0 = time.perf_counter()
+            r = est.estimate_turbidity(args["sky"], opts)
+            direct.append(time.perf_counter() - t0)
+        res["estimate"] = {"cold_s": clicks[0], "warm_median_s": statistics.median(clicks[1:]),
+                           "core_direct_median_s": statistics.median(direct), "turbidity": st.turbidity,
+                           "core_decode_s": r.get("decode_seconds"), "n": len(clicks) - 1}
     t0 = time.perf_counter()
     pipeline.setup(sc, render=True)
     res["setup_seconds"] = time.perf_counter() - t0
@@ -131,26 +152,6 @@ def main(args):
                      "max_s": max(times), "update_median_s": 0.0, "n": len(times)})
     res["recomposite"] = rows
 
-    # Estimate turbidity: click (operator) to result, cold then warm
-    if args.get("sky"):
-        st.sky_path = args["sky"]
-        st.sun_mode = "MANUAL"
-        st.sun_zenith_deg, st.sun_azimuth_deg = args["sun_zenith_deg"], args["sun_azimuth_deg"]
-        st.write_diagnostics = False
-        clicks = []
-        for _ in range(args["repeat"] // 2 + 2):
-            t0 = time.perf_counter()
-            bpy.ops.kasumi.estimate_turbidity()
-            clicks.append(time.perf_counter() - t0)
-        opts = est.EstimateOptions(sun_zenith_deg=args["sun_zenith_deg"], sun_azimuth_deg=args["sun_azimuth_deg"])
-        direct = []
-        for _ in range(args["repeat"] // 2 + 1):
-            t0 = time.perf_counter()
-            r = est.estimate_turbidity(args["sky"], opts)
-            direct.append(time.perf_counter() - t0)
-        res["estimate"] = {"cold_s": clicks[0], "warm_median_s": statistics.median(clicks[1:]),
-                           "core_direct_median_s": statistics.median(direct), "turbidity": st.turbidity,
-                           "core_decode_s": r.get("decode_seconds"), "n": len(clicks) - 1}
     sys.stdout.write("RESULT " + json.dumps(res) + "\n")
     sys.stdout.flush()
 
