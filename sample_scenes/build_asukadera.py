@@ -484,7 +484,7 @@ def build_environment(B: Builder, collection, rng) -> None:
             a = rng.uniform(-math.pi, math.pi)
             s = rng.uniform(4.0, 7.5)              # crown radius of a camphor / cedar
             B.sphere(f"tree_{n:03d}", (cx + gx + r * math.sin(a), cy + gy + r * math.cos(a), s * 1.4),
-                     (s * rng.uniform(0.9, 1.4), s, s * 1.1), "tree", 1, collection)
+                     (s * rng.uniform(0.9, 1.4), s, s * 1.1), "tree", 2, collection)
             n += 1
     for ob in collection.objects:
         ob.visible_camera = False

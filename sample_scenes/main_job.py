@@ -54,7 +54,7 @@ __all__ = ["QUALITY", "run", "make_panel", "main"]
 
 QUALITY = {
     "draft": {"resolution": (640, 360), "samples": 16, "sky_size": 1024},
-    "final": {"resolution": (1920, 1080), "samples": 64, "sky_size": 2048},
+    "final": {"resolution": (1920, 1080), "samples": 64, "sky_size": 1024},
 }
 """Render presets. ``draft`` is the default (fits the 3-minute budget on a
 2-core CPU); ``final`` is the paper-sized 1920x1080 frame."""
@@ -70,6 +70,11 @@ REAL_SKIES = [
 """The real all-sky photos shipped in ``sample_scenes/sky_photos/`` (see its README)."""
 
 RENDER_TIMEOUT_S = 1800
+
+PLATE_SAMPLES = 16
+"""Cycles samples of the background plate at most: ground, hills and sky are
+smooth, denoised and then hazed, so more samples change nothing visible (the
+temple's render uses the preset's samples)."""
 
 
 # --------------------------------------------------------------------------- progress
@@ -224,7 +229,8 @@ def stage_background(args, blend: Path, cache: Path, out: Path, progress: Progre
     key = _file_hash(blend, HERE / "make_background.py")
     plate = cache / f"background_{key}.png"
     if not plate.is_file():
-        cmd = [sys.executable, str(HERE / "make_background.py"), "--blend", str(blend), "--out", str(plate)]
+        cmd = [sys.executable, str(HERE / "make_background.py"), "--blend", str(blend), "--out", str(plate),
+               "--samples", str(min(args.samples, PLATE_SAMPLES))]
         _run_logged(cmd, progress, timeout=RENDER_TIMEOUT_S, log=cache / "background.log")
         note = "rendered"
     else:
@@ -341,15 +347,17 @@ def stage_composite(args, passes: Path, view_json: Path | None, background: Path
 
     a = np.ones(rgb.shape[:2], np.float32) if alpha is None else alpha
     bg = read_image(str(background)).rgb
-    plain = alpha_over(np.dstack([rgb, a]).astype(np.float32), bg)
-    plain = np.asarray(plain, np.float32)[..., :3]
+    plain = np.asarray(alpha_over(np.dstack([rgb, a]).astype(np.float32), bg), np.float32)[..., :3]
+    # the denoiser leaves faint colour where alpha is 0; like the core's
+    # composite (and the node group), empty pixels are the photo, untouched
+    plain = np.where((a > 0)[..., None], plain, bg).astype(np.float32)
     write_exr(out / "no_aerial_perspective.exr", plain)
     write_png(out / "no_aerial_perspective.png", plain)
     progress.finish(f"{len(outs)} frames")
     return outs
 
 
-def make_panel(tiles, labels, out_png: Path, alpha=None, tile_width: int = 480) -> Path:
+def make_panel(tiles, labels, out_png: Path, alpha=None, tile_width: int | None = None) -> Path:
     """Figure 1: the tiles side by side, each labelled, cropped to the temple.
 
     Parameters
@@ -369,13 +377,13 @@ def make_panel(tiles, labels, out_png: Path, alpha=None, tile_width: int = 480) 
     if alpha is not None and (alpha > 0.01).any():
         ys, xs = np.nonzero(alpha > 0.01)
         cx, cy = (xs.min() + xs.max()) / 2, (ys.min() + ys.max()) / 2
-        bw = (xs.max() - xs.min() + 1) * 1.5
-        bh = max((ys.max() - ys.min() + 1) * 2.2, bw * 0.75)
-        bw = max(bw, bh / 0.75)
-        bw, bh = min(bw, w), min(bh, h)
+        bw = min((xs.max() - xs.min() + 1) * 1.3, w)
+        bh = min(max((ys.max() - ys.min() + 1) * 1.6, bw * 0.6), h)
         x0 = int(np.clip(cx - bw / 2, 0, w - bw))
         y0 = int(np.clip(cy - bh * 0.55, 0, h - bh))
         x1, y1 = x0 + int(bw), y0 + int(bh)
+    if tile_width is None:
+        tile_width = int(min(640, max(320, x1 - x0)))
     th = int(round(tile_width * (y1 - y0) / (x1 - x0)))
     bar = 34
     cols = []
