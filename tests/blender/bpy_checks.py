@@ -52,9 +52,7 @@ def check_register(args):
     cycles = []
     for _ in range(2):
         addon_utils.disable(name, default_set=True)
-        gone = (not hasattr(bpy.types.Scene, "kasumi")
-                and not hasattr(bpy.ops.kasumi, "estimate_turbidity") or
-                "estimate_turbidity" not in dir(bpy.ops.kasumi))
+        gone = not hasattr(bpy.types.Scene, "kasumi") and "estimate_turbidity" not in dir(bpy.ops.kasumi)
         panels_gone = all(not hasattr(bpy.types, i) for i in ids if "_PT_" in i)
         addon_utils.enable(name, default_set=True)
         back = hasattr(bpy.types.Scene, "kasumi") and "estimate_turbidity" in dir(bpy.ops.kasumi)
