@@ -385,14 +385,16 @@ def make_panel(tiles, labels, out_png: Path, alpha=None, tile_width: int | None 
     if tile_width is None:
         tile_width = int(min(640, max(320, x1 - x0)))
     th = int(round(tile_width * (y1 - y0) / (x1 - x0)))
-    bar = 34
+    font = 0.55 * tile_width / 480
+    bar = int(round(34 * tile_width / 480))
     cols = []
     for img, lab in zip(tiles, labels):
         x = np.clip(np.asarray(img, np.float32)[y0:y1, x0:x1, :3], 0, 1)
         x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
         x = cv2.resize((x * 255 + 0.5).astype(np.uint8), (tile_width, th), interpolation=cv2.INTER_AREA)
         lab_img = np.full((bar, tile_width, 3), 255, np.uint8)
-        cv2.putText(lab_img, lab, (8, 23), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (20, 20, 20), 1, cv2.LINE_AA)
+        cv2.putText(lab_img, lab, (int(8 * font / 0.55), int(bar * 0.68)), cv2.FONT_HERSHEY_SIMPLEX, font,
+                    (20, 20, 20), max(1, int(round(font * 1.6))), cv2.LINE_AA)
         cols.append(np.vstack([x, lab_img]))
         cols.append(np.full((th + bar, 4, 3), 255, np.uint8))
     panel = np.hstack(cols[:-1])

@@ -60,6 +60,10 @@ def test_outputs_exist(demo):
     for e in s["estimates"]:
         assert Path(e["diagnostics"]).is_file(), e["diagnostics"]
     assert "%" in p.stderr, "no progress bar on stderr"
+    # rendered once (addon/batch.py, which composites the first T); the other T re-composite the cached passes
+    assert s["composites"][0]["by"].startswith("addon/batch.py")
+    assert all(c["by"] == "core.compositing.composite_files" for c in s["composites"][1:])
+    assert set(s["stage_seconds"]) >= {"scene", "skies", "background", "estimate", "render", "composite", "figure"}
     import cv2
 
     panel = cv2.imread(str(out / "figure1.png"))
