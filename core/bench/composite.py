@@ -215,12 +215,13 @@ def _throughput(width: int, height: int, repeat: int, quick: bool):
 def _plot(acc, thr, path: Path) -> None:
     import cv2  # noqa: PLC0415
 
-    img = np.full((620, 1300, 3), 255, np.uint8)
+    img = np.full((620, 1360, 3), 255, np.uint8)
     font = cv2.FONT_HERSHEY_SIMPLEX
     # Left: error vs ns/value (log-log).
     x0, y0, x1, y1 = 70, 40, 600, 540
     cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
-    cv2.putText(img, "Gamma: max abs error vs ns per value", (x0, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "Gamma: max abs error vs ns per value (reference = 0, drawn at the bottom)", (x0, 25), font, 0.45,
+                (0, 0, 0), 1, cv2.LINE_AA)
     colours = {"reference": (0, 0, 0), "trapezoid": (200, 120, 0), "table": (0, 0, 220), "exp": (0, 160, 0)}
     emin, emax = 1e-9, 1e-1
     tmin = max(min(r["ns_per_value"] for r in acc) / 2, 0.1)
@@ -257,7 +258,7 @@ def _plot(acc, thr, path: Path) -> None:
     for i, r in enumerate(thr):
         y = by0 + i * (bh + 4)
         frac = (math.log10(max(r["mpx_per_s"], 1e-4)) - lmin) / (lmax - lmin)
-        col = (0, 0, 220) if "fast" in r["method"] else ((0, 0, 0) if "exact" in r["method"] else (200, 120, 0))
+        col = (0, 0, 220) if r["short"].startswith("fast") else ((0, 0, 0) if r["short"].startswith("exact") else (200, 120, 0))
         cv2.rectangle(img, (bx0 + 200, y), (bx0 + 200 + int(frac * 400), y + bh), col, -1)
         label = f"{r['frame']}: {r['short']}"
         cv2.putText(img, label, (bx0 - 10, y + bh - 2), font, 0.3, (0, 0, 0), 1, cv2.LINE_AA)
