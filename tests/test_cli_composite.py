@@ -212,3 +212,19 @@ def test_airlight_source_inferred_and_conflicts(capsys, scene):
     rc, _, err = run_cli(capsys, "--render", scene["render"], "--background", scene["bg"], "--turbidity", 3,
                          "--airlight-from", "background", "--airlight-color", 1, 1, 1, "--out", scene["dir"] / "c.exr")
     assert rc == 2 and "only used with --airlight-from color" in err
+
+
+def test_empty_render_returns_the_photo(capsys, scene):
+    d = scene["dir"]
+    ch = read_exr_channels(scene["render"])
+    for k in list(ch):
+        if "Combined" in k:
+            ch[k] = np.zeros_like(ch[k])
+    write_exr(d / "empty.exr", ch)
+    rc, so, err = run_cli(capsys, "--render", d / "empty.exr", "--background", scene["bg"], "--turbidity", 3,
+                          "--view", scene["view"], "--out", d / "e.exr", "--json")
+    assert rc == 0, err
+    s = json.loads(so)
+    assert s["pixels_processed"] == 0 and s["gamma_range"]["min"] is None
+    res = read_exr_channels(d / "e.exr")
+    assert np.array_equal(np.stack([res["R"], res["G"], res["B"]], -1), scene["bgarr"])
