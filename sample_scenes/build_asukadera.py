@@ -458,7 +458,7 @@ def _texture_ground(bpy, mat, field_mat) -> None:
     nt.links.new(ramp.outputs["Color"], bsdf.inputs["Base Color"])
 
 
-def build_environment(B: Builder, collection, rng) -> None:
+def build_environment(B: Builder, collection, rng, camera_xy) -> None:
     """Ground plane, fields, low hills (Amakashi-no-oka, the hills of Asuka)
     and tree groves. Invisible to the camera in the saved scene."""
     bpy = B.bpy
@@ -486,8 +486,81 @@ def build_environment(B: Builder, collection, rng) -> None:
             B.sphere(f"tree_{n:03d}", (cx + gx + r * math.sin(a), cy + gy + r * math.cos(a), s * 1.4),
                      (s * rng.uniform(0.9, 1.4), s, s * 1.1), "tree", 2, collection)
             n += 1
+    build_villages(B, collection, rng, camera_xy)
     for ob in collection.objects:
         ob.visible_camera = False
+
+
+def _in_front_of_temple(x, y, camera_xy, margin_deg=1.7):
+    """True where (x, y) would stand between the camera and the temple (the
+    plate cannot occlude the CG temple, so nothing is placed there)."""
+    cx, cy = TEMPLE_CENTRE
+    dx, dy = x - camera_xy[0], y - camera_xy[1]
+    tx, ty = cx - camera_xy[0], cy - camera_xy[1]
+    d, dt = math.hypot(dx, dy), math.hypot(tx, ty)
+    ang = abs(math.degrees(math.atan2(dx * ty - dy * tx, dx * tx + dy * ty)))
+    return d < dt + 120.0 and ang < margin_deg
+
+
+def build_villages(B: Builder, collection, rng, camera_xy) -> None:
+    """Farm-house hamlets of the Asuka valley (white walls, dark tiled gable
+    roofs, 8-14 m long) and single trees between them; joined into a few
+    meshes so the scene stays light."""
+    cx, cy = TEMPLE_CENTRE
+    # hamlets placed in the camera's frame: (distance from the camera m, lateral offset m
+    # (+ = right), radius m, houses). The 4.1-degree view is only ~250 m wide at the temple,
+    # so they sit in the wedge behind it and, left and right of it, in the foreground.
+    hamlets = [(3760, -95, 45, 12), (3900, 110, 55, 14), (4300, -150, 70, 18), (4700, 125, 80, 20),
+               (5400, -40, 100, 24), (6200, 190, 110, 22), (7000, -230, 130, 22), (8200, 60, 150, 22),
+               (2300, -88, 22, 5), (2700, 95, 25, 6), (3100, -115, 30, 8), (3300, 120, 30, 8)]
+    ux, uy = cx - camera_xy[0], cy - camera_xy[1]
+    norm = math.hypot(ux, uy)
+    ux, uy = ux / norm, uy / norm
+    rx, ry = uy, -ux                                  # right of the line of sight
+    walls_v, walls_f, roofs_v, roofs_f = [], [], [], []
+
+    def add_box(v, f, x, y, z0, sx, sy, sz, rot):
+        c, s_ = math.cos(rot), math.sin(rot)
+        base = len(v)
+        for k in range(8):
+            px = (sx / 2) * (1 if k & 1 else -1)
+            py = (sy / 2) * (1 if k & 2 else -1)
+            pz = z0 + (sz if k & 4 else 0.0)
+            v.append((x + c * px - s_ * py, y + s_ * px + c * py, pz))
+        f.extend([(base + a, base + b, base + c_, base + d) for a, b, c_, d in
+                  ((0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5))])
+
+    def add_roof(v, f, x, y, z0, sx, sy, rise, rot):
+        c, s_ = math.cos(rot), math.sin(rot)
+        base = len(v)
+        ox, oy = sx / 2 + 0.8, sy / 2 + 0.8
+        for px, py, pz in ((-ox, -oy, z0), (ox, -oy, z0), (ox, 0, z0 + rise), (-ox, 0, z0 + rise),
+                           (ox, oy, z0), (-ox, oy, z0)):
+            v.append((x + c * px - s_ * py, y + s_ * px + c * py, pz))
+        f.extend([(base, base + 1, base + 2, base + 3), (base + 3, base + 2, base + 4, base + 5),
+                  (base, base + 3, base + 5), (base + 1, base + 4, base + 2)])
+
+    n_trees = 0
+    for dist, lateral, hr, count in hamlets:
+        hx = camera_xy[0] + dist * ux + lateral * rx
+        hy = camera_xy[1] + dist * uy + lateral * ry
+        for _ in range(count):
+            r = hr * math.sqrt(rng.random())
+            a = rng.uniform(-math.pi, math.pi)
+            x, y = hx + r * math.sin(a), hy + r * math.cos(a)
+            if _in_front_of_temple(x, y, camera_xy):
+                continue
+            if rng.random() < 0.3:
+                s = rng.uniform(3.5, 6.0)
+                B.sphere(f"vtree_{n_trees:03d}", (x, y, s * 1.3), (s, s, s * 1.1), "tree", 2, collection)
+                n_trees += 1
+                continue
+            sx, sy, sz = rng.uniform(8, 14), rng.uniform(6, 9), rng.uniform(3.0, 4.5)
+            rot = rng.choice([0.0, math.pi / 2]) + rng.uniform(-0.15, 0.15)
+            add_box(walls_v, walls_f, x, y, 0.0, sx, sy, sz, rot)
+            add_roof(roofs_v, roofs_f, x, y, sz, sx, sy, 0.45 * sy, rot)
+    B.from_pydata("village_walls", walls_v, walls_f, "plaster", collection)
+    B.from_pydata("village_roofs", roofs_v, roofs_f, "tile", collection)
 
 
 # --------------------------------------------------------------------------- sun, camera, world
@@ -541,7 +614,6 @@ def build_scene(opts) -> dict:
 
     B = Builder(bpy, bmesh, temple_col)
     info = build_temple(B)
-    build_environment(B, env_col, random.Random(5))
 
     # camera: 40 m above the ground, `distance` from the temple centre, looking at it
     cx, cy = TEMPLE_CENTRE
@@ -560,6 +632,7 @@ def build_scene(opts) -> dict:
     # Blender camera looks down its -Z; rotation X = 90 deg makes it level, Z turns it
     cam.rotation_euler = Euler((math.radians(90.0 + opts.tilt), 0.0, -look), "XYZ")
     scene.camera = cam
+    build_environment(B, env_col, random.Random(5), (cam_pos.x, cam_pos.y))
 
     # sun
     if opts.sun_zenith is not None:

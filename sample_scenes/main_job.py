@@ -53,7 +53,7 @@ if str(HERE) not in sys.path:
 __all__ = ["QUALITY", "run", "make_panel", "main"]
 
 QUALITY = {
-    "draft": {"resolution": (640, 360), "samples": 16, "sky_size": 1024},
+    "draft": {"resolution": (960, 540), "samples": 32, "sky_size": 1024},
     "final": {"resolution": (1920, 1080), "samples": 64, "sky_size": 1024},
 }
 """Render presets. ``draft`` is the default (fits the 3-minute budget on a
@@ -517,7 +517,7 @@ def parse_args(argv=None):
                     "each T and write the paper's Figure 1 panel.")
     p.add_argument("--out", default=str(REPO / "out" / "demo"), help="output folder (default out/demo/)")
     p.add_argument("--quality", choices=sorted(QUALITY), default="draft",
-                   help="draft: 640x360, 16 samples (default); final: 1920x1080, 64 samples")
+                   help="draft: 960x540, 32 samples (default); final: 1920x1080, 64 samples")
     p.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"), help="override the preset resolution")
     p.add_argument("--samples", type=int, help="override the preset Cycles samples")
     p.add_argument("--sky-size", type=int, help="size of the generated sky photos (px)")
@@ -550,6 +550,9 @@ def main(argv=None) -> int:
     except KasumiError as exc:
         sys.stderr.write(f"\nerror: {exc}\n")
         return 2 if isinstance(exc, KasumiInputError) else 3
+    except OSError as exc:
+        sys.stderr.write(f"\nerror: {exc.filename or ''}: {exc.strerror or exc}; check --out\n")
+        return 2
     except KeyboardInterrupt:
         sys.stderr.write("\ninterrupted\n")
         return 130

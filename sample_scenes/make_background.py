@@ -106,6 +106,8 @@ def render_plate(blend: str, out: str, resolution=None, samples: int | None = No
         sc.cycles.samples = samples
     vl = sc.view_layers[0]
     vl.use_pass_z = True
+    if hasattr(r.image_settings, "media_type"):          # Blender 5.0
+        r.image_settings.media_type = "MULTI_LAYER_IMAGE"
     r.image_settings.file_format = "OPEN_EXR_MULTILAYER"
     r.image_settings.color_depth = "32"
     outp = Path(out).resolve()
