@@ -116,3 +116,22 @@ def test_background_untouched(demo):
         assert img.shape == bg.shape
         err = np.abs(img[empty] - bg[empty]).max()
         assert err <= 1e-3, (c["exr"], err)
+
+
+def test_scene_matches_the_paper_view(demo):
+    """h0 = 40 m, about 3500 m to the temple, a ~30 m pagoda, the sun from NREL SPA
+    at Asuka, and a telephoto framing where the temple fills 1/3-1/2 of the width."""
+    from core.sun.position import solar_position
+
+    _, s, _ = demo
+    sc = s["scene"]
+    assert sc["observer_height_m"] == 40.0 and sc["camera_location_m"][2] == 40.0
+    assert abs(sc["distance_m"] - 3500.0) < 1.0
+    assert 28.0 <= sc["heights_m"]["pagoda_top"] <= 34.0
+    sun = solar_position(sc["time"], 34.4714, 135.8200, elevation_m=110.0)
+    assert abs(sc["sun_zenith_deg"] - sun.zenith_deg) < 1e-3 and abs(sc["sun_azimuth_deg"] - sun.azimuth_deg) < 1e-3
+    _, alpha = _passes(s)
+    xs = np.nonzero((alpha > 0.5).any(axis=0))[0]
+    assert 0.30 <= (xs.max() - xs.min() + 1) / alpha.shape[1] <= 0.55
+    ys = np.nonzero((alpha > 0.5).any(axis=1))[0]
+    assert ys.min() > 0.2 * alpha.shape[0], "no room for hills and sky above the temple"
