@@ -250,9 +250,8 @@ class Builder:
         z1 = z0 + gable_frac * rise
         z2 = z0 + rise
         d1 = ed * (z2 - z1) / (z2 - z0)          # half depth of the slope at z1
-        gl = el - (el - 0.55 * el) * 1.0          # gable ends sit at 55 % of the half length
-        gl = 0.55 * el + 0.45 * (el - ed) if el > ed else 0.55 * el
-        gl = max(gl, 0.3 * el)
+        # half length of the gabled top: long roofs keep a longer ridge
+        gl = max(0.55 * el + 0.45 * (el - ed) if el > ed else 0.55 * el, 0.3 * el)
         lift = 0.10 * rise
 
         def P(a, b, z):  # a along the ridge, b across it
@@ -327,7 +326,6 @@ class Builder:
         # head beam (nageshi / kashiranuki) and bracket band (kumimono), vermilion
         self.box(name + "_beam", (cx, cy, z + wall_h - 0.6), (2 * bx + 0.5, 2 * by + 0.5, 0.6), "vermilion")
         self.box(name + "_brackets", (cx, cy, z + wall_h), (2 * bx + 1.6, 2 * by + 1.6, 0.9), "vermilion")
-        # dark door openings on the front (south or facing side)
         z_eave = z + wall_h + 0.9
         if upper is None:
             self.irimoya(name + "_roof", cx, cy, z_eave, roof_eave, roof_rise, ridge_axis=ridge_axis)
