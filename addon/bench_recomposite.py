@@ -157,5 +157,15 @@ def main(args):
 
 
 if __name__ == "__main__":
-    main(json.loads(sys.argv[1]))
+    # os._exit on every path: a pip-bpy process can hang in its normal interpreter exit
+    try:
+        main(json.loads(sys.argv[1]))
+    except BaseException:  # noqa: BLE001
+        import traceback
+
+        traceback.print_exc()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(1)
+    sys.stdout.flush()
     os._exit(0)

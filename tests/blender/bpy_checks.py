@@ -175,6 +175,21 @@ def check_estimate(args):
     except RuntimeError as exc:  # background bpy.ops raises on an ERROR report
         failed = str(exc)
     t_after_fail = st.turbidity
+    # a readable but hopeless sky (uniform grey): an error report, nothing changed
+    import numpy as np
+
+    flat = bpy.data.images.new("flat", 64, 64, float_buffer=True)
+    flat.pixels.foreach_set(np.full(64 * 64 * 4, 0.5, np.float32))
+    flat.filepath_raw = os.path.join(args["cache"], "flat.exr")
+    flat.file_format = "OPEN_EXR"
+    flat.save()
+    st.sky_path = flat.filepath_raw
+    failed_flat = None
+    try:
+        bpy.ops.kasumi.estimate_turbidity()
+    except RuntimeError as exc:
+        failed_flat = str(exc)
+    t_after_flat = st.turbidity
     st.sky_path = args["sky"]
     st.decode = "LINEAR"
     st.sun_mode = "MANUAL"
@@ -186,6 +201,7 @@ def check_estimate(args):
     seconds = time.perf_counter() - t0
     _result(ret=sorted(ret), turbidity=st.turbidity, sigma=st.turbidity_sigma, inliers=st.inlier_fraction,
             sun_source=st.sun_source, failed=failed, t_after_fail=t_after_fail, seconds=seconds,
+            failed_flat=failed_flat, t_after_flat=t_after_flat,
             diagnostics=bpy.path.abspath(st.diagnostics_path), status=st.status)
 
 
@@ -248,9 +264,15 @@ def check_composite(args):
     groups = [g.name for g in bpy.data.node_groups if g.name.startswith("Kasumi Aerial")]
     user_node_kept = "My Blur" in mod.addon.node_group.compositor_tree(sc).nodes
     outs = []
+    gn = mod.addon.node_group.find_group_node(sc)
     for T in args["turbidities"]:
         stats.clear()
+        before = (gn.inputs["Turbidity"].default_value, gn.inputs["B Rate 1"].default_value)
         st.turbidity = T
+        # the update callback wrote the new attenuation at once (no driver, no re-render)
+        assert abs(gn.inputs["Turbidity"].default_value - T) < 1e-6
+        if abs(before[0] - T) > 1e-6:
+            assert gn.inputs["B Rate 1"].default_value != before[1]
         res = mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], f"blender_T{T:g}.exr"))
         res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
         outs.append(res)
@@ -296,8 +318,18 @@ def check_estimate_installed(args):
 
 
 if __name__ == "__main__":
-    check = sys.argv[1]
-    arguments = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
-    globals()["check_" + check](arguments)
+    # os._exit on every path: a pip-bpy process can hang in its normal interpreter exit
+    try:
+        check = sys.argv[1]
+        arguments = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
+        globals()["check_" + check](arguments)
+    except BaseException:  # noqa: BLE001
+        import traceback
+
+        traceback.print_exc()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(1)
     sys.stdout.flush()
-    os._exit(0)  # a pip-bpy process once hung at exit; the result is printed already
+    sys.stderr.flush()
+    os._exit(0)

@@ -20,7 +20,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 CHECKS = HERE / "bpy_checks.py"
 
-BPY_TIMEOUT_S = 240
+BPY_TIMEOUT_S = 180
 """Per bpy subprocess; a healthy check takes 2-20 s on the 2-core machine."""
 
 

@@ -43,6 +43,8 @@ def test_estimate_operator_sets_turbidity(python, synthetic_sky, tmp_path):
                                        "sun_azimuth_deg": synthetic_sky["sun_azimuth_deg"]})
     assert r["failed"] and "not found" in r["failed"]
     assert r["t_after_fail"] == pytest.approx(12.0), "a failed estimate must change nothing"
+    assert r["failed_flat"] and "Traceback" not in r["failed_flat"]
+    assert r["t_after_flat"] == pytest.approx(12.0)
     assert r["ret"] == ["FINISHED"]
     assert r["turbidity"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
     assert r["sun_source"] == "given"
