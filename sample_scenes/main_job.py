@@ -138,8 +138,22 @@ def _file_hash(*paths) -> str:
 def _run_logged(cmd, progress: Progress, *, timeout: int, log: Path, env=None) -> list[str]:
     """Run a subprocess, follow Cycles' "Sample i/N" lines on the bar, keep
     the log, return stdout lines; raise with the last log line on failure."""
+    import tempfile  # noqa: PLC0415
+
     env = dict(os.environ if env is None else env)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    # pip-bpy processes leave their session temp folders (and batch.py its staged
+    # extension) behind when they skip interpreter teardown: give each child a
+    # private TMPDIR under the log's folder and remove it afterwards
+    tmp = tempfile.mkdtemp(prefix=".tmp_", dir=str(log.parent))
+    env["TMPDIR"] = env["TMP"] = env["TEMP"] = tmp
+    try:
+        return _run_child(cmd, progress, timeout=timeout, log=log, env=env)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run_child(cmd, progress: Progress, *, timeout: int, log: Path, env: dict) -> list[str]:
     lines = []
     t_end = time.monotonic() + timeout
     with open(log, "w", encoding="utf-8") as fh:
