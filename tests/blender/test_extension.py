@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import INTERPRETERS, ROOT, run_check
+from .bpy_harness import INTERPRETERS, ROOT, run_check
 
 pytestmark = pytest.mark.bpy
 

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import ROOT
+from .bpy_harness import ROOT
 
 _spec = importlib.util.spec_from_file_location("kasumi_mixture", ROOT / "addon" / "mixture.py")
 mixture = importlib.util.module_from_spec(_spec)
