@@ -234,14 +234,16 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
             img.reload()
         area = None
         screen = getattr(context, "screen", None)
-        if screen is not None:
+        if screen is not None and not bpy.app.background:
             area = next((a for a in screen.areas if a.type == "IMAGE_EDITOR"), None)
             if area is None and context.window is not None:
                 # a new window with an Image Editor, leaving the user's layout alone
-                bpy.ops.wm.window_new()
-                win = context.window_manager.windows[-1]
-                area = win.screen.areas[0]
-                area.type = "IMAGE_EDITOR"
+                try:
+                    bpy.ops.wm.window_new()
+                    area = context.window_manager.windows[-1].screen.areas[0]
+                    area.type = "IMAGE_EDITOR"
+                except (RuntimeError, IndexError, AttributeError):
+                    area = None
         if area is not None:
             area.spaces.active.image = img
         self.report({"INFO"}, f"diagnostics: {path}")

@@ -199,9 +199,11 @@ def check_estimate(args):
     t0 = time.perf_counter()
     ret = bpy.ops.kasumi.estimate_turbidity()
     seconds = time.perf_counter() - t0
+    shown = sorted(bpy.ops.kasumi.show_diagnostics())
+    shown_image = any(bpy.path.abspath(im.filepath) == bpy.path.abspath(st.diagnostics_path) for im in bpy.data.images)
     _result(ret=sorted(ret), turbidity=st.turbidity, sigma=st.turbidity_sigma, inliers=st.inlier_fraction,
             sun_source=st.sun_source, failed=failed, t_after_fail=t_after_fail, seconds=seconds,
-            failed_flat=failed_flat, t_after_flat=t_after_flat,
+            failed_flat=failed_flat, t_after_flat=t_after_flat, shown=shown, shown_image=shown_image,
             diagnostics=bpy.path.abspath(st.diagnostics_path), status=st.status)
 
 

@@ -8,6 +8,7 @@ unset); the clean-room test needs ``$KASUMI_CLEAN_PYTHON``.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -24,6 +25,7 @@ BPY_TIMEOUT_S = 180
 """Per bpy subprocess; a healthy check takes 2-20 s on the 2-core machine."""
 
 
+@functools.lru_cache(maxsize=None)
 def _has_bpy(python: str) -> bool:
     try:
         return subprocess.run([python, "-c", "import importlib.util as u, sys; sys.exit(u.find_spec('bpy') is None)"],

@@ -50,6 +50,7 @@ def test_estimate_operator_sets_turbidity(python, synthetic_sky, tmp_path):
     assert r["sun_source"] == "given"
     assert 0.5 <= r["inliers"] <= 1.0
     assert r["diagnostics"].endswith("diagnostics.png")
+    assert r["shown"] == ["FINISHED"] and r["shown_image"], "Show Diagnostics loads the PNG"
 
 
 def _read_rgb(path):
