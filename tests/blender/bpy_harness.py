@@ -3,7 +3,8 @@
 Every bpy process runs as a subprocess (``tests/blender/bpy_checks.py``) under
 a timeout: a pip-bpy process once hung at exit. The tests run on Blender 4.5
 (this interpreter, .venv) and on 5.0 (``$KASUMI_BPY50_PYTHON``, skipped when
-unset); the clean-room test needs ``$KASUMI_CLEAN_PYTHON``.
+unset), optionally on 4.2 LTS (``$KASUMI_BPY42_PYTHON``); the clean-room test
+needs ``$KASUMI_CLEAN_PYTHON``.
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ def _interpreters():
     p50 = os.environ.get("KASUMI_BPY50_PYTHON")
     out.append(pytest.param(p50, id="bpy50", marks=pytest.mark.skipif(
         not p50, reason="set KASUMI_BPY50_PYTHON to the .venv-bpy50 interpreter (./dev.sh test does)")))
+    p42 = os.environ.get("KASUMI_BPY42_PYTHON")  # optional: a venv with bpy 4.2 LTS and the core's deps
+    out.append(pytest.param(p42, id="bpy42", marks=pytest.mark.skipif(
+        not p42, reason="set KASUMI_BPY42_PYTHON to run the Blender tests on 4.2 LTS as well")))
     return out
 
 
