@@ -50,10 +50,18 @@ def _warm_up():
     return None  # one-shot timer
 
 
+@bpy.app.handlers.persistent
+def _save_pre(*args):
+    from . import pipeline  # noqa: PLC0415
+
+    pipeline.write_stale_airlight()
+
+
 def register() -> None:
     for cls in _CLASSES:
         bpy.utils.register_class(cls)
     properties.register_properties()
+    bpy.app.handlers.save_pre.append(_save_pre)
     if not bpy.app.background:
         bpy.app.timers.register(_warm_up, first_interval=WARM_UP_DELAY_S)
 
@@ -61,6 +69,8 @@ def register() -> None:
 def unregister() -> None:
     if bpy.app.timers.is_registered(_warm_up):
         bpy.app.timers.unregister(_warm_up)
+    if _save_pre in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.remove(_save_pre)
     properties.unregister_properties()
     for cls in reversed(_CLASSES):
         if getattr(cls, "is_registered", True):

@@ -39,6 +39,7 @@ __all__ = [
     "estimate",
     "render_passes",
     "refresh_airlight",
+    "write_stale_airlight",
     "setup",
     "recomposite",
     "configure_output",
@@ -247,28 +248,56 @@ def _airlight_planes(scene):
     return planes
 
 
-def refresh_airlight(scene) -> None:
-    """Recompute the per-pixel airlight for the current T and push it to the image."""
-    import numpy as np  # noqa: PLC0415
+_stale_airlight: set = set()
+"""Scenes whose airlight image was updated in memory only (written on save)."""
 
+
+def _write_airlight(path: str, planes) -> None:
     from ..core.io.images import write_exr  # noqa: PLC0415
 
-    paths = cache_paths(scene)
+    write_exr(path, {"R": planes[0], "G": planes[1], "B": planes[2]})
+
+
+def refresh_airlight(scene) -> None:
+    """Recompute the per-pixel airlight for the current T and push it to the image.
+
+    The image datablock is updated in memory (writing a 1080p EXR would cost
+    about 0.13 s of every T change); the cache file follows when the .blend is
+    saved (:func:`write_stale_airlight`) or at the next set-up.
+    """
+    import numpy as np  # noqa: PLC0415
+
     planes = _airlight_planes(scene)
     h, w = planes[0].shape
-    write_exr(paths["airlight"], {"R": planes[0], "G": planes[1], "B": planes[2]})
     img = bpy.data.images.get("Kasumi Airlight")
+    if img is not None and tuple(img.size) == (w, h):
+        # Blender's pixel rows run bottom-up
+        rgba = np.ones((h, w, 4), np.float32)
+        for c in range(3):
+            rgba[..., c] = planes[c][::-1]
+        img.pixels.foreach_set(rgba.ravel())
+        img.update()
+        _stale_airlight.add(scene.name)
+        return
+    _write_airlight(cache_paths(scene)["airlight"], planes)
     if img is not None:
-        if tuple(img.size) == (w, h):
-            # in memory as well, so the next compositor run needs no reload;
-            # Blender's pixel rows run bottom-up
-            rgba = np.ones((h, w, 4), np.float32)
-            for c in range(3):
-                rgba[..., c] = planes[c][::-1]
-            img.pixels.foreach_set(rgba.ravel())
-            img.update()
-        else:
-            img.reload()
+        img.reload()
+
+
+def write_stale_airlight(*_args) -> None:
+    """Write airlight maps that changed in memory only (a save_pre handler)."""
+    for name in list(_stale_airlight):
+        scene = bpy.data.scenes.get(name)
+        _stale_airlight.discard(name)
+        if scene is None or scene.kasumi.airlight_from == "color":
+            continue
+        try:
+            _write_airlight(cache_paths(scene)["airlight"], _airlight_planes(scene))
+            img = bpy.data.images.get("Kasumi Airlight")
+            if img is not None:
+                img.reload()  # file and memory agree again: no "modified images" prompt
+        except Exception:  # noqa: BLE001  (saving the .blend must not fail because of the cache)
+            pass
 
 
 def _prepare_scene(scene) -> None:
@@ -296,10 +325,8 @@ def setup(scene, *, render: bool = True) -> dict:
     _prepare_scene(scene)
     airlight = None
     if st.airlight_from != "color":
-        from ..core.io.images import write_exr  # noqa: PLC0415
-
-        planes = _airlight_planes(scene)
-        write_exr(paths["airlight"], {"R": planes[0], "G": planes[1], "B": planes[2]})
+        _write_airlight(paths["airlight"], _airlight_planes(scene))
+        _stale_airlight.discard(scene.name)
         airlight = paths["airlight"]
     node_group.setup_scene_tree(scene, render_exr=paths["render"], distance_exr=paths["distance"],
                                 background=bg or None, airlight_exr=airlight)

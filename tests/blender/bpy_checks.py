@@ -279,7 +279,22 @@ def check_composite(args):
         res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
         outs.append(res)
     paths = mod.addon.pipeline.cache_paths(sc)
-    _result(ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, user_node_kept=user_node_kept, nodes_again=n_nodes2, groups=groups,
+    airlight_file_diff = None
+    if st.airlight_from != "color":
+        # T changes update the airlight in memory; saving the .blend writes the file
+        import numpy as np
+
+        img = bpy.data.images["Kasumi Airlight"]
+        mem = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(mem)
+        mem = mem.reshape(img.size[1], img.size[0], 4)[::-1, :, :3]
+        bpy.ops.wm.save_as_mainfile(filepath=os.path.join(args["cache"], "saved.blend"))
+        from importlib import import_module
+
+        io = import_module(name + ".core.io.images")
+        rgb = io.exr_layer_rgba(io.read_exr_channels(paths["airlight"]))[0]
+        airlight_file_diff = float(np.abs(rgb - mem).max())
+    _result(airlight_file_diff=airlight_file_diff, ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, user_node_kept=user_node_kept, nodes_again=n_nodes2, groups=groups,
             setup_seconds=t_setup, render_cycles=any("Sample" in s for s in render_stats),
             outputs=outs, passes=paths["render"], view=paths["view"],
             height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))

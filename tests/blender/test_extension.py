@@ -102,6 +102,8 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, synthetic_sk
         print(f"{airlight_from} T={T}: max |blender - kasumi composite| = {err:.2e}")
         assert err <= 1e-3
         outs[T] = ours
+    if airlight_from != "color":
+        assert r["airlight_file_diff"] is not None and r["airlight_file_diff"] < 1e-6, "save writes the airlight"
     # the object is really attenuated: T changed the covered pixels, not the photo
     diff = np.abs(outs[Ts[0]] - outs[Ts[1]]).max(axis=-1)
     assert diff.max() > 1e-2
