@@ -313,6 +313,26 @@ def _prepare_scene(scene) -> None:
     scene.render.use_compositing = True
 
 
+def _fitted_background(scene, path: str) -> str:
+    """The background photo at the render size.
+
+    A photo of another size (same aspect ratio) is resized exactly as
+    ``kasumi composite`` resizes it and cached as a linear EXR, so the
+    compositor's output has the render's size and matches the core.
+    """
+    from ..core.compositing.pipeline import _fit_background  # noqa: PLC0415
+    from ..core.io.images import write_exr  # noqa: PLC0415
+
+    w, h = _resolution(scene)
+    rgb, un = _read_photo(path)
+    if rgb.shape[:2] == (h, w):
+        return path
+    fitted, _ = _fit_background(rgb, un, w, h, [])
+    out = os.path.join(cache_paths(scene)["dir"], f"background_{w}x{h}.exr")
+    write_exr(out, fitted)
+    return out
+
+
 def setup(scene, *, render: bool = True) -> dict:
     """Passes (rendered unless cached and ``render`` is False), maps and nodes."""
     st = scene.kasumi
@@ -329,7 +349,7 @@ def setup(scene, *, render: bool = True) -> dict:
         _stale_airlight.discard(scene.name)
         airlight = paths["airlight"]
     node_group.setup_scene_tree(scene, render_exr=paths["render"], distance_exr=paths["distance"],
-                                background=bg or None, airlight_exr=airlight)
+                                background=_fitted_background(scene, bg) if bg else None, airlight_exr=airlight)
     return paths
 
 

@@ -60,15 +60,15 @@ def _read_rgb(path):
     return rgb
 
 
-@pytest.mark.parametrize("airlight_from", ["color", "sky", "background"])
+@pytest.mark.parametrize("airlight_from, bg_scale", [("color", 1), ("sky", 1), ("background", 1), ("color", 2)])
 @pytest.mark.parametrize("python", INTERPRETERS)
-def test_compositor_matches_kasumi_composite(python, airlight_from, synthetic_sky, tmp_path):
+def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, synthetic_sky, tmp_path):
     from core.io.images import write_exr
 
     h, w = 36, 64
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    yy, xx = np.mgrid[0:h * bg_scale, 0:w * bg_scale].astype(np.float32) / bg_scale
     bg = np.stack([0.2 + 0.3 * xx / w, 0.4 + 0.2 * yy / h, 0.6 - 0.2 * xx / w], axis=-1).astype(np.float32)
-    write_exr(tmp_path / "background.exr", bg)
+    write_exr(tmp_path / "background.exr", bg)  # bg_scale 2: a photo larger than the render, resized
     airlight = [0.55, 0.62, 0.8]
     Ts = [2.0, 6.0]
     r = run_check(python, "composite", {"cache": str(tmp_path), "background": str(tmp_path / "background.exr"),
@@ -107,7 +107,8 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, synthetic_sk
     # the object is really attenuated: T changed the covered pixels, not the photo
     diff = np.abs(outs[Ts[0]] - outs[Ts[1]]).max(axis=-1)
     assert diff.max() > 1e-2
-    assert np.abs(outs[Ts[0]][0] - bg[0]).max() < 1e-5, "the sky rows must show the background photo"
+    if bg_scale == 1:
+        assert np.abs(outs[Ts[0]][0] - bg[0]).max() < 1e-5, "the sky rows must show the background photo"
 
 
 @pytest.fixture(scope="session")
