@@ -45,15 +45,21 @@ make_venv() {
 }
 
 setup()      { make_venv .venv requirements/bpy45.txt editable; }
-setup_test() { setup; make_venv .venv-bpy50 requirements/bpy50.txt editable; make_venv .venv-clean requirements/cleanroom.txt; }
+setup_test() {
+  setup
+  make_venv .venv-bpy50 requirements/bpy50.txt editable
+  make_venv .venv-bpy42 requirements/bpy42.txt editable
+  make_venv .venv-clean requirements/cleanroom.txt
+}
 
 cmd=${1:-help}; shift || true
 case "$cmd" in
-  setup) setup_test; echo "ready: .venv (bpy 4.5), .venv-bpy50 (bpy 5.0), .venv-clean" ;;
+  setup) setup_test; echo "ready: .venv (bpy 4.5), .venv-bpy50 (bpy 5.0), .venv-bpy42 (bpy 4.2), .venv-clean" ;;
   demo)  setup; exec .venv/bin/python sample_scenes/main_job.py "$@" ;;
   test)
     setup_test
-    export KASUMI_BPY50_PYTHON="$ROOT/.venv-bpy50/bin/python" KASUMI_CLEAN_PYTHON="$ROOT/.venv-clean/bin/python"
+    export KASUMI_BPY50_PYTHON="$ROOT/.venv-bpy50/bin/python" KASUMI_BPY42_PYTHON="$ROOT/.venv-bpy42/bin/python" \
+           KASUMI_CLEAN_PYTHON="$ROOT/.venv-clean/bin/python"
     exec .venv/bin/python -m pytest "$@" ;;
   build) setup; exec .venv/bin/python tools/build_extension.py "$@" ;;
   bench) setup; exec .venv/bin/kasumi bench "$@" ;;

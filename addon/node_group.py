@@ -7,8 +7,8 @@ Eq. 2 of the paper with premultiplied alpha, per channel c::
     out_c = a * Iinf_c + Gamma_c(s) * (I0_c - a * Iinf_c),   alpha_out = a
     Gamma_c(s) ~= sum_k w_ck * exp(-r_ck * s)
 
-``Gamma_c`` is the core's exponential mixture
-(:func:`core.scattering.exponential_mixture`) of the spectral attenuation,
+``Gamma_c`` is the core's Gauss-rule exponential sum
+(:func:`core.scattering.mixture.gauss_mixture`) of the spectral attenuation,
 Eq. 3, evaluated with plain Math nodes, so the group works on Blender 4.2, 4.5
 and 5.0 (5.0 dropped the compositor-only Math/MixRGB/Composite nodes; 4.2
 refuses ShaderNodeMath; :data:`IS50` switches). The weights and rates are group
@@ -366,17 +366,14 @@ def mixture_for(turbidity: float, height_m: float, camera: str):
     """``(weights (3, K), rates (3, K))`` of Gamma_c, cached per (T, h0, camera).
 
     A K-point Gauss rule of each channel's spectral measure
-    (:mod:`addon.mixture`): microseconds per T, within 1e-5 of Eq. 3.
+    (:mod:`core.scattering.mixture`): microseconds per T, within 1e-5 of Eq. 3.
     """
     key = (round(float(turbidity), 9), round(float(height_m), 6), camera)
     hit = _mixture_cache.get(key)
     if hit is None:
-        from ..core.scattering import beta_total, spectral_weights  # noqa: PLC0415
-        from .mixture import exponential_sum  # noqa: PLC0415
+        from ..core.scattering.mixture import gauss_mixture  # noqa: PLC0415
 
-        lam_nm, wq = spectral_weights(camera)
-        beta = beta_total(lam_nm * 1e-9, float(turbidity), float(height_m))
-        w, r = exponential_sum(beta, wq, N_TERMS)
+        w, r = gauss_mixture(float(turbidity), float(height_m), camera, N_TERMS)
         hit = (w.tolist(), r.tolist())
         if len(_mixture_cache) > 256:
             _mixture_cache.clear()

@@ -92,6 +92,7 @@ def synthetic_frame(width: int = 1920, height: int = 1080, coverage: str = "typi
 def _accuracy(quick: bool):
     from ..scattering import attenuation_table, exponential_mixture, gamma_spectral  # noqa: PLC0415
     from ..scattering.attenuation import AttenuationTable  # noqa: PLC0415
+    from ..scattering.mixture import gauss_mixture  # noqa: PLC0415
 
     cases = [(1.0, 0.0), (2.0, 40.0), (7.0, 0.0), (20.0, 0.0), (20.0, 3000.0), (1.0, 3000.0)]
     if quick:
@@ -130,23 +131,29 @@ def _accuracy(quick: bool):
             dict(method=f"table sqrt-uniform ({tab.cells} cells)", T=t, h0=h, max_abs_error=float(np.abs(g - ref32).max()),
                  ns_per_value=dt / n * 1e9, build_s=build)
         )
-        t0 = time.perf_counter()
-        wts, rates, _ = exponential_mixture(t, h)
-        build = time.perf_counter() - t0
         s32e = s.astype(np.float32)
+        # the least-squares fit and the Gauss rule the Blender node group evaluates (4 terms there)
+        for label, make in (
+            ("exp mixture 3 terms, LSQ fit (float32)", lambda: exponential_mixture(t, h)[:2]),
+            ("exp sum 3 terms, Gauss rule (float32)", lambda: gauss_mixture(t, h, n_terms=3)),
+            ("exp sum 4 terms, Gauss rule = node group (float32)", lambda: gauss_mixture(t, h, n_terms=4)),
+        ):
+            t0 = time.perf_counter()
+            wts, rates = make()
+            build = time.perf_counter() - t0
 
-        def mix():
-            out = np.zeros((n, 3), np.float32)
-            for c in range(3):
-                for k in range(wts.shape[1]):
-                    out[:, c] += np.float32(wts[c, k]) * np.exp(np.float32(-rates[c, k]) * s32e)
-            return out
+            def mix(wts=wts, rates=rates):
+                out = np.zeros((n, 3), np.float32)
+                for c in range(3):
+                    for k in range(wts.shape[1]):
+                        out[:, c] += np.float32(wts[c, k]) * np.exp(np.float32(-rates[c, k]) * s32e)
+                return out
 
-        dt = _best(mix, 3)
-        rows.append(
-            dict(method="exp mixture 3 terms (float32)", T=t, h0=h, max_abs_error=float(np.abs(mix() - ref32).max()),
-                 ns_per_value=dt / n * 1e9, build_s=build)
-        )
+            dt = _best(mix, 3)
+            rows.append(
+                dict(method=label, T=t, h0=h, max_abs_error=float(np.abs(mix() - ref32).max()),
+                     ns_per_value=dt / n * 1e9, build_s=build)
+            )
     return rows
 
 

@@ -15,7 +15,7 @@ Public API
   :data:`DEFAULT_CAMERA` (Canon EOS 5D).
 - :func:`gamma_spectral` (reference, 1 nm trapezoid), :class:`AttenuationTable`
   and the cached factory :func:`attenuation_table` (fast path),
-  :func:`exponential_mixture` (fit for the Blender node group),
+  :func:`exponential_mixture` (least-squares exponential fit), :func:`gauss_mixture` (the Gauss-rule sum the Blender node group evaluates),
   :func:`spectral_weights`.
 - :func:`check_turbidity`, :func:`check_height`.
 - :mod:`.constants`: every constant, documented.
@@ -29,6 +29,7 @@ References
 """
 
 from . import constants
+from .mixture import gauss_mixture
 from .attenuation import (
     TABLE_TOLERANCE,
     AttenuationTable,
@@ -67,5 +68,6 @@ __all__ = [
     "AttenuationTable",
     "attenuation_table",
     "exponential_mixture",
+    "gauss_mixture",
     "TABLE_TOLERANCE",
 ]

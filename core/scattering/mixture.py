@@ -12,11 +12,11 @@ first 2n moments of mu_c, so ``sum_k v_k exp(-r_k s)`` reproduces Gamma_c for
 small s exactly to order s^(2n-1) and, because exp(-beta s) is completely
 monotone, stays close for all s. With n = 3 the largest error over
 T in [1, 20], h0 in [0, 3000] m, s in [0, 100 km] is 8e-5 (n = 4: 1e-5),
-measured against the 1 nm reference integral (tests/blender/test_mixture.py).
+measured against the 1 nm reference integral (tests/test_scattering_mixture.py).
 The rule costs microseconds, so the node group follows a T slider live,
 where a least-squares fit takes about a second.
 
-Public: :func:`gauss_rule`, :func:`exponential_sum`.
+Public: :func:`gauss_rule`, :func:`exponential_sum`, :func:`gauss_mixture`.
 
 References
 ----------
@@ -25,14 +25,16 @@ References
 - W. Gautschi (2004), Orthogonal Polynomials: Computation and Approximation,
   Sec. 2.2 (discretised Stieltjes procedure).
 
-Pure numpy, no bpy and no package imports: the tests load this file by path.
+Pure numpy (no scipy), so the Blender node group can follow a T slider live;
+:func:`core.scattering.exponential_mixture` is the slower least-squares fit
+(about 3e-6 with 3 terms) kept for comparison in ``kasumi bench composite``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["gauss_rule", "exponential_sum"]
+__all__ = ["gauss_rule", "exponential_sum", "gauss_mixture"]
 
 
 def gauss_rule(nodes, masses, n: int):
@@ -131,3 +133,25 @@ def exponential_sum(beta, weights, n_terms: int = 3):
         w_out[c, : w.size] = w
         r_out[c, : r.size] = r
     return w_out, r_out
+
+
+def gauss_mixture(turbidity, height_m: float = 0.0, camera=None, n_terms: int = 3):
+    """``(weights (3, K), rates_per_m (3, K))`` with
+    Gamma_c(s) ~= sum_k w_ck exp(-r_ck s) for the paper's Eq. 3.
+
+    The K-point Gauss rule of each channel's spectral measure: its support
+    is beta_sc(lambda, T, h0), its masses the camera's normalised sensitivity.
+
+    Examples
+    --------
+    >>> w, r = gauss_mixture(2.94, 40.0)
+    >>> w.shape, bool(np.allclose(w.sum(axis=1), 1.0))
+    ((3, 3), True)
+    """
+    from .attenuation import spectral_weights  # noqa: PLC0415  (avoid an import cycle)
+    from .coefficients import beta_total  # noqa: PLC0415
+    from .cameras import DEFAULT_CAMERA  # noqa: PLC0415
+
+    lam_nm, wq = spectral_weights(DEFAULT_CAMERA if camera is None else camera)
+    beta = beta_total(np.asarray(lam_nm) * 1e-9, float(turbidity), float(height_m))
+    return exponential_sum(beta, wq, n_terms)

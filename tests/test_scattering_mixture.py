@@ -1,22 +1,13 @@
-"""The node group's exponential sums (addon/mixture.py) against Eq. 3.
-
-addon/mixture.py is pure numpy; it is loaded by path so the test needs no bpy.
-"""
+"""The node group's exponential sums (core/scattering/mixture.py) against Eq. 3."""
 
 from __future__ import annotations
-
-import importlib.util
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from .bpy_harness import ROOT
-
-_spec = importlib.util.spec_from_file_location("kasumi_mixture", ROOT / "addon" / "mixture.py")
-mixture = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(mixture)
+from core.scattering import mixture
 
 S = np.unique(np.concatenate([np.linspace(0.0, 100_000.0, 4001), np.geomspace(0.1, 1e5, 200)]))
 
@@ -66,3 +57,13 @@ def test_sums_are_valid_attenuations(turbidity, height_m):
     g = _sum(w, r, S)
     assert np.all(np.diff(g, axis=0) <= 1e-15)  # decreasing in s
     assert np.all((g >= 0) & (g <= 1 + 1e-12))
+
+
+def test_gauss_mixture_is_the_node_groups_sum():
+    from core.scattering import beta_total, spectral_weights
+
+    lam, wq = spectral_weights()
+    want = mixture.exponential_sum(beta_total(lam * 1e-9, 4.36, 40.0), wq, 4)
+    got = mixture.gauss_mixture(4.36, 40.0, n_terms=4)
+    np.testing.assert_allclose(got[0], want[0])
+    np.testing.assert_allclose(got[1], want[1])
