@@ -10,11 +10,9 @@ import pytest
 from core.errors import KasumiEstimationError, KasumiInputError
 from core.estimation import RESULT_KEYS, EstimateOptions, estimate_turbidity
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sky_photos"
-if not DATA.is_dir():
-    DATA = Path("/work/shared/data/sky_photos")
+# the copies the product ships (with attribution), so a clean clone has them
+DATA = Path(__file__).resolve().parents[1] / "sample_scenes" / "sky_photos"
 META = json.loads((DATA / "metadata.json").read_text()) if (DATA / "metadata.json").exists() else {"images": []}
-pytestmark = pytest.mark.skipif(not META["images"], reason="real sky photos not available")
 
 
 def photo(name):

@@ -31,9 +31,7 @@ from core.io.images import SkyImage, read_image
 from core.sun.detect import SunDetection, detect_sun
 
 ROOT = Path(__file__).resolve().parents[1]
-PHOTOS = ROOT.parent / "shared" / "data" / "sky_photos"
-if not PHOTOS.exists():
-    PHOTOS = Path("/work/shared/data/sky_photos")
+PHOTOS = ROOT / "sample_scenes" / "sky_photos"  # the shipped copies with attribution
 
 SIZE = 512
 # (sun elevation deg, sun azimuth deg from north to east, disc diameter deg)
@@ -258,8 +256,6 @@ def _photo_camera(img) -> FisheyeCamera:
 
 def test_real_photo_skippd_sun_found():
     name = "stanford_skippd_20170520080000.jpg"
-    if not (PHOTOS / name).exists():
-        pytest.skip("shared sky photos are not available")
     img = read_image(PHOTOS / name)
     cam = _photo_camera(img)
     d = detect_sun(img, cam)
@@ -278,8 +274,6 @@ def test_real_photo_skippd_sun_found():
 
 def test_real_photo_uceeb_sun_behind_cloud_is_plausible_or_none():
     name = "uceeb_20180321085500_11.jpg"
-    if not (PHOTOS / name).exists():
-        pytest.skip("shared sky photos are not available")
     img = read_image(PHOTOS / name)
     cam = _photo_camera(img)
     d = detect_sun(img, cam)
@@ -469,8 +463,6 @@ def test_real_photo_skippd_with_extra_ghost_and_text_inside():
     import cv2
 
     name = "stanford_skippd_20170520080000.jpg"
-    if not (PHOTOS / name).exists():
-        pytest.skip("shared sky photos are not available")
     img = read_image(PHOTOS / name)
     cam = _photo_camera(img)
     base = detect_sun(img, cam)
