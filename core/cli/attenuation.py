@@ -13,16 +13,9 @@ from __future__ import annotations
 
 import math
 
+from .main import number
+
 __all__ = ["add_parser", "run", "summary"]
-
-
-def _float(text: str) -> float:
-    import argparse  # noqa: PLC0415
-
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
 def add_parser(subparsers) -> None:
@@ -35,9 +28,9 @@ def add_parser(subparsers) -> None:
             "Koschmieder's visibility. Exit 2: bad input."
         ),
     )
-    p.add_argument("--turbidity", type=_float, required=True, metavar="T", help="turbidity in [1, 20]")
-    p.add_argument("--distance", type=_float, required=True, metavar="METRES", help="path length s (>= 0; inf allowed)")
-    p.add_argument("--height", type=_float, default=0.0, metavar="METRES", help="observer height h0 (default 0)")
+    p.add_argument("--turbidity", type=number, required=True, metavar="T", help="turbidity in [1, 20]")
+    p.add_argument("--distance", type=number, required=True, metavar="METRES", help="path length s (>= 0; inf allowed)")
+    p.add_argument("--height", type=number, default=0.0, metavar="METRES", help="observer height h0 (default 0)")
     p.add_argument("--camera", default=None, metavar="NAME|CSV", help="camera sensitivities (default 'Canon EOS 5D')")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run, summary=summary)

@@ -15,16 +15,9 @@ from __future__ import annotations
 
 import json
 
+from .main import number
+
 __all__ = ["add_parser", "run", "summary"]
-
-
-def _float(text: str) -> float:
-    import argparse  # noqa: PLC0415
-
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
 def add_parser(subparsers) -> None:
@@ -40,8 +33,8 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--render", required=True, metavar="RENDER.exr", help="premultiplied RGBA render with Depth/Mist")
     p.add_argument("--background", required=True, metavar="PHOTO", help="background photo (PNG/JPEG/TIFF/EXR)")
-    p.add_argument("--turbidity", type=_float, required=True, metavar="T", help="turbidity in [1, 20]")
-    p.add_argument("--height", type=_float, default=0.0, metavar="M", help="observer height h0 in metres (default 0)")
+    p.add_argument("--turbidity", type=number, required=True, metavar="T", help="turbidity in [1, 20]")
+    p.add_argument("--height", type=number, default=0.0, metavar="M", help="observer height h0 in metres (default 0)")
     p.add_argument("--camera", default=None, metavar="NAME|CSV", help="camera sensitivities (default 'Canon EOS 5D')")
     p.add_argument("--view", default=None, metavar="CAMERA.json", help="Blender camera JSON (recommended)")
     p.add_argument("--depth", default=None, metavar="DEPTH.exr", help="planar depth EXR for a plain RGBA render")
@@ -58,7 +51,7 @@ def add_parser(subparsers) -> None:
         metavar="JSON",
         help='fisheye settings for --sky, e.g. \'{"north_offset_deg": 180, "projection": "equidistant", "exposure": 1.0}\'',
     )
-    p.add_argument("--airlight-color", type=_float, nargs=3, metavar=("R", "G", "B"), help="linear RGB airlight")
+    p.add_argument("--airlight-color", type=number, nargs=3, metavar=("R", "G", "B"), help="linear RGB airlight")
     p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
     p.add_argument("--out", required=True, metavar="OUT.exr|OUT.png", help="output image (never an input file)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -24,10 +24,18 @@ import warnings
 
 from ..errors import EXIT_BAD_INPUT, KasumiError
 
-__all__ = ["main", "build_parser", "SUBCOMMAND_MODULES"]
+__all__ = ["main", "build_parser", "number", "SUBCOMMAND_MODULES"]
 
 SUBCOMMAND_MODULES = ("estimate", "attenuation", "composite", "bench")
 """Modules of :mod:`core.cli` that register a sub-command each."""
+
+
+def number(text: str) -> float:
+    """argparse ``type=`` for a float with a one-line message ("'x' is not a number")."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
 class _Parser(argparse.ArgumentParser):
