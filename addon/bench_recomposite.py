@@ -36,11 +36,15 @@ import bpy  # noqa: E402
 import devload  # noqa: E402
 
 
-def _scene(width, height, samples):
+def build_test_scene(width=64, height=36, samples=4):
+    """A ground plane to the horizon and two boxes, seen from 40 m up."""
     sc = bpy.context.scene
     sc.render.engine = "CYCLES"
     sc.cycles.samples = samples
     sc.cycles.use_denoising = False
+    sc.cycles.device = "CPU"
+    sc.render.threads_mode = "FIXED"
+    sc.render.threads = 2
     sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = width, height, 100
     cam_data = bpy.data.cameras.new("Cam")
     cam_data.lens = 35.0
@@ -54,9 +58,11 @@ def _scene(width, height, samples):
     bpy.ops.mesh.primitive_cube_add(size=600.0, location=(-300.0, 3500.0, 300.0))
     bpy.ops.mesh.primitive_cube_add(size=30.0, location=(40.0, 300.0, 40.0))
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.0
     sun.rotation_euler = (math.radians(40.0), 0.0, math.radians(30.0))
     sc.collection.objects.link(sun)
-    sc.world = bpy.data.worlds.new("World")
+    world = bpy.data.worlds.new("World")
+    sc.world = world
     return sc
 
 
@@ -69,7 +75,7 @@ def main(args):
     node_group = importlib.import_module(name + ".addon.node_group")
     est = importlib.import_module(name + ".core.estimation")
     out = args["out"]
-    sc = _scene(args["width"], args["height"], args["samples"])
+    sc = build_test_scene(args["width"], args["height"], args["samples"])
     st = sc.kasumi
     st.cache_dir = os.path.join(out, "cache", "")
     st.background_path = args["background"]
