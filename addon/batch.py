@@ -5,7 +5,7 @@ Kasumi batch renders: estimate T, set up the compositor, render, write
 Runs inside Blender::
 
     blender --background SCENE.blend --python addon/batch.py -- \\
-        --sky SKY --background PHOTO --output OUT [--turbidity T] \\
+        --sky SKY --background PHOTO --output OUT [--turbidity T [T ...]] \\
         [--airlight-from background|sky|color] [--airlight-color R G B] [--frames A-B]
 
 or with the pip bpy module (same options plus ``--blend``)::
@@ -17,9 +17,11 @@ repository's copy as a local extension (:mod:`addon.devload`). For every
 frame it renders the passes once (Combined + Depth), composites with the
 "Kasumi Aerial Perspective" node group over the background photo and writes
 ``OUT`` (``#`` in the name becomes the zero-padded frame number; several
-frames without ``#`` get ``_NNNN`` before the extension). stdout carries only
-one JSON line per frame (``frame``, ``turbidity``, ``seconds``, ``output``,
-...); Blender's own render log goes to stderr. Exit codes as in the
+frames without ``#`` get ``_NNNN`` before the extension). Several values after
+``--turbidity`` re-composite the same passes at each T without re-rendering
+(``_T<T>`` is added before the extension). stdout carries only one JSON line
+per frame and T (``frame``, ``turbidity``, ``seconds``, ``output``, ...);
+Blender's own render log goes to stderr. Exit codes as in the
 ``kasumi`` CLI: 0 success, 2 bad input, 3 impossible.
 """
 
@@ -34,7 +36,7 @@ import re
 import sys
 import time
 
-__all__ = ["main", "build_parser", "output_path", "parse_frames"]
+__all__ = ["main", "build_parser", "output_path", "turbidity_output_path", "parse_frames"]
 
 EXIT_BAD_INPUT = 2
 EXIT_IMPOSSIBLE = 3
@@ -52,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sky", help="fisheye sky photo (for estimating T or --airlight-from sky)")
     p.add_argument("--background", required=True, help="background photo the render is composited over")
     p.add_argument("--output", required=True, help="output image (.png, .exr or .jpg); '#' -> frame number")
-    p.add_argument("--turbidity", type=float, help="use this T instead of estimating it from --sky")
+    p.add_argument("--turbidity", type=float, nargs="+", metavar="T",
+                   help="use this T instead of estimating it from --sky; several values re-composite the "
+                        "same render at each T (outputs get _T<T> before the extension)")
     p.add_argument("--airlight-from", choices=("background", "sky", "color"), default="background")
     p.add_argument("--airlight-color", type=float, nargs=3, metavar=("R", "G", "B"),
                    help="linear airlight colour for --airlight-from color")
@@ -104,6 +108,14 @@ def output_path(template: str, frame: int, several: bool) -> str:
         stem, ext = os.path.splitext(template)
         return f"{stem}_{frame:04d}{ext}"
     return template
+
+
+def turbidity_output_path(path: str, turbidity: float, several: bool) -> str:
+    """The output file for one of several ``--turbidity`` values."""
+    if not several:
+        return path
+    stem, ext = os.path.splitext(path)
+    return f"{stem}_T{turbidity:.2f}{ext}"
 
 
 def _argv() -> list[str]:
@@ -223,28 +235,35 @@ def run(a, emit) -> int:
     if a.airlight_from == "color" and a.airlight_color is None:
         raise errors.KasumiInputError("--airlight-from color needs --airlight-color R G B")
     estimate = None
-    if a.turbidity is not None:
-        if not (1.0 <= a.turbidity <= 20.0):
-            raise errors.KasumiInputError(f"--turbidity {a.turbidity}: expected a value in [1, 20]")
-        st.turbidity = a.turbidity
+    turbidities = list(a.turbidity or [])
+    for t in turbidities:
+        if not (1.0 <= t <= 20.0):
+            raise errors.KasumiInputError(f"--turbidity {t}: expected a value in [1, 20]")
+    if turbidities:
+        st.turbidity = turbidities[0]
     else:
         t0 = time.perf_counter()
         estimate = pipeline.estimate(scene)
         estimate = {"turbidity_sigma": estimate.get("turbidity_sigma"), "inlier_fraction": estimate.get("inlier_fraction"),
                     "sun_source": estimate.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
     several = len(frames) > 1
+    several_t = len(turbidities) > 1
     for f in frames:
         t0 = time.perf_counter()
         scene.frame_set(f)
-        pipeline.setup(scene, render=True)
-        res = pipeline.recomposite(scene, output_path(out_abs, f, several))
-        line = {"frame": f, "turbidity": float(st.turbidity), "seconds": time.perf_counter() - t0,
-                "output": res["output"], "seconds_composite": res["seconds"],
-                "airlight_from": st.airlight_from, "height_m": pipeline.node_group.observer_height(scene),
-                "blender": ".".join(map(str, bpy.app.version))}
-        if estimate:
-            line.update(estimate)
-        emit(line)
+        pipeline.setup(scene, render=True)  # the only Cycles render of this frame
+        for t in turbidities or [None]:
+            if t is not None:
+                st.turbidity = t  # the property update rewrites the node group; no re-render
+            res = pipeline.recomposite(scene, turbidity_output_path(output_path(out_abs, f, several), float(st.turbidity), several_t))
+            line = {"frame": f, "turbidity": float(st.turbidity), "seconds": time.perf_counter() - t0,
+                    "output": res["output"], "seconds_composite": res["seconds"],
+                    "airlight_from": st.airlight_from, "height_m": pipeline.node_group.observer_height(scene),
+                    "blender": ".".join(map(str, bpy.app.version))}
+            if estimate:
+                line.update(estimate)
+            emit(line)
+            t0 = time.perf_counter()
     return 0
 
 

@@ -15,11 +15,12 @@ extension's own code path:
    longitude, date and time) and writes the diagnostics PNGs; the two real
    all-sky photos shipped in ``sample_scenes/sky_photos/`` are estimated too
    (reported, not used in the figure);
-5. **render**: renders the temple once with Depth (Cycles, CPU, denoised)
-   with ``addon/batch.py`` under the bpy module, which also composites the
-   first T;
-6. **composite**: composites the cached render over the background at every
-   estimated T without re-rendering;
+5. **render**: ``addon/batch.py --turbidity T1 T2 T3`` under the bpy module
+   (the extension's own pipeline) renders the temple once with Depth (Cycles,
+   CPU, denoised) and re-composites it over the background at every estimated
+   T with the "Kasumi Aerial Perspective" node group, without re-rendering;
+6. **composite**: collects those composites (PNG copies) and makes the
+   no-aerial-perspective tile from the same passes;
 7. **figure**: writes the Figure 1 panel (no aerial perspective, then the
    three T) and ``summary.json``.
 
@@ -297,21 +298,23 @@ def stage_estimate(args, out: Path, skies: list[dict], progress: Progress) -> li
     return results
 
 
-def stage_render(args, blend: Path, sky: Path, background: Path, turbidity: float, height_m: float, out: Path,
-                 cache: Path, progress: Progress) -> dict:
-    """Render once through addon/batch.py (the extension's pipeline)."""
+def stage_render(args, blend: Path, sky: Path, background: Path, turbidities: list[float], height_m: float,
+                 out: Path, cache: Path, progress: Progress) -> list[dict]:
+    """Render once and composite at every T through addon/batch.py (the
+    extension's pipeline: Cycles once, then the Blender compositor per T)."""
     progress.start("render")
-    first = out / f"composite_T{turbidity:.2f}.exr"
+    stem = out / "composite.exr"  # batch.py names each T's file composite_T<T>.exr
     cmd = [sys.executable, str(REPO / "addon" / "batch.py"), "--blend", str(blend), "--sky", str(sky),
-           "--background", str(background), "--output", str(first), "--turbidity", f"{turbidity:.6f}",
+           "--background", str(background), "--output", str(stem),
+           "--turbidity", *[f"{t:.6f}" for t in turbidities],
            "--airlight-from", "background", "--height", f"{height_m:g}", "--cache", str(cache / "kasumi")]
     lines = _run_logged(cmd, progress, timeout=RENDER_TIMEOUT_S, log=cache / "render.log")
     recs = _json_lines(lines)
-    if not recs:
-        _fail(f"addon/batch.py printed no JSON line (log: {cache / 'render.log'})", 3)
-    rec = recs[-1]
-    progress.finish(f"{rec.get('seconds', 0):.1f} s in Blender")
-    return rec
+    if len(recs) != len(turbidities):
+        _fail(f"addon/batch.py printed {len(recs)} JSON lines for {len(turbidities)} T values "
+              f"(log: {cache / 'render.log'})", 3)
+    progress.finish(f"{sum(r.get('seconds', 0) for r in recs):.1f} s in Blender")
+    return recs
 
 
 def _passes_path(cache: Path, rec: dict) -> Path:
@@ -324,34 +327,28 @@ def _passes_path(cache: Path, rec: dict) -> Path:
     _fail("cannot find the render passes that addon/batch.py wrote", 3)
 
 
-def stage_composite(args, passes: Path, view_json: Path | None, background: Path, estimates: list[dict],
-                    done: dict, out: Path, height_m: float, progress: Progress) -> list[dict]:
-    """Composite the cached passes at every T (no re-render): Eq. 2 by the core
-    (``core.compositing.composite_files``, the function behind ``kasumi composite``)."""
+def stage_composite(args, passes: Path, background: Path, estimates: list[dict], renders: list[dict],
+                    out: Path, progress: Progress) -> list[dict]:
+    """Collect the per-T composites that addon/batch.py wrote (PNG copies for
+    viewing) and make the no-aerial-perspective tile from the same passes."""
     progress.start("composite")
-    from core.compositing import composite_files  # noqa: PLC0415
     from core.io.images import read_image, write_png  # noqa: PLC0415
 
     outs = []
     figure = [e for e in estimates if e["figure"]]
-    for i, e in enumerate(figure):
+    for i, (e, rec) in enumerate(zip(figure, renders)):
         t = float(e["turbidity"])
-        exr = out / f"composite_T{t:.2f}.exr"
+        exr = Path(rec["output"])
+        if abs(float(rec["turbidity"]) - t) > 1e-4 or not exr.is_file():
+            _fail(f"addon/batch.py did not write the composite for T = {t:.2f}", 3)
         progress.update(i / len(figure), f"T = {t:.2f}")
         t0 = time.perf_counter()
-        if Path(done.get("output", "")).resolve() == exr.resolve() and exr.is_file():
-            how = "addon/batch.py (Blender compositor)"
-        else:
-            kw = dict(render=str(passes), background=str(background), turbidity=t, height_m=height_m,
-                      airlight_from="background", out=str(exr))
-            if view_json is not None:
-                kw["view"] = str(view_json)
-            composite_files(**kw)
-            how = "core.compositing.composite_files"
         img = read_image(str(exr))
         write_png(exr.with_suffix(".png"), img.rgb)
         outs.append({"turbidity": t, "true_turbidity": e["true_turbidity"], "exr": str(exr),
-                     "png": str(exr.with_suffix(".png")), "by": how, "seconds": round(time.perf_counter() - t0, 3)})
+                     "png": str(exr.with_suffix(".png")), "by": "addon/batch.py (Blender compositor)",
+                     "seconds_composite": rec.get("seconds_composite"),
+                     "seconds": round(time.perf_counter() - t0, 3)})
     # panel 1: the CG object over the photo without aerial perspective (plain premultiplied over)
     from core.compositing import alpha_over  # noqa: PLC0415
     from core.io.images import exr_layer_rgba, read_exr_channels, write_exr  # noqa: PLC0415
@@ -434,12 +431,11 @@ def run(args) -> dict:
     background = stage_background(args, blend, cache, out, progress)
     estimates = stage_estimate(args, out, skies, progress)
     figure = [e for e in estimates if e["figure"]]
-    done = stage_render(args, blend, Path(figure[0]["sky"]), background, float(figure[0]["turbidity"]),
-                        scene_info["observer_height_m"], out, cache, progress)
+    renders = stage_render(args, blend, Path(figure[0]["sky"]), background, [float(e["turbidity"]) for e in figure],
+                           scene_info["observer_height_m"], out, cache, progress)
+    done = renders[0]
     passes = _passes_path(cache, done)
-    view_json = passes.parent / "camera_view.json"
-    comps = stage_composite(args, passes, view_json if view_json.is_file() else None, background, estimates, done,
-                            out, scene_info["observer_height_m"], progress)
+    comps = stage_composite(args, passes, background, estimates, renders, out, progress)
 
     progress.start("figure")
     rgb, alpha, _ = exr_layer_rgba(read_exr_channels(passes))

@@ -60,9 +60,14 @@ def test_outputs_exist(demo):
     for e in s["estimates"]:
         assert Path(e["diagnostics"]).is_file(), e["diagnostics"]
     assert "%" in p.stderr, "no progress bar on stderr"
-    # rendered once (addon/batch.py, which composites the first T); the other T re-composite the cached passes
-    assert s["composites"][0]["by"].startswith("addon/batch.py")
-    assert all(c["by"] == "core.compositing.composite_files" for c in s["composites"][1:])
+    # rendered once and composited at every T by the extension's pipeline (addon/batch.py):
+    # Blender's log shows one finished Cycles render and one compositor run per T
+    assert all(c["by"].startswith("addon/batch.py") for c in s["composites"])
+    import re
+
+    log = (out / "cache" / "render.log").read_text(errors="replace")
+    assert len(re.findall(r"\| Sample (\d+)/\1\b", log)) == 1, "Cycles rendered more than once"
+    assert log.count("| Compositing") >= 3
     assert set(s["stage_seconds"]) >= {"scene", "skies", "background", "estimate", "render", "composite", "figure"}
     import cv2
 
