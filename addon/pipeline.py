@@ -377,17 +377,47 @@ def configure_output(scene, out_path: str) -> None:
 
 
 def recomposite(scene, out_path: str) -> dict:
-    """Re-run only the compositor and write ``out_path``; returns the batch JSON fields."""
+    """Re-run only the compositor and write ``out_path``; returns the batch JSON fields.
+
+    The compositor writes a temporary file next to ``out_path`` that replaces
+    it only once complete (no half-written or stale result on failure), and
+    the scene's own output settings are restored afterwards.
+    """
     if node_group.find_group_node(scene) is None:
         raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
     out = abspath(out_path)
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    stem, ext = os.path.splitext(out)
+    tmp = f"{stem}.kasumi-partial-{os.getpid()}{ext}"
     t0 = time.perf_counter()
-    configure_output(scene, out)
     r = scene.render
-    r.filepath = out
+    s = r.image_settings
+    saved = [(s, name, getattr(s, name)) for name in ("media_type", "file_format", "color_mode", "color_depth")
+             if hasattr(s, name)] + [(r, "filepath", r.filepath), (r, "use_file_extension", r.use_file_extension)]
+    configure_output(scene, out)
+    r.filepath = tmp
     r.use_file_extension = False
-    bpy.ops.render.render(write_still=True, scene=scene.name)
-    if not os.path.isfile(out):
-        raise KasumiEstimationError(f"the compositor did not write {out}")
+    # a Render Layers node of the user's (a default 4.x tree has one) makes
+    # every compositor run re-render the scene; muted, it does not (4.2-5.0)
+    nt = node_group.compositor_tree(scene, create=False)
+    muted = [n for n in (nt.nodes if nt is not None else ()) if n.bl_idname == "CompositorNodeRLayers" and not n.mute]
+    for n in muted:
+        n.mute = True
+    try:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+        if not os.path.isfile(tmp):
+            raise KasumiEstimationError(f"the compositor did not write {out}")
+        os.replace(tmp, out)
+    finally:
+        for n in muted:
+            n.mute = False
+        for obj, name, value in saved:  # in order: the media type decides the valid formats (5.0)
+            try:
+                setattr(obj, name, value)
+            except (TypeError, AttributeError):
+                pass
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
     return {"turbidity": float(scene.kasumi.turbidity), "output": out, "seconds": time.perf_counter() - t0}

@@ -225,6 +225,11 @@ def check_composite(args):
     nt.nodes.clear()
     mine = nt.nodes.new("CompositorNodeBlur")
     mine.name = "My Blur"
+    if args.get("user_render_layers"):  # like a default 4.x tree: re-compositing must still not re-render
+        rl = nt.nodes.new("CompositorNodeRLayers")
+        rl.name = "My Render Layers"
+        nt.links.new(rl.outputs[0], mine.inputs[0])
+    sc.render.filepath = "//my_renders/shot_"
     stats = []
     bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
     t0 = time.perf_counter()
@@ -250,6 +255,9 @@ def check_composite(args):
         res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
         outs.append(res)
     paths = mod.addon.pipeline.cache_paths(sc)
+    user_settings = {"filepath": sc.render.filepath, "file_format": sc.render.image_settings.file_format,
+                     "rl_muted": [n.mute for n in nt.nodes if n.bl_idname == "CompositorNodeRLayers"],
+                     "partial_files": sorted(f for f in os.listdir(args["cache"]) if "partial" in f)}
     airlight_file_diff = None
     if st.airlight_from != "color":
         # T changes update the airlight in memory; saving the .blend writes the file
@@ -265,7 +273,7 @@ def check_composite(args):
         io = import_module(name + ".core.io.images")
         rgb = io.exr_layer_rgba(io.read_exr_channels(paths["airlight"]))[0]
         airlight_file_diff = float(np.abs(rgb - mem).max())
-    _result(airlight_file_diff=airlight_file_diff, ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, user_node_kept=user_node_kept, nodes_again=n_nodes2, groups=groups,
+    _result(user_settings=user_settings, airlight_file_diff=airlight_file_diff, ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, user_node_kept=user_node_kept, nodes_again=n_nodes2, groups=groups,
             setup_seconds=t_setup, render_cycles=any("Sample" in s for s in render_stats),
             outputs=outs, passes=paths["render"], view=paths["view"],
             height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))

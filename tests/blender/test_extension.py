@@ -5,6 +5,7 @@ Each test runs its Blender half in a subprocess (bpy_checks.py) with a timeout.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -109,6 +110,27 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, sy
     assert diff.max() > 1e-2
     if bg_scale == 1:
         assert np.abs(outs[Ts[0]][0] - bg[0]).max() < 1e-5, "the sky rows must show the background photo"
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_recomposite_with_users_render_layers_node(python, tmp_path):
+    """A user's Render Layers node (every default 4.x tree has one) must not make T changes re-render."""
+    from core.io.images import write_exr
+
+    write_exr(tmp_path / "background.exr", np.full((36, 64, 3), 0.3, np.float32))
+    r = run_check(python, "composite", {"cache": str(tmp_path), "background": str(tmp_path / "background.exr"),
+                                        "airlight_color": [0.55, 0.62, 0.8], "turbidities": [2.0, 6.0],
+                                        "airlight_from": "color", "user_render_layers": True})
+    assert r["render_cycles"], "the first setup renders the passes"
+    for res in r["outputs"]:
+        assert not res["cycles"], "re-compositing re-rendered because of the user's Render Layers node"
+        assert os.path.getsize(res["output"]) > 0
+    u = r["user_settings"]
+    assert u["rl_muted"] == [False], "the user's Render Layers node is left as it was"
+    assert u["filepath"] == "//my_renders/shot_", "re-compositing must not change the scene's output path"
+    assert u["partial_files"] == [], "no temporary files are left next to the outputs"
+    a, b = (_read_rgb(res["output"]) for res in r["outputs"])
+    assert np.abs(a - b).max() > 1e-2
 
 
 @pytest.fixture(scope="session")
