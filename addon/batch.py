@@ -207,7 +207,11 @@ def run(a, emit) -> int:
     if a.blend:
         if not os.path.isfile(a.blend):
             raise FileNotFoundError(f"{a.blend}: no such .blend")
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(a.blend), load_ui=False)
+        try:
+            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(a.blend), load_ui=False)
+        except RuntimeError as exc:  # not a .blend, truncated, or from a newer Blender
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else "unreadable"
+            raise ValueError(f"{a.blend}: cannot open it as a .blend ({msg.removeprefix('Error: ')})") from None
     elif not bpy.data.filepath and not bpy.app.binary_path:
         raise ValueError("give --blend SCENE.blend (the pip bpy module starts with an empty scene)")
     devload = _load_devload()
@@ -228,7 +232,9 @@ def run(a, emit) -> int:
     if not os.path.isfile(st.background_path):
         raise errors.KasumiInputError(f"{a.background}: background photo not found")
     pipeline.camera_view_dict(scene)  # a perspective camera, or exit 2 now
-    if (a.turbidity is None or a.airlight_from == "sky") and not a.sky:
+    if a.airlight_from == "sky" and not a.sky:
+        raise errors.KasumiInputError("--airlight-from sky needs --sky SKY (the fisheye sky photo)")
+    if a.turbidity is None and not a.sky:
         raise errors.KasumiInputError("give --sky SKY (to estimate T) or --turbidity T")
     if a.sky and not os.path.isfile(st.sky_path):
         raise errors.KasumiInputError(f"{a.sky}: sky photo not found")

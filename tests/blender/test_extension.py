@@ -224,3 +224,9 @@ def test_batch_exit_codes(python, test_blends, tmp_path):
     proc, _ = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
                      "--turbidity", "30", "--output", tmp_path / "o.png")
     assert proc.returncode == 2 and "turbidity" in proc.stderr
+    (tmp_path / "not_a.blend").write_text("not a blend file")
+    proc, _ = _batch(python, "--blend", tmp_path / "not_a.blend", "--background", tmp_path / "bg.exr", *common)
+    assert proc.returncode == 2 and "cannot open it as a .blend" in proc.stderr and "Traceback" not in proc.stderr
+    proc, _ = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
+                     "--turbidity", "3", "--airlight-from", "sky", "--output", tmp_path / "o.png")
+    assert proc.returncode == 2 and "--airlight-from sky needs --sky" in proc.stderr
