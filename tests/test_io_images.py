@@ -181,3 +181,35 @@ def test_truncated_jpeg_is_reported(tmp_path):
     q = tmp_path / "whole.dat"  # a JPEG under any name is checked by its magic bytes
     q.write_bytes(buf.tobytes())
     assert io.read_image(q).shape == (64, 64)
+
+
+def test_truncated_exr_error_is_one_line_on_stderr(tmp_path, capfd):
+    # the OpenEXR C library prints its own line to fd 2 before raising; the
+    # CLI's error must stay the single line Kasumi writes
+    p = tmp_path / "t.exr"
+    io.write_exr(p, np.random.default_rng(0).random((64, 64, 3)).astype(np.float32))
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) * 2 // 3])
+    with pytest.raises(KasumiInputError, match="cannot read as OpenEXR"):
+        io.read_image(p)
+    assert capfd.readouterr().err == ""
+
+
+def test_written_files_get_the_umask_permissions_not_0600(tmp_path):
+    old = os.umask(0o022)
+    try:
+        a = io.write_exr(tmp_path / "a.exr", np.ones((16, 16, 3), np.float32))
+        b = io.write_png(tmp_path / "b.png", np.ones((16, 16, 3), np.float32))
+    finally:
+        os.umask(old)
+    for f in (a, b):
+        assert (os.stat(f).st_mode & 0o777) == 0o644, oct(os.stat(f).st_mode)
+
+
+def test_output_path_that_is_a_folder_is_bad_input(tmp_path):
+    d = tmp_path / "out.exr"
+    d.mkdir()
+    with pytest.raises(KasumiInputError, match="is a folder"):
+        io.check_output_path(d)
+    with pytest.raises(KasumiInputError, match="is a folder"):
+        io.write_image(d, np.ones((16, 16, 3), np.float32))

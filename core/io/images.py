@@ -26,7 +26,9 @@ References
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -214,6 +216,37 @@ def _check_readable(path: str | os.PathLike) -> Path:
     return p
 
 
+@contextmanager
+def _c_stderr_silenced():
+    """Discard what C code writes to file descriptor 2 inside the block.
+
+    The OpenEXR library prints its own diagnostic line (e.g. "found corrupt
+    leader") before raising; Kasumi reports the failure in one line of its
+    own, so the library's line would make the error two lines. Python-level
+    ``sys.stderr`` is flushed first; when fd 2 cannot be duplicated the block
+    runs unchanged.
+    """
+    try:
+        sys.stderr.flush()
+    except (AttributeError, OSError, ValueError):
+        pass
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 2)
+        finally:
+            os.close(devnull)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def read_exr_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Read every channel of an OpenEXR file as float32 2-D arrays.
 
@@ -229,7 +262,8 @@ def read_exr_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
     try:
         import OpenEXR  # noqa: PLC0415
 
-        f = OpenEXR.File(str(p), separate_channels=True)
+        with _c_stderr_silenced():
+            f = OpenEXR.File(str(p), separate_channels=True)
         channels = {}
         # Blender 5.0 writes multilayer EXRs as multi-part files (one part
         # per pass); parts of another size (e.g. a preview) are skipped
@@ -464,6 +498,8 @@ def check_output_path(out: str | os.PathLike, inputs: Iterable[str | os.PathLike
         When ``out`` is one of ``inputs`` or its folder does not exist.
     """
     o = Path(out)
+    if o.is_dir():
+        raise KasumiInputError(f"{o}: is a folder; give a file name for the output")
     parent = o.resolve().parent
     if not parent.is_dir():
         raise KasumiInputError(f"{o}: the folder {parent} does not exist; create it first")
@@ -478,6 +514,17 @@ def check_output_path(out: str | os.PathLike, inputs: Iterable[str | os.PathLike
     return o
 
 
+def _new_file_mode() -> int:
+    """Permission bits a plainly created file gets (0o666 minus the umask).
+
+    ``tempfile.mkstemp`` creates files 0o600; an output renamed from it would
+    be unreadable to other users (render-farm nodes, a shared project folder).
+    """
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write bytes to ``path`` via a temporary file in the same folder and
     an atomic rename, so readers never see a partial file."""
@@ -486,6 +533,7 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, _new_file_mode())
         os.replace(tmp, p)
     except BaseException:
         try:
@@ -526,6 +574,7 @@ def write_exr(
     os.close(fd)
     try:
         OpenEXR.File(header, chans).write(tmp)
+        os.chmod(tmp, _new_file_mode())
         os.replace(tmp, p)
     except BaseException:
         try:
