@@ -237,6 +237,7 @@ def test_sun_below_horizon_is_exit_3(sky, capsys, extra):
         ["--projection", "orthographic", "--fov", "200", *SUN],
         ["--radius", "-5", *SUN],
         ["--samples", "3", *SUN],
+        ["--seed", "-1", *SUN],
         ["--gamma", "2.2", "--linear", *SUN],
         ["--colourspace", "NoSuchSpace", *SUN],
     ],

@@ -178,6 +178,8 @@ class EstimateOptions:
                     raise KasumiInputError(f"--{name.replace('_', '-')} needs two finite numbers X Y")
         if not (50 <= int(self.samples) <= 20000):
             raise KasumiInputError(f"--samples {self.samples}: use between 50 and 20000 (default 600)")
+        if int(self.seed) < 0:
+            raise KasumiInputError(f"--seed {self.seed}: use a non-negative integer (default 0)")
         if int(self.ransac_max_iterations) < 1:
             raise KasumiInputError("the RANSAC iteration cap must be at least 1")
         if (self.sun_zenith_deg is None) != (self.sun_azimuth_deg is None):
