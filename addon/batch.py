@@ -301,6 +301,16 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.flush()
 
 
+def _purge_session_tempdir() -> None:
+    """Remove Blender's session temp folder, which os._exit would leave behind."""
+    bpy = sys.modules.get("bpy")
+    d = getattr(getattr(bpy, "app", None), "tempdir", "") if bpy else ""
+    if d and os.path.basename(os.path.normpath(d)).startswith("blender_") and os.path.isdir(d):
+        import shutil  # noqa: PLC0415
+
+        shutil.rmtree(d, ignore_errors=True)
+
+
 if __name__ == "__main__":
     try:
         rc = main()
@@ -308,4 +318,5 @@ if __name__ == "__main__":
         rc = e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
     sys.stdout.flush()
     sys.stderr.flush()
+    _purge_session_tempdir()
     os._exit(rc)  # skip interpreter teardown: a pip-bpy process once hung at exit

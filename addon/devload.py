@@ -39,6 +39,8 @@ def repo_root() -> str:
 
 
 def _place(src: str, dst: str) -> None:
+    if os.path.islink(dst) and os.readlink(dst) == src:
+        return  # staged already (another process may be using it right now)
     if os.path.lexists(dst):
         if os.path.islink(dst) or os.path.isfile(dst):
             os.unlink(dst)
@@ -46,6 +48,9 @@ def _place(src: str, dst: str) -> None:
             shutil.rmtree(dst)
     try:
         os.symlink(src, dst, target_is_directory=os.path.isdir(src))
+    except FileExistsError:  # a concurrent stage() of the same repository won the race
+        if not (os.path.islink(dst) and os.readlink(dst) == src):
+            raise
     except OSError:  # no symlinks (Windows without developer mode): copy
         if os.path.isdir(src):
             shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
@@ -56,10 +61,20 @@ def _place(src: str, dst: str) -> None:
 def stage(directory: str | None = None, root: str | None = None) -> str:
     """Lay out ``<directory>/kasumi/`` from the repository; returns ``directory``.
 
-    ``directory`` defaults to a fresh temporary folder.
+    ``directory`` defaults to one temporary folder per repository and user,
+    reused by every later call (a fresh folder per batch run or test process
+    would pile up in the temp folder: the processes end with ``os._exit``).
     """
     root = root or repo_root()
-    directory = directory or tempfile.mkdtemp(prefix="kasumi_ext_")
+    if directory is None:
+        import hashlib  # noqa: PLC0415
+
+        user = str(os.getuid()) if hasattr(os, "getuid") else os.environ.get("USERNAME", "")
+        key = hashlib.sha1(f"{os.path.abspath(root)}|{user}".encode()).hexdigest()[:12]
+        directory = os.path.join(tempfile.gettempdir(), f"kasumi_ext_{key}")
+        os.makedirs(directory, mode=0o700, exist_ok=True)
+        if hasattr(os, "getuid") and (os.stat(directory).st_uid != os.getuid() or os.path.islink(directory)):
+            directory = tempfile.mkdtemp(prefix="kasumi_ext_")  # not ours: never import code from it
     pkg = os.path.join(directory, PACKAGE_ID)
     os.makedirs(pkg, exist_ok=True)
     _place(os.path.join(root, "blender_manifest.toml"), os.path.join(pkg, "blender_manifest.toml"))

@@ -23,6 +23,7 @@ sys.path.insert(0, os.path.join(ROOT, "addon"))
 import bpy  # noqa: E402
 
 import devload  # noqa: E402
+from batch import _purge_session_tempdir  # noqa: E402  (os._exit leaves Blender's session temp folder)
 from bench_recomposite import build_test_scene  # noqa: E402  (one test scene for tests and benchmark)
 
 HEAVY = ("scipy", "colour", "cv2")
@@ -325,7 +326,9 @@ if __name__ == "__main__":
         traceback.print_exc()
         sys.stdout.flush()
         sys.stderr.flush()
+        _purge_session_tempdir()
         os._exit(1)
     sys.stdout.flush()
     sys.stderr.flush()
+    _purge_session_tempdir()
     os._exit(0)

@@ -5,6 +5,7 @@ Each test runs its Blender half in a subprocess (bpy_checks.py) with a timeout.
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
@@ -177,11 +178,14 @@ def test_blends(tmp_path_factory):
     return args
 
 
-def _batch(python, *args, timeout=300):
+def _batch(python, *args, timeout=300, env=None):
     proc = subprocess.run([python, str(ROOT / "addon" / "batch.py"), *map(str, args)], cwd=str(ROOT),
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})})
     lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
     return proc, lines
+
+
+_batch_env = _batch
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
@@ -214,6 +218,9 @@ def test_batch_exit_codes(python, test_blends, tmp_path):
     if not python:
         pytest.skip("no interpreter")
     write_exr(tmp_path / "bg.exr", np.full((36, 64, 3), 0.3, np.float32))
+    tmpdir = tmp_path / "tmp"  # every run's temp folders land here: nothing may pile up
+    tmpdir.mkdir()
+    _batch = functools.partial(_batch_env, env={"TMPDIR": str(tmpdir)})
     common = ["--turbidity", "3", "--airlight-from", "color", "--airlight-color", "0.6", "0.65", "0.8",
               "--output", tmp_path / "o.png"]
     proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "missing.png", *common)
@@ -230,3 +237,7 @@ def test_batch_exit_codes(python, test_blends, tmp_path):
     proc, _ = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
                      "--turbidity", "3", "--airlight-from", "sky", "--output", tmp_path / "o.png")
     assert proc.returncode == 2 and "--airlight-from sky needs --sky" in proc.stderr
+    proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr", *common)
+    assert proc.returncode == 0 and len(lines) == 1, proc.stderr[-2000:]
+    left = sorted(p.name for p in tmpdir.iterdir())
+    assert len(left) == 1 and left[0].startswith("kasumi_ext_"), f"temp folders left behind: {left}"
