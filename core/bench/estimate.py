@@ -136,6 +136,17 @@ def run_benchmark(
 
     if not (64 <= size <= 8192):
         raise KasumiInputError("--size must be between 64 and 8192")
+    # bad sweep values are the user's error, not "failures" of the estimator
+    for n in samples:
+        for eff in efforts:
+            EstimateOptions(sun_zenith_deg=50.0, sun_azimuth_deg=135.0, samples=int(n), ransac_max_iterations=int(eff)).check()
+    if int(repeats) < 1:
+        raise KasumiInputError("--repeats must be at least 1")
+    if not (0.0 <= float(cover) <= 1.0):
+        raise KasumiInputError("--cover is a fraction of the sky in [0, 1]")
+    from ..scattering import check_turbidity  # noqa: PLC0415
+
+    turbidities = [check_turbidity(t) for t in turbidities]
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     cam = FisheyeCamera.centered(size, size)
