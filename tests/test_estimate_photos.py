@@ -9,6 +9,9 @@ import pytest
 
 from core.errors import KasumiEstimationError, KasumiInputError
 from core.estimation import RESULT_KEYS, EstimateOptions, estimate_turbidity
+from core.estimation.estimate import resolve_camera, resolve_sun
+from core.io.images import read_image
+from core.sun.detect import detect_sun
 
 # the copies the product ships (with attribution), so a clean clone has them
 DATA = Path(__file__).resolve().parents[1] / "sample_scenes" / "sky_photos"
@@ -48,15 +51,19 @@ def test_stanford_clear_sky_with_sun_pixel(tmp_path):
 
 
 def test_stanford_sun_detected_in_image(tmp_path):
+    # the sun is visible (metadata: a saturated disc with bloom): detection
+    # itself must succeed, whatever the fit later decides
     path, meta = photo("stanford")
-    try:
-        r = estimate_turbidity(path, EstimateOptions())
-    except KasumiEstimationError:
-        return
-    assert r["sun_source"] == "image"
+    img = read_image(path)
+    cam, _ = resolve_camera(img, EstimateOptions())
+    det = detect_sun(img, cam)
+    assert det is not None
     sx, sy = meta["sun_pixel"]
-    assert math.hypot(r["sun_pixel"][0] - sx, r["sun_pixel"][1] - sy) < 40  # metadata pixel is approximate
-    check_plausible_or_refused(path, EstimateOptions(), tmp_path)
+    assert math.hypot(det.x - sx, det.y - sy) < 40  # metadata pixel is approximate
+    r = check_plausible_or_refused(path, EstimateOptions(), tmp_path)
+    if r is not None:
+        assert r["sun_source"] == "image"
+        assert r["sun_pixel"] == pytest.approx([det.x, det.y])
 
 
 def test_stanford_geo_time_reports_disagreement(tmp_path):
@@ -65,13 +72,19 @@ def test_stanford_geo_time_reports_disagreement(tmp_path):
     path, meta = photo("stanford")
     loc = meta["location_approx"]
     opts = EstimateOptions(latitude=loc["lat"], longitude=loc["lon"], time="2017-05-20T08:00:00-07:00")
+    img = read_image(path)
+    cam, _ = resolve_camera(img, opts)
+    zen, _az, source, extras = resolve_sun(img, cam, opts, [])
+    assert source == "geo"
+    assert math.degrees(zen) == pytest.approx(90 - 22.7, abs=0.5)  # metadata: NOAA elevation 22.7 deg
+    # north offset 0 although the camera is rotated about 14 deg: a few degrees apart
+    assert 0.5 < extras["sun_disagreement_deg"] < 30
     try:
         r = estimate_turbidity(path, opts)
     except KasumiEstimationError:
         return
     assert r["sun_source"] == "geo"
-    assert r["sun_zenith_deg"] == pytest.approx(90 - 22.7, abs=0.5)  # metadata: NOAA elevation 22.7 deg
-    assert "sun_disagreement_deg" in r
+    assert r["sun_disagreement_deg"] == pytest.approx(extras["sun_disagreement_deg"])
 
 
 def test_uceeb_partly_cloudy(tmp_path):
