@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from core.cli.main import main
-from core.errors import KasumiInputError
+from core.errors import KasumiEstimationError, KasumiInputError
 from core.estimation import RESULT_KEYS, EstimateOptions, estimate_turbidity
 from core.fisheye import FisheyeCamera, zenith_to_rho
 from core.io.images import SkyImage
@@ -67,8 +67,8 @@ def test_mirror_and_north_offset_matter(sky):
     good = estimate_turbidity(sky, EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200))
     try:
         bad = estimate_turbidity(sky, EstimateOptions(sun_zenith_deg=55, sun_azimuth_deg=200, mirror=True))
-    except Exception:
-        return
+    except KasumiEstimationError:
+        return  # refusing the mis-oriented sky is also right; any other exception is a bug
     assert bad["residual_rms"] > 5 * good["residual_rms"] or bad["inlier_fraction"] < 0.8
 
 
