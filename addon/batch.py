@@ -118,6 +118,29 @@ def turbidity_output_path(path: str, turbidity: float, several: bool) -> str:
     return f"{stem}_T{turbidity:.2f}{ext}"
 
 
+OUTPUT_TYPES = (".exr", ".png", ".jpg", ".jpeg")
+"""Output file types (as ``pipeline.configure_output`` writes them)."""
+
+
+def _check_output(out: str, inputs, error) -> None:
+    """Refuse a bad ``--output`` before anything renders: type, folder, an input's name."""
+    if os.path.isdir(out):
+        raise error(f"--output {out}: is a folder; give a file name such as {os.path.join(out, 'frame_####.png')}")
+    ext = os.path.splitext(out)[1].lower()
+    if ext not in OUTPUT_TYPES:
+        raise error(f"--output {out}: unsupported type {ext or '(none)'!r}; use .exr, .png or .jpg")
+    for i in inputs:
+        if i and os.path.abspath(i) == out:
+            raise error(f"--output {out}: refusing to overwrite an input file; choose another name")
+    parent = os.path.dirname(out)
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as exc:
+        raise error(f"--output {out}: cannot create the folder {parent} ({exc.strerror or exc})") from None
+    if not os.access(parent, os.W_OK):
+        raise error(f"--output {out}: the folder {parent} is not writable")
+
+
 def _argv() -> list[str]:
     argv = sys.argv
     if "--" in argv:
@@ -228,6 +251,7 @@ def run(a, emit) -> int:
     except (ValueError, TypeError) as exc:
         raise errors.KasumiInputError(str(exc).splitlines()[0]) from None
     out_abs = os.path.abspath(a.output)
+    _check_output(out_abs, [a.background, a.sky, a.blend], errors.KasumiInputError)
     st.cache_dir = os.path.abspath(a.cache) if a.cache else os.path.join(os.path.dirname(out_abs), "kasumi_cache", "")
     if not os.path.isfile(st.background_path):
         raise errors.KasumiInputError(f"{a.background}: background photo not found")

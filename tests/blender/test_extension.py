@@ -237,6 +237,11 @@ def test_batch_exit_codes(python, test_blends, tmp_path):
     proc, _ = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
                      "--turbidity", "3", "--airlight-from", "sky", "--output", tmp_path / "o.png")
     assert proc.returncode == 2 and "--airlight-from sky needs --sky" in proc.stderr
+    for bad, why in ((tmp_path / "o.tif", "unsupported type"), (tmp_path / "bg.exr", "overwrite an input")):
+        proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
+                             *common[:-1], bad)
+        assert proc.returncode == 2 and why in proc.stderr and lines == [], proc.stderr[-2000:]
+        assert "Sample" not in proc.stderr, "a bad --output must be refused before rendering"
     proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr", *common)
     assert proc.returncode == 0 and len(lines) == 1, proc.stderr[-2000:]
     left = sorted(p.name for p in tmpdir.iterdir())
