@@ -151,8 +151,10 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     height_from_camera: BoolProperty(name="Height from Camera", default=True,
                                      description="Use the scene camera's world height as h0",
                                      update=_on_atmosphere_changed)
-    height_m: FloatProperty(name="Observer Height", default=0.0, min=0.0, max=3000.0, unit="LENGTH",
-                            description="Observer height h0 above sea level, metres",
+    # plain metres, no unit="LENGTH": Blender would show and parse that in the
+    # scene's unit scale (scale_length 0.01: "40 m" stored as 4000)
+    height_m: FloatProperty(name="Observer Height (m)", default=0.0, min=0.0, max=3000.0,
+                            description="Observer height h0 above sea level, metres (whatever the scene's unit scale)",
                             update=_on_atmosphere_changed)
     camera: EnumProperty(name="Camera Sensitivity", items=_camera_items, update=_on_atmosphere_changed)
 
