@@ -43,6 +43,13 @@ def scene(tmp_path):
     return dict(dir=tmp_path, render=render, bg=bgp, view=view, a=a, col=col, z=z, bgarr=bg)
 
 
+def _depth_only(s, name="Z"):
+    """The depth pass alone, as a user might pass it by mistake for the render."""
+    p = s["dir"] / f"depth_{name}.exr"
+    write_exr(p, {name: s["z"]})
+    return p
+
+
 def run_cli(capsys, *args):
     rc = main(["composite", *map(str, args)])
     out, err = capsys.readouterr()
@@ -164,6 +171,8 @@ def test_no_sky_is_exit_3(capsys, scene):
         (lambda s: ["--airlight-from", "sky"], "--sky"),
         (lambda s: ["--sky-options", "{bad", "--airlight-from", "sky", "--sky", s["bg"]], "--sky-options"),
         (lambda s: ["--render", s["bg"]], "no Depth"),
+        (lambda s: ["--render", _depth_only(s)], "only a depth"),
+        (lambda s: ["--render", _depth_only(s, "Depth.V")], "only a depth"),
     ],
 )
 def test_bad_input_exit_2(capsys, scene, mutate, match):

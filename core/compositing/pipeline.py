@@ -45,8 +45,19 @@ output a block whose attenuation changes no pixel by more than this is copied
 unchanged (it could not change a code value)."""
 
 
+def _is_distance_channel(name: str) -> bool:
+    """Z of a Depth/Mist pass, or File Output's Depth.V / Mist.V: never colour."""
+    return name == "Z" or name.endswith(".Z") or name.endswith(("Depth.V", "Mist.V"))
+
+
 def _render_planes(path, depth_path=None):
     channels = read_exr_channels(path)
+    if all(_is_distance_channel(k) for k in channels):
+        # exr_layer_rgba would take a lone channel as grey colour: depth values as pixels
+        raise KasumiInputError(
+            f"{path}: has only a depth/mist channel ({', '.join(sorted(channels))}), no colour; "
+            "pass the RGBA render as --render (and this file as --depth)"
+        )
     rgb, alpha, prefix = exr_layer_rgba(channels)
     notes = []
     h, w = rgb.shape[:2]
