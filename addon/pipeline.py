@@ -334,22 +334,29 @@ def _fitted_background(scene, path: str) -> str:
 
 
 def setup(scene, *, render: bool = True) -> dict:
-    """Passes (rendered unless cached and ``render`` is False), maps and nodes."""
+    """Passes (rendered unless cached and ``render`` is False), maps and nodes.
+
+    The airlight map and the fitted background are computed first: when the
+    photos cannot be used (no clear sky for Eq. 4, another aspect ratio) the
+    error comes before the scene or its compositor are touched.
+    """
     st = scene.kasumi
     bg = abspath(st.background_path)
     if bg and not os.path.isfile(bg):
         raise KasumiInputError(f"{bg}: background photo not found")
     paths = cache_paths(scene)
+    planes = _airlight_planes(scene) if st.airlight_from != "color" else None
+    fitted_bg = _fitted_background(scene, bg) if bg else None
     if render or not (os.path.isfile(paths["render"]) and os.path.isfile(paths["distance"])):
         render_passes(scene)
     _prepare_scene(scene)
     airlight = None
-    if st.airlight_from != "color":
-        _write_airlight(paths["airlight"], _airlight_planes(scene))
+    if planes is not None:
+        _write_airlight(paths["airlight"], planes)
         _stale_airlight.discard(scene.name)
         airlight = paths["airlight"]
     node_group.setup_scene_tree(scene, render_exr=paths["render"], distance_exr=paths["distance"],
-                                background=_fitted_background(scene, bg) if bg else None, airlight_exr=airlight)
+                                background=fitted_bg, airlight_exr=airlight)
     return paths
 
 

@@ -280,6 +280,31 @@ def check_composite(args):
             height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))
 
 
+def check_setup_fails_cleanly(args):
+    """A background photo without clear sky for Eq. 4: an error report, the scene untouched."""
+    name, mod = _load()
+    sc = build_test_scene()
+    st = sc.kasumi
+    st.cache_dir = args["cache"]
+    st.background_path = args["background"]
+    st.airlight_from = "background"
+    sc.view_settings.view_transform = "Filmic" if "Filmic" in [i.identifier for i in
+                                                              sc.view_settings.bl_rna.properties["view_transform"].enum_items] else "AgX"
+    sc.render.film_transparent = False
+    before = (sc.view_settings.view_transform, sc.render.film_transparent)
+    nt = mod.addon.node_group.compositor_tree(sc, create=False)
+    nodes_before = sorted(n.name for n in nt.nodes) if nt is not None else []
+    error = None
+    try:
+        bpy.ops.kasumi.setup_compositor()
+    except RuntimeError as exc:
+        error = str(exc)
+    nt = mod.addon.node_group.compositor_tree(sc, create=False)
+    _result(error=error, before=list(before), after=[sc.view_settings.view_transform, sc.render.film_transparent],
+            nodes_before=nodes_before, nodes_after=sorted(n.name for n in nt.nodes) if nt is not None else [],
+            passes=os.path.isfile(os.path.join(args["cache"], "passes.exr")))
+
+
 def check_save_scene(args):
     """Save the test scene (and a camera-less one) as .blend files, without Kasumi."""
     bpy.ops.wm.read_factory_settings(use_empty=True)

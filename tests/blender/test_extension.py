@@ -134,6 +134,19 @@ def test_recomposite_with_users_render_layers_node(python, tmp_path):
     assert np.abs(a - b).max() > 1e-2
 
 
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_setup_failure_leaves_scene_unchanged(python, tmp_path):
+    """An unusable background photo (no clear sky for the airlight) is reported before anything changes."""
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "white.png"), np.full((36, 64, 3), 255, np.uint8))  # all clipped: no usable sky
+    r = run_check(python, "setup_fails_cleanly", {"cache": str(tmp_path), "background": str(tmp_path / "white.png")})
+    assert r["error"] and "sky" in r["error"] and "Traceback" not in r["error"]
+    assert r["after"] == r["before"], "a failed set-up must not change the view transform or the film"
+    assert r["nodes_after"] == r["nodes_before"], "a failed set-up must not add compositor nodes"
+    assert not r["passes"], "a failed set-up must not render"
+
+
 @pytest.fixture(scope="session")
 def linux_zip(tmp_path_factory):
     """The linux-x64 extension zip, built once per session (wheels cached in build/wheels-cache/)."""
