@@ -132,6 +132,10 @@ class KASUMI_OT_estimate_turbidity(bpy.types.Operator):
         if st["error"] is not None:
             self.report({"ERROR"}, _one_line(st["error"]))
             return {"CANCELLED"}
+        T = (st["result"] or {}).get("turbidity")
+        if T is None or not (1.0 <= float(T) <= 20.0):  # as pipeline.estimate: store nothing unusable
+            self.report({"ERROR"}, f"the estimator returned no usable turbidity ({T!r})")
+            return {"CANCELLED"}
         self._store(context.scene, st["result"])
         self.report({"INFO"}, context.scene.kasumi.status)
         return {"FINISHED"}
