@@ -213,3 +213,12 @@ def test_output_path_that_is_a_folder_is_bad_input(tmp_path):
         io.check_output_path(d)
     with pytest.raises(KasumiInputError, match="is a folder"):
         io.write_image(d, np.ones((16, 16, 3), np.float32))
+
+
+def test_corrupt_jpeg_error_is_one_line_on_stderr(tmp_path, capfd):
+    # libjpeg warns on stderr ("Corrupt JPEG data ...") before giving up
+    p = tmp_path / "fake.jpg"
+    p.write_bytes(b"\xff\xd8\xff\xe0" + b"\0" * 100 + b"\xff\xd9")
+    with pytest.raises(KasumiInputError, match="cannot decode"):
+        io.read_image(p)
+    assert capfd.readouterr().err == ""

@@ -220,12 +220,14 @@ def _check_readable(path: str | os.PathLike) -> Path:
 def _c_stderr_silenced():
     """Discard what C code writes to file descriptor 2 inside the block.
 
-    The OpenEXR library prints its own diagnostic line (e.g. "found corrupt
-    leader") before raising; Kasumi reports the failure in one line of its
-    own, so the library's line would make the error two lines. Python-level
-    ``sys.stderr`` is flushed first; when fd 2 cannot be duplicated the block
-    runs unchanged.
+    The OpenEXR library and libjpeg print their own diagnostic lines (e.g.
+    "found corrupt leader", "Corrupt JPEG data") before failing; Kasumi
+    reports the failure in one line of its own, so the library's line would
+    make the error two lines. Yields a list that, after the block, holds the
+    captured lines (for notes). Python-level ``sys.stderr`` is flushed first;
+    when fd 2 cannot be duplicated the block runs unchanged.
     """
+    captured: list[str] = []
     try:
         sys.stderr.flush()
     except (AttributeError, OSError, ValueError):
@@ -233,18 +235,21 @@ def _c_stderr_silenced():
     try:
         saved = os.dup(2)
     except OSError:
-        yield
+        yield captured
         return
+    sink = tempfile.TemporaryFile()
     try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(devnull, 2)
-        finally:
-            os.close(devnull)
-        yield
+        os.dup2(sink.fileno(), 2)
+        yield captured
     finally:
         os.dup2(saved, 2)
         os.close(saved)
+        try:
+            sink.seek(0)
+            text = sink.read(4096).decode("utf-8", "replace")
+            captured.extend(line.strip() for line in text.splitlines() if line.strip())
+        finally:
+            sink.close()
 
 
 def read_exr_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -414,7 +419,9 @@ def read_image(
 
         data = np.fromfile(str(p), dtype=np.uint8)
         _check_jpeg_complete(data, p)
-        arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+        with _c_stderr_silenced() as decoder_messages:
+            arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+        notes += [f"decoder: {m}" for m in decoder_messages[:3]]
         if arr is None:
             raise KasumiInputError(
                 f"{p}: cannot decode the image (not an image, truncated or an unsupported format); "
