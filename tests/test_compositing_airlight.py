@@ -118,6 +118,13 @@ def test_fisheye_airlight_at_the_objects_azimuth():
     assert planes[2][15, 20] == pytest.approx(2.0 * 0.2 * ratio, rel=0.05)
     with pytest.raises(KasumiInputError, match="unknown sky option"):
         airlight_map(v, 3.0, source="sky", sky=img, sky_options={"north": 1})
+    for bad in ({"fov_deg": "abc"}, {"exposure": "x"}, {"north_offset_deg": [1]}, {"mirror": "yes"},
+                {"reference_zenith_deg": float("nan")}, {"projection": 3}, {"cx": True}):
+        with pytest.raises(KasumiInputError, match="sky option"):
+            airlight_map(v, 3.0, source="sky", sky=img, sky_options=bad)
+    # null means "default"
+    same, _ = airlight_map(v, 3.0, source="sky", sky=img, sky_options={"exposure": 2.0, "reference_zenith_deg": None})
+    np.testing.assert_array_equal(same[0], planes[0])
 
 
 def test_colour_source_and_errors():

@@ -312,6 +312,25 @@ def _camera_from_options(sky_arr: np.ndarray, options: dict, notes: list):
 _SKY_OPTION_KEYS = {"projection", "fov_deg", "north_offset_deg", "mirror", "cx", "cy", "radius", "exposure", "reference_zenith_deg"}
 
 
+def _checked_sky_options(opts: dict) -> dict:
+    """The sky options with null values dropped (= default) and types checked,
+    so a typo in --sky-options JSON is a one-line error, not a traceback."""
+    out = {k: v for k, v in opts.items() if v is not None}
+    for k, v in out.items():
+        if k == "projection":
+            ok = isinstance(v, str)
+            what = "a projection name"
+        elif k == "mirror":
+            ok = isinstance(v, bool)
+            what = "true or false"
+        else:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            what = "a finite number"
+        if not ok:
+            raise KasumiInputError(f"sky option {k} = {v!r} must be {what}")
+    return out
+
+
 def airlight_map(
     view: CameraView,
     turbidity: float,
@@ -387,6 +406,7 @@ def airlight_map(
         unknown = set(opts) - _SKY_OPTION_KEYS
         if unknown:
             raise KasumiInputError(f"unknown sky option(s) {', '.join(sorted(unknown))}")
+        opts = _checked_sky_options(opts)
         sky_arr = np.asarray(sky, dtype=np.float32)
         cam = _camera_from_options(sky_arr, opts, notes)
         rz = opts.get("reference_zenith_deg")
