@@ -28,6 +28,8 @@ Public: :data:`GROUP_NAME`, :data:`N_TERMS`, :func:`compositor_tree`,
 
 from __future__ import annotations
 
+import os
+
 import bpy
 
 __all__ = [
@@ -67,6 +69,9 @@ CHANNELS = ("Red", "Green", "Blue")
 _CH = "RGB"
 
 _mixture_cache: dict = {}
+
+_relinking = False
+"""True while :func:`update_node_group` re-runs the set-up for a new airlight source."""
 
 
 def _math_type() -> str:
@@ -383,6 +388,7 @@ def mixture_for(turbidity: float, height_m: float, camera: str):
 
 def update_node_group(scene) -> bool:
     """Write T's attenuation (and the airlight) into the group node; False if not set up."""
+    global _relinking
     gn = find_group_node(scene)
     if gn is None:
         return False
@@ -397,6 +403,21 @@ def update_node_group(scene) -> bool:
             rr = r[c][k] if k < len(r[c]) else 0.0
             inputs[_weight_name(c, k)].default_value = ww
             inputs[_rate_name(c, k)].default_value = rr
+    if bool(inputs["Airlight"].links) != (st.airlight_from != "color") and not _relinking:
+        # the airlight source changed since the set-up: relink (a colour, or the
+        # per-pixel map) from the cached passes; this calls back here once linked
+        from . import pipeline  # noqa: PLC0415
+
+        paths = pipeline.cache_paths(scene)
+        if not (os.path.isfile(paths["render"]) and os.path.isfile(paths["distance"])):
+            st.status = "Airlight source changed: run Set Up Aerial Perspective again"
+            return False
+        _relinking = True
+        try:
+            pipeline.setup(scene, render=False)
+        finally:
+            _relinking = False
+        return True
     if st.airlight_from == "color":
         col = tuple(float(v) for v in st.airlight_color)
         inputs["Airlight"].default_value = (*col, 1.0)

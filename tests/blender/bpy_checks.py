@@ -305,6 +305,30 @@ def check_setup_fails_cleanly(args):
             passes=os.path.isfile(os.path.join(args["cache"], "passes.exr")))
 
 
+def check_airlight_switch(args):
+    """Switching the airlight source after the set-up relinks the group (no render, no second set-up)."""
+    name, mod = _load()
+    sc = build_test_scene()
+    st = sc.kasumi
+    st.cache_dir = args["cache"]
+    st.background_path = args["background"]
+    st.airlight_from = "color"
+    bpy.ops.kasumi.setup_compositor()
+    gn = mod.addon.node_group.find_group_node(sc)
+    stats = []
+    bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
+    linked = [bool(gn.inputs["Airlight"].links)]
+    outs = [mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], "color.exr"))["output"]]
+    st.airlight_from = "background"
+    linked.append(bool(gn.inputs["Airlight"].links))
+    outs.append(mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], "background.exr"))["output"])
+    st.airlight_from = "color"
+    linked.append(bool(gn.inputs["Airlight"].links))
+    n_nodes = len(mod.addon.node_group.compositor_tree(sc).nodes)
+    _result(linked=linked, outputs=outs, status=st.status, nodes=n_nodes,
+            cycles=any(("Sample" in s or "Synchroniz" in s) for s in stats))
+
+
 def check_save_scene(args):
     """Save the test scene (and a camera-less one) as .blend files, without Kasumi."""
     bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -147,6 +147,22 @@ def test_setup_failure_leaves_scene_unchanged(python, tmp_path):
     assert not r["passes"], "a failed set-up must not render"
 
 
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_airlight_source_switch_relinks(python, tmp_path):
+    """Colour -> background photo -> colour after the set-up: the group follows at once, without a render."""
+    from core.io.images import write_exr
+
+    h, w = 36, 64
+    yy = np.mgrid[0:h, 0:w][0].astype(np.float32) / h
+    write_exr(tmp_path / "bg.exr", np.stack([0.5 - 0.2 * yy, 0.6 - 0.2 * yy, 0.9 - 0.3 * yy], -1).astype(np.float32))
+    r = run_check(python, "airlight_switch", {"cache": str(tmp_path), "background": str(tmp_path / "bg.exr")})
+    assert r["linked"] == [False, True, False], r
+    assert not r["cycles"], "switching the airlight source re-rendered"
+    assert "again" not in r["status"]
+    a, b = (_read_rgb(p) for p in r["outputs"])
+    assert np.abs(a - b).max() > 1e-3, "the background airlight did not reach the compositor"
+
+
 @pytest.fixture(scope="session")
 def linux_zip(tmp_path_factory):
     """The linux-x64 extension zip, built once per session (wheels cached in build/wheels-cache/)."""
