@@ -266,3 +266,19 @@ def test_refusal_still_writes_diagnostics(tmp_path, capsys):
     rc, out, err = run_main(["estimate", str(p), *SUN, "--diagnostics", str(png)], capsys)
     assert_clean_failure(rc, out, err, (3,))
     assert png.exists() and str(png) in err
+
+
+@pytest.mark.parametrize(
+    "extra, flag",
+    [
+        (["--fov", "0", *SUN], "--fov 0"),
+        (["--north-offset", "inf", *SUN], "--north-offset inf"),
+        (["--lat", "95", "--lon", "0", "--time", "2017-05-20T08:00:00Z"], "--lat 95"),
+        (["--sun-zenith", "nan", "--sun-azimuth", "10"], "--sun-zenith nan"),
+    ],
+)
+def test_range_errors_name_the_option_typed(sky, capsys, extra, flag):
+    _, _, p = sky
+    rc, out, err = run_main(["estimate", str(p), *extra], capsys)
+    assert_clean_failure(rc, out, err, (2,))
+    assert flag in err, err

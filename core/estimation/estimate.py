@@ -46,6 +46,18 @@ __all__ = [
     "MIN_INLIER_FRACTION",
 ]
 
+_OPTION_FLAGS = {
+    "fov_deg": "--fov",
+    "radius": "--radius",
+    "north_offset_deg": "--north-offset",
+    "sun_zenith_deg": "--sun-zenith",
+    "sun_azimuth_deg": "--sun-azimuth",
+    "latitude": "--lat",
+    "longitude": "--lon",
+    "elevation_m": "--elevation",
+}
+"""EstimateOptions field -> the ``kasumi estimate`` option that sets it (for messages)."""
+
 RESULT_KEYS = (
     "turbidity",
     "turbidity_sigma",
@@ -153,12 +165,14 @@ class EstimateOptions:
             v = getattr(self, name)
             if v is None:
                 return
+            # name the option as the user typed it (--fov, not fov-deg)
+            label = _OPTION_FLAGS.get(name, name.replace("_", "-"))
             try:
                 f = float(v)
             except (TypeError, ValueError):
-                raise KasumiInputError(f"{name.replace('_', '-')} {v!r} is not a number") from None
+                raise KasumiInputError(f"{label} {v!r} is not a number") from None
             if not (math.isfinite(f) and lo <= f <= hi):
-                raise KasumiInputError(f"{name.replace('_', '-')} {v!r}: expected a finite value in [{lo:g}, {hi:g}]")
+                raise KasumiInputError(f"{label} {v!r}: expected a finite value in [{lo:g}, {hi:g}]")
 
         finite("fov_deg", 1e-6, 360.0)
         finite("radius", 1e-6)
