@@ -147,6 +147,17 @@ def _set_attr(obj, name, value, saved):
     setattr(obj, name, value)
 
 
+def _render_layer(scene):
+    """The view layer whose passes Kasumi uses: the active one if it renders, else the first that does."""
+    active = getattr(bpy.context, "view_layer", None)
+    if active is not None and scene.view_layers.get(active.name) == active and active.use:
+        return active
+    layer = next((vl for vl in scene.view_layers if vl.use), None)
+    if layer is None:
+        raise KasumiInputError(f"scene {scene.name!r} has no view layer enabled for rendering")
+    return layer
+
+
 def render_passes(scene) -> dict:
     """Render Combined + Depth to the cache and write the ray-distance map.
 
@@ -168,6 +179,12 @@ def render_passes(scene) -> dict:
     saved = []
     r = scene.render
     try:
+        # one view layer in the passes file: the compositor's Image node and
+        # the core's reader would otherwise each pick a layer (maybe an empty one)
+        layer = _render_layer(scene)
+        for vl in scene.view_layers:
+            if vl.use and vl != layer:
+                _set_attr(vl, "use", False, saved)
         _set_attr(r, "use_compositing", False, saved)
         _set_attr(r, "use_sequencer", False, saved)
         _set_attr(r, "filepath", paths["render"], saved)

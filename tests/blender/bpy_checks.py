@@ -334,6 +334,18 @@ def check_save_scene(args):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     build_test_scene()
     bpy.ops.wm.save_as_mainfile(filepath=args["blend"])
+    if args.get("blend_two_layers"):
+        # a user's extra view layer (sorted first) that shows nothing: Kasumi must use the active one
+        sc = bpy.context.scene
+        stuff = bpy.data.collections.new("Stuff")
+        sc.collection.children.link(stuff)
+        for ob in list(sc.collection.objects):
+            if ob.type == "MESH":
+                stuff.objects.link(ob)
+                sc.collection.objects.unlink(ob)
+        empty = sc.view_layers.new("AAA Empty")
+        empty.layer_collection.children["Stuff"].exclude = True
+        bpy.ops.wm.save_as_mainfile(filepath=args["blend_two_layers"])
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.mesh.primitive_cube_add()
     bpy.ops.wm.save_as_mainfile(filepath=args["blend_nocam"])

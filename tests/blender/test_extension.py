@@ -202,7 +202,8 @@ def test_clean_room_install_and_estimate(linux_zip, synthetic_sky, tmp_path):
 @pytest.fixture(scope="session")
 def test_blends(tmp_path_factory):
     d = tmp_path_factory.mktemp("blends")
-    args = {"blend": str(d / "scene.blend"), "blend_nocam": str(d / "nocam.blend")}
+    args = {"blend": str(d / "scene.blend"), "blend_nocam": str(d / "nocam.blend"),
+            "blend_two_layers": str(d / "two_layers.blend")}
     run_check(sys.executable, "save_scene", args)
     return args
 
@@ -238,6 +239,25 @@ def test_batch_renders_frames_with_json_lines(python, test_blends, synthetic_sky
         assert r["turbidity"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
         assert r["seconds"] > 0 and r["output"].endswith(f"frame_{r['frame']:02d}.png")
         assert (tmp_path / "out" / f"frame_{r['frame']:02d}.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_batch_uses_the_active_view_layer(python, test_blends, tmp_path):
+    """A .blend with a second (empty, alphabetically first) view layer composites like the one-layer scene."""
+    from core.io.images import write_exr
+
+    if not python:
+        pytest.skip("no interpreter")
+    write_exr(tmp_path / "bg.exr", np.full((36, 64, 3), 0.3, np.float32))
+    outs = []
+    for key in ("blend", "blend_two_layers"):
+        out = tmp_path / key / "o.exr"
+        proc, lines = _batch(python, "--blend", test_blends[key], "--background", tmp_path / "bg.exr", "--turbidity",
+                             "4", "--airlight-from", "color", "--airlight-color", "0.6", "0.65", "0.8", "--output", out)
+        assert proc.returncode == 0 and len(lines) == 1, proc.stderr[-2000:]
+        outs.append(_read_rgb(out))
+    assert np.abs(outs[0] - 0.3).max() > 1e-2, "the objects are in the one-layer render"
+    assert np.abs(outs[0] - outs[1]).max() < 1e-4, "the extra view layer changed the composite"
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
