@@ -101,6 +101,12 @@ def test_isolated_covered_pixel_without_depth_is_reported():
         warnings.simplefilter("ignore")
         s, st = fix_edge_distances(ray_distance_from_depth(z), a)
     assert np.isinf(s[5, 5]) and st["pixels_without_depth"] == 1
+    # and the user is told (the JSON notes), not only counted
+    _, st2 = prepare_distance(z, CameraView(width=10, height=10), alpha=a)
+    assert st2["pixels_without_depth"] == 1
+    assert any("1 covered pixels have no depth" in n for n in st2["notes"]), st2["notes"]
+    _, st3 = prepare_distance(np.full((10, 10), 50.0, np.float32), CameraView(width=10, height=10), alpha=a)
+    assert not any("have no depth" in n for n in st3["notes"])
 
 
 def test_mist_inversion():

@@ -237,4 +237,9 @@ def prepare_distance(pass_values, view: CameraView | None = None, *, alpha=None,
         stats.update(st)
     if n_invalid:
         notes.append(f"{n_invalid} pixels had NaN or negative {kind}; treated as no hit (edge-filled where covered)")
+    if stats["pixels_without_depth"]:
+        notes.append(
+            f"{stats['pixels_without_depth']} covered pixels have no {kind} even after the edge fill: "
+            "they are treated as infinitely far (pure airlight); check the pass"
+        )
     return s, stats
