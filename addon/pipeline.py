@@ -410,6 +410,11 @@ def recomposite(scene, out_path: str) -> dict:
     if node_group.find_group_node(scene) is None:
         raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
     out = abspath(out_path)
+    if "#" in os.path.basename(out):  # Blender's frame-number placeholder, filled in here as Blender would
+        import re  # noqa: PLC0415
+
+        head, tail = os.path.split(out)
+        out = os.path.join(head, re.sub(r"#+", lambda m: f"{scene.frame_current:0{len(m.group(0))}d}", tail))
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     stem, ext = os.path.splitext(out)
     tmp = f"{stem}.kasumi-partial-{os.getpid()}{ext}"
