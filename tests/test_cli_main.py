@@ -38,3 +38,20 @@ def test_subcommands_have_help(sub):
     if r.returncode == 2 and "invalid choice" in r.stderr:
         pytest.fail(f"sub-command {sub!r} is not registered")
     assert r.returncode == 0, r.stderr
+
+
+def test_unexpected_exception_is_one_line_exit_1(monkeypatch, capsys):
+    from core.cli import attenuation
+
+    def boom(args):
+        raise ValueError("something the code did not foresee\nsecond line")
+
+    monkeypatch.setattr(attenuation, "run", boom)
+    monkeypatch.delenv("KASUMI_DEBUG", raising=False)
+    rc = cli.main(["attenuation", "--turbidity", "2", "--distance", "10"])
+    out, err = capsys.readouterr()
+    assert rc == 1 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "internal error: ValueError" in err
+    monkeypatch.setenv("KASUMI_DEBUG", "1")
+    with pytest.raises(ValueError):
+        cli.main(["attenuation", "--turbidity", "2", "--distance", "10"])

@@ -10,7 +10,9 @@ reason on stderr plus an exit code:
 
 - 0: success;
 - 2: bad input (unreadable file, bad option, value out of range);
-- 3: the estimate or render is impossible from this input.
+- 3: the estimate or render is impossible from this input;
+- 1: an unexpected internal error (a bug), also as one line
+  (``KASUMI_DEBUG=1`` shows the traceback).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import sys
 import warnings
 
@@ -28,6 +31,10 @@ __all__ = ["main", "build_parser", "number", "SUBCOMMAND_MODULES"]
 
 SUBCOMMAND_MODULES = ("estimate", "attenuation", "composite", "bench")
 """Modules of :mod:`core.cli` that register a sub-command each."""
+
+EXIT_INTERNAL_ERROR = 1
+"""Exit code of an unexpected exception (a Kasumi bug, not bad input): one
+line on stderr; ``KASUMI_DEBUG=1`` re-raises it with the traceback."""
 
 
 def number(text: str) -> float:
@@ -113,6 +120,15 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError:
         sys.stderr.write(f"kasumi {args.command}: error: out of memory; use a smaller image\n")
         return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug, not the user's input: still one line, exit 1
+        if os.environ.get("KASUMI_DEBUG"):
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        sys.stderr.write(
+            f"kasumi {args.command}: internal error: {type(exc).__name__}: {msg} "
+            "(a bug; please report it with KASUMI_DEBUG=1 set for the traceback)\n"
+        )
+        return EXIT_INTERNAL_ERROR
     if isinstance(result, int):
         return result
     if result is None:
