@@ -381,11 +381,10 @@ def configure_output(scene, out_path: str) -> None:
     """Render output settings for ``out_path`` (.exr: 32-bit RGBA float, .png: 8-bit RGBA)."""
     ext = os.path.splitext(out_path)[1].lower()
     s = scene.render.image_settings
+    if ext in (".exr", ".png", ".jpg", ".jpeg") and hasattr(s, "media_type"):
+        # 5.0: a scene set to multilayer EXR only accepts OPEN_EXR_MULTILAYER until this is IMAGE
+        s.media_type = "IMAGE"
     if ext == ".exr":
-        try:
-            s.media_type = "IMAGE"  # 5.0
-        except (AttributeError, TypeError):
-            pass
         s.file_format = "OPEN_EXR"
         s.color_depth = "32"
         s.color_mode = "RGBA"

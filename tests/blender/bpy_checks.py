@@ -231,6 +231,11 @@ def check_composite(args):
         rl.name = "My Render Layers"
         nt.links.new(rl.outputs[0], mine.inputs[0])
     sc.render.filepath = "//my_renders/shot_"
+    if args.get("user_multilayer"):  # a pipeline's multilayer EXR output setting (5.0: a media type)
+        ims = sc.render.image_settings
+        if hasattr(ims, "media_type"):
+            ims.media_type = "MULTI_LAYER_IMAGE"
+        ims.file_format = "OPEN_EXR_MULTILAYER"
     stats = []
     bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
     t0 = time.perf_counter()
@@ -255,8 +260,11 @@ def check_composite(args):
         res = mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], f"blender_T{T:g}.exr"))
         res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
         outs.append(res)
+    png = None
+    if args.get("user_multilayer"):
+        png = mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], "blender.png"))["output"]
     paths = mod.addon.pipeline.cache_paths(sc)
-    user_settings = {"filepath": sc.render.filepath, "file_format": sc.render.image_settings.file_format,
+    user_settings = {"png": png, "filepath": sc.render.filepath, "file_format": sc.render.image_settings.file_format,
                      "rl_muted": [n.mute for n in nt.nodes if n.bl_idname == "CompositorNodeRLayers"],
                      "partial_files": sorted(f for f in os.listdir(args["cache"]) if "partial" in f)}
     airlight_file_diff = None

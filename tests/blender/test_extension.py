@@ -121,7 +121,8 @@ def test_recomposite_with_users_render_layers_node(python, tmp_path):
     write_exr(tmp_path / "background.exr", np.full((36, 64, 3), 0.3, np.float32))
     r = run_check(python, "composite", {"cache": str(tmp_path), "background": str(tmp_path / "background.exr"),
                                         "airlight_color": [0.55, 0.62, 0.8], "turbidities": [2.0, 6.0],
-                                        "airlight_from": "color", "user_render_layers": True})
+                                        "airlight_from": "color", "user_render_layers": True,
+                                        "user_multilayer": True})
     assert r["render_cycles"], "the first setup renders the passes"
     for res in r["outputs"]:
         assert not res["cycles"], "re-compositing re-rendered because of the user's Render Layers node"
@@ -130,6 +131,8 @@ def test_recomposite_with_users_render_layers_node(python, tmp_path):
     assert u["rl_muted"] == [False], "the user's Render Layers node is left as it was"
     assert u["filepath"] == "//my_renders/shot_", "re-compositing must not change the scene's output path"
     assert u["partial_files"] == [], "no temporary files are left next to the outputs"
+    assert u["file_format"] == "OPEN_EXR_MULTILAYER", "the scene's own output format is restored"
+    assert u["png"] and os.path.getsize(u["png"]) > 0, "a PNG from a scene set to multilayer EXR output"
     a, b = (_read_rgb(res["output"]) for res in r["outputs"])
     assert np.abs(a - b).max() > 1e-2
 
