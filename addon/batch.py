@@ -31,6 +31,7 @@ import argparse
 import importlib
 import importlib.util
 import json
+import math
 import os
 import re
 import sys
@@ -305,7 +306,9 @@ def main(argv: list[str] | None = None) -> int:
     os.dup2(2, 1)
 
     def emit(obj):
-        os.write(json_fd, (json.dumps(obj) + "\n").encode())
+        # strict JSON for pipeline parsers: a NaN/inf (an undefined sigma) becomes null
+        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in obj.items()}
+        os.write(json_fd, (json.dumps(clean, allow_nan=False) + "\n").encode())
 
     try:
         return run(a, emit)
