@@ -222,3 +222,14 @@ def test_corrupt_jpeg_error_is_one_line_on_stderr(tmp_path, capfd):
     with pytest.raises(KasumiInputError, match="cannot decode"):
         io.read_image(p)
     assert capfd.readouterr().err == ""
+
+
+def test_decoding_works_without_a_writable_temp_folder(tmp_path, monkeypatch):
+    p = tmp_path / "ok.png"
+    cv2.imwrite(str(p), np.full((32, 32, 3), 90, np.uint8))
+
+    def no_temp(*a, **k):
+        raise OSError("read-only file system")
+
+    monkeypatch.setattr(io.tempfile, "TemporaryFile", no_temp)
+    assert io.read_image(p).rgb.shape == (32, 32, 3)

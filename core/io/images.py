@@ -218,14 +218,15 @@ def _check_readable(path: str | os.PathLike) -> Path:
 
 @contextmanager
 def _c_stderr_silenced():
-    """Discard what C code writes to file descriptor 2 inside the block.
+    """Capture what C code writes to file descriptor 2 inside the block.
 
     The OpenEXR library and libjpeg print their own diagnostic lines (e.g.
     "found corrupt leader", "Corrupt JPEG data") before failing; Kasumi
     reports the failure in one line of its own, so the library's line would
     make the error two lines. Yields a list that, after the block, holds the
     captured lines (for notes). Python-level ``sys.stderr`` is flushed first;
-    when fd 2 cannot be duplicated the block runs unchanged.
+    without a writable temp folder, or when fd 2 cannot be duplicated, the
+    block runs unchanged.
     """
     captured: list[str] = []
     try:
@@ -233,11 +234,16 @@ def _c_stderr_silenced():
     except (AttributeError, OSError, ValueError):
         pass
     try:
-        saved = os.dup(2)
-    except OSError:
+        sink = tempfile.TemporaryFile()
+    except OSError:  # no writable temp folder: decode with stderr as it is
         yield captured
         return
-    sink = tempfile.TemporaryFile()
+    try:
+        saved = os.dup(2)
+    except OSError:
+        sink.close()
+        yield captured
+        return
     try:
         os.dup2(sink.fileno(), 2)
         yield captured
