@@ -37,7 +37,7 @@ import re
 import sys
 import time
 
-__all__ = ["main", "build_parser", "output_path", "turbidity_output_path", "parse_frames"]
+__all__ = ["main", "build_parser", "output_path", "turbidity_output_path", "name_digits", "parse_frames"]
 
 EXIT_BAD_INPUT = 2
 EXIT_IMPOSSIBLE = 3
@@ -111,12 +111,20 @@ def output_path(template: str, frame: int, several: bool) -> str:
     return template
 
 
-def turbidity_output_path(path: str, turbidity: float, several: bool) -> str:
-    """The output file for one of several ``--turbidity`` values."""
+def turbidity_output_path(path: str, turbidity: float, several: bool, digits: int = 2) -> str:
+    """The output file for one of several ``--turbidity`` values (``digits`` decimals in the name)."""
     if not several:
         return path
     stem, ext = os.path.splitext(path)
-    return f"{stem}_T{turbidity:.2f}{ext}"
+    return f"{stem}_T{turbidity:.{digits}f}{ext}"
+
+
+def name_digits(turbidities: list[float]) -> int:
+    """Decimals (2 to 6) that give every T its own output name; ValueError for repeated values."""
+    for d in range(2, 7):
+        if len({f"{t:.{d}f}" for t in turbidities}) == len(turbidities):
+            return d
+    raise ValueError("--turbidity: repeated values; give each T once")
 
 
 OUTPUT_TYPES = (".exr", ".png", ".jpg", ".jpeg")
@@ -279,6 +287,10 @@ def run(a, emit) -> int:
                     "sun_source": estimate.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
     several = len(frames) > 1
     several_t = len(turbidities) > 1
+    try:
+        digits = name_digits(turbidities) if several_t else 2
+    except ValueError as exc:
+        raise errors.KasumiInputError(str(exc)) from None
     for f in frames:
         t0 = time.perf_counter()
         scene.frame_set(f)
@@ -286,7 +298,9 @@ def run(a, emit) -> int:
         for t in turbidities or [None]:
             if t is not None:
                 st.turbidity = t  # the property update rewrites the node group; no re-render
-            res = pipeline.recomposite(scene, turbidity_output_path(output_path(out_abs, f, several), float(st.turbidity), several_t))
+            name_t = float(st.turbidity) if t is None else t  # the value as given (the property is float32)
+            res = pipeline.recomposite(scene, turbidity_output_path(output_path(out_abs, f, several), name_t, several_t,
+                                                                 digits))
             line = {"frame": f, "turbidity": float(st.turbidity), "seconds": time.perf_counter() - t0,
                     "output": res["output"], "seconds_composite": res["seconds"],
                     "airlight_from": st.airlight_from, "height_m": pipeline.node_group.observer_height(scene),

@@ -244,6 +244,21 @@ def test_batch_renders_frames_with_json_lines(python, test_blends, synthetic_sky
         assert (tmp_path / "out" / f"frame_{r['frame']:02d}.png").stat().st_size > 0
 
 
+def test_turbidity_names_stay_distinct():
+    sys.path.insert(0, str(ROOT / "addon"))
+    try:
+        from batch import name_digits, turbidity_output_path
+    finally:
+        sys.path.remove(str(ROOT / "addon"))
+    assert name_digits([2.1, 2.94, 4.36]) == 2
+    d = name_digits([2.001, 2.004])
+    assert d == 3
+    names = {turbidity_output_path("o.png", t, True, d) for t in (2.001, 2.004)}
+    assert names == {"o_T2.001.png", "o_T2.004.png"}
+    with pytest.raises(ValueError):
+        name_digits([3.0, 3.0])
+
+
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_batch_uses_the_active_view_layer(python, test_blends, tmp_path):
     """A .blend with a second (empty, alphabetically first) view layer composites like the one-layer scene."""
@@ -289,6 +304,9 @@ def test_batch_exit_codes(python, test_blends, tmp_path):
     proc, _ = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
                      "--turbidity", "3", "--airlight-from", "sky", "--output", tmp_path / "o.png")
     assert proc.returncode == 2 and "--airlight-from sky needs --sky" in proc.stderr
+    proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
+                         *common[:2], "3", *common[2:])
+    assert proc.returncode == 2 and "repeated values" in proc.stderr and lines == []
     for bad, why in ((tmp_path / "o.tif", "unsupported type"), (tmp_path / "bg.exr", "overwrite an input")):
         proc, lines = _batch(python, "--blend", test_blends["blend"], "--background", tmp_path / "bg.exr",
                              *common[:-1], bad)
