@@ -233,3 +233,28 @@ def test_decoding_works_without_a_writable_temp_folder(tmp_path, monkeypatch):
 
     monkeypatch.setattr(io.tempfile, "TemporaryFile", no_temp)
     assert io.read_image(p).rgb.shape == (32, 32, 3)
+
+
+@pytest.mark.parametrize("writer", ["exr", "png"])
+def test_refused_writes_are_one_line_input_errors_and_leave_nothing(tmp_path, monkeypatch, writer):
+    import errno
+
+    img = np.ones((16, 16, 3), np.float32)
+    write = (lambda p: io.write_exr(p, img)) if writer == "exr" else (lambda p: io.write_png(p, img))
+
+    def denied(*a, **k):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    with monkeypatch.context() as m:  # folder not writable
+        m.setattr(io.tempfile, "mkstemp", denied)
+        with pytest.raises(KasumiInputError, match="cannot write the file .Permission denied"):
+            write(tmp_path / f"a.{writer}")
+
+    def disk_full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with monkeypatch.context() as m:  # the final rename fails
+        m.setattr(io.os, "replace", disk_full)
+        with pytest.raises(KasumiInputError, match="No space left"):
+            write(tmp_path / f"b.{writer}")
+    assert os.listdir(tmp_path) == []

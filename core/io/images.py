@@ -542,19 +542,30 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write bytes to ``path`` via a temporary file in the same folder and
     an atomic rename, so readers never see a partial file."""
     p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.resolve().parent))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.resolve().parent))
+    except OSError as exc:
+        raise _cannot_write(p, exc) from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         os.chmod(tmp, _new_file_mode())
         os.replace(tmp, p)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(exc, OSError):
+            raise _cannot_write(p, exc) from None
         raise
     return p
+
+
+def _cannot_write(p: Path, exc: BaseException) -> KasumiInputError:
+    """One-line error for a write that the file system refused (permissions, full disk)."""
+    why = getattr(exc, "strerror", None) or (str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    return KasumiInputError(f"{p}: cannot write the file ({why}); check the folder's permissions and free space")
 
 
 def write_exr(
@@ -583,17 +594,23 @@ def write_exr(
     else:
         chans = {n: np.ascontiguousarray(a, dtype=dtype) for n, a in channels.items()}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".part.exr", dir=str(p.resolve().parent))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".part.exr", dir=str(p.resolve().parent))
+    except OSError as exc:
+        raise _cannot_write(p, exc) from None
     os.close(fd)
     try:
-        OpenEXR.File(header, chans).write(tmp)
+        with _c_stderr_silenced():
+            OpenEXR.File(header, chans).write(tmp)
         os.chmod(tmp, _new_file_mode())
         os.replace(tmp, p)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(exc, (OSError, RuntimeError)):  # OpenEXR reports I/O failures as RuntimeError
+            raise _cannot_write(p, exc) from None
         raise
     return p
 
