@@ -258,3 +258,17 @@ def test_refused_writes_are_one_line_input_errors_and_leave_nothing(tmp_path, mo
         with pytest.raises(KasumiInputError, match="No space left"):
             write(tmp_path / f"b.{writer}")
     assert os.listdir(tmp_path) == []
+
+
+def test_unreadable_permissions_are_one_line_input_errors(tmp_path, monkeypatch):
+    import errno
+
+    p = tmp_path / "locked.png"
+    cv2.imwrite(str(p), np.full((32, 32, 3), 90, np.uint8))
+
+    def denied(*a, **k):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(io.np, "fromfile", denied)
+    with pytest.raises(KasumiInputError, match="cannot read the file .Permission denied"):
+        io.read_image(p)

@@ -423,7 +423,10 @@ def read_image(
     else:
         import cv2  # noqa: PLC0415
 
-        data = np.fromfile(str(p), dtype=np.uint8)
+        try:
+            data = np.fromfile(str(p), dtype=np.uint8)
+        except OSError as exc:
+            raise KasumiInputError(f"{p}: cannot read the file ({exc.strerror or exc}); check its permissions") from None
         _check_jpeg_complete(data, p)
         with _c_stderr_silenced() as decoder_messages:
             arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
