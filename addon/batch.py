@@ -253,15 +253,17 @@ def run(a, emit) -> int:
     scene = bpy.data.scenes.get(a.scene) if a.scene else bpy.context.scene
     if scene is None:
         raise errors.KasumiInputError(f"--scene {a.scene!r}: no such scene")
+    out_abs = os.path.abspath(a.output)
+    _check_output(out_abs, [a.background, a.sky, a.blend], errors.KasumiInputError)
+    st = scene.kasumi
+    # the cache first: option changes below may update an already set-up
+    # .blend's nodes, and must not write into the folder next to that .blend
+    st.cache_dir = os.path.abspath(a.cache) if a.cache else os.path.join(os.path.dirname(out_abs), "kasumi_cache", "")
     try:
-        st = scene.kasumi
         _apply(st, a)
         frames = parse_frames(a.frames, scene.frame_current)
     except (ValueError, TypeError) as exc:
         raise errors.KasumiInputError(str(exc).splitlines()[0]) from None
-    out_abs = os.path.abspath(a.output)
-    _check_output(out_abs, [a.background, a.sky, a.blend], errors.KasumiInputError)
-    st.cache_dir = os.path.abspath(a.cache) if a.cache else os.path.join(os.path.dirname(out_abs), "kasumi_cache", "")
     if not os.path.isfile(st.background_path):
         raise errors.KasumiInputError(f"{a.background}: background photo not found")
     pipeline.camera_view_dict(scene)  # a perspective camera, or exit 2 now
