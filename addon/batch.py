@@ -19,7 +19,8 @@ frame it renders the passes once (Combined + Depth), composites with the
 ``OUT`` (``#`` in the name becomes the zero-padded frame number; several
 frames without ``#`` get ``_NNNN`` before the extension). Several values after
 ``--turbidity`` re-composite the same passes at each T without re-rendering
-(``_T<T>`` is added before the extension). stdout carries only one JSON line
+(``_T<T>`` is added before the extension: two decimals, more where two
+values would share a name). Outputs appear only once complete. stdout carries only one JSON line
 per frame and T (``frame``, ``turbidity``, ``seconds``, ``output``, ...);
 Blender's own render log goes to stderr. Exit codes as in the
 ``kasumi`` CLI: 0 success, 2 bad input, 3 impossible.
