@@ -23,7 +23,8 @@ frames without ``#`` get ``_NNNN`` before the extension). Several values after
 values would share a name). Outputs appear only once complete. stdout carries only one JSON line
 per frame and T (``frame``, ``turbidity``, ``seconds``, ``output``, ...);
 Blender's own render log goes to stderr. Exit codes as in the
-``kasumi`` CLI: 0 success, 2 bad input, 3 impossible.
+``kasumi`` CLI: 0 success, 2 bad input, 3 impossible, 1 an internal error
+(one line; ``KASUMI_DEBUG=1`` adds the traceback).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ __all__ = ["main", "build_parser", "output_path", "turbidity_output_path", "name
 
 EXIT_BAD_INPUT = 2
 EXIT_IMPOSSIBLE = 3
+EXIT_BUG = 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -332,7 +334,12 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001  (one line and an exit code, never a traceback)
         code = getattr(exc, "exit_code", None)
         if code is None:
-            code = EXIT_BAD_INPUT if isinstance(exc, (FileNotFoundError, ValueError)) else EXIT_IMPOSSIBLE
+            if isinstance(exc, (OSError, ValueError)):  # a missing/unwritable file, a bad value
+                code = EXIT_BAD_INPUT
+            elif isinstance(exc, RuntimeError):  # Blender refused (a render or operator failed)
+                code = EXIT_IMPOSSIBLE
+            else:  # a bug, as the kasumi CLI reports it
+                code = EXIT_BUG
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"kasumi batch: error: {msg}\n")
         if os.environ.get("KASUMI_DEBUG"):
