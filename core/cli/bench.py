@@ -22,10 +22,4 @@ def add_parser(subparsers) -> None:
     sub = p.add_subparsers(dest="bench", metavar="NAME", parser_class=type(p))
     sub.required = True
     for name in BENCHMARKS:
-        try:
-            mod = importlib.import_module(f"..bench.{name}", __package__)
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.endswith(f"bench.{name}"):
-                continue
-            raise
-        mod.add_parser(sub)
+        importlib.import_module(f"..bench.{name}", __package__).add_parser(sub)
