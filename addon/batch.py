@@ -12,8 +12,9 @@ or with the pip bpy module (same options plus ``--blend``)::
 
     .venv/bin/python addon/batch.py --blend SCENE.blend --sky SKY --background PHOTO --output OUT
 
-It prefers an installed and enabled Kasumi extension and otherwise loads the
-repository's copy as a local extension (:mod:`addon.devload`). For every
+It uses the installed Kasumi extension (enabling it when needed) and, in a
+repository checkout only, otherwise loads the checkout's copy as a local
+extension (:mod:`addon.devload`, which the extension zip does not carry). For every
 frame it renders the passes once (Combined + Depth), composites with the
 "Kasumi Aerial Perspective" node group over the background photo and writes
 ``OUT`` (``#`` in the name becomes the zero-padded frame number; several
@@ -164,12 +165,53 @@ def _argv() -> list[str]:
     return argv[1:]
 
 
-def _load_devload():
-    here = os.path.dirname(os.path.abspath(__file__))
-    spec = importlib.util.spec_from_file_location("kasumi_devload", os.path.join(here, "devload.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+PACKAGE_ID = "kasumi"
+"""The manifest's ``id``: an installed package is ``bl_ext.<repository>.kasumi``."""
+
+
+def _find_enabled():
+    """``(module_name, module)`` of an enabled Kasumi extension, or ``(None, None)``."""
+    import bpy  # noqa: PLC0415
+
+    for name in bpy.context.preferences.addons.keys():
+        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == PACKAGE_ID and name in sys.modules:
+            return name, sys.modules[name]
+    return None, None
+
+
+def _enable_installed():
+    """Enable an installed (not enabled) Kasumi extension; ``(name, module)`` or ``(None, None)``."""
+    import addon_utils  # noqa: PLC0415
+
+    for mod in addon_utils.modules(refresh=False):
+        name = mod.__name__
+        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == PACKAGE_ID and ".kasumi_dev." not in name:
+            enabled = addon_utils.enable(name, default_set=True)
+            if enabled is not None:
+                return name, enabled
+    return None, None
+
+
+def _load_repository_copy():
+    """The repository's Kasumi as a local extension (a checkout only: tools/devload.py)."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "devload.py")
+    if not os.path.isfile(path):
+        raise ValueError("the Kasumi extension is not installed in this Blender: install the zip "
+                           "(Edit > Preferences > Get Extensions > Install from Disk) and run again")
+    spec = importlib.util.spec_from_file_location("kasumi_devload", path)
+    devload = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(devload)
+    return devload.load(devload.stage())
+
+
+def ensure_kasumi():
+    """The enabled Kasumi: the user's installed extension, else a checkout's own copy."""
+    name, mod = _find_enabled()
+    if mod is None:
+        name, mod = _enable_installed()
+    if mod is None:
+        name, mod = _load_repository_copy()
+    return name, mod
 
 
 def _apply(st, a) -> None:
@@ -249,8 +291,7 @@ def run(a, emit) -> int:
             raise ValueError(f"{a.blend}: cannot open it as a .blend ({msg.removeprefix('Error: ')})") from None
     elif not bpy.data.filepath and not bpy.app.binary_path:
         raise ValueError("give --blend SCENE.blend (the pip bpy module starts with an empty scene)")
-    devload = _load_devload()
-    name, _mod = devload.ensure_kasumi()
+    name, _mod = ensure_kasumi()
     pipeline = importlib.import_module(name + ".addon.pipeline")
     errors = importlib.import_module(name + ".core.errors")
     scene = bpy.data.scenes.get(a.scene) if a.scene else bpy.context.scene

@@ -7,14 +7,15 @@ The extension package is ``kasumi/`` holding ``blender_manifest.toml``,
 :func:`stage` lays that out with symlinks (copies where links fail) in a
 folder; :func:`load` registers the folder as a local extension repository and
 enables ``bl_ext.<module>.kasumi`` exactly as an installed extension would be
-(relative imports, ``__package__``). :func:`find_enabled` finds a Kasumi that
-is already installed and enabled, so pipelines prefer the user's install.
+(relative imports, ``__package__``). Developer-only: it never ships in the extension zip (the
+batch script finds an installed Kasumi itself and uses this module only in a
+repository checkout).
 
 This module must not import anything from the package: batch.py and the tests
 import it by file path before the package exists.
 
 Public: :data:`PACKAGE_ID`, :data:`DEV_REPO_MODULE`, :func:`repo_root`,
-:func:`stage`, :func:`load`, :func:`find_enabled`, :func:`ensure_kasumi`.
+:func:`stage`, :func:`load`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import shutil
 import sys
 import tempfile
 
-__all__ = ["PACKAGE_ID", "DEV_REPO_MODULE", "repo_root", "stage", "load", "find_enabled", "ensure_kasumi"]
+__all__ = ["PACKAGE_ID", "DEV_REPO_MODULE", "repo_root", "stage", "load"]
 
 PACKAGE_ID = "kasumi"
 """The manifest's ``id``: the package is ``bl_ext.<repository module>.kasumi``."""
@@ -84,29 +85,6 @@ def stage(directory: str | None = None, root: str | None = None) -> str:
     return directory
 
 
-def find_enabled():
-    """``(module_name, module)`` of an enabled Kasumi extension, or ``(None, None)``."""
-    import bpy  # noqa: PLC0415
-
-    for name in bpy.context.preferences.addons.keys():
-        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == PACKAGE_ID:
-            mod = sys.modules.get(name)
-            if mod is not None:
-                return name, mod
-    return None, None
-
-
-def _find_installed() -> str | None:
-    """Module name of an installed (not enabled) Kasumi extension, if any."""
-    import addon_utils  # noqa: PLC0415
-
-    for mod in addon_utils.modules(refresh=False):
-        name = mod.__name__
-        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == PACKAGE_ID and DEV_REPO_MODULE not in name:
-            return name
-    return None
-
-
 def load(directory: str, module: str = DEV_REPO_MODULE):
     """Enable the staged package in ``directory`` as ``bl_ext.<module>.kasumi``.
 
@@ -131,22 +109,3 @@ def load(directory: str, module: str = DEV_REPO_MODULE):
 
 def _raise(exc):
     raise exc
-
-
-def ensure_kasumi(prefer_installed: bool = True):
-    """An enabled Kasumi: the user's (if ``prefer_installed``) or the staged repo copy.
-
-    Returns ``(module_name, module)``.
-    """
-    if prefer_installed:
-        name, mod = find_enabled()
-        if mod is not None:
-            return name, mod
-        name = _find_installed()
-        if name is not None:
-            import addon_utils  # noqa: PLC0415
-
-            mod = addon_utils.enable(name, default_set=True)
-            if mod is not None:
-                return name, mod
-    return load(stage())

@@ -53,10 +53,13 @@ def _camera_items(self, context):
         try:
             from ..core.scattering.cameras import SHIPPED_CAMERAS  # noqa: PLC0415
 
+            from ..core import colour_tables  # noqa: PLC0415  (numpy only)
+
             names = [str(n) for n in SHIPPED_CAMERAS]
-            if "colour" in sys.modules:
-                # colour-science's cameras only when it is loaded already: importing
-                # it (and scipy) would stall the first draw of the panel
+            if "colour" in sys.modules or colour_tables.DEFAULT_PATH.is_file():
+                # colour-science's cameras from the extension's precomputed tables (a small
+                # JSON), or from colour-science when it is loaded already: importing it (and
+                # scipy) would stall the first draw of the panel
                 from ..core.scattering.cameras import list_cameras  # noqa: PLC0415
 
                 names += [n for n in list_cameras() if n not in names]

@@ -22,11 +22,15 @@ Sub-packages (one room each):
 - :mod:`.bench`: benchmarks (``kasumi bench ...``).
 
 The package only uses relative imports so that it works both as the top-level
-package ``core`` and as a sub-package of the Blender extension.  Heavy
-dependencies (scipy, colour-science, OpenCV) are imported lazily by the
-modules that need them.
+package ``core`` and as a sub-package of the Blender extension.  It runs on
+numpy, OpenCV and OpenEXR alone (imported lazily by the modules that need
+them), which is all the extension bundles: the optimisers are numpy
+(:mod:`.estimation.optimize`) and colour-science's few numbers come from
+:mod:`.colour_tables` (a JSON file built into the extension, or
+colour-science itself where it is installed). scipy and colour-science are
+test oracles and offline tooling, never needed at run time.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = ["__version__"]

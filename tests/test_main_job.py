@@ -61,13 +61,14 @@ def test_outputs_exist(demo):
         assert Path(e["diagnostics"]).is_file(), e["diagnostics"]
     assert "%" in p.stderr, "no progress bar on stderr"
     # rendered once and composited at every T by the extension's pipeline (addon/batch.py):
-    # Blender's log shows one finished Cycles render and one compositor run per T
+    # Blender's log shows the passes saved once (one Cycles render) and one composite saved per T
+    # (the "Saved:" lines read the same on 4.2-5.3; 5.3 no longer logs Cycles' sample progress)
     assert all(c["by"].startswith("addon/batch.py") for c in s["composites"])
     import re
 
     log = (out / "cache" / "render.log").read_text(errors="replace")
-    assert len(re.findall(r"\| Sample (\d+)/\1\b", log)) == 1, "Cycles rendered more than once"
-    assert log.count("| Compositing") >= 3
+    assert len(re.findall(r"Saved: '[^']*passes\.exr'", log)) == 1, "Cycles rendered more than once"
+    assert len(re.findall(r"Saved: '[^']*composite_T[^']*\.exr'", log)) == 3
     assert set(s["stage_seconds"]) >= {"scene", "skies", "background", "estimate", "render", "composite", "figure"}
     import cv2
 

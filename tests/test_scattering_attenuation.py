@@ -17,9 +17,11 @@ from core.scattering import (
 )
 from core.scattering.cameras import DATA_DIR
 
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy 2 renamed trapz (deprecated there)
+
 
 def trapezoid_reference(T, s, h=0.0, csv="rawtoaces_Canon_EOS_5D_380_780_5.csv"):
-    """Eq. 3 written independently: CSV -> 1 nm linear interpolation -> np.trapz."""
+    """Eq. 3 written independently: CSV -> 1 nm linear interpolation -> the trapezoid rule."""
     data = np.loadtxt(DATA_DIR / csv, delimiter=",", comments="#", skiprows=2)
     lam_nm = np.arange(380.0, 781.0, 1.0)
     lam = lam_nm * 1e-9
@@ -30,8 +32,8 @@ def trapezoid_reference(T, s, h=0.0, csv="rawtoaces_Canon_EOS_5D_380_780_5.csv")
     out = []
     for c in range(3):
         q = np.interp(lam_nm, data[:, 0], data[:, 1 + c])
-        num = np.trapz(np.exp(-np.multiply.outer(np.atleast_1d(s), beta)) * q, lam_nm, axis=-1)
-        out.append(num / np.trapz(q, lam_nm))
+        num = _trapezoid(np.exp(-np.multiply.outer(np.atleast_1d(s), beta)) * q, lam_nm, axis=-1)
+        out.append(num / _trapezoid(q, lam_nm))
     return np.stack(out, axis=-1)
 
 

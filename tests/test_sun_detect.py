@@ -70,7 +70,9 @@ scene.world = world
 world.use_nodes = True
 nt = world.node_tree
 sky = nt.nodes.new('ShaderNodeTexSky')
-sky.sky_type = 'NISHITA'
+# Blender 5.x renamed the Nishita model 'SINGLE_SCATTERING' (and added 'MULTIPLE_SCATTERING')
+types = {e.identifier for e in sky.bl_rna.properties['sky_type'].enum_items}
+sky.sky_type = 'NISHITA' if 'NISHITA' in types else 'SINGLE_SCATTERING'
 nt.links.new(sky.outputs['Color'], nt.nodes['Background'].inputs['Color'])
 for i, c in enumerate(cases):
     sky.sun_disc = bool(c['disc'])

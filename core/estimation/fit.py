@@ -14,8 +14,9 @@ model's valid part of [1, 20].
   reference eliminated.
 - :func:`coarse_scan`: cost over a T grid (the start for LM; it escapes the
   local minima of the non-monotone ratio curves).
-- :func:`fit_lm`: scipy Levenberg-Marquardt from the coarse minimum, with a
-  1-sigma uncertainty (Gauss-Newton and spatial jackknife).
+- :func:`fit_lm`: Levenberg-Marquardt (numpy, :mod:`.optimize`) from the
+  coarse minimum, with a 1-sigma uncertainty (Gauss-Newton and spatial
+  jackknife).
 - :func:`ransac`: clear-sky (inlier) / cloud (outlier) separation with an
   adaptive number of iterations, using luminance and chromaticity.
 - :class:`FitResult`, :class:`RansacResult`.
@@ -55,6 +56,7 @@ from ..sky.preetham import (
     perez_function,
     zenith_chromaticity,
 )
+from .optimize import levenberg_marquardt, minimize_scalar_bounded
 
 __all__ = [
     "log_luminance_model",
@@ -222,12 +224,49 @@ def _jackknife_sigma(T, l, theta, gamma, blocks, h=1e-4) -> float:
     return float(np.sqrt((k - 1) / k * np.sum((ests - ests.mean()) ** 2)))
 
 
+def _parabolic_vertex(grid, cost, i0: int) -> float:
+    """T at the vertex of the parabola (in ln T) through the coarse minimum and its neighbours."""
+    T = float(grid[i0])
+    if 0 < i0 < len(grid) - 1:
+        x = np.log(grid[i0 - 1 : i0 + 2])
+        c2, c1, _ = np.polyfit(x - x[1], cost[i0 - 1 : i0 + 2], 2)
+        if c2 > 0:
+            T = float(np.exp(x[1] + np.clip(-c1 / (2 * c2), x[0] - x[1], x[2] - x[1])))
+    return T
+
+
+def _refine(fun, grid, i0: int, lo: float, hi: float) -> tuple[float, int]:
+    """LM from the coarse minimum grid[i0]; Brent on its grid cell if LM leaves [lo, hi] or jumps basins.
+
+    Returns (T, residual evaluations of the LM).
+    """
+    T0 = float(grid[i0])
+    res = levenberg_marquardt(fun, T0, x_scale=max(T0, 1.0), xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    T, nfev = (res.x, res.nfev) if res.status >= 0 else (T0, 0)
+    if not np.isfinite(T) or T < lo or T > hi or abs(T - T0) > 0.25 * (hi - lo):
+        # LM left the valid range or jumped to a far basin: keep the bounded optimum
+        a = float(grid[max(i0 - 1, 0)])
+        b = float(grid[min(i0 + 1, len(grid) - 1)])
+        T = minimize_scalar_bounded(lambda t: float(np.sum(fun(t) ** 2)), (a, b), xatol=1e-10).x
+    return float(T), nfev
+
+
+def _secondary_minimum(grid, cost, T: float, sigma: float, best: float, s2: float) -> float | None:
+    """A local minimum of the coarse scan away from T whose cost is within the noise of the best, or None."""
+    interior = (cost[1:-1] <= cost[:-2]) & (cost[1:-1] <= cost[2:])
+    for j in np.flatnonzero(interior) + 1:
+        if abs(grid[j] - T) > max(3 * sigma, 0.15 * T) and cost[j] <= best + 4.0 * s2:
+            return float(grid[j])
+    return None
+
+
 def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, table=None, quick: bool = False) -> FitResult:
     """Fit T in [lo, hi] to log luminances ``l`` at (theta, gamma).
 
-    A coarse scan over a geometric grid picks the start, scipy's
-    Levenberg-Marquardt (``least_squares(method="lm")``) refines it; an
-    optimum outside [lo, hi] is clipped to the bound and reported.
+    A coarse scan over a geometric grid picks the start, Levenberg-Marquardt
+    (:func:`.optimize.levenberg_marquardt`, numpy only; scipy's
+    ``least_squares(method="lm")`` is its test oracle) refines it; an optimum
+    outside [lo, hi] is clipped to the bound and reported.
 
     Parameters
     ----------
@@ -254,8 +293,6 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     >>> round(fit_lm(l, th, ga, 1.65, 20.0).turbidity, 6)
     2.7
     """
-    from scipy.optimize import least_squares  # noqa: PLC0415
-
     l = np.asarray(l, dtype=np.float64)
     n = len(l)
     if grid is None:
@@ -269,40 +306,21 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     i0 = int(np.argmin(cost))
     T0 = float(grid[i0])
 
-    def fun(p):
-        return projected_residual(p[0], l, theta, gamma)
+    def fun(t):
+        return projected_residual(t, l, theta, gamma)
 
     if quick:
-        T = T0
-        if 0 < i0 < len(grid) - 1:
-            x = np.log(grid[i0 - 1 : i0 + 2])
-            c2, c1, _ = np.polyfit(x - x[1], cost[i0 - 1 : i0 + 2], 2)
-            if c2 > 0:
-                T = float(np.exp(x[1] + np.clip(-c1 / (2 * c2), x[0] - x[1], x[2] - x[1])))
-        r = fun([T])
+        T = _parabolic_vertex(grid, cost, i0)
+        r = fun(T)
         return FitResult(T, float("nan"), float("nan"), float("nan"), float(np.sqrt(np.mean(r * r))), None, None, 0, T0)
 
-    span = hi - lo
-    try:
-        res = least_squares(fun, [T0], method="lm", x_scale=[max(T0, 1.0)], xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-        T = float(res.x[0])
-        nfev = int(res.nfev)
-    except Exception:  # pragma: no cover - LM failure falls back to the scan
-        T, nfev = T0, 0
+    T, nfev = _refine(fun, grid, i0, lo, hi)
     at_bound = None
-    if not np.isfinite(T) or T < lo or T > hi or abs(T - T0) > 0.25 * span:
-        # LM left the valid range or jumped to a far basin: keep the bounded optimum
-        from scipy.optimize import minimize_scalar  # noqa: PLC0415
-
-        a = float(grid[max(i0 - 1, 0)])
-        b = float(grid[min(i0 + 1, len(grid) - 1)])
-        m = minimize_scalar(lambda t: float(np.sum(fun([t]) ** 2)), bounds=(a, b), method="bounded", options={"xatol": 1e-10})
-        T = float(m.x)
     if T <= lo + 1e-6:
         T, at_bound = lo, "lower"
     elif T >= hi - 1e-6:
         T, at_bound = hi, "upper"
-    r = fun([T])
+    r = fun(T)
     h = 1e-5 * max(T, 1.0)
     J = (projected_residual(T + h, l, theta, gamma) - projected_residual(T - h, l, theta, gamma)) / (2 * h)
     dof = max(n - 2, 1)
@@ -311,15 +329,7 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     sig_gn = float(np.sqrt(s2 / jj)) if jj > 0 else float("inf")
     sig_jk = _jackknife_sigma(T, l, theta, gamma, blocks) if blocks is not None else float("nan")
     sigma = float(np.nanmax([sig_gn, sig_jk]))
-    # another basin as good as the best within the noise: report it
-    second = None
-    best = float(np.sum(r * r))
-    interior = (cost[1:-1] <= cost[:-2]) & (cost[1:-1] <= cost[2:])
-    mins = np.flatnonzero(interior) + 1
-    for j in mins:
-        if abs(grid[j] - T) > max(3 * sigma, 0.15 * T) and cost[j] <= best + 4.0 * s2:
-            second = float(grid[j])
-            break
+    second = _secondary_minimum(grid, cost, T, sigma, float(np.sum(r * r)), s2)
     return FitResult(T, sigma, sig_gn, sig_jk, float(np.sqrt(np.mean(r * r))), at_bound, second, nfev, T0)
 
 

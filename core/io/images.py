@@ -12,14 +12,16 @@ atomically.
   the channels Blender writes (``ViewLayer.Combined.R``, ``Depth.Z``, ...).
 - :func:`srgb_to_linear`, :func:`gamma_to_linear`: transfer-function decoding
   (tabulated for integer images, so decoding a 2048x2048 JPEG is one lookup).
-- :func:`rgb_luminance`: CIE Y from linear RGB in a named colourspace.
+- :func:`rgb_luminance`, :func:`rgb_to_XYZ_matrix`: CIE Y / XYZ from linear
+  RGB in a named colourspace (matrices from :mod:`core.colour_tables`).
 - :func:`write_exr`, :func:`write_png`, :func:`write_image`,
   :func:`write_bytes_atomic`: atomic writes that never leave a half-written
   file and refuse to overwrite an input.
 
 References
 ----------
-- IEC 61966-2-1:1999, sRGB transfer function (via colour-science).
+- IEC 61966-2-1:1999, sRGB transfer function (closed form; colour-science's
+  ``cctf_decoding`` is its test oracle).
 - OpenEXR Python bindings 3.3, ``OpenEXR.File``.
 """
 
@@ -35,6 +37,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from ..colour_tables import lookup, tables
 from ..errors import KasumiInputError
 
 __all__ = [
@@ -114,10 +117,12 @@ _LUT_CACHE: dict = {}
 
 
 def srgb_to_linear(values: np.ndarray) -> np.ndarray:
-    """Decode sRGB-encoded values in [0, 1] to linear light (IEC 61966-2-1).
+    """Decode sRGB-encoded values to linear light (IEC 61966-2-1).
 
-    Uses colour-science's ``cctf_decoding`` when it is importable and the
-    closed form otherwise (identical: both are the piecewise IEC formula).
+    The closed form, v / 12.92 up to 0.04045, ((v + 0.055) / 1.055) ** 2.4
+    above: colour-science's ``cctf_decoding(v, function="sRGB")`` (the test
+    oracle) bit for bit, except in (0.04044994, 0.04045] where colour-science
+    switches branch a hair earlier (no 8- or 16-bit code falls there).
 
     Examples
     --------
@@ -125,11 +130,7 @@ def srgb_to_linear(values: np.ndarray) -> np.ndarray:
     0.2140...
     """
     v = np.asarray(values, dtype=np.float64)
-    try:
-        import colour  # noqa: PLC0415  (lazy: heavy import)
-
-        return np.asarray(colour.cctf_decoding(v, function="sRGB"), dtype=np.float64)
-    except ImportError:  # pragma: no cover - colour is a pinned dependency
+    with np.errstate(invalid="ignore"):  # the branch not taken may see negative values
         return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
 
 
@@ -163,27 +164,36 @@ def _decode_lut(bits: int, transfer: str, gamma: float | None) -> np.ndarray:
 def rgb_to_XYZ_matrix(colourspace: str = "sRGB") -> np.ndarray:
     """The 3x3 linear RGB -> CIE XYZ matrix of a colour-science colourspace.
 
+    Read from :func:`core.colour_tables.tables` (colour-science's values,
+    precomputed into the Blender extension), so it needs no colour-science
+    at run time.
+
     Parameters
     ----------
     colourspace : str
         Any key of ``colour.RGB_COLOURSPACES`` (``"sRGB"``, ``"ITU-R BT.709"``,
-        ``"ACEScg"``, ``"Adobe RGB (1998)"``, ...).
+        ``"ACEScg"``, ``"Adobe RGB (1998)"``, ...), matched as colour-science
+        matches it (case and punctuation are lenient).
 
     Raises
     ------
     KasumiInputError
-        For an unknown colourspace name.
-    """
-    import colour  # noqa: PLC0415
+        For an unknown colourspace name (or when no colour tables are available).
 
+    Examples
+    --------
+    >>> [round(float(v), 4) for v in rgb_to_XYZ_matrix("sRGB")[1]]
+    [0.2126, 0.7152, 0.0722]
+    """
+    matrices = tables()["rgb_to_xyz"]
     try:
-        cs = colour.RGB_COLOURSPACES[colourspace]
+        m = lookup(matrices, colourspace)
     except KeyError:
         raise KasumiInputError(
             f"unknown colourspace {colourspace!r}; use one of colour.RGB_COLOURSPACES, "
             "e.g. 'sRGB', 'ITU-R BT.709', 'ACEScg'"
         ) from None
-    return np.asarray(cs.matrix_RGB_to_XYZ, dtype=np.float64)
+    return np.array(m, dtype=np.float64)
 
 
 def rgb_luminance(rgb: np.ndarray, colourspace: str = "sRGB") -> np.ndarray:

@@ -7,7 +7,9 @@ The q_c(lambda) of Eq. 3: relative RGB spectral sensitivities of a camera.
 - :class:`CameraSensitivity`: wavelengths (nm), (N, 3) sensitivities, name, source.
 - :func:`load_camera`: by shipped name (default :data:`DEFAULT_CAMERA`, the
   Canon EOS 5D the paper's photos were taken with), by colour-science name
-  (``colour.MSDS_CAMERA_SENSITIVITIES``) or from a user CSV
+  (``colour.MSDS_CAMERA_SENSITIVITIES``, read through
+  :func:`core.colour_tables.tables` so no colour-science is needed at run
+  time) or from a user CSV
   ``wavelength_nm,r,g,b``.
 - :func:`list_cameras`: every name :func:`load_camera` accepts.
 - :func:`read_camera_csv`: read and validate a CSV.
@@ -34,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import KasumiInputError
+from ..colour_tables import tables
+from ..errors import KasumiError, KasumiInputError
 from . import constants as C
 
 __all__ = [
@@ -184,13 +187,16 @@ def _is_number(s: str) -> bool:
     return True
 
 
-def _colour_names() -> list[str]:
+def _colour_cameras() -> dict:
+    """colour-science's cameras {name: (wavelengths, values)} from :func:`core.colour_tables.tables`, or {}."""
     try:
-        import colour  # noqa: PLC0415
+        return tables()["cameras"]
+    except KasumiError:  # no tables and no colour-science: the shipped cameras only
+        return {}
 
-        return list(colour.MSDS_CAMERA_SENSITIVITIES.keys())
-    except Exception:  # pragma: no cover - colour is a pinned dependency
-        return []
+
+def _colour_names() -> list[str]:
+    return list(_colour_cameras())
 
 
 def list_cameras() -> list[str]:
@@ -214,13 +220,10 @@ def _load_named(name: str) -> CameraSensitivity:
         if name in ("Canon EOS 5D", "Canon EOS 5D Mark II"):
             src += "; note: values below ~390 nm look extrapolated (a linear ramp to 380 nm)"
         return CameraSensitivity(cam.wavelengths_nm, cam.rgb, name, src)
-    import colour  # noqa: PLC0415
-
-    msds = colour.MSDS_CAMERA_SENSITIVITIES[name]
-    w = np.asarray(msds.wavelengths, dtype=np.float64)
-    rgb = np.asarray(msds.values, dtype=np.float64)
+    w, rgb = _colour_cameras()[name]
+    w, rgb = np.array(w, dtype=np.float64), np.array(rgb, dtype=np.float64)
     _validate(w, rgb, f"colour-science camera {name!r}", require_coverage=False)
-    src = f"colour-science {colour.__version__} MSDS_CAMERA_SENSITIVITIES[{name!r}]"
+    src = f"colour-science {tables()['colour_version']} MSDS_CAMERA_SENSITIVITIES[{name!r}]"
     if w[0] > C.WAVELENGTH_MIN_NM or w[-1] < C.WAVELENGTH_MAX_NM:
         # Sensitivity outside the measured band is unknown; treating it as zero
         # is the only assumption that does not invent signal.
@@ -254,8 +257,8 @@ def load_camera(name_or_csv=DEFAULT_CAMERA) -> CameraSensitivity:
     if name_or_csv is None:
         name_or_csv = DEFAULT_CAMERA
     s = str(name_or_csv)
-    # Shipped names first, so the common case never imports colour-science
-    # (heavy, and not bundled with the Blender extension).
+    # Shipped names first, so the common case never needs the colour tables
+    # (colour-science's cameras; :mod:`core.colour_tables`).
     shipped = {n.lower(): n for n in SHIPPED_CAMERAS}
     if s.lower() in shipped:
         return _load_named(shipped[s.lower()])

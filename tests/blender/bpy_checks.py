@@ -26,7 +26,7 @@ import devload  # noqa: E402
 from batch import _purge_session_tempdir  # noqa: E402  (os._exit leaves Blender's session temp folder)
 from bench_recomposite import build_test_scene  # noqa: E402  (one test scene for tests and benchmark)
 
-HEAVY = ("scipy", "colour", "cv2")
+HEAVY = ("scipy", "colour", "cv2", "OpenEXR")
 
 
 def _result(**kw):
@@ -40,6 +40,13 @@ def _load():
 
 
 # ---------------------------------------------------------------- register
+def _is_timer(f) -> bool:
+    try:
+        return bool(bpy.app.timers.is_registered(f))
+    except (TypeError, ValueError):
+        return False
+
+
 def check_register(args):
     import addon_utils
 
@@ -60,8 +67,12 @@ def check_register(args):
         back = hasattr(bpy.types.Scene, "kasumi") and "estimate_turbidity" in dir(bpy.ops.kasumi)
         panels_back = all(hasattr(bpy.types, i) for i in ids if "_PT_" in i)
         cycles.append([gone, panels_gone, back, panels_back])
+    # nothing deferred either: no timer of the add-on's (one used to import the heavy modules
+    # 3 s after every GUI start)
+    timers = sorted(f"{m}.{k}" for m, mm in list(sys.modules.items()) if m.startswith(name) and mm
+                    for k, f in vars(mm).items() if callable(f) and _is_timer(f))
     sc = bpy.context.scene
-    _result(module=name, register_seconds=t_register, heavy=heavy_after, cycles=cycles, ids=ids,
+    _result(module=name, register_seconds=t_register, heavy=heavy_after, cycles=cycles, ids=ids, timers=timers,
             turbidity=sc.kasumi.turbidity, package=mod.__name__)
 
 
@@ -362,10 +373,12 @@ def check_save_scene(args):
 
 def check_estimate_installed(args):
     """Clean room: install the built zip, enable it, estimate T."""
+    heavy_at_start = [m for m in HEAVY + ("OpenEXR",) if m in sys.modules]
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.extensions.package_install_files(filepath=args["zip"], repo="user_default", enable_on_install=True)
     name = "bl_ext.user_default.kasumi"
     enabled = name in bpy.context.preferences.addons.keys()
+    heavy_after_enable = [m for m in HEAVY + ("OpenEXR",) if m in sys.modules]
     sc = bpy.context.scene
     st = sc.kasumi
     st.cache_dir = args["cache"]
@@ -379,8 +392,30 @@ def check_estimate_installed(args):
     for m in ("scipy", "cv2", "OpenEXR", "colour"):
         mm = sys.modules.get(m)
         mods[m] = getattr(mm, "__file__", None) if mm else None
+    import numpy
+
     _result(enabled=enabled, ret=sorted(ret), turbidity=st.turbidity, modules=mods,
+            heavy_at_start=heavy_at_start, heavy_after_enable=heavy_after_enable,
+            numpy=numpy.__version__, python=list(sys.version_info[:2]), blender=list(bpy.app.version),
             user_resources=os.environ.get("BLENDER_USER_RESOURCES"))
+
+
+def check_install_refused(args):
+    """A zip built for the other Python line must not install (or enable) at all."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    error = None
+    try:
+        ret = sorted(bpy.ops.extensions.package_install_files(filepath=args["zip"], repo="user_default",
+                                                              enable_on_install=True))
+    except RuntimeError as exc:
+        ret, error = ["ERROR"], str(exc).strip()
+    import addon_utils
+
+    installed = [m.__name__ for m in addon_utils.modules(refresh=True) if m.__name__.endswith(".kasumi")]
+    root = os.environ.get("BLENDER_USER_RESOURCES", "")
+    files = [os.path.join(d, f) for d, _, fs in os.walk(root) for f in fs if "kasumi" in os.path.join(d, f)]
+    _result(ret=ret, error=error, enabled="bl_ext.user_default.kasumi" in bpy.context.preferences.addons.keys(),
+            installed=installed, files=files[:20], blender=list(bpy.app.version))
 
 
 if __name__ == "__main__":

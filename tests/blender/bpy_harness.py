@@ -1,10 +1,11 @@
 """Harness of the Blender tests: interpreters with bpy, a runner with a timeout.
 
 Every bpy process runs as a subprocess (``tests/blender/bpy_checks.py``) under
-a timeout: a pip-bpy process once hung at exit. The tests run on Blender 4.5
-(this interpreter, .venv) and on 5.0 (``$KASUMI_BPY50_PYTHON``, skipped when
-unset), optionally on 4.2 LTS (``$KASUMI_BPY42_PYTHON``); the clean-room test
-needs ``$KASUMI_CLEAN_PYTHON``.
+a timeout: a pip-bpy process once hung at exit. The tests run on every supported
+Blender (:data:`BLENDERS`): 4.5 (this interpreter, .venv), 4.2, 5.0 and 5.3
+(``$KASUMI_BPY42_PYTHON``, ``$KASUMI_BPY50_PYTHON``, ``$KASUMI_BPY53_PYTHON``;
+skipped when unset, a failure under ``KASUMI_REQUIRE_ALL_BLENDERS=1``); the
+clean-room tests need ``$KASUMI_CLEAN311_PYTHON`` and ``$KASUMI_CLEAN313_PYTHON``.
 """
 
 from __future__ import annotations
@@ -35,14 +36,37 @@ def _has_bpy(python: str) -> bool:
         return False
 
 
+BLENDERS = (
+    # id, environment variable naming the interpreter (None: this one), what it is
+    ("bpy45", None, "Blender 4.5 LTS (Python 3.11, numpy 1.26): this interpreter, .venv"),
+    ("bpy42", "KASUMI_BPY42_PYTHON", "Blender 4.2 LTS (Python 3.11): .venv-bpy42"),
+    ("bpy50", "KASUMI_BPY50_PYTHON", "Blender 5.0 (Python 3.11): .venv-bpy50"),
+    ("bpy53", "KASUMI_BPY53_PYTHON", "Blender 5.3 (Python 3.13, numpy 2; 5.1 and 5.2 share it): .venv-bpy53"),
+)
+"""The supported Blender versions the Blender-side suite runs on."""
+
+REQUIRE_ALL = os.environ.get("KASUMI_REQUIRE_ALL_BLENDERS") == "1"
+"""Set by ./dev.sh test (so CI): a missing interpreter fails instead of skipping."""
+
+
+def interpreter(env: str | None, what: str):
+    """``pytest.param`` marks for one interpreter: skip (or, under REQUIRE_ALL, fail) when it is absent."""
+    if env is None:
+        return sys.executable, ()
+    path = os.environ.get(env)
+    if path:
+        return path, ()
+    reason = f"set {env} to the interpreter of {what} (./dev.sh test does)"
+    if REQUIRE_ALL:
+        raise pytest.UsageError(f"KASUMI_REQUIRE_ALL_BLENDERS=1: {reason}")
+    return None, (pytest.mark.skip(reason=reason),)
+
+
 def _interpreters():
-    out = [pytest.param(sys.executable, id="bpy45")]
-    p50 = os.environ.get("KASUMI_BPY50_PYTHON")
-    out.append(pytest.param(p50, id="bpy50", marks=pytest.mark.skipif(
-        not p50, reason="set KASUMI_BPY50_PYTHON to the .venv-bpy50 interpreter (./dev.sh test does)")))
-    p42 = os.environ.get("KASUMI_BPY42_PYTHON")  # optional: a venv with bpy 4.2 LTS and the core's deps
-    out.append(pytest.param(p42, id="bpy42", marks=pytest.mark.skipif(
-        not p42, reason="set KASUMI_BPY42_PYTHON to run the Blender tests on 4.2 LTS as well")))
+    out = []
+    for ident, env, what in BLENDERS:
+        path, marks = interpreter(env, what)
+        out.append(pytest.param(path, id=ident, marks=marks))
     return out
 
 
@@ -53,6 +77,8 @@ def run_check(python: str, check: str, args: dict | None = None, *, env: dict | 
               timeout: float = BPY_TIMEOUT_S) -> dict:
     """Run one check of bpy_checks.py and return its RESULT dict."""
     if not _has_bpy(python):
+        if REQUIRE_ALL:
+            pytest.fail(f"{python} has no bpy module (KASUMI_REQUIRE_ALL_BLENDERS=1)")
         pytest.skip(f"{python} has no bpy module")
     e = dict(os.environ)
     e.setdefault("PYTHONPATH", "")

@@ -1,4 +1,4 @@
-"""The Blender extension under the pip bpy module (4.5 and 5.0).
+"""The Blender extension under the pip bpy module (4.2, 4.5, 5.0 and 5.3; the zips: test_packaging.py).
 
 Each test runs its Blender half in a subprocess (bpy_checks.py) with a timeout.
 """
@@ -24,6 +24,7 @@ def test_register_unregister_twice(python):
     assert r["module"] == "bl_ext.kasumi_dev.kasumi"
     assert r["cycles"] == [[True, True, True, True]] * 2
     assert r["heavy"] == [], f"register() imported {r['heavy']}"
+    assert r["timers"] == [], f"the add-on left timers registered: {r['timers']}"
     assert r["turbidity"] == pytest.approx(3.0)
     for idname in ("KASUMI_OT_estimate_turbidity", "KASUMI_OT_setup_compositor"):
         assert idname.lower().replace("_ot_", ".") in [i.lower() for i in r["ids"]]
@@ -164,42 +165,6 @@ def test_airlight_source_switch_relinks(python, tmp_path):
     assert "again" not in r["status"]
     a, b = (_read_rgb(p) for p in r["outputs"])
     assert np.abs(a - b).max() > 1e-3, "the background airlight did not reach the compositor"
-
-
-@pytest.fixture(scope="session")
-def linux_zip(tmp_path_factory):
-    """The linux-x64 extension zip, built once per session (wheels cached in build/wheels-cache/)."""
-    out = tmp_path_factory.mktemp("dist")
-    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform", "linux-x64",
-                           "--output-dir", str(out)], cwd=str(ROOT), capture_output=True, text=True, timeout=900)
-    if proc.returncode != 0:
-        pytest.fail(f"build_extension.py failed:\n{proc.stderr[-3000:]}\n{proc.stdout[-2000:]}")
-    zips = sorted(out.glob("kasumi-*-linux_x64.zip"))
-    assert len(zips) == 1, proc.stdout
-    return zips[0]
-
-
-def test_clean_room_install_and_estimate(linux_zip, synthetic_sky, tmp_path):
-    import os
-
-    clean = os.environ.get("KASUMI_CLEAN_PYTHON")
-    if not clean:
-        pytest.skip("set KASUMI_CLEAN_PYTHON to the .venv-clean interpreter (./dev.sh test does)")
-    probe = subprocess.run([clean, "-c", "import scipy"], capture_output=True, timeout=60)
-    assert probe.returncode != 0, "the clean-room venv must not have scipy: it would shadow the bundled wheels"
-    user = tmp_path / "user_resources"
-    user.mkdir()
-    r = run_check(clean, "estimate_installed",
-                  {"zip": str(linux_zip), "cache": str(tmp_path), "sky": synthetic_sky["path"],
-                   "sun_zenith_deg": synthetic_sky["sun_zenith_deg"],
-                   "sun_azimuth_deg": synthetic_sky["sun_azimuth_deg"]},
-                  env={"BLENDER_USER_RESOURCES": str(user), "PYTHONNOUSERSITE": "1"}, timeout=400)
-    assert r["enabled"]
-    assert r["ret"] == ["FINISHED"]
-    assert r["turbidity"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
-    for name in ("scipy", "cv2", "OpenEXR"):
-        assert r["modules"][name], f"{name} was not imported"
-        assert r["modules"][name].startswith(str(user)), f"{name} came from {r['modules'][name]}, not the extension"
 
 
 @pytest.fixture(scope="session")
