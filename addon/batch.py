@@ -21,11 +21,59 @@ frame it renders the passes once (Combined + Depth), composites with the
 frames without ``#`` get ``_NNNN`` before the extension). Several values after
 ``--turbidity`` re-composite the same passes at each T without re-rendering
 (``_T<T>`` is added before the extension: two decimals, more where two
-values would share a name). Outputs appear only once complete. stdout carries only one JSON line
+values would share a name). stdout carries only one JSON line
 per frame and T (``frame``, ``turbidity``, ``seconds``, ``output``, ...);
-Blender's own render log goes to stderr. Exit codes as in the
-``kasumi`` CLI: 0 success, 2 bad input, 3 impossible, 1 an internal error
-(one line; ``KASUMI_DEBUG=1`` adds the traceback).
+Blender's own render log goes to stderr.
+
+Options and checks
+------------------
+The sky-photo and compositing options are the ``kasumi`` CLI's, built from
+the one option schema (``core/options.py``, loaded from the core next to this
+file before Blender's scene is touched), so they take the same spellings,
+ranges and messages; nothing is clamped: ``--height 5000`` is 5000 m, a value
+outside the schema's range is exit 2. Before the .blend is even opened the
+options are checked as ``kasumi estimate`` checks them (``EstimateOptions``),
+``--camera`` is loaded by the core (any name the CLI accepts, or a
+``wavelength_nm,r,g,b`` CSV, kept in ``scene.kasumi.camera_file``) and the
+inputs must exist. Exit codes as in the ``kasumi`` CLI: 0 success, 2 bad
+input, 3 impossible (e.g. ``--sun-zenith 95``: the sun below the horizon),
+1 an internal error, 130 interrupted; each with one line on stderr
+(``KASUMI_DEBUG=1`` adds the traceback).
+
+Files
+-----
+Missing output folders are created. An output that is an input (the
+background, sky, .blend or camera CSV), or a symbolic or hard link to one, is
+refused (exit 2) before anything renders; inputs are never written. Every
+file is written under a temporary name, checked (Blender's image writers fail
+silently on a full disk: the file Blender wrote is decoded, or its PNG chunks
+checked, before it is renamed) and only then given its final name; a failed
+write is ``cannot write OUT: ... (disk full?)``, exit 2, with nothing left
+behind. The cached passes of a run live in a fresh private folder
+(``.kasumi-cache-*`` inside ``--cache DIR``, or next to the output), so runs
+writing into one folder never share them, and that folder is removed at the
+end; with ``--cache DIR`` the last frame's ``passes.exr``, ``distance.exr``
+and ``camera_view.json`` are then moved into ``DIR`` (each file atomically;
+with several runs on one ``DIR`` the last to finish leaves its files there).
+
+Ctrl-C (SIGINT)
+---------------
+A Python signal handler cannot run while Cycles renders (C code), and an
+exception raised from Cycles' Python callbacks only printed a traceback. So
+the batch script installs its own SIGINT handler for the run, and a watcher
+thread woken by the signal (``signal.set_wakeup_fd``; Cycles releases the
+GIL while it renders): the first Ctrl-C is recorded and the run stops after
+the render in progress at the latest (the frame's pass render or one
+composite), removes the private cache and any temporary output, prints
+``kasumi batch: interrupted`` and exits 130; outputs of frames already
+finished stay, complete. A second Ctrl-C exits 130 at once (``os._exit``
+after removing the same temporary files), even in the middle of a render.
+Under the ``blender`` binary, Blender's own background SIGINT handler (the
+first Ctrl-C sets its internal break flag, which cancels the render, the
+second calls ``exit()`` at once, leaving partial files) is replaced by this
+one for the run, so the first Ctrl-C lets the render in progress finish
+instead of cancelling it. That is what we know from Blender's source; the
+tests run the pip bpy module only, so this is untested under the binary.
 """
 
 from __future__ import annotations
@@ -37,57 +85,80 @@ import json
 import math
 import os
 import re
+import shutil
+import signal
 import sys
+import tempfile
+import threading
 import time
+import warnings
 
 __all__ = ["main", "build_parser", "output_path", "turbidity_output_path", "name_digits", "parse_frames"]
 
 EXIT_BAD_INPUT = 2
 EXIT_IMPOSSIBLE = 3
 EXIT_BUG = 1
+EXIT_INTERRUPTED = 130
+"""128 + SIGINT, as shells report a process ended by Ctrl-C."""
+
+CORE_ALIAS = "_kasumi_batch_core"
+"""Module name of the core next to this file, loaded before Blender's scene (and the extension) are touched."""
+
+
+def _core(module: str = "options"):
+    """A module of the core that sits next to this file (checkout or extension), as a private package.
+
+    The core never imports bpy; ``core/options.py`` needs only the standard
+    library (numpy for ``--time``), so the options are parsed and checked
+    before the .blend is opened or the extension enabled.
+    """
+    if CORE_ALIAS not in sys.modules:
+        root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "core")
+        init = os.path.join(root, "__init__.py")
+        if not os.path.isfile(init):
+            raise ValueError(f"cannot find Kasumi's core next to {__file__}; run the batch.py of the installed "
+                             "extension or of a Kasumi checkout")
+        spec = importlib.util.spec_from_file_location(CORE_ALIAS, init, submodule_search_locations=[root])
+        pkg = importlib.util.module_from_spec(spec)
+        sys.modules[CORE_ALIAS] = pkg
+        try:
+            spec.loader.exec_module(pkg)
+        except BaseException:
+            del sys.modules[CORE_ALIAS]
+            raise
+    return importlib.import_module(f"{CORE_ALIAS}.{module}")
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
+        try:
+            message = _core().argparse_message(message)
+        except Exception:  # noqa: BLE001  (the core is missing: argparse's own words)
+            pass
         sys.stderr.write(f"kasumi batch: error: {message} (see --help)\n")
         raise SystemExit(EXIT_BAD_INPUT)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The batch options: its own (files, frames) and the schema's sky-photo and compositing options."""
+    O = _core()
     p = _Parser(prog="kasumi batch", description="Estimate T, composite with aerial perspective, render frames.")
-    p.add_argument("--blend", help="the .blend to render (required with the pip bpy module)")
-    p.add_argument("--sky", help="fisheye sky photo (for estimating T or --airlight-from sky)")
-    p.add_argument("--background", required=True, help="background photo the render is composited over")
-    p.add_argument("--output", required=True, help="output image (.png, .exr or .jpg); '#' -> frame number")
-    p.add_argument("--turbidity", type=float, nargs="+", metavar="T",
-                   help="use this T instead of estimating it from --sky; several values re-composite the "
-                        "same render at each T (outputs get _T<T> before the extension)")
-    p.add_argument("--airlight-from", choices=("background", "sky", "color"), default="background")
-    p.add_argument("--airlight-color", type=float, nargs=3, metavar=("R", "G", "B"),
-                   help="linear airlight colour for --airlight-from color")
-    p.add_argument("--frames", help="frame or range A-B (default: the current frame)")
-    p.add_argument("--scene", help="scene name (default: the active scene)")
-    p.add_argument("--height", type=float, help="observer height h0 in metres (default: the camera's height)")
-    p.add_argument("--camera", help="camera sensitivity name (default Canon EOS 5D)")
-    p.add_argument("--cache", help="folder for the cached passes (default: next to the output)")
-    g = p.add_argument_group("sky photo (as for kasumi estimate)")
-    g.add_argument("--projection", choices=("equidistant", "equisolid", "orthographic", "stereographic"))
-    g.add_argument("--fov", type=float)
-    g.add_argument("--center", type=float, nargs=2, metavar=("X", "Y"))
-    g.add_argument("--radius", type=float)
-    g.add_argument("--north-offset", type=float)
-    g.add_argument("--mirror", action="store_true", default=None)
-    g.add_argument("--sun-pixel", type=float, nargs=2, metavar=("X", "Y"))
-    g.add_argument("--sun-zenith", type=float)
-    g.add_argument("--sun-azimuth", type=float)
-    g.add_argument("--lat", type=float)
-    g.add_argument("--lon", type=float)
-    g.add_argument("--time", help="ISO 8601 with UTC offset, e.g. 2026-05-01T10:30:00+09:00")
-    g.add_argument("--elevation", type=float)
-    g.add_argument("--gamma", type=float)
-    g.add_argument("--linear", action="store_true", default=None)
-    g.add_argument("--samples", type=int)
-    g.add_argument("--seed", type=int)
+    g = p.add_argument_group("files and frames")
+    g.add_argument("--blend", help="the .blend to render (required with the pip bpy module)")
+    g.add_argument("--sky", help="fisheye sky photo (for estimating T or --airlight-from sky)")
+    g.add_argument("--background", required=True, help="background photo the render is composited over")
+    g.add_argument("--output", required=True, help="output image (.png, .exr or .jpg); '#' -> frame number; "
+                                                   "missing folders are created, an input is never overwritten")
+    g.add_argument("--frames", help="frame or range A-B (default: the current frame)")
+    g.add_argument("--scene", help="scene name (default: the active scene)")
+    g.add_argument("--cache", help="folder for the run's private cache folder (default: next to the output); the "
+                                   "last frame's passes are left in it")
+    O.add_arguments(p, "batch", overrides={  # the help text is the schema's; only the default differs
+        "turbidity": {"nargs": "+", "default_text": "estimated from --sky; several values re-composite the same "
+                                                    "render at each T (the outputs get _T<T> before the extension)"},
+        "height_m": {"default_text": "the camera's height"},
+        "airlight_from": {"default_text": "color with --airlight-color, else background"},
+    })
     return p
 
 
@@ -135,23 +206,191 @@ OUTPUT_TYPES = (".exr", ".png", ".jpg", ".jpeg")
 """Output file types (as ``pipeline.configure_output`` writes them)."""
 
 
-def _check_output(out: str, inputs, error) -> None:
-    """Refuse a bad ``--output`` before anything renders: type, folder, an input's name."""
-    if os.path.isdir(out):
-        raise error(f"--output {out}: is a folder; give a file name such as {os.path.join(out, 'frame_####.png')}")
-    ext = os.path.splitext(out)[1].lower()
-    if ext not in OUTPUT_TYPES:
-        raise error(f"--output {out}: unsupported type {ext or '(none)'!r}; use .exr, .png or .jpg")
-    for i in inputs:
-        if i and os.path.abspath(i) == out:
-            raise error(f"--output {out}: refusing to overwrite an input file; choose another name")
-    parent = os.path.dirname(out)
+def _camera_choice(text):
+    """``(name, csv)`` of ``--camera``, checked by loading it with the core (exit 2 with its message)."""
+    if text is None:
+        return None, None
+    cams = _core("scattering.cameras")
+    cam = cams.load_camera(text)
+    shipped = {n.lower() for n in cams.SHIPPED_CAMERAS}
+    # the order load_camera tries: a shipped name, then a file, then colour-science's names
+    if text.lower() not in shipped and (os.path.splitext(text)[1].lower() in (".csv", ".txt") or os.path.exists(text)):
+        return None, os.path.abspath(text)
+    return cam.name, None
+
+
+def _check_options(a) -> dict:
+    """Every check that needs no Blender, as the CLI makes them; returns the ``EstimateOptions`` overrides.
+
+    Also settles ``a.airlight_from`` (its default) and ``a.camera_name`` /
+    ``a.camera_csv``.
+    """
+    Bad = _core("errors").KasumiInputError
+    est = _core("estimation")
+    opts = est.EstimateOptions.from_namespace(a)
+    opts.check()
+    overrides = {k: getattr(opts, k) for k, v in vars(a).items() if v is not None and hasattr(opts, k)}
+    if a.airlight_from is None:
+        a.airlight_from = "color" if a.airlight_color is not None else "background"
+    if a.airlight_color is not None and a.airlight_from != "color":
+        raise Bad("--airlight-color is only used with --airlight-from color")
+    if a.airlight_from == "color" and a.airlight_color is None:
+        raise Bad("--airlight-from color needs --airlight-color R G B")
+    if a.airlight_from == "sky" and not a.sky:
+        raise Bad("--airlight-from sky needs --sky SKY (the fisheye sky photo)")
+    if a.turbidity is None and not a.sky:
+        raise Bad("give --sky SKY (to estimate T) or --turbidity T")
+    if (a.center is None) != (a.radius is None):
+        raise Bad("--center and --radius go together")
+    if a.turbidity and len(a.turbidity) > 1:
+        try:
+            name_digits(a.turbidity)
+        except ValueError as exc:
+            raise Bad(str(exc)) from None
     try:
-        os.makedirs(parent, exist_ok=True)
-    except OSError as exc:
-        raise error(f"--output {out}: cannot create the folder {parent} ({exc.strerror or exc})") from None
-    if not os.access(parent, os.W_OK):
-        raise error(f"--output {out}: the folder {parent} is not writable")
+        parse_frames(a.frames, 0)
+    except ValueError as exc:
+        raise Bad(str(exc)) from None
+    a.camera_name, a.camera_csv = _camera_choice(a.camera)
+    ext = os.path.splitext(a.output)[1].lower()
+    if os.path.isdir(a.output):
+        raise Bad(f"--output {a.output}: is a folder; give a file name such as "
+                  f"{os.path.join(a.output, 'frame_####.png')}")
+    if ext not in OUTPUT_TYPES:
+        raise Bad(f"--output {a.output}: unsupported type {ext or '(none)'!r}; use .exr, .png or .jpg")
+    for path, what in ((a.blend, "no such .blend"), (a.background, "background photo not found"),
+                       (a.sky, "sky photo not found")):
+        if path and not os.path.isfile(path):
+            raise Bad(f"{path}: {what}")
+    return overrides
+
+
+def _output_paths(template: str, frames, turbidities) -> list:
+    """Every file the run writes, as ``(frame, T or None, path)``."""
+    several_t = len(turbidities) > 1
+    digits = name_digits(turbidities) if several_t else 2
+    return [(f, t, turbidity_output_path(output_path(template, f, len(frames) > 1), t, several_t, digits))
+            for f in frames for t in (turbidities or [None])]
+
+
+def _same_file(a: str, b: str) -> bool:
+    """``a`` and ``b`` are one file: the same resolved path, or (hard links) the same inode."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _check_outputs(outs, inputs, error) -> None:
+    """Refuse an output that is an input (or a link to one); create missing output folders."""
+    for out in outs:
+        for i in inputs:
+            if i and _same_file(out, i):
+                raise error(f"--output {out}: refusing to overwrite an input file ({i}); choose another name")
+        if os.path.isdir(out):
+            raise error(f"--output {out}: is a folder; give a file name")
+    for parent in sorted({os.path.dirname(o) for o in outs}):
+        try:
+            os.makedirs(parent, exist_ok=True)
+        except OSError as exc:
+            raise error(f"--output {parent}: cannot create the folder ({exc.strerror or exc})") from None
+        if not os.access(parent, os.W_OK):
+            raise error(f"--output {parent}: the folder is not writable")
+
+
+class _Interrupted(Exception):
+    """Ctrl-C: stop after the render in progress."""
+
+
+class _Interrupts:
+    """SIGINT for the run: the first is recorded (checked between renders), the second exits 130 at once.
+
+    A watcher thread reads the signal from ``signal.set_wakeup_fd``, so it
+    acts even while Cycles renders (the main thread is in C code then, and
+    Python's handler would only run afterwards). ``temp`` lists the files and
+    folders to remove before exiting.
+    """
+
+    def __init__(self):
+        self.count = 0
+        self.temp: list = []
+        self._lock = threading.Lock()
+        self._exiting = False
+        self._saved = None
+        self._fds = None
+
+    def install(self) -> None:
+        try:
+            self._saved = signal.signal(signal.SIGINT, self._on_main_thread)
+            r, w = os.pipe()
+            os.set_blocking(w, False)
+            self._fds = (r, w, signal.set_wakeup_fd(w, warn_on_full_buffer=False))
+        except (ValueError, OSError):  # not the main thread: Python's handler alone
+            return
+        threading.Thread(target=self._watch, args=(r,), name="kasumi-sigint", daemon=True).start()
+
+    def uninstall(self) -> None:
+        if self._fds is not None:
+            signal.set_wakeup_fd(self._fds[2])
+            os.close(self._fds[1])  # the watcher reads the end of the pipe and stops
+            self._fds = None
+        if self._saved is not None:
+            signal.signal(signal.SIGINT, self._saved)
+            self._saved = None
+
+    def _on_main_thread(self, signum, frame):
+        if self._fds is None:  # no watcher
+            self._hit()
+
+    def _watch(self, fd: int) -> None:
+        try:
+            while True:
+                data = os.read(fd, 64)
+                if not data:
+                    return
+                for _ in range(data.count(bytes([signal.SIGINT]))):
+                    self._hit()
+        except OSError:
+            return
+        finally:
+            os.close(fd)
+
+    def _hit(self) -> None:
+        self.count += 1
+        if self.count >= 2:
+            self.exit_now()
+
+    def check(self) -> None:
+        if self.count:
+            raise _Interrupted()
+
+    def remove_temp(self) -> None:
+        for path in list(self.temp):
+            if os.path.isdir(path) and not os.path.islink(path):
+                shutil.rmtree(path, ignore_errors=True)
+            elif os.path.lexists(path):
+                try:
+                    os.unlink(path)
+                except OSError:
+                    pass
+
+    def announce(self) -> bool:
+        """True for the one caller that prints the line and exits."""
+        with self._lock:
+            first, self._exiting = not self._exiting, True
+        return first
+
+    def exit_now(self) -> None:
+        if not self.announce():
+            return
+        self.remove_temp()
+        self.remove_temp()  # a file Blender was creating meanwhile
+        sys.stderr.write("kasumi batch: interrupted\n")
+        sys.stderr.flush()
+        _purge_session_tempdir()
+        os._exit(EXIT_INTERRUPTED)
 
 
 def _argv() -> list[str]:
@@ -214,139 +453,194 @@ def ensure_kasumi():
     return name, mod
 
 
-def _apply(st, a) -> None:
-    """Command-line options onto ``scene.kasumi`` (only those given)."""
-    from os.path import abspath  # noqa: PLC0415
+_NOT_PROPERTIES = {"turbidity", "camera", "time", "linear", "max_pixels", "mirror"}
+"""Schema options that are not one ``scene.kasumi`` property of the same value."""
 
-    if a.sky:
-        st.sky_path = abspath(a.sky)
-    st.background_path = abspath(a.background)
-    st.airlight_from = a.airlight_from
-    if a.airlight_color is not None:
-        st.airlight_color = a.airlight_color
-    if a.height is not None:
+
+def _set(st, prop: str, value, flag: str, error) -> None:
+    """``st.<prop> = value``, refusing (never clamping) a value the property does not hold."""
+    try:
+        setattr(st, prop, value)
+    except (TypeError, ValueError) as exc:
+        raise error(f"{flag} {value}: {str(exc).splitlines()[0]}") from None
+    got = getattr(st, prop)
+    want = value if isinstance(value, (tuple, list)) else (value,)
+    have = tuple(got) if not isinstance(got, (str, bool, int, float)) else (got,)
+    ok = len(want) == len(have) and all(
+        (abs(float(h) - float(w)) <= 1e-6 * max(1.0, abs(float(w)))) if isinstance(w, (int, float)) and
+        not isinstance(w, bool) else h == w for h, w in zip(have, want))
+    if not ok:
+        raise error(f"{flag} {value}: the Kasumi extension in this Blender holds it as {got!r} (an older "
+                    "version?); update the extension")
+
+
+def _apply_camera(st, a, props, error) -> None:
+    if a.camera_csv:
+        st.camera_file = a.camera_csv
+        return
+    if a.camera_name is None:
+        return
+    for attempt in range(2):
+        try:
+            st.camera = a.camera_name
+            break
+        except TypeError:  # the sidebar's list was made before colour-science's names were loaded
+            if attempt or props is None:
+                raise error(f"--camera {a.camera!r}: this Blender's Kasumi does not list it; give the camera's "
+                            "CSV file instead") from None
+            props._camera_items_cache.clear()
+    st.camera_file = ""
+
+
+def _apply(st, a, props) -> None:
+    """The given options onto ``scene.kasumi``, by the schema's property names (checked already)."""
+    O = _core()
+    Bad = _core("errors").KasumiInputError
+    _apply_camera(st, a, props, Bad)  # first: an update callback may read the camera list
+    if a.height_m is not None:
         st.height_from_camera = False
-        st.height_m = a.height
-    if a.camera:
-        st.camera = a.camera
-    if a.projection:
-        st.projection = a.projection
-    if a.fov is not None:
-        st.fov_deg = a.fov
-    if a.center is not None or a.radius is not None:
-        if a.center is None or a.radius is None:
-            raise ValueError("--center and --radius go together")
+    if a.center is not None:
         st.auto_circle = False
-        st.center = a.center
-        st.radius = a.radius
-    if a.north_offset is not None:
-        st.north_offset_deg = a.north_offset
+    for opt in O.options_for("batch"):
+        value = getattr(a, opt.key, None)
+        prop = opt.prop or opt.key
+        if value is None or opt.key in _NOT_PROPERTIES or not hasattr(st, prop):
+            continue
+        _set(st, prop, tuple(value) if isinstance(value, (list, tuple)) else value, opt.flag, Bad)
     if a.mirror:
         st.mirror = True
     if a.linear:
         st.decode = "LINEAR"
     elif a.gamma is not None:
         st.decode = "GAMMA"
-        st.gamma = a.gamma
-    if a.samples is not None:
-        st.samples = a.samples
-    if a.seed is not None:
-        st.seed = a.seed
     if a.sun_pixel is not None:
         st.sun_mode = "PIXEL"
-        st.sun_pixel = a.sun_pixel
-    elif a.sun_zenith is not None or a.sun_azimuth is not None:
-        if a.sun_zenith is None or a.sun_azimuth is None:
-            raise ValueError("give both --sun-zenith and --sun-azimuth")
+    elif a.sun_zenith_deg is not None:
         st.sun_mode = "MANUAL"
-        st.sun_zenith_deg = a.sun_zenith
-        st.sun_azimuth_deg = a.sun_azimuth
-    elif a.lat is not None or a.lon is not None or a.time is not None:
-        if a.lat is None or a.lon is None or a.time is None:
-            raise ValueError("the sun from place and time needs --lat, --lon and --time")
-        m = re.fullmatch(r"(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}(?::\d{2}(?:\.\d+)?)?)(Z|[+-]\d{2}:?\d{2})", a.time.strip())
-        if not m:
-            raise ValueError(f"--time {a.time!r}: use ISO 8601 with a UTC offset, e.g. 2026-05-01T10:30:00+09:00")
-        off = m.group(3)
-        hours = 0.0 if off == "Z" else (1 if off[0] == "+" else -1) * (int(off[1:3]) + int(off[-2:]) / 60.0)
+    elif a.latitude is not None:
+        when = O.parse_iso_time(a.time)  # the one parser of every interface
         st.sun_mode = "GEO"
-        st.latitude, st.longitude = a.lat, a.lon
-        st.date, st.time, st.utc_offset_h = m.group(1), m.group(2), hours
-        if a.elevation is not None:
-            st.site_elevation_m = a.elevation
+        st.date, st.time = when.date().isoformat(), when.time().isoformat()
+        st.utc_offset_h = when.utcoffset().total_seconds() / 3600.0
     else:
         st.sun_mode = "IMAGE"
+    if a.sky:
+        st.sky_path = os.path.abspath(a.sky)
+    st.background_path = os.path.abspath(a.background)
 
 
-def run(a, emit) -> int:
+def _open_scene(a, errors):
+    """Open ``--blend`` (pip bpy) and return the scene to render."""
     import bpy  # noqa: PLC0415
 
     if a.blend:
-        if not os.path.isfile(a.blend):
-            raise FileNotFoundError(f"{a.blend}: no such .blend")
         try:
             bpy.ops.wm.open_mainfile(filepath=os.path.abspath(a.blend), load_ui=False)
         except RuntimeError as exc:  # not a .blend, truncated, or from a newer Blender
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else "unreadable"
-            raise ValueError(f"{a.blend}: cannot open it as a .blend ({msg.removeprefix('Error: ')})") from None
+            msg = msg.removeprefix("Error: ")
+            raise errors.KasumiInputError(f"{a.blend}: cannot open it as a .blend ({msg})") from None
     elif not bpy.data.filepath and not bpy.app.binary_path:
-        raise ValueError("give --blend SCENE.blend (the pip bpy module starts with an empty scene)")
-    name, _mod = ensure_kasumi()
-    pipeline = importlib.import_module(name + ".addon.pipeline")
-    errors = importlib.import_module(name + ".core.errors")
+        raise errors.KasumiInputError("give --blend SCENE.blend (the pip bpy module starts with an empty scene)")
     scene = bpy.data.scenes.get(a.scene) if a.scene else bpy.context.scene
     if scene is None:
         raise errors.KasumiInputError(f"--scene {a.scene!r}: no such scene")
+    return scene
+
+
+def _private_cache(a, out_abs: str, error) -> str:
+    """A fresh cache folder of this run's own (inside ``--cache`` or next to the output)."""
+    parent = os.path.abspath(a.cache) if a.cache else os.path.dirname(out_abs)
+    try:
+        os.makedirs(parent, exist_ok=True)
+        return tempfile.mkdtemp(prefix=".kasumi-cache-", dir=parent)
+    except OSError as exc:
+        raise error(f"--cache {parent}: cannot create the run's cache folder ({exc.strerror or exc})") from None
+
+
+def _publish_cache(private: str, cache: str) -> None:
+    """Move the last frame's passes from the private folder into ``--cache`` (each file atomically)."""
+    for name in ("passes.exr", "distance.exr", "camera_view.json"):
+        src = os.path.join(private, name)
+        if os.path.isfile(src):
+            os.replace(src, os.path.join(os.path.abspath(cache), name))
+
+
+def _check_height(scene, node_group, errors) -> None:
+    O = _core()
+    h = node_group.observer_height(scene)
+    try:
+        O.check_value(O.option("height_m"), h)
+    except Exception:  # noqa: BLE001  (the private core's KasumiInputError)
+        raise errors.KasumiInputError(
+            f"the camera's height {h:g} m (the observer height h0) is outside [{O.HEIGHT_MIN_M:g}, "
+            f"{O.HEIGHT_MAX_M:g}] m; give --height") from None
+
+
+def _prepare(a, interrupts, overrides):
+    """Scene, extension, outputs checked, private cache, options applied; returns the run's state."""
+    import bpy  # noqa: PLC0415
+
+    pre = _core("errors")
+    scene = _open_scene(a, pre)
+    name, _mod = ensure_kasumi()
+    pipeline = importlib.import_module(name + ".addon.pipeline")
+    props = sys.modules.get(name + ".addon.properties")
+    errors = importlib.import_module(name + ".core.errors")
     out_abs = os.path.abspath(a.output)
-    _check_output(out_abs, [a.background, a.sky, a.blend], errors.KasumiInputError)
+    frames = parse_frames(a.frames, scene.frame_current)
+    outs = _output_paths(out_abs, frames, list(a.turbidity or []))
+    inputs = [a.background, a.sky, a.blend, a.camera_csv, bpy.data.filepath or None]
+    _check_outputs([o for _, _, o in outs], inputs, errors.KasumiInputError)
+    interrupts.temp += [pipeline.partial_path(o) for _, _, o in outs]
+    cache = _private_cache(a, out_abs, errors.KasumiInputError)
+    interrupts.temp.append(cache)
+    if a.max_pixels is not None:
+        pipeline.max_pixels = a.max_pixels  # the background (and sky) photos too, not only the estimate's sky
     st = scene.kasumi
     # the cache first: option changes below may update an already set-up
     # .blend's nodes, and must not write into the folder next to that .blend
-    st.cache_dir = os.path.abspath(a.cache) if a.cache else os.path.join(os.path.dirname(out_abs), "kasumi_cache", "")
-    try:
-        _apply(st, a)
-        frames = parse_frames(a.frames, scene.frame_current)
-    except (ValueError, TypeError) as exc:
-        raise errors.KasumiInputError(str(exc).splitlines()[0]) from None
-    if not os.path.isfile(st.background_path):
-        raise errors.KasumiInputError(f"{a.background}: background photo not found")
+    st.cache_dir = os.path.join(cache, "")
+    _apply(st, a, props)
+    _check_height(scene, pipeline.node_group, errors)
     pipeline.camera_view_dict(scene)  # a perspective camera, or exit 2 now
-    if a.airlight_from == "sky" and not a.sky:
-        raise errors.KasumiInputError("--airlight-from sky needs --sky SKY (the fisheye sky photo)")
-    if a.turbidity is None and not a.sky:
-        raise errors.KasumiInputError("give --sky SKY (to estimate T) or --turbidity T")
-    if a.sky and not os.path.isfile(st.sky_path):
-        raise errors.KasumiInputError(f"{a.sky}: sky photo not found")
-    if a.airlight_from == "color" and a.airlight_color is None:
-        raise errors.KasumiInputError("--airlight-from color needs --airlight-color R G B")
-    estimate = None
-    turbidities = list(a.turbidity or [])
-    for t in turbidities:
-        if not (1.0 <= t <= 20.0):
-            raise errors.KasumiInputError(f"--turbidity {t}: expected a value in [1, 20]")
-    if turbidities:
-        st.turbidity = turbidities[0]
-    else:
-        t0 = time.perf_counter()
-        estimate = pipeline.estimate(scene)
-        estimate = {"turbidity_sigma": estimate.get("turbidity_sigma"), "inlier_fraction": estimate.get("inlier_fraction"),
-                    "sun_source": estimate.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
-    several = len(frames) > 1
-    several_t = len(turbidities) > 1
+    return {"scene": scene, "pipeline": pipeline, "outs": outs, "cache": cache, "overrides": overrides}
+
+
+def _estimate(state) -> dict:
+    t0 = time.perf_counter()
+    res = state["pipeline"].estimate(state["scene"], overrides=state["overrides"])
+    return {"turbidity_sigma": res.get("turbidity_sigma"), "inlier_fraction": res.get("inlier_fraction"),
+            "sun_source": res.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
+
+
+def run(a, emit, interrupts=None) -> int:
+    import bpy  # noqa: PLC0415
+
+    interrupts = interrupts or _Interrupts()
+    overrides = _check_options(a)
+    interrupts.check()
     try:
-        digits = name_digits(turbidities) if several_t else 2
-    except ValueError as exc:
-        raise errors.KasumiInputError(str(exc)) from None
-    for f in frames:
+        state = _prepare(a, interrupts, overrides)
+        scene, pipeline = state["scene"], state["pipeline"]
+        st = scene.kasumi
+        turbidities = list(a.turbidity or [])
+        estimate = None
+        if turbidities:
+            st.turbidity = turbidities[0]
+        else:
+            estimate = _estimate(state)
+        interrupts.check()
         t0 = time.perf_counter()
-        scene.frame_set(f)
-        pipeline.setup(scene, render=True)  # the only Cycles render of this frame
-        for t in turbidities or [None]:
+        for i, (f, t, out) in enumerate(state["outs"]):
+            if i == 0 or f != state["outs"][i - 1][0]:
+                scene.frame_set(f)
+                pipeline.setup(scene, render=True)  # the only Cycles render of this frame
+                interrupts.check()
             if t is not None:
                 st.turbidity = t  # the property update rewrites the node group; no re-render
-            name_t = float(st.turbidity) if t is None else t  # the value as given (the property is float32)
-            res = pipeline.recomposite(scene, turbidity_output_path(output_path(out_abs, f, several), name_t, several_t,
-                                                                 digits))
+            res = pipeline.recomposite(scene, out)
+            interrupts.check()
             line = {"frame": f, "turbidity": float(st.turbidity), "seconds": time.perf_counter() - t0,
                     "output": res["output"], "seconds_composite": res["seconds"],
                     "airlight_from": st.airlight_from, "height_m": pipeline.node_group.observer_height(scene),
@@ -355,11 +649,39 @@ def run(a, emit) -> int:
                 line.update(estimate)
             emit(line)
             t0 = time.perf_counter()
+        if a.cache:
+            _publish_cache(state["cache"], a.cache)
+    finally:
+        interrupts.remove_temp()
     return 0
 
 
+def _exit_code(exc: BaseException) -> int:
+    code = getattr(exc, "exit_code", None)
+    if code is not None:
+        return int(code)
+    if isinstance(exc, (OSError, ValueError)):  # a missing/unwritable file, a bad value
+        return EXIT_BAD_INPUT
+    if isinstance(exc, RuntimeError):  # Blender refused (a render or operator failed)
+        return EXIT_IMPOSSIBLE
+    return EXIT_BUG  # a bug, as the kasumi CLI reports it
+
+
 def main(argv: list[str] | None = None) -> int:
-    a = build_parser().parse_args(_argv() if argv is None else argv)
+    warnings.filterwarnings("ignore", message=".*Matplotlib.*")  # colour-science's, as in the kasumi CLI
+    interrupts = _Interrupts()
+    interrupts.install()
+    try:
+        try:
+            a = build_parser().parse_args(_argv() if argv is None else argv)
+        except SystemExit as exc:  # --help (0) or a bad option (2, one line written)
+            return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+        return _main(a, interrupts)
+    finally:
+        interrupts.uninstall()
+
+
+def _main(a, interrupts) -> int:
     # stdout is for the JSON lines only: send Blender's render log to stderr
     sys.stdout.flush()
     json_fd = os.dup(1)
@@ -371,23 +693,19 @@ def main(argv: list[str] | None = None) -> int:
         os.write(json_fd, (json.dumps(clean, allow_nan=False) + "\n").encode())
 
     try:
-        return run(a, emit)
+        return run(a, emit, interrupts)
+    except (_Interrupted, KeyboardInterrupt):
+        if interrupts.announce():
+            sys.stderr.write("kasumi batch: interrupted\n")
+        return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001  (one line and an exit code, never a traceback)
-        code = getattr(exc, "exit_code", None)
-        if code is None:
-            if isinstance(exc, (OSError, ValueError)):  # a missing/unwritable file, a bad value
-                code = EXIT_BAD_INPUT
-            elif isinstance(exc, RuntimeError):  # Blender refused (a render or operator failed)
-                code = EXIT_IMPOSSIBLE
-            else:  # a bug, as the kasumi CLI reports it
-                code = EXIT_BUG
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"kasumi batch: error: {msg}\n")
         if os.environ.get("KASUMI_DEBUG"):
             import traceback  # noqa: PLC0415
 
             traceback.print_exc()
-        return int(code)
+        return _exit_code(exc)
     finally:
         sys.stdout.flush()
         sys.stderr.flush()

@@ -44,6 +44,7 @@ __all__ = [
     "find_group_node",
     "mixture_for",
     "observer_height",
+    "camera_source",
     "has_render_layers",
 ]
 
@@ -55,8 +56,9 @@ GROUP_VERSION = 2
 
 N_TERMS = 4
 """Exponential terms per channel: a 4-point Gauss rule stays within 1e-5 of
-the spectral integral (Eq. 3) for T in [1, 20], h0 <= 3000 m, s <= 100 km
-(3 points: 8e-5), so even HDR pixel values of 10 stay well inside 1e-3."""
+the spectral integral (Eq. 3) for T in [1, 20], h0 over the whole accepted
+range (-500 to 9000 m, measured worst 5.3e-6), s <= 100 km (3 points: 8e-5),
+so even HDR pixel values of 10 stay well inside 1e-3."""
 
 NODE_PREFIX = "Kasumi "
 """Every node Kasumi adds to the scene's compositor starts with this name,
@@ -359,21 +361,39 @@ def setup_scene_tree(scene, *, render_exr: str, distance_exr: str, background: s
 
 
 def observer_height(scene) -> float:
-    """h0 in metres: the camera's world height (if asked) or the set value, clamped to [0, 3000]."""
+    """h0 in metres: the camera's world height (if asked) or the set value.
+
+    Never clamped: a height outside the core's range (core/options.py,
+    -500 to 9000 m) is refused by the core with a one-line error.
+    """
     st = scene.kasumi
     h = float(st.height_m)
     if st.height_from_camera and scene.camera is not None:
         h = float(scene.camera.matrix_world.translation.z) * float(scene.unit_settings.scale_length or 1.0)
-    return min(max(h, 0.0), 3000.0)
+    return h
+
+
+def camera_source(settings) -> str:
+    """The camera sensitivity to load: the ``camera_file`` CSV (absolute) when set, else the ``camera`` name."""
+    path = (settings.camera_file or "").strip()
+    if path:
+        return os.path.abspath(bpy.path.abspath(path))
+    return settings.camera
 
 
 def mixture_for(turbidity: float, height_m: float, camera: str):
     """``(weights (3, K), rates (3, K))`` of Gamma_c, cached per (T, h0, camera).
 
-    A K-point Gauss rule of each channel's spectral measure
+    ``camera``: a name or a CSV path (:func:`camera_source`; a CSV is keyed by
+    its modification time and size too, so an edited file is read again). A
+    K-point Gauss rule of each channel's spectral measure
     (:mod:`core.scattering.mixture`): microseconds per T, within 1e-5 of Eq. 3.
     """
-    key = (round(float(turbidity), 9), round(float(height_m), 6), camera)
+    stamp = None
+    if os.path.isfile(camera):
+        info = os.stat(camera)
+        stamp = (info.st_mtime_ns, info.st_size)
+    key = (round(float(turbidity), 9), round(float(height_m), 6), camera, stamp)
     hit = _mixture_cache.get(key)
     if hit is None:
         from ..core.scattering.mixture import gauss_mixture  # noqa: PLC0415
@@ -394,7 +414,7 @@ def update_node_group(scene) -> bool:
         return False
     st = scene.kasumi
     T = float(st.turbidity)
-    w, r = mixture_for(T, observer_height(scene), st.camera)
+    w, r = mixture_for(T, observer_height(scene), camera_source(st))
     inputs = gn.inputs
     inputs["Turbidity"].default_value = T
     for c in range(3):

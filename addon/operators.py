@@ -90,7 +90,11 @@ class KASUMI_OT_estimate_turbidity(bpy.types.Operator):
             self.report({"ERROR"}, f"{sky or 'no sky photo'}: choose an existing sky photo in the Kasumi panel")
             return {"CANCELLED"}
         diag = os.path.join(pipeline.cache_paths(scene)["dir"], "diagnostics.png") if st.write_diagnostics else None
-        kwargs = estimate_options_kwargs(st, diag)
+        try:
+            kwargs = estimate_options_kwargs(st, diag)
+        except KasumiError as exc:  # e.g. a malformed date or time in the panel
+            self.report({"ERROR"}, _one_line(exc))
+            return {"CANCELLED"}
         state = {"fraction": 0.0, "message": "starting", "result": None, "error": None}
 
         def work():

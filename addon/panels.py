@@ -80,6 +80,7 @@ def draw_atmosphere(layout, context) -> None:
 
         col.label(text=f"h0 = {observer_height(scene):.1f} m (camera)")
     layout.prop(st, "camera")
+    layout.prop(st, "camera_file")
     if st.status:
         layout.label(text=st.status, icon="INFO")
 

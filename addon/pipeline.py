@@ -15,8 +15,14 @@ codes.
 - :func:`refresh_airlight`: the per-pixel airlight map (Eq. 4) for the current T.
 - :func:`setup`: passes, maps and the compositor nodes, idempotent.
 - :func:`recomposite`: re-run only the compositor and write the result.
+- :func:`verify_image_file`: check that a file Blender wrote is complete
+  (Blender's own writes fail silently on a full disk).
 
-Public: the functions above and :func:`cache_paths`.
+Every file is written under a temporary name and renamed once complete and
+checked (:func:`partial_path`), so no half-written file ever carries a final
+name.
+
+Public: the functions above, :func:`cache_paths` and :func:`partial_path`.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ __all__ = [
     "setup",
     "recomposite",
     "configure_output",
+    "partial_path",
+    "verify_image_file",
 ]
 
 
@@ -109,9 +117,12 @@ def camera_view(scene, camera=None):
     return CameraView(**camera_view_dict(scene, camera))
 
 
-def estimate(scene, progress=None) -> dict:
+def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
     """Estimate T from ``scene.kasumi.sky_path``; on success store it in the scene.
 
+    ``overrides``: ``EstimateOptions`` fields that replace those made from
+    ``scene.kasumi`` (the batch script passes the options exactly as given,
+    e.g. ``--time`` as typed, not rebuilt from the panel's date/time/offset).
     Nothing in the scene changes when the core raises.
     """
     from ..core.estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
@@ -126,7 +137,9 @@ def estimate(scene, progress=None) -> dict:
     diag = None
     if st.write_diagnostics:
         diag = os.path.join(cache_paths(scene)["dir"], "diagnostics.png")
-    opts = EstimateOptions(**estimate_options_kwargs(st, diag))
+    kwargs = estimate_options_kwargs(st, diag)
+    kwargs.update(overrides or {})
+    opts = EstimateOptions(**kwargs)
     result = estimate_turbidity(sky, opts, progress=progress)
     T = result.get("turbidity")
     if T is None or not (1.0 <= float(T) <= 20.0):
@@ -169,10 +182,12 @@ def render_passes(scene) -> dict:
     import numpy as np  # noqa: PLC0415
 
     from ..core.compositing import load_render, prepare_distance  # noqa: PLC0415
-    from ..core.io.images import write_exr  # noqa: PLC0415
+    from ..core.io.images import write_bytes_atomic, write_exr  # noqa: PLC0415
 
     view = camera_view(scene)
     paths = cache_paths(scene)
+    tmp = partial_path(paths["render"])
+    _remove(tmp)
     for vl in scene.view_layers:
         vl.use_pass_z = True
     scene.render.film_transparent = True
@@ -187,45 +202,166 @@ def render_passes(scene) -> dict:
                 _set_attr(vl, "use", False, saved)
         _set_attr(r, "use_compositing", False, saved)
         _set_attr(r, "use_sequencer", False, saved)
-        _set_attr(r, "filepath", paths["render"], saved)
+        _set_attr(r, "filepath", tmp, saved)
         _set_attr(r, "use_file_extension", False, saved)
         if hasattr(r.image_settings, "media_type"):  # 5.0: multilayer is a media type
             _set_attr(r.image_settings, "media_type", "MULTI_LAYER_IMAGE", saved)
         _set_attr(r.image_settings, "file_format", "OPEN_EXR_MULTILAYER", saved)
         _set_attr(r.image_settings, "color_depth", "32", saved)
         _set_attr(r.image_settings, "exr_codec", "ZIP", saved)
-        bpy.ops.render.render(write_still=True, scene=scene.name)
+        _render_write(scene, tmp, paths["render"])
+        os.replace(tmp, paths["render"])
     finally:
-        # the media type first (5.0): it decides which file formats are valid
-        saved.sort(key=lambda item: item[1] != "media_type")
-        for obj, name, value in saved[:1] + list(reversed(saved[1:])):
-            try:
-                setattr(obj, name, value)
-            except (TypeError, AttributeError):
-                pass
-    if not os.path.isfile(paths["render"]):
-        raise KasumiEstimationError(f"the pass render did not write {paths['render']}")
-    planes, dpass, kind, _notes = load_render(paths["render"])
+        _restore(saved)
+        _remove(tmp)
+    planes, dpass, kind, _notes = load_render(paths["render"], max_pixels=RENDER_MAX_PIXELS)
     dist, _stats = prepare_distance(dpass, view, alpha=planes[3], kind=kind)
     # background rays are infinite; the compositor's float maths wants a
     # finite "very far" (exp(-r*s) is exactly 0 either way)
     dist = np.nan_to_num(dist, nan=1e30, posinf=1e30, neginf=0.0).astype(np.float32)
     write_exr(paths["distance"], {"R": dist, "G": dist, "B": dist})
-    view.to_json(paths["view"])
+    write_bytes_atomic(paths["view"], (view.to_json() + "\n").encode("utf-8"))
     return paths
+
+
+def _restore(saved) -> None:
+    """Put back the settings ``_set_attr`` changed (the media type first: on 5.0 it decides the valid formats)."""
+    saved = sorted(saved, key=lambda item: item[1] != "media_type")
+    for obj, name, value in saved[:1] + list(reversed(saved[1:])):
+        try:
+            setattr(obj, name, value)
+        except (TypeError, AttributeError):
+            pass
+
+
+def _remove(path: str) -> None:
+    try:
+        if os.path.lexists(path):
+            os.unlink(path)
+    except OSError:
+        pass
+
+
+def partial_path(path: str) -> str:
+    """The temporary name a file is written under before it is checked and renamed to ``path``."""
+    stem, ext = os.path.splitext(path)
+    return f"{stem}.kasumi-partial-{os.getpid()}{ext}"
+
+
+def _png_size(data: bytes):
+    """(width, height) of a complete PNG (every chunk's CRC checked, IEND last), else a reason."""
+    import struct  # noqa: PLC0415
+    import zlib  # noqa: PLC0415
+
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        return "no PNG signature"
+    pos, size = 8, None
+    while pos + 12 <= len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        if pos + 12 + n > len(data):
+            break
+        if zlib.crc32(data[pos + 4:pos + 8 + n]) != struct.unpack(">I", data[pos + 8 + n:pos + 12 + n])[0]:
+            return f"a corrupt {kind.decode('latin-1')} chunk"
+        if kind == b"IHDR":
+            size = struct.unpack(">II", data[pos + 8:pos + 16])
+        pos += 12 + n
+        if kind == b"IEND":
+            return ("data after the end" if pos != len(data) else size) if size else "no IHDR chunk"
+    return "truncated"
+
+
+RENDER_MAX_PIXELS = 2_000_000_000
+"""Pixel limit for reading back Blender's own renders (the largest ``--max-pixels``): a .blend's
+render size is its own business, not a photo's limit."""
+
+
+def _decoded_size(path: str, ext: str):
+    """(width, height) of a complete image file, or a reason why it is not one."""
+    if ext == ".exr":
+        from ..core.errors import KasumiInputError as Bad  # noqa: PLC0415
+        from ..core.io.images import read_exr_channels  # noqa: PLC0415
+
+        try:
+            h, w = next(iter(read_exr_channels(path, max_pixels=RENDER_MAX_PIXELS).values())).shape
+        except Bad:
+            return "not a readable OpenEXR"
+        return (w, h)
+    with open(path, "rb") as fh:
+        data = fh.read()
+    if ext == ".png":
+        return _png_size(data)
+    if not (data[:2] == b"\xff\xd8" and data.rstrip(b"\x00")[-2:] == b"\xff\xd9"):
+        return "truncated (no JPEG end marker)"
+    import cv2  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
+
+    arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    return "undecodable" if arr is None else (arr.shape[1], arr.shape[0])
+
+
+def _render_write(scene, path: str, final: str) -> None:
+    """``render.render(write_still=True)`` into ``path``, then :func:`verify_image_file`.
+
+    A write Blender does notice (e.g. the JPEG writer) raises RuntimeError
+    "Render error (No space left on device) cannot save: ..."; it becomes the
+    same one-line "cannot write" input error as a write it does not notice.
+    """
+    import re  # noqa: PLC0415
+
+    try:
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+    except RuntimeError as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        if not re.search(r"cannot save|cannot write|no space|write error", msg, re.I):
+            raise
+        why = re.search(r"\(([^)]+)\)", msg)
+        _remove(path)
+        raise KasumiInputError(f"cannot write {final}: {why.group(1) if why else msg.removeprefix('Error: ')} "
+                               "(disk full?)") from None
+    verify_image_file(path, final, _resolution(scene))
+
+
+def verify_image_file(path: str, final: str, size) -> None:
+    """Raise KasumiInputError unless ``path`` (to become ``final``) is a complete ``size`` = (w, h) image.
+
+    Blender's image writers report a failed write (a full disk) only in its
+    log: the file is left empty, truncated or unreadable and the render
+    "succeeds". So every file Blender writes for Kasumi is decoded (EXR),
+    checked chunk by chunk (PNG) or checked for its end marker and decoded
+    (JPEG) before it gets its final name.
+    """
+    if not os.path.isfile(path):
+        why = "Blender wrote no file"
+    else:
+        n = os.path.getsize(path)
+        got = _decoded_size(path, os.path.splitext(final)[1].lower()) if n else None
+        if isinstance(got, tuple) and tuple(got) == tuple(size):
+            return
+        if got is None:
+            why = "Blender wrote an empty file"
+        elif isinstance(got, tuple):
+            why = f"Blender wrote a {got[0]}x{got[1]} image instead of {size[0]}x{size[1]}"
+        else:
+            why = f"the {n}-byte file Blender wrote is {got}"
+    _remove(path)
+    raise KasumiInputError(f"cannot write {final}: {why} (disk full?)")
 
 
 _photo_cache: dict = {}
 
+max_pixels: int | None = None
+"""Pixel limit of the photos read here (None: the core's default,
+``core.options.MAX_PIXELS_DEFAULT``); addon/batch.py sets its ``--max-pixels``."""
+
 
 def _read_photo(path: str):
-    """(rgb, unusable) of a photo, cached by path and modification time."""
+    """(rgb, unusable) of a photo, cached by path, modification time, size and the pixel limit."""
     from ..core.io.images import read_image  # noqa: PLC0415
 
-    key = (path, os.path.getmtime(path), os.path.getsize(path))
+    key = (path, os.path.getmtime(path), os.path.getsize(path), max_pixels)
     hit = _photo_cache.get(path)
     if hit is None or hit[0] != key:
-        img = read_image(path)
+        img = read_image(path) if max_pixels is None else read_image(path, max_pixels=max_pixels)
         hit = (key, img.rgb, img.saturated | img.invalid)
         _photo_cache[path] = hit
     return hit[1], hit[2]
@@ -403,8 +539,9 @@ def recomposite(scene, out_path: str) -> dict:
     """Re-run only the compositor and write ``out_path``; returns the batch JSON fields.
 
     The compositor writes a temporary file next to ``out_path`` that replaces
-    it only once complete (no half-written or stale result on failure), and
-    the scene's own output settings are restored afterwards.
+    it only once complete and checked (:func:`verify_image_file`: no
+    half-written or stale result on failure, e.g. a full disk), and the
+    scene's own output settings are restored afterwards.
     """
     if node_group.find_group_node(scene) is None:
         raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
@@ -415,8 +552,7 @@ def recomposite(scene, out_path: str) -> dict:
         head, tail = os.path.split(out)
         out = os.path.join(head, re.sub(r"#+", lambda m: f"{scene.frame_current:0{len(m.group(0))}d}", tail))
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
-    stem, ext = os.path.splitext(out)
-    tmp = f"{stem}.kasumi-partial-{os.getpid()}{ext}"
+    tmp = partial_path(out)
     t0 = time.perf_counter()
     r = scene.render
     s = r.image_settings
@@ -432,11 +568,8 @@ def recomposite(scene, out_path: str) -> dict:
     for n in muted:
         n.mute = True
     try:
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
-        bpy.ops.render.render(write_still=True, scene=scene.name)
-        if not os.path.isfile(tmp):
-            raise KasumiEstimationError(f"the compositor did not write {out}")
+        _remove(tmp)
+        _render_write(scene, tmp, out)
         os.replace(tmp, out)
     finally:
         for n in muted:
@@ -446,6 +579,5 @@ def recomposite(scene, out_path: str) -> dict:
                 setattr(obj, name, value)
             except (TypeError, AttributeError):
                 pass
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
+        _remove(tmp)
     return {"turbidity": float(scene.kasumi.turbidity), "output": out, "seconds": time.perf_counter() - t0}

@@ -29,6 +29,8 @@ from bpy.props import (
     StringProperty,
 )
 
+from ..core import options as _options  # the option schema: stdlib only
+
 __all__ = [
     "KasumiSceneSettings",
     "CLASSES",
@@ -38,10 +40,49 @@ __all__ = [
     "DEFAULT_CAMERA",
 ]
 
-DEFAULT_CAMERA = "Canon EOS 5D"
-"""The paper's camera; the core's default sensitivity curves."""
+DEFAULT_CAMERA = _options.option("camera").default
+"""The paper's camera (Canon EOS 5D), the schema's default sensitivity curves: the
+first item of the dynamic camera menu, so its default."""
 
 _camera_items_cache: list = []
+
+
+PROJECTION_HELP = {
+    "equidistant": ("Equidistant", "r proportional to the zenith angle (most fisheye lenses)"),
+    "equisolid": ("Equisolid", "r proportional to sin(theta/2)"),
+    "orthographic": ("Orthographic", "r proportional to sin(theta)"),
+    "stereographic": ("Stereographic", "r proportional to tan(theta/2)"),
+    "equirectangular": ("Equirectangular", "A 2:1 panorama in Blender's Environment Texture layout"),
+    "perspective": ("Perspective", "An ordinary photo (focal length and sensor size)"),
+}
+"""Sidebar labels and tooltips of the schema's --projection words."""
+
+AIRLIGHT_HELP = {
+    "background": ("Background", "Clear-sky pixels of the background photo (Eq. 4)"),
+    "sky": ("Sky Photo", "The fisheye sky photo at the same azimuth (Eq. 4)"),
+    "color": ("Color", "A constant airlight color"),
+}
+"""Sidebar labels and tooltips of the schema's --airlight-from words."""
+
+
+def _choices(key: str, labels: dict) -> list:
+    """Enum items in the schema's order; a word without a label here still appears (title-cased)."""
+    opt = _options.option(key)
+    return [(w, *labels.get(w, (w.title(), opt.help))) for w in opt.choices]
+
+
+def _schema(key: str, default: bool = True) -> dict:
+    """Name, tooltip, default and limits of a property from the core's option schema.
+
+    Enum and string options keep their default in the schema: it is passed as
+    the property default too. :mod:`core.options` imports only the standard
+    library, so register() stays cheap.
+    """
+    kw = _options.blender_property_kwargs(key)
+    opt = _options.option(key)
+    if default and opt.kind in ("choice", "str") and opt.default is not None:
+        kw["default"] = opt.default
+    return kw
 
 
 def _camera_items(self, context):
@@ -86,41 +127,30 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     """Everything Kasumi needs for one scene."""
 
     # --- sky photo ---------------------------------------------------------
+    # Limits, defaults and tooltips of every option come from the core's option
+    # schema (core/options.py), the same one the CLI and the batch script use.
     sky_path: StringProperty(
         name="Sky Photo", subtype="FILE_PATH",
         description="Upward fisheye photo of the sky (EXR, HDR, PNG, JPEG, TIFF)",
     )
-    projection: EnumProperty(
-        name="Projection",
-        items=[
-            ("equidistant", "Equidistant", "r proportional to the zenith angle (most fisheye lenses)"),
-            ("equisolid", "Equisolid", "r proportional to sin(theta/2)"),
-            ("orthographic", "Orthographic", "r proportional to sin(theta)"),
-            ("stereographic", "Stereographic", "r proportional to tan(theta/2)"),
-        ],
-        default="equidistant",
-    )
-    fov_deg: FloatProperty(name="Field of View", default=180.0, min=10.0, max=360.0,
-                           description="Full field of view of the fisheye lens, degrees")
+    projection: EnumProperty(items=_choices("projection", PROJECTION_HELP), **_schema("projection"))
+    fov_deg: FloatProperty(**_schema("fov_deg"))
     auto_circle: BoolProperty(name="Detect Image Circle", default=True,
                               description="Find the image circle automatically")
-    center: FloatVectorProperty(name="Centre", size=2, default=(0.0, 0.0),
-                                description="Image-circle centre in pixels (OpenCV: top-left pixel centre is 0, 0)")
-    radius: FloatProperty(name="Radius", default=0.0, min=0.0,
-                          description="Image radius of the field-of-view edge, pixels")
-    north_offset_deg: FloatProperty(name="North Offset", default=0.0, min=-360.0, max=360.0,
-                                    description="Rotation of north clockwise on screen from image-up, degrees")
-    mirror: BoolProperty(name="Mirror", default=False, description="Swap east and west")
+    center: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("center"))
+    radius: FloatProperty(default=512.0, **_schema("radius"))
+    north_offset_deg: FloatProperty(**_schema("north_offset_deg"))
+    mirror: BoolProperty(**_schema("mirror"))
     decode: EnumProperty(
         name="Decode",
         items=[("SRGB", "sRGB", "Decode 8/16-bit images with the sRGB curve"),
                ("GAMMA", "Gamma", "Decode with a plain gamma"),
                ("LINEAR", "Linear", "The pixel values are already linear")],
         default="SRGB",
+        description="How 8/16-bit photos are turned into linear light",
     )
-    gamma: FloatProperty(name="Gamma", default=2.2, min=0.1, max=5.0)
-    colourspace: StringProperty(name="Colourspace", default="sRGB",
-                                description="RGB colourspace of the sky photo (luminance primaries)")
+    gamma: FloatProperty(default=2.2, **_schema("gamma"))
+    colourspace: StringProperty(**_schema("colourspace"))
 
     # --- sun ---------------------------------------------------------------
     sun_mode: EnumProperty(
@@ -130,23 +160,22 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
                ("MANUAL", "Manual", "Sun zenith angle and azimuth"),
                ("PIXEL", "Pixel", "The sun's pixel in the photo")],
         default="IMAGE",
+        description="Where the sun position comes from",
     )
-    sun_zenith_deg: FloatProperty(name="Sun Zenith", default=45.0, min=0.0, max=90.0)
-    sun_azimuth_deg: FloatProperty(name="Sun Azimuth", default=180.0, min=-360.0, max=360.0,
-                                   description="From north towards east, degrees")
-    sun_pixel: FloatVectorProperty(name="Sun Pixel", size=2, default=(0.0, 0.0))
-    latitude: FloatProperty(name="Latitude", default=34.47, min=-90.0, max=90.0)
-    longitude: FloatProperty(name="Longitude", default=135.82, min=-180.0, max=180.0)
-    date: StringProperty(name="Date", default="2026-05-01", description="YYYY-MM-DD")
-    time: StringProperty(name="Time", default="12:00:00", description="Local time HH:MM[:SS]")
+    sun_zenith_deg: FloatProperty(default=45.0, **_schema("sun_zenith_deg"))
+    sun_azimuth_deg: FloatProperty(default=180.0, **_schema("sun_azimuth_deg"))
+    sun_pixel: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("sun_pixel"))
+    latitude: FloatProperty(default=34.47, **_schema("latitude"))
+    longitude: FloatProperty(default=135.82, **_schema("longitude"))
+    date: StringProperty(name="Date", default="2026-05-01", description="Date of the sky photo, YYYY-MM-DD")
+    time: StringProperty(name="Time", default="12:00:00", description="Local time of the sky photo, HH:MM[:SS]")
     utc_offset_h: FloatProperty(name="UTC Offset", default=9.0, min=-14.0, max=14.0,
                                 description="Time zone of the time above, hours east of UTC")
-    site_elevation_m: FloatProperty(name="Site Elevation", default=0.0, min=-500.0, max=9000.0)
+    site_elevation_m: FloatProperty(**_schema("elevation_m"))
 
     # --- estimation --------------------------------------------------------
-    samples: IntProperty(name="Samples", default=0, min=0, max=100000,
-                         description="Sample points on the sky (0: the core's default)")
-    seed: IntProperty(name="Seed", default=0, min=0)
+    samples: IntProperty(**_schema("samples"))
+    seed: IntProperty(**_schema("seed"))
     write_diagnostics: BoolProperty(name="Diagnostics Image", default=True,
                                     description="Write the diagnostics PNG when estimating")
 
@@ -154,33 +183,27 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     height_from_camera: BoolProperty(name="Height from Camera", default=True,
                                      description="Use the scene camera's world height as h0",
                                      update=_on_atmosphere_changed)
-    # plain metres, no unit="LENGTH": Blender would show and parse that in the
+    # plain meters, no unit="LENGTH": Blender would show and parse that in the
     # scene's unit scale (scale_length 0.01: "40 m" stored as 4000)
-    height_m: FloatProperty(name="Observer Height (m)", default=0.0, min=0.0, max=3000.0,
-                            description="Observer height h0 above sea level, metres (whatever the scene's unit scale)",
-                            update=_on_atmosphere_changed)
-    camera: EnumProperty(name="Camera Sensitivity", items=_camera_items, update=_on_atmosphere_changed)
+    height_m: FloatProperty(update=_on_atmosphere_changed, **_schema("height_m"))
+    # dynamic items: no default allowed; the first item is the schema's default camera
+    camera: EnumProperty(items=_camera_items, update=_on_atmosphere_changed, **_schema("camera", default=False))
+    camera_file: StringProperty(name="Sensitivity CSV", subtype="FILE_PATH", update=_on_atmosphere_changed,
+                                description="A CSV of camera spectral sensitivities (wavelength_nm,r,g,b); when "
+                                            "set, it is used instead of Camera Sensitivity")
 
     # --- compositing -------------------------------------------------------
     background_path: StringProperty(name="Background Photo", subtype="FILE_PATH",
                                     description="Photo the render is composited over")
-    airlight_from: EnumProperty(
-        name="Airlight",
-        items=[("background", "Background", "Clear-sky pixels of the background photo (Eq. 4)"),
-               ("sky", "Sky Photo", "The fisheye sky photo at the same azimuth (Eq. 4)"),
-               ("color", "Colour", "A constant airlight colour")],
-        default="color",
-        update=_on_atmosphere_changed,
-    )
-    airlight_color: FloatVectorProperty(name="Airlight Colour", subtype="COLOR", size=3, min=0.0,
-                                        default=(0.7, 0.75, 0.85), update=_on_atmosphere_changed)
+    airlight_from: EnumProperty(items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_atmosphere_changed,
+                                **_schema("airlight_from"))
+    airlight_color: FloatVectorProperty(size=3, default=(0.7, 0.75, 0.85), update=_on_atmosphere_changed,
+                                        soft_max=1.0, **_schema("airlight_color"))
     cache_dir: StringProperty(name="Cache", subtype="DIR_PATH", default="//kasumi_cache/",
                               description="Folder for the cached render passes and maps")
 
     # --- turbidity and the last estimate -----------------------------------
-    turbidity: FloatProperty(name="Turbidity", default=3.0, min=1.0, max=20.0, precision=3,
-                             description="Atmospheric turbidity T (2 clear, 7 hazy, 20 foggy)",
-                             update=_on_atmosphere_changed)
+    turbidity: FloatProperty(precision=3, update=_on_atmosphere_changed, **_schema("turbidity"))
     turbidity_sigma: FloatProperty(name="Uncertainty", default=0.0, min=0.0, precision=3)
     inlier_fraction: FloatProperty(name="Inliers", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
     sun_source: StringProperty(name="Sun Source", default="")
@@ -188,6 +211,35 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     diagnostics_path: StringProperty(name="Diagnostics", subtype="FILE_PATH", default="")
     status: StringProperty(name="Status", default="")
 
+
+def _generated_property(opt):
+    """A property for a schema option the class above does not define by hand (same limits and tooltip)."""
+    kw = _schema(opt.key)
+    if opt.kind in ("float", "int") and "default" not in kw:
+        kw["default"] = min(max(0, opt.lo), opt.hi)
+    makers = {
+        "float": lambda: FloatProperty(**kw),
+        "int": lambda: IntProperty(**kw),
+        "bool": lambda: BoolProperty(**kw),
+        "choice": lambda: EnumProperty(items=_choices(opt.key, {}), **kw),
+        "str": lambda: StringProperty(**kw),
+        "path": lambda: StringProperty(subtype="FILE_PATH", **kw),
+        "pair": lambda: FloatVectorProperty(size=2, **kw),
+        "rgb": lambda: FloatVectorProperty(size=3, **kw),
+        "floats": lambda: FloatVectorProperty(size=3, **kw),
+    }
+    return makers[opt.kind]()
+
+
+def _complete_from_schema(cls) -> None:
+    """Give ``cls`` a property for every sidebar option of the schema it lacks, so none is missing."""
+    for opt in _options.options_for("sidebar"):
+        name = opt.prop or opt.key
+        if name not in cls.__annotations__:
+            cls.__annotations__[name] = _generated_property(opt)
+
+
+_complete_from_schema(KasumiSceneSettings)
 
 CLASSES = (KasumiSceneSettings,)
 
@@ -230,21 +282,13 @@ def estimate_options_kwargs(settings, diagnostics: str | None = None) -> dict:
     elif mode == "GEO":
         kw["latitude"] = float(settings.latitude)
         kw["longitude"] = float(settings.longitude)
-        kw["time"] = iso_time(settings.date, settings.time, settings.utc_offset_h)
+        from ..core.options import compose_iso_time  # noqa: PLC0415  (validates: exit-2 style error)
+
+        kw["time"] = compose_iso_time(settings.date, settings.time, settings.utc_offset_h)
         kw["elevation_m"] = float(settings.site_elevation_m)
-    if settings.samples > 0:
+    if settings.samples >= 50:  # a .blend of 0.1.0 may hold 0 ("the core's default")
         kw["samples"] = int(settings.samples)
     kw["seed"] = int(settings.seed)
     if diagnostics:
         kw["diagnostics"] = diagnostics
     return kw
-
-
-def iso_time(date: str, time: str, utc_offset_h: float) -> str:
-    """``YYYY-MM-DDTHH:MM:SS+HH:MM`` from the panel's date, time and UTC offset."""
-    t = time.strip()
-    if t.count(":") == 1:
-        t += ":00"
-    sign = "+" if utc_offset_h >= 0 else "-"
-    minutes = int(round(abs(utc_offset_h) * 60))
-    return f"{date.strip()}T{t}{sign}{minutes // 60:02d}:{minutes % 60:02d}"

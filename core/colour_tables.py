@@ -6,6 +6,9 @@ The few colour-science numbers the core uses, as plain data, so that the
 core runs on numpy alone inside Blender: the extension does not bundle
 colour-science (nor scipy, which colour-science imports eagerly).
 
+- :func:`import_colour`: colour-science, imported with its "Matplotlib related
+  API features are not available" warning silenced (the one place the core
+  imports ``colour``; only Kasumi's own lines belong on stderr).
 - :func:`generate_tables`: read them from colour-science (imports ``colour``).
 - :func:`write_tables`: write them to a JSON file, atomically (the extension
   build calls it).
@@ -50,6 +53,7 @@ import re
 import sys
 import tempfile
 import unicodedata
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +64,7 @@ __all__ = [
     "TABLES_ENV",
     "DEFAULT_PATH",
     "FORMAT",
+    "import_colour",
     "generate_tables",
     "write_tables",
     "tables",
@@ -76,6 +81,30 @@ FORMAT = 1
 """Version of the file layout."""
 
 
+def import_colour():
+    """The ``colour`` (colour-science) module, imported without its Matplotlib warning.
+
+    Without Matplotlib, importing colour-science prints a three-line
+    ``ColourUsageWarning`` ("Matplotlib" related API features are not
+    available) on stderr; Kasumi does not plot with colour-science, so the
+    warning is filtered while importing (other warnings pass).
+
+    Raises
+    ------
+    ImportError
+        When colour-science is not installed.
+
+    Examples
+    --------
+    >>> import_colour().__name__
+    'colour'
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r'.*"?Matplotlib"? related API features are not available')
+        import colour  # noqa: PLC0415  (heavy, imports scipy; never inside Blender)
+    return colour
+
+
 def generate_tables() -> dict:
     """The tables, read from colour-science (plain lists, ready for JSON).
 
@@ -90,8 +119,7 @@ def generate_tables() -> dict:
     >>> t["format"], len(t["rgb_to_xyz"]["sRGB"]), "Nikon 5100 (NPL)" in t["cameras"]
     (1, 3, True)
     """
-    import colour  # noqa: PLC0415  (heavy, imports scipy; never inside Blender)
-
+    colour = import_colour()
     matrices = {
         str(name): np.asarray(colour.RGB_COLOURSPACES[name].matrix_RGB_to_XYZ, dtype=np.float64).tolist()
         for name in colour.RGB_COLOURSPACES.keys()

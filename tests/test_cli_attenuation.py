@@ -58,8 +58,8 @@ def test_human_summary(capsys):
 @pytest.mark.parametrize(
     "args, match",
     [
-        (["--turbidity", "0.5", "--distance", "10"], "outside the model's range"),
-        (["--turbidity", "21", "--distance", "10"], "outside the model's range"),
+        (["--turbidity", "0.5", "--distance", "10"], "--turbidity 0.5: expected a value in [1, 20]"),
+        (["--turbidity", "21", "--distance", "10"], "--turbidity 21: expected a value in [1, 20]"),
         (["--turbidity", "nan", "--distance", "10"], "turbidity"),
         (["--turbidity", "3", "--distance", "-1"], ">= 0"),
         (["--turbidity", "3", "--distance", "nan"], ">= 0"),

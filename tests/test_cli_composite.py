@@ -160,12 +160,16 @@ def test_no_sky_is_exit_3(capsys, scene):
 @pytest.mark.parametrize(
     "mutate, match",
     [
-        (lambda s: ["--turbidity", "0.5"], "outside the model's range"),
+        (lambda s: ["--turbidity", "0.5"], "--turbidity 0.5: expected a value in [1, 20]"),
         (lambda s: ["--render", s["dir"] / "missing.exr"], "no such file"),
         (lambda s: ["--out", s["bg"]], "refusing to overwrite"),
         (lambda s: ["--out", s["render"]], "refusing to overwrite"),
         (lambda s: ["--out", s["dir"] / "o.jpg"], "unsupported output"),
-        (lambda s: ["--out", s["dir"] / "nodir" / "o.png"], "does not exist"),
+        (lambda s: ["--out", s["bg"] / "o.png"], "is a file, not a folder"),
+        (lambda s: ["--airlight-from", "color", "--airlight-color", "1e300", "1", "1"],
+         "--airlight-color 1e300: expected a value in [0, 1e+06]"),
+        (lambda s: ["--airlight-color", "nan", "0", "0"], "--airlight-color nan: expected a value in [0, 1e+06]"),
+        (lambda s: ["--airlight-color", "1", "-1", "0"], "--airlight-color -1: expected a value in [0, 1e+06]"),
         (lambda s: ["--camera", "Kodak"], "unknown camera"),
         (lambda s: ["--airlight-from", "color"], "--airlight-color"),
         (lambda s: ["--airlight-from", "sky"], "--sky"),

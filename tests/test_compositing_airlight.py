@@ -133,8 +133,11 @@ def test_colour_source_and_errors():
     assert np.allclose(c, [0.5, 0.6, 0.7]) and info["gradient"] is False
     with pytest.raises(KasumiInputError, match="airlight-color"):
         airlight_map(v, 5.0, source="color")
-    with pytest.raises(KasumiInputError, match="three finite"):
-        airlight_map(v, 5.0, source="color", color=(1, -1, 1))
+    for bad in ((1, -1, 1), (1e300, 1, 1), (float("nan"), 0, 0), (float("inf"), 0, 0), (2e6, 0, 0)):
+        with pytest.raises(KasumiInputError, match=r"--airlight-color \S+: expected a value in \[0, 1e\+06\]"):
+            airlight_map(v, 5.0, source="color", color=bad)
+    with pytest.raises(KasumiInputError, match="needs 3 numbers"):
+        airlight_map(v, 5.0, source="color", color=(1, 1))
     with pytest.raises(KasumiInputError, match="airlight-from"):
         airlight_map(v, 5.0, source="moon")
     with pytest.raises(KasumiInputError, match="--sky"):

@@ -67,18 +67,23 @@ def test_stanford_sun_detected_in_image(tmp_path):
 
 
 def test_stanford_geo_time_reports_disagreement(tmp_path):
-    """Place and time (PDT per the metadata) plus a detected sun: the
-    disagreement (the camera's unknown north offset) is reported."""
+    """Place and time (PDT per the metadata) plus the visible saturated sun: with
+    north offset 0 (the camera is rotated about 14 deg) the given sun is 14.7 deg
+    from the disc and refused (exit 3) naming --north-offset; with the rotation
+    the disagreement (a few degrees at most) is reported."""
     path, meta = photo("stanford")
     loc = meta["location_approx"]
     opts = EstimateOptions(latitude=loc["lat"], longitude=loc["lon"], time="2017-05-20T08:00:00-07:00")
     img = read_image(path)
     cam, _ = resolve_camera(img, opts)
+    with pytest.raises(KasumiEstimationError, match=r"is 1\d\.\d deg from the saturated sun disc.*--north-offset"):
+        resolve_sun(img, cam, opts, [])
+    opts.north_offset_deg = 15.0
+    cam, _ = resolve_camera(img, opts)
     zen, _az, source, extras = resolve_sun(img, cam, opts, [])
     assert source == "geo"
     assert math.degrees(zen) == pytest.approx(90 - 22.7, abs=0.5)  # metadata: NOAA elevation 22.7 deg
-    # north offset 0 although the camera is rotated about 14 deg: a few degrees apart
-    assert 0.5 < extras["sun_disagreement_deg"] < 30
+    assert 0.2 < extras["sun_disagreement_deg"] < 2.0
     try:
         r = estimate_turbidity(path, opts)
     except KasumiEstimationError:

@@ -140,8 +140,9 @@ def test_write_refuses_to_overwrite_input_and_is_atomic(tmp_path):
     with pytest.raises(KasumiInputError, match="overwrite"):
         io.write_image(src, np.ones((16, 16, 3), np.float32), inputs=[src])
     assert src.read_bytes() == before
-    with pytest.raises(KasumiInputError, match="does not exist"):
-        io.write_image(tmp_path / "nope" / "x.png", np.ones((16, 16, 3), np.float32))
+    # missing folders are created (the output policy of the CLI and the batch script)
+    made = io.write_image(tmp_path / "nope" / "deeper" / "x.png", np.ones((16, 16, 3), np.float32))
+    assert made.is_file() and io.read_image(made).shape == (16, 16)
     out = io.write_image(tmp_path / "o.exr", np.ones((16, 16, 4), np.float32), inputs=[src])
     assert out.exists()
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".part") or ".part." in f]

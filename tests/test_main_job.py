@@ -67,7 +67,8 @@ def test_outputs_exist(demo):
     import re
 
     log = (out / "cache" / "render.log").read_text(errors="replace")
-    assert len(re.findall(r"Saved: '[^']*passes\.exr'", log)) == 1, "Cycles rendered more than once"
+    # (the batch script writes atomically: Blender saves "<name>.kasumi-partial-<pid>.exr", then it is renamed)
+    assert len(re.findall(r"Saved: '[^']*passes(\.kasumi-partial-\d+)?\.exr'", log)) == 1, "Cycles rendered more than once"
     assert len(re.findall(r"Saved: '[^']*composite_T[^']*\.exr'", log)) == 3
     assert set(s["stage_seconds"]) >= {"scene", "skies", "background", "estimate", "render", "composite", "figure"}
     import cv2

@@ -89,11 +89,18 @@ RUNTIME_PACKAGES = {
     # bundled distribution: the pin it takes its version from
     "opencv-python-headless": "opencv-contrib-python-headless",
     "OpenEXR": "OpenEXR",
+    "rawpy": "rawpy",
+    "lensfunpy": "lensfunpy",
 }
 """What the extension bundles (each depends only on numpy, which Blender ships).
 OpenCV: the main-modules wheel of the same OpenCV release as the pinned contrib
 wheel; Kasumi uses no contrib module (the clean-room tests run the whole
-estimate on it), and it is about 6-10 MB smaller per platform."""
+estimate on it), and it is about 6-10 MB smaller per platform. rawpy (LibRaw)
+decodes camera RAW files, lensfunpy carries lens profiles."""
+
+OPTIONAL_PACKAGES = frozenset({"rawpy", "lensfunpy"})
+"""Bundled where PyPI has a wheel for the platform; elsewhere the feature says
+in one line that it needs the package (rawpy 0.28 has no macOS-Intel wheel)."""
 
 DEV_ONLY = ("core/bench", "addon/bench_recomposite.py", "addon/devload.py")
 """Repository paths that never ship: benchmarks and the developer loader."""
@@ -164,12 +171,12 @@ def _cached(cache: Path, name: str, version: str, python: str) -> list[Path]:
     return hits
 
 
-def _download(cache: Path, platform: str, pkg: str, version: str, python: str) -> None:
+def _download(cache: Path, platform: str, pkg: str, version: str, python: str, optional: bool = False) -> None:
     cmd = [sys.executable, "-m", "pip", "download", "--disable-pip-version-check", "-q", "--no-deps",
            "--only-binary=:all:", f"--python-version={python}", "--implementation=cp", "--dest", str(cache)]
     cmd += [f"--platform={tag}" for tag in PLATFORM_TAGS[platform]] + [f"{pkg}=={version}"]
     print(f"  downloading {pkg}=={version} for {platform}, Python {python}", file=sys.stderr, flush=True)
-    if subprocess.run(cmd).returncode != 0:
+    if subprocess.run(cmd, stderr=subprocess.DEVNULL if optional else None).returncode != 0 and not optional:
         raise SystemExit(f"error: pip could not download {pkg}=={version} for {platform} and Python {python} "
                          f"(tags {', '.join(PLATFORM_TAGS[platform])}); see pip's message above")
 
@@ -185,14 +192,16 @@ def fetch_wheels(line: Line, platform: str, cache_root: Path, offline: bool = Fa
         if version is None:
             raise SystemExit(f"error: {pinned} has no pin in requirements/{line.pins}")
         hit = _cached(cache, pkg, version, line.python)
-        if not hit:
-            if offline:
-                raise SystemExit(f"error: {pkg}=={version} for {platform} / Python {line.python} is not in {cache} "
-                                 "(drop --offline)")
-            _download(cache, platform, pkg, version, line.python)
+        if not hit and not offline:
+            _download(cache, platform, pkg, version, line.python, optional=pkg in OPTIONAL_PACKAGES)
             hit = _cached(cache, pkg, version, line.python)
-            if not hit:
-                raise SystemExit(f"error: pip did not leave a {pkg}=={version} wheel for Python {line.python} in {cache}")
+        if not hit and pkg in OPTIONAL_PACKAGES:
+            print(f"  note: no {pkg}=={version} wheel for {platform} / Python {line.python}; "
+                  "the zip goes without it", file=sys.stderr, flush=True)
+            continue
+        if not hit:
+            where = f"in {cache} (drop --offline)" if offline else f"left by pip in {cache}"
+            raise SystemExit(f"error: no {pkg}=={version} wheel for {platform} / Python {line.python} {where}")
         wheels.append(sorted(hit)[-1])
     return wheels
 
@@ -253,9 +262,10 @@ def zip_report(path: Path, line: Line) -> dict:
             parts[key] = parts.get(key, 0) + info.compress_size
     top = sorted(parts.items(), key=lambda kv: -kv[1])
     accepts = f">= {line.blender_min}" + (f", < {line.blender_max}" if line.blender_max else "")
+    without = sorted(p for p in OPTIONAL_PACKAGES if _norm(p) not in {_norm(k) for k in parts})
     return {"zip": str(path), "size_mb": round(path.stat().st_size / 1e6, 2), "line": line.name,
             "python": line.python, "blender": accepts, "blenders": line.blenders,
-            "parts_mb": {k: round(v / 1e6, 2) for k, v in top}}
+            "parts_mb": {k: round(v / 1e6, 2) for k, v in top}, "without": without}
 
 
 def build_line(line: Line, platforms: list[str], output_dir: Path, cache_dir: Path, offline: bool) -> list[dict]:
@@ -284,7 +294,8 @@ def build_line(line: Line, platforms: list[str], output_dir: Path, cache_dir: Pa
 
 def _print_report(r: dict) -> None:
     parts = ", ".join(f"{k} {v:.1f}" for k, v in list(r["parts_mb"].items())[:4])
-    print(f"built {r['zip']} ({r['size_mb']:.1f} MB; {parts} MB) for {r['blenders']} "
+    without = f"; without {', '.join(r['without'])} (no wheel)" if r["without"] else ""
+    print(f"built {r['zip']} ({r['size_mb']:.1f} MB; {parts} MB{without}) for {r['blenders']} "
           f"[blender {r['blender']}, Python {r['python']}]", flush=True)
 
 

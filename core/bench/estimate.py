@@ -14,8 +14,12 @@ against the turbidity error. Writes ``bench_estimate.csv`` and
 - :func:`run_benchmark`: the sweep (returns a dict).
 - :func:`synthetic_clouds`: the cloud layer used (thresholded fractal noise).
 
-The baseline is the default configuration (600 samples, 1000 iterations),
+The baseline is the default configuration (2000 samples, 1000 iterations),
 measured in the same run.
+
+:func:`single_estimates`: one estimate per file, decode included, against
+OpenCV's plain full decode (``cv2.imread``) of the same file in the same run,
+on the real photos that ship (sample_scenes/sky_photos) and the bpy HDRIs.
 """
 
 from __future__ import annotations
@@ -28,9 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["add_parser", "run_benchmark", "synthetic_clouds", "DEFAULT_SAMPLES", "DEFAULT_EFFORTS"]
+__all__ = ["add_parser", "run_benchmark", "single_estimates", "shipped_photos", "synthetic_clouds", "DEFAULT_SAMPLES",
+           "DEFAULT_EFFORTS"]
 
-DEFAULT_SAMPLES = (150, 300, 600, 1200, 2400)
+DEFAULT_SAMPLES = (150, 300, 600, 1200, 2000)
 """Sample counts swept."""
 
 DEFAULT_EFFORTS = (8, 32, 1000)
@@ -77,11 +82,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("--given-circle", action="store_true", help="pass --center/--radius instead of detecting the circle")
     p.add_argument("--out", default="out/bench", help="folder for the CSV and PNG (default out/bench)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--photos", nargs="*", default=None, metavar="PHOTO",
+                   help="also time one estimate (decode included) of each photo against cv2.imread of it "
+                        "(default: the shipped real photos and bpy's HDRIs; give none to skip)")
     p.set_defaults(func=_run, summary=_summary)
 
 
 def _run(args):
-    return run_benchmark(
+    r = run_benchmark(
         size=args.size,
         samples=args.samples,
         efforts=args.efforts,
@@ -91,6 +99,71 @@ def _run(args):
         given_circle=args.given_circle,
         out=args.out,
     )
+    photos = shipped_photos() if args.photos is None else [(p, {}) for p in args.photos]
+    r["single_estimates"] = single_estimates(photos, repeats=args.repeats)
+    return r
+
+
+def shipped_photos() -> list:
+    """(path, EstimateOptions keywords) of the real captures: the sky photos that ship (with the
+    sun pixel their metadata gives, else detected) and bpy's sunrise/sunset HDRIs when installed."""
+    import json  # noqa: PLC0415
+
+    root = Path(__file__).resolve().parents[2]
+    out = []
+    meta = root / "sample_scenes" / "sky_photos" / "metadata.json"
+    if meta.exists():
+        for m in json.loads(meta.read_text()).get("images", []):
+            kw = {"sun_pixel": tuple(m["sun_pixel"])} if m.get("sun_pixel") else {}
+            out.append((meta.parent / m["file"], kw))
+    try:
+        import bpy  # noqa: F401,PLC0415 - only to find its data files
+    except ImportError:
+        return out
+    import importlib.util  # noqa: PLC0415
+
+    spec = importlib.util.find_spec("bpy")
+    base = Path(spec.origin).parent if spec and spec.origin else None
+    for name in ("sunrise", "sunset"):
+        for p in sorted(base.glob(f"*/datafiles/studiolights/world/{name}.exr")) if base else []:
+            out.append((p, {"projection": "equirectangular"}))
+            break
+    return out
+
+
+def _time(fn, repeats):
+    ts = []
+    for _ in range(max(1, repeats)):
+        t = time.perf_counter()
+        v = fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts), v
+
+
+def single_estimates(photos, repeats: int = 3) -> list:
+    """For each (path, options keywords): the median time of one full estimate (decode included)
+    and of ``cv2.imread(path, IMREAD_UNCHANGED)``, measured alternately in the same run."""
+    import os  # noqa: PLC0415
+
+    os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
+    import cv2  # noqa: PLC0415
+
+    from ..errors import KasumiEstimationError  # noqa: PLC0415
+    from ..estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
+
+    rows = []
+    for path, kw in photos:
+        path = str(path)
+        try:
+            t_est, r = _time(lambda: estimate_turbidity(path, EstimateOptions(**kw)), repeats)
+            res = {"turbidity": r["turbidity"], "sigma": r["turbidity_sigma"], "inlier_fraction": r["inlier_fraction"],
+                   "ransac_iterations": r["ransac_iterations"], "decode_s": r["decode_seconds"]}
+        except KasumiEstimationError as exc:
+            t_est, res = float("nan"), {"refused": str(exc)}
+        t_cv, img = _time(lambda: cv2.imread(path, cv2.IMREAD_UNCHANGED), repeats)
+        rows.append({"path": path, "estimate_s": t_est, "imread_s": t_cv if img is not None else float("nan"),
+                     "ratio": t_est / t_cv if img is not None and t_cv > 0 else float("nan"), **res})
+    return rows
 
 
 def _time_decode(rgb, repeats):
@@ -188,7 +261,7 @@ def run_benchmark(
                     "median_abs_dT": statistics.median(errs) if errs else float("nan"),
                     "max_abs_dT": max(errs) if errs else float("nan"),
                     "failures": fails,
-                    "baseline": int(n) == 600 and int(eff) == 1000,
+                    "baseline": int(n) == 2000 and int(eff) == 1000,
                 }
             )
     csv = outdir / "bench_estimate.csv"
@@ -279,4 +352,10 @@ def _summary(r: dict) -> str:
             f"{row['median_abs_dT']:>12.5f} {row['max_abs_dT']:>9.5f} {row['failures']:>5}{mark}"
         )
     lines.append(f"csv: {r['csv']}  plot: {r['png']}")
+    if r.get("single_estimates"):
+        lines.append("one estimate, decode included, against cv2.imread of the same file (same run):")
+        for row in r["single_estimates"]:
+            what = (f"T {row['turbidity']:.2f} +- {row['sigma']:.2f}" if "turbidity" in row else "refused")
+            lines.append(f"  {Path(row['path']).name:<40} estimate {1000 * row['estimate_s']:7.1f} ms  imread "
+                         f"{1000 * row['imread_s']:6.1f} ms  x{row['ratio']:5.1f}  {what}")
     return "\n".join(lines)

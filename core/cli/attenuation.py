@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from ..options import add_arguments
 from .main import number
 
 __all__ = ["add_parser", "run", "summary"]
@@ -28,10 +29,8 @@ def add_parser(subparsers) -> None:
             "Koschmieder's visibility. Exit 2: bad input."
         ),
     )
-    p.add_argument("--turbidity", type=number, required=True, metavar="T", help="turbidity in [1, 20]")
+    add_arguments(p, "attenuation", overrides={"turbidity": {"required": True}})
     p.add_argument("--distance", type=number, required=True, metavar="METRES", help="path length s (>= 0; inf allowed)")
-    p.add_argument("--height", type=number, default=0.0, metavar="METRES", help="observer height h0 (default 0)")
-    p.add_argument("--camera", default=None, metavar="NAME|CSV", help="camera sensitivities (default 'Canon EOS 5D')")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run, summary=summary)
 
@@ -49,7 +48,7 @@ def run(args) -> dict:
     )
 
     t = check_turbidity(args.turbidity)
-    h = check_height(args.height)
+    h = check_height(0.0 if args.height_m is None else args.height_m)
     s = float(args.distance)
     if math.isnan(s) or s < 0:
         raise KasumiInputError(f"--distance {args.distance}: expected a distance >= 0 metres (inf for the sky)")

@@ -7,6 +7,10 @@
   JSON summary.
 - :func:`summary`: one human-readable line.
 
+The summary's ``warnings`` (what was wrong with the render and what was done
+about it) are written to stderr by :func:`core.cli.main.main`, one ``kasumi composite: warning: ...``
+line each, with or without ``--json``.
+
 Exit codes: 0 success, 2 bad input, 3 impossible (e.g. no clear sky for the
 airlight).
 """
@@ -15,7 +19,7 @@ from __future__ import annotations
 
 import json
 
-from .main import number
+from ..options import add_arguments
 
 __all__ = ["add_parser", "run", "summary"]
 
@@ -33,17 +37,12 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--render", required=True, metavar="RENDER.exr", help="premultiplied RGBA render with Depth/Mist")
     p.add_argument("--background", required=True, metavar="PHOTO", help="background photo (PNG/JPEG/TIFF/EXR)")
-    p.add_argument("--turbidity", type=number, required=True, metavar="T", help="turbidity in [1, 20]")
-    p.add_argument("--height", type=number, default=0.0, metavar="M", help="observer height h0 in metres (default 0)")
-    p.add_argument("--camera", default=None, metavar="NAME|CSV", help="camera sensitivities (default 'Canon EOS 5D')")
     p.add_argument("--view", default=None, metavar="CAMERA.json", help="Blender camera JSON (recommended)")
     p.add_argument("--depth", default=None, metavar="DEPTH.exr", help="planar depth EXR for a plain RGBA render")
-    p.add_argument(
-        "--airlight-from",
-        default=None,
-        choices=("background", "sky", "color"),
-        help="airlight source (default: color with --airlight-color, sky with --sky, else background)",
-    )
+    add_arguments(p, "composite", overrides={
+        "turbidity": {"required": True},
+        "airlight_from": {"default_text": "color with --airlight-color, sky with --sky, else background"},
+    })
     p.add_argument("--sky", default=None, metavar="SKY", help="fisheye sky photo (for --airlight-from sky)")
     p.add_argument(
         "--sky-options",
@@ -51,7 +50,6 @@ def add_parser(subparsers) -> None:
         metavar="JSON",
         help='fisheye settings for --sky, e.g. \'{"north_offset_deg": 180, "projection": "equidistant", "exposure": 1.0}\'',
     )
-    p.add_argument("--airlight-color", type=number, nargs=3, metavar=("R", "G", "B"), help="linear RGB airlight")
     p.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
     p.add_argument("--out", required=True, metavar="OUT.exr|OUT.png", help="output image (never an input file)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -79,13 +77,13 @@ def run(args) -> dict:
         raise KasumiInputError("--sky is only used with --airlight-from sky")
     if args.threads is not None and args.threads < 1:
         raise KasumiInputError("--threads must be at least 1")
-    return composite_files(
+    result = composite_files(
         args.render,
         args.background,
         args.turbidity,
         args.out,
         depth=args.depth,
-        height_m=args.height,
+        height_m=0.0 if args.height_m is None else args.height_m,
         camera=args.camera,
         view=args.view,
         airlight_from=source,
@@ -93,7 +91,9 @@ def run(args) -> dict:
         sky_options=sky_options,
         airlight_color=args.airlight_color,
         threads=args.threads,
+        max_pixels=args.max_pixels,
     )
+    return result
 
 
 def summary(result: dict) -> str:

@@ -3,17 +3,30 @@
 ===========================================================
 
 A thin wrapper around :func:`core.estimation.estimate_turbidity` (the same
-function the Blender add-on and batch script call).
+function the Blender add-on and batch script call). Its options come from the
+schema in :mod:`core.options`.
 
 - :func:`add_parser`: registers the sub-command.
 - :func:`options_from_args`: argparse namespace -> EstimateOptions.
 - :func:`run`: the sub-command (returns the result dict).
+- photo input (:func:`core.io.sky_input.load_sky`): several photos are an
+  exposure bracket merged (:mod:`core.io.hdr`), a camera RAW is decoded
+  linearly (:mod:`core.io.raw`), an 8-bit photo through a calibrated camera
+  response, then vignetting divided out (:mod:`core.io.vignetting`).
+
+Several photos (``kasumi estimate A B C``) are one exposure bracket of one
+sky: merged at the resolution the estimate needs (JPEGs decoded reduced; the
+full size with ``--save-hdr``), pixel options (``--center``, ``--radius``,
+``--sun-pixel``) are taken in the photos' own pixels and the result's pixel
+positions are given back in them.
 - :func:`summary`: the short human summary printed without ``--json``.
 """
 
 from __future__ import annotations
 
 import argparse
+
+from ..options import add_arguments
 
 __all__ = ["add_parser", "options_from_args", "run", "summary"]
 
@@ -28,64 +41,58 @@ def add_parser(subparsers) -> None:
             "else --lat/--lon/--time, else detected in the image. Exit 2: bad input; 3: no honest estimate."
         ),
     )
-    p.add_argument("sky", metavar="SKY", help="sky photo: EXR, HDR, PNG, JPEG or TIFF (8/16 bit)")
+    p.add_argument("sky", metavar="SKY", nargs="+",
+                   help="sky photo: EXR, HDR, PNG, JPEG, TIFF (8/16 bit) or camera RAW (.dng, .cr2, .nef, .arw, ...); "
+                        "several photos are an exposure bracket of one sky, merged into one linear HDR")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    g = p.add_argument_group("fisheye")
-    g.add_argument("--projection", default="equidistant", choices=("equidistant", "equisolid", "orthographic", "stereographic"))
-    g.add_argument("--fov", type=float, default=180.0, metavar="DEG", help="full field of view (default 180)")
-    g.add_argument("--center", type=float, nargs=2, metavar=("X", "Y"), help="image-circle centre in pixels (default: detected)")
-    g.add_argument("--radius", type=float, metavar="R", help="image-circle radius in pixels at the FOV edge (default: detected)")
-    g.add_argument("--north-offset", type=float, default=0.0, metavar="DEG", help="north is rotated DEG clockwise from image-up (default 0)")
-    g.add_argument("--mirror", action="store_true", help="east is image-right (default: east image-left, the sky seen from below)")
-    s = p.add_argument_group("sun")
-    s.add_argument("--sun-pixel", type=float, nargs=2, metavar=("X", "Y"), help="sun position in pixels (OpenCV: (0,0) = centre of the top-left pixel)")
-    s.add_argument("--sun-zenith", type=float, metavar="DEG")
-    s.add_argument("--sun-azimuth", type=float, metavar="DEG", help="from north towards east")
-    s.add_argument("--lat", type=float, metavar="DEG", help="latitude, north positive")
-    s.add_argument("--lon", type=float, metavar="DEG", help="longitude, east positive")
-    s.add_argument("--time", metavar="ISO8601", help="e.g. 2017-05-20T08:00:00-07:00 (the UTC offset is required)")
-    s.add_argument("--elevation", type=float, default=0.0, metavar="M", help="observer elevation in metres")
-    d = p.add_argument_group("decoding")
-    d.add_argument("--gamma", type=float, metavar="G", help="decode 8/16-bit images as code**G instead of sRGB")
-    d.add_argument("--linear", action="store_true", help="8/16-bit images are already linear")
-    d.add_argument("--colourspace", "--colorspace", default="sRGB", help="RGB primaries for luminance (colour-science name, default sRGB)")
-    e = p.add_argument_group("estimation")
-    e.add_argument("--samples", type=int, default=600, help="sample points on the dome (default 600)")
-    e.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    e.add_argument("--diagnostics", metavar="PNG", help="write a diagnostics image")
+    add_arguments(p, "estimate")
+    p.add_argument("--diagnostics", metavar="PNG", help="write a diagnostics image")
     p.set_defaults(func=run, summary=summary)
 
 
 def options_from_args(args: argparse.Namespace):
+    """EstimateOptions of the options given (the schema's defaults for the rest), checked."""
     from ..estimation import EstimateOptions  # noqa: PLC0415
 
-    return EstimateOptions(
-        projection=args.projection,
-        fov_deg=args.fov,
-        center=tuple(args.center) if args.center else None,
-        radius=args.radius,
-        north_offset_deg=args.north_offset,
-        mirror=args.mirror,
-        sun_pixel=tuple(args.sun_pixel) if args.sun_pixel else None,
-        sun_zenith_deg=args.sun_zenith,
-        sun_azimuth_deg=args.sun_azimuth,
-        latitude=args.lat,
-        longitude=args.lon,
-        time=args.time,
-        elevation_m=args.elevation,
-        gamma=args.gamma,
-        linear=args.linear,
-        colourspace=args.colourspace,
-        samples=args.samples,
-        seed=args.seed,
-        diagnostics=args.diagnostics,
-    )
+    opts = EstimateOptions.from_namespace(args)
+    opts.check()
+    return opts
 
 
 def run(args: argparse.Namespace) -> dict:
     from ..estimation import estimate_turbidity  # noqa: PLC0415
+    from ..io.sky_input import load_sky, unscale_result  # noqa: PLC0415
 
-    return estimate_turbidity(args.sky, options_from_args(args))
+    opts = options_from_args(args)
+    paths = list(args.sky) if isinstance(args.sky, (list, tuple)) else [args.sky]
+    extra = {k: getattr(args, k, None) for k in ("exposures", "save_hdr", "response", "vignetting", "lens",
+                                                  "focal_length_mm", "aperture")}
+    if len(paths) == 1 and not any(v for k, v in extra.items() if k != "focal_length_mm") and not _is_raw(paths[0]):
+        return estimate_turbidity(paths[0], opts)  # the plain path, unchanged
+    if opts.diagnostics:
+        from ..io.images import check_output_path  # noqa: PLC0415
+
+        check_output_path(opts.diagnostics, paths)
+    img, eopts, scale, info = load_sky(paths, opts, **extra)
+    r = estimate_turbidity(img, eopts)
+    r = unscale_result(r, scale)
+    r["decode_seconds"] = info["load_seconds"]
+    r["seconds"] = float(r.get("seconds", 0.0)) + info["load_seconds"]
+    if len(paths) > 1:
+        r["bracket"] = {k: v for k, v in info.items() if k not in ("load_seconds", "warnings")}
+    elif info.get("vignetting") or info.get("lens"):
+        r["vignetting_correction"] = info.get("lens") or info.get("vignetting")
+    warnings = list(r.get("warnings", []))
+    if extra["response"]:  # linearized with the camera's own curve, not the sRGB guess the estimator warns about
+        warnings = [w for w in warnings if "decoded as sRGB" not in w]
+    r["warnings"] = warnings + list(info.get("warnings", [])) + [n for n in img.notes if "left out" in n]
+    return r
+
+
+def _is_raw(path) -> bool:
+    from ..io.raw import is_raw  # noqa: PLC0415
+
+    return is_raw(path)
 
 
 def summary(r: dict) -> str:
@@ -98,7 +105,11 @@ def summary(r: dict) -> str:
     ]
     if r.get("sun_disagreement_deg") is not None:
         lines.append(f"sun found in the image is {r['sun_disagreement_deg']:.2f} deg from the place/time position")
-    lines += [f"warning: {w}" for w in r.get("warnings", [])]
+    b = r.get("bracket")
+    if b:
+        t = ", ".join(f"{x:.4g}" for x in b["exposures"])
+        lines.append(f"bracket: {len(b['exposures'])} photos merged at {b['merged_size'][0]}x{b['merged_size'][1]}, "
+                     f"exposures {t} ({b['exposures_from']}), {b['response_from']} response")
     if r.get("diagnostics"):
         lines.append(f"diagnostics: {r['diagnostics']}")
     return "\n".join(lines)

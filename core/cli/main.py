@@ -13,6 +13,9 @@ reason on stderr plus an exit code:
 - 3: the estimate or render is impossible from this input;
 - 1: an unexpected internal error (a bug), also as one line
   (``KASUMI_DEBUG=1`` shows the traceback).
+
+A result's ``warnings`` (kept in the JSON too) are written to stderr, one
+``kasumi COMMAND: warning: ...`` line each, whatever the output format.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from ..errors import EXIT_BAD_INPUT, KasumiError
 
 __all__ = ["main", "build_parser", "number", "SUBCOMMAND_MODULES"]
 
-SUBCOMMAND_MODULES = ("estimate", "attenuation", "composite", "bench")
+SUBCOMMAND_MODULES = ("estimate", "attenuation", "composite", "bench", "calibrate")
 """Modules of :mod:`core.cli` that register a sub-command each."""
 
 EXIT_INTERNAL_ERROR = 1
@@ -49,7 +52,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (exit 2) instead of usage + error."""
 
     def error(self, message):  # noqa: D401
-        sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        from ..options import argparse_message  # noqa: PLC0415
+
+        sys.stderr.write(f"{self.prog}: error: {argparse_message(message)} (see '{self.prog} --help')\n")
         raise SystemExit(EXIT_BAD_INPUT)
 
 
@@ -101,7 +106,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run the ``kasumi`` command line; returns the exit code."""
     warnings.filterwarnings("ignore", message=".*Matplotlib.*")
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a bad option (2, one line already written)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     try:
         result = args.func(args)
     except KasumiError as exc:
@@ -125,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERNAL_ERROR
     if isinstance(result, int):
         return result
+    for w in (result or {}).get("warnings", []) if isinstance(result, dict) else []:
+        sys.stderr.write(f"kasumi {args.command}: warning: {w}\n")  # stdout stays the result alone
     if result is None:
         return 0
     if getattr(args, "json", False):

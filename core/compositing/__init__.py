@@ -21,7 +21,7 @@ Public API
   :func:`to_planes` (:mod:`.aerial`).
 - :func:`composite_files` (:mod:`.pipeline`): files in, composite out, JSON
   summary back (the CLI and the Blender batch script); :func:`load_render`,
-  :func:`fit_background`.
+  :func:`repair_render`, :func:`fit_background`; :func:`check_airlight_color`.
 
 References
 ----------
@@ -33,6 +33,7 @@ from .aerial import alpha_over, composite_aerial, composite_numpy_baseline, comp
 from .airlight import (
     AIRLIGHT_SOURCES,
     airlight_map,
+    check_airlight_color,
     gradient_ratio,
     sky_reference_from_background,
     sky_reference_from_fisheye,
@@ -45,7 +46,7 @@ from .distance import (
     prepare_distance,
     ray_distance_from_depth,
 )
-from .pipeline import composite_files, fit_background, load_render
+from .pipeline import composite_files, fit_background, load_render, repair_render
 
 __all__ = [
     "CameraView",
@@ -60,6 +61,7 @@ __all__ = [
     "prepare_distance",
     "AIRLIGHT_SOURCES",
     "airlight_map",
+    "check_airlight_color",
     "gradient_ratio",
     "sky_reference_from_background",
     "sky_reference_from_fisheye",
@@ -70,5 +72,6 @@ __all__ = [
     "to_planes",
     "composite_files",
     "load_render",
+    "repair_render",
     "fit_background",
 ]

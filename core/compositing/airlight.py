@@ -18,6 +18,8 @@ horizon value.)
 - :func:`sky_reference_from_fisheye`: clear-sky colours per azimuth from a
   fisheye sky photo.
 - :func:`gradient_ratio`: F(theta_a) / F(theta_b) with its validity guard.
+- :func:`check_airlight_color`: a constant colour checked as ``--airlight-color``
+  is (three finite numbers in [0, 1e6], :mod:`core.options`).
 
 Which source to use
 -------------------
@@ -50,6 +52,7 @@ from .camera_view import CameraView, view_directions
 
 __all__ = [
     "airlight_map",
+    "check_airlight_color",
     "gradient_ratio",
     "sky_reference_from_background",
     "sky_reference_from_fisheye",
@@ -64,6 +67,26 @@ HORIZON_MARGIN_RAD = math.radians(0.3)
 """Sky reference pixels must be at least this far above the horizon."""
 
 _REC709_Y = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+def check_airlight_color(color):
+    """A constant airlight colour as ``--airlight-color`` takes it: three finite numbers in [0, 1e6].
+
+    >>> check_airlight_color([1, 0.5, 0.25])
+    (1.0, 0.5, 0.25)
+    >>> check_airlight_color([1e300, 1, 1])
+    Traceback (most recent call last):
+    ...
+    core.errors.KasumiInputError: --airlight-color 1e+300: expected a value in [0, 1e+06]
+    """
+    from ..options import check_value, option  # noqa: PLC0415
+
+    if isinstance(color, (str, bytes)):
+        raise KasumiInputError(f"--airlight-color {color!r}: expected three numbers R G B")
+    if color is None:
+        return None
+    return check_value(option("airlight_color"), list(np.asarray(color, dtype=object).ravel()))
+
 
 _DIRECTIONS_CACHE: dict = {}
 
@@ -385,9 +408,7 @@ def airlight_map(
     if source == "color":
         if color is None:
             raise KasumiInputError("--airlight-from color needs --airlight-color R G B (linear values)")
-        c = np.asarray(color, dtype=np.float64).reshape(-1)
-        if c.shape != (3,) or not np.all(np.isfinite(c)) or np.any(c < 0):
-            raise KasumiInputError("--airlight-color needs three finite non-negative numbers (linear RGB)")
+        c = np.asarray(check_airlight_color(color), dtype=np.float64)
         return c.astype(np.float32), {"source": "color", "mean": c.tolist(), "gradient": False, "notes": notes}
     zen, az = _directions(view)
     if source == "background":

@@ -11,6 +11,18 @@ aerial perspective (Eqs. 2-4) and writes the composite. It is what
 The render's colour is taken as premultiplied linear RGBA (Cycles' Combined
 pass). The background photo is decoded to linear light
 (:func:`core.io.images.read_image`: sRGB for 8/16-bit files, as is for EXR).
+
+Every image is read header first against the pixel limit (``max_pixels``,
+``--max-pixels``). What the render cannot hold is repaired and said, in the
+summary's ``warnings`` (:func:`repair_render`): NaN/inf colour or alpha
+(the pixel is made empty), negative RGB (clamped to 0), alpha above 1 or
+below 0 (clipped to [0, 1]). The constant airlight colour is checked like
+``--airlight-color`` (finite, in [0, 1e6]) and the composite itself before
+it is written: a NaN or infinite output pixel is refused (exit 2), never
+written.
+
+Public: :func:`composite_files`, :func:`load_render`, :func:`repair_render`,
+:func:`fit_background`, :func:`check_airlight_color`, :data:`PNG_TOLERANCE`.
 """
 
 from __future__ import annotations
@@ -23,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import KasumiInputError
+from ..io.headers import check_max_pixels
 from ..io.images import (
     check_output_path,
     exr_find_channel,
@@ -33,11 +46,11 @@ from ..io.images import (
     write_png,
 )
 from .aerial import composite_over
-from .airlight import AIRLIGHT_SOURCES, airlight_map
+from .airlight import AIRLIGHT_SOURCES, airlight_map, check_airlight_color
 from .camera_view import CameraView
 from .distance import prepare_distance
 
-__all__ = ["composite_files", "load_render", "fit_background", "PNG_TOLERANCE"]
+__all__ = ["composite_files", "load_render", "repair_render", "fit_background", "check_airlight_color", "PNG_TOLERANCE"]
 
 PNG_TOLERANCE = 0.5 / 255.0 / 12.92
 """Half an 8-bit sRGB code value at black, in linear light (1.5e-4): for PNG
@@ -50,8 +63,74 @@ def _is_distance_channel(name: str) -> bool:
     return name == "Z" or name.endswith(".Z") or name.endswith(("Depth.V", "Mist.V"))
 
 
-def _render_planes(path, depth_path=None):
-    channels = read_exr_channels(path)
+def _share(n: int, total: int) -> str:
+    """``n`` pixels with their share of ``total``, e.g. ``12 pixels (0.3 %)``.
+
+    >>> _share(12, 4000)
+    '12 pixels (0.3 %)'
+    """
+    return f"{n} pixel{'s' if n != 1 else ''} ({100.0 * n / max(total, 1):.2g} %)"
+
+
+def repair_render(planes: list) -> list[str]:
+    """Repair the render's R, G, B, A planes in place; one warning per kind of repair.
+
+    NaN/inf colour or alpha: the pixel is made empty (all planes 0). Negative
+    RGB: clamped to 0. Alpha above 1 / below 0: clipped to [0, 1] (a pixel with
+    negative alpha is empty).
+
+    >>> import numpy as np
+    >>> p = [np.array([[0.5, -0.25]], np.float32), np.zeros((1, 2), np.float32),
+    ...      np.zeros((1, 2), np.float32), np.array([[1.5, -1.0]], np.float32)]
+    >>> for w in repair_render(p): print(w)
+    negative RGB in 1 pixel (50 %) of the render (min -0.25): clamped to 0
+    alpha above 1 in 1 pixel (50 %) of the render (max 1.5): clipped to 1
+    negative alpha in 1 pixel (50 %) of the render (min -1): clipped to 0, those pixels are empty
+    >>> float(p[0][0, 1]), float(p[3][0, 0]), float(p[3][0, 1])
+    (0.0, 1.0, 0.0)
+    """
+    rgb, a = planes[:3], planes[3]
+    total = a.size
+    warns = []
+    bad = ~np.isfinite(a)
+    for p in rgb:
+        bad |= ~np.isfinite(p)
+    if bad.any():
+        for p in planes:
+            p[bad] = 0.0
+        warns.append(f"NaN/inf colour or alpha in {_share(int(bad.sum()), total)} of the render: set to empty (alpha 0)")
+    neg = (rgb[0] < 0) | (rgb[1] < 0) | (rgb[2] < 0)
+    if neg.any():
+        low = min(float(p.min()) for p in rgb)
+        for p in rgb:
+            np.maximum(p, 0.0, out=p)
+        warns.append(f"negative RGB in {_share(int(neg.sum()), total)} of the render (min {low:.4g}): clamped to 0")
+    over, under = a > 1.0, a < 0.0
+    if over.any():
+        warns.append(f"alpha above 1 in {_share(int(over.sum()), total)} of the render (max {float(a.max()):.4g}): clipped to 1")
+    if under.any():
+        warns.append(
+            f"negative alpha in {_share(int(under.sum()), total)} of the render (min {float(a.min()):.4g}): "
+            "clipped to 0, those pixels are empty"
+        )
+    np.clip(a, 0.0, 1.0, out=a)
+    return warns
+
+
+def _check_finite_output(result: list, out_p) -> None:
+    """Refuse a composite with NaN/inf pixels (never written, never exit 0)."""
+    bad = 0
+    for p in result:
+        bad += int(p.size - np.count_nonzero(np.isfinite(p)))
+    if bad:
+        raise KasumiInputError(
+            f"{out_p}: the composite would hold {bad} NaN/infinite values (inputs near the float32 limit, "
+            "about 3.4e38); nothing written: check the render's and the background's pixel values"
+        )
+
+
+def _render_planes(path, depth_path=None, max_pixels=None):
+    channels = read_exr_channels(path, max_pixels=max_pixels)
     if all(_is_distance_channel(k) for k in channels):
         # exr_layer_rgba would take a lone channel as grey colour: depth values as pixels
         raise KasumiInputError(
@@ -66,7 +145,7 @@ def _render_planes(path, depth_path=None):
         notes.append("the render has no alpha channel: treated as fully opaque (enable Film > Transparent)")
     kind = "depth"
     if depth_path is not None:
-        dch = read_exr_channels(depth_path)
+        dch = read_exr_channels(depth_path, max_pixels=max_pixels)
         name = exr_find_channel(dch, "Depth.Z", "Z", "Depth.V", "V", "Y", "R")
         if name is None:
             if len(dch) == 1:
@@ -87,22 +166,18 @@ def _render_planes(path, depth_path=None):
         dpass = channels[name]
     if dpass.shape != (h, w):
         raise KasumiInputError(f"the depth ({dpass.shape[1]}x{dpass.shape[0]}) and the render ({w}x{h}) differ in size")
-    planes = [np.ascontiguousarray(rgb[..., c], dtype=np.float32) for c in range(3)]
-    planes.append(np.ascontiguousarray(alpha, dtype=np.float32))
-    bad = np.zeros((h, w), bool)
-    for p in planes:
-        bad |= ~np.isfinite(p)
-    if bad.any():
-        for p in planes:
-            p[bad] = 0.0
-        notes.append(f"{int(bad.sum())} render pixels with NaN/inf colour set to empty")
-    np.clip(planes[3], 0.0, 1.0, out=planes[3])
-    return planes, dpass, kind, notes
+    planes = [np.array(rgb[..., c], dtype=np.float32, order="C") for c in range(3)]
+    planes.append(np.array(alpha, dtype=np.float32, order="C"))
+    return planes, dpass, kind, notes, repair_render(planes)
 
 
-def load_render(path, depth=None):
-    """Read a render: (4 float32 planes R, G, B, A premultiplied, depth pass, kind, notes)."""
-    return _render_planes(path, depth)
+def load_render(path, depth=None, *, max_pixels=None):
+    """Read a render: (4 float32 planes R, G, B, A premultiplied, depth pass, kind, notes).
+
+    The planes are repaired by :func:`repair_render`; its warnings come first in ``notes``.
+    """
+    planes, dpass, kind, notes, warns = _render_planes(path, depth, max_pixels)
+    return planes, dpass, kind, warns + notes
 
 
 def fit_background(rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes: list):
@@ -146,6 +221,7 @@ def composite_files(
     sky_options: dict | None = None,
     airlight_color=None,
     threads: int | None = None,
+    max_pixels: int | None = None,
 ) -> dict:
     """Composite a render over a photo with spectral aerial perspective.
 
@@ -176,8 +252,12 @@ def composite_files(
     sky_options : dict, optional
         Fisheye settings for ``sky`` (see :func:`~core.compositing.airlight.airlight_map`).
     airlight_color : RGB triple, optional
-        For ``airlight_from='color'`` (linear).
+        For ``airlight_from='color'`` (linear; three finite numbers in [0, 1e6]).
     threads : int, optional
+    max_pixels : int, optional
+        Pixel limit of every image read (render, depth, background, sky;
+        ``--max-pixels``, default :data:`core.options.MAX_PIXELS_DEFAULT`),
+        checked on the header before decoding.
 
     Returns
     -------
@@ -188,12 +268,14 @@ def composite_files(
         ``distance_m`` (min/max over covered pixels), ``airlight`` (mean
         RGB over covered pixels), ``airlight_from``, ``pixels_processed``,
         ``pixels_skipped``, ``edge_pixels``, ``pixels_without_depth``,
-        ``invalid_depth_pixels``, ``seconds``, ``seconds_composite``, ``notes``.
+        ``invalid_depth_pixels``, ``seconds``, ``seconds_composite``, ``notes``,
+        ``warnings`` (what was wrong with the render and what was done about it).
 
     Raises
     ------
     KasumiInputError
-        Bad files or options (exit 2).
+        Bad files or options (exit 2), an image over the pixel limit, or a
+        composite that would hold NaN/inf (nothing is written).
     KasumiEstimationError
         No usable sky for the airlight (exit 3).
     """
@@ -209,6 +291,8 @@ def composite_files(
         raise KasumiInputError("--airlight-from sky needs --sky SKY (a fisheye sky photo)")
     if airlight_from == "color" and airlight_color is None:
         raise KasumiInputError("--airlight-from color needs --airlight-color R G B")
+    airlight_color = check_airlight_color(airlight_color)
+    limit = check_max_pixels(max_pixels)
     out_p = check_output_path(out, [render, background, depth, sky, view if isinstance(view, (str, Path)) else None])
     ext = out_p.suffix.lower()
     if ext not in (".exr", ".png"):
@@ -216,7 +300,7 @@ def composite_files(
     notes: list[str] = []
     vw = CameraView.from_json(view) if view is not None else None
 
-    planes, dpass, kind, rnotes = _render_planes(render, depth)
+    planes, dpass, kind, rnotes, warns = _render_planes(render, depth, limit)
     notes += rnotes
     hgt, wid = planes[3].shape
     if vw is not None and (vw.width, vw.height) != (wid, hgt):
@@ -232,12 +316,12 @@ def composite_files(
         eff_view = CameraView(width=wid, height=hgt)
         notes.append("no --view: assumed a level 50 mm full-frame camera looking north for the airlight geometry")
 
-    bg = read_image(background)
+    bg = read_image(background, max_pixels=limit)
     bg_rgb, bg_un = fit_background(bg.rgb, bg.saturated | bg.invalid, wid, hgt, notes)
 
     sky_rgb = sky_un = None
     if airlight_from == "sky":
-        si = read_image(sky)
+        si = read_image(sky, max_pixels=limit)
         sky_rgb, sky_un = si.rgb, si.saturated | si.invalid
     covered = planes[3] > 0
     al, ainfo = airlight_map(
@@ -264,6 +348,7 @@ def composite_files(
     result, kstats = composite_over(planes, dist, table, al, bg_planes, out=bg_planes, threads=threads, tolerance=tol)
     seconds_composite = time.perf_counter() - t_comp
 
+    _check_finite_output(result, out_p)
     if ext == ".exr":
         write_exr(out_p, {"R": result[0], "G": result[1], "B": result[2]})
     else:
@@ -281,7 +366,9 @@ def composite_files(
     else:
         gamma_range = {"min": None, "max": None}
         distance = {"min": None, "max": None}
-        notes.append("the render is empty (alpha = 0 everywhere): the output is the background")
+        negative = any("negative alpha" in w for w in warns)
+        why = "alpha <= 0 everywhere, negative alpha clipped to 0" if negative else "alpha = 0 everywhere"
+        notes.append(f"the render is empty ({why}): the output is the background")
     return {
         "output": str(out_p),
         "width": wid,
@@ -303,4 +390,5 @@ def composite_files(
         "seconds_composite": seconds_composite,
         "seconds": time.perf_counter() - t_start,
         "notes": notes,
+        "warnings": warns,
     }

@@ -101,9 +101,10 @@ def write_diagnostics(path, img, camera, samples, used, ransac_result, result, x
     right = np.full((h2, w2, 3), 30, np.uint8)
     right[okpix] = diverging_colours(lres[okpix] / RESIDUAL_RANGE)[..., ::-1]
     # circle, samples and sun on both panels
-    c = (int(round((camera.cx + 0.5) * s - 0.5)), int(round((camera.cy + 0.5) * s - 0.5)))
-    for panel in (left, right):
-        cv2.circle(panel, c, int(round(camera.radius * s)), (160, 160, 160), 1, cv2.LINE_AA)
+    if not hasattr(camera, "sky_mask"):  # a fisheye's image circle (a panorama has none)
+        c = (int(round((camera.cx + 0.5) * s - 0.5)), int(round((camera.cy + 0.5) * s - 0.5)))
+        for panel in (left, right):
+            cv2.circle(panel, c, int(round(camera.radius * s)), (160, 160, 160), 1, cv2.LINE_AA)
     ux, uy = samples.x * s, samples.y * s
     for i in np.flatnonzero(~used):
         if samples.reason[i] != "outside":

@@ -9,14 +9,23 @@ the batch script.
 - :func:`estimate_turbidity`: photo (path, :class:`~core.io.images.SkyImage`
   or linear RGB array) -> the JSON-able result of the CLI contract.
 - :func:`resolve_camera`, :func:`resolve_sun`: the geometry steps on their own.
+- :data:`SUN_REFUSE_DEG`, :data:`SUN_WARN_DEG`, :data:`SUN_MIN_CONFIDENCE`,
+  :data:`SUN_MIN_AREA_PX`, :data:`SUN_MAX_RADIUS_DEG`, :data:`SUN_NOTE_DEG`:
+  the cross-check of a given sun against the sun disc in the photo.
 
-Pipeline: decode -> image circle (given or detected) -> sun (``sun_pixel``,
+Pipeline (one function per stage over a frozen :class:`_Run`, see
+:func:`estimate_turbidity`): decode -> camera (a fisheye's image circle, given or
+detected; an equirectangular panorama; a perspective photo) -> sun (``sun_pixel``,
 then ``sun_zenith_deg``/``sun_azimuth_deg``, then ``latitude``/``longitude``/
-``time``, then detected in the image) -> the model's valid T range for this
+``time``, then detected in the image; a given sun is cross-checked against a
+saturated disc in the photo) -> the model's valid T range for this
 sun -> samples spread over the dome (excluding the horizon, the aureole,
-saturated, invalid, dark and out-of-circle pixels) -> RANSAC on luminance
-and chromaticity ratios -> Levenberg-Marquardt on the inliers (Eq. 1) ->
-1-sigma uncertainty -> optional diagnostics PNG.
+saturated, invalid, dark and out-of-circle pixels) -> consensus on luminance
+and chromaticity ratios (an exhaustive search over the T grid) ->
+Levenberg-Marquardt on the inliers (Eq. 1), all repeated for
+:data:`ENSEMBLE_SIZE` perturbed sample sets (the median is reported) ->
+acceptance checks -> 1-sigma uncertainty (fit, perturbation spread, and for a
+perspective view the halves of the frame) -> optional diagnostics PNG.
 
 References
 ----------
@@ -26,9 +35,10 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time as _time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable
 
@@ -44,19 +54,13 @@ __all__ = [
     "RESULT_KEYS",
     "MIN_INLIERS",
     "MIN_INLIER_FRACTION",
+    "SUN_REFUSE_DEG",
+    "SUN_WARN_DEG",
+    "SUN_MIN_CONFIDENCE",
+    "SUN_MIN_AREA_PX",
+    "SUN_MAX_RADIUS_DEG",
+    "SUN_NOTE_DEG",
 ]
-
-_OPTION_FLAGS = {
-    "fov_deg": "--fov",
-    "radius": "--radius",
-    "north_offset_deg": "--north-offset",
-    "sun_zenith_deg": "--sun-zenith",
-    "sun_azimuth_deg": "--sun-azimuth",
-    "latitude": "--lat",
-    "longitude": "--lon",
-    "elevation_m": "--elevation",
-}
-"""EstimateOptions field -> the ``kasumi estimate`` option that sets it (for messages)."""
 
 RESULT_KEYS = (
     "turbidity",
@@ -86,6 +90,9 @@ uniform cloud deck from a hazy sky, the Preetham chromaticity can (measured:
 <= 0.01 for rendered clear or cloudy Preetham skies, <= 0.20 for Hosek-Wilkie
 skies, 0.22-0.30 for the two real photos, >= 0.53 for neutral or tinted decks
 with a clear sky's luminance pattern)."""
+
+MAX_CANDIDATES = 60_000
+"""Most candidate directions over the dome (a narrow perspective view gets about ``samples`` of them in frame)."""
 
 MIN_USABLE = 30
 """Fewest usable samples (after exclusions) before RANSAC is attempted."""
@@ -129,6 +136,11 @@ class EstimateOptions:
         Use chromaticity to tell clouds from sky (off for grey-scale photos).
     details : bool
         Add ``sample_points`` ([x, y, inlier] of every sample used) to the result.
+    max_pixels : int
+        Refuse a larger image before decoding it (``--max-pixels``).
+
+    The user-facing fields, their ranges, defaults and help texts are defined
+    in :mod:`core.options`; a test checks that the defaults here agree.
     """
 
     projection: str = "equidistant"
@@ -149,7 +161,7 @@ class EstimateOptions:
     gamma: float | None = None
     linear: bool = False
     colourspace: str = "sRGB"
-    samples: int = 600
+    samples: int = 2000
     seed: int = 0
     diagnostics: str | None = None
     max_zenith_deg: float = 80.0
@@ -158,49 +170,55 @@ class EstimateOptions:
     ransac_max_iterations: int = 1000
     use_chroma: bool = True
     details: bool = False
+    max_pixels: int = 100_000_000
+    # photo input (decoded by core.io: brackets, camera response, vignetting, lens profile)
+    exposures: tuple | None = None
+    save_hdr: str | None = None
+    response: str | None = None
+    vignetting: tuple | None = None
+    lens: str | None = None
+    focal_length_mm: float | None = None
+    aperture: float | None = None
+    # perspective photos (--projection perspective)
+    sensor_width_mm: float = 36.0
+    tilt_deg: float | None = None
+    roll_deg: float = 0.0
 
     def check(self) -> None:
-        """Raise KasumiInputError for out-of-range values."""
-        def finite(name, lo=-math.inf, hi=math.inf):
-            v = getattr(self, name)
-            if v is None:
-                return
-            # name the option as the user typed it (--fov, not fov-deg)
-            label = _OPTION_FLAGS.get(name, name.replace("_", "-"))
-            try:
-                f = float(v)
-            except (TypeError, ValueError):
-                raise KasumiInputError(f"{label} {v!r} is not a number") from None
-            if not (math.isfinite(f) and lo <= f <= hi):
-                raise KasumiInputError(f"{label} {v!r}: expected a finite value in [{lo:g}, {hi:g}]")
+        """Raise KasumiInputError for a value the option schema (:mod:`core.options`) refuses.
 
-        finite("fov_deg", 1e-6, 360.0)
-        finite("radius", 1e-6)
-        finite("north_offset_deg", -3600, 3600)
-        finite("sun_zenith_deg", 0.0, 180.0)
-        finite("sun_azimuth_deg", -3600, 3600)
-        finite("latitude", -90.0, 90.0)
-        finite("longitude", -180.0, 180.0)
-        finite("elevation_m", -500.0, 100000.0)
-        finite("max_zenith_deg", 10.0, 90.0)
-        finite("sun_exclusion_deg", 0.0, 60.0)
-        finite("ransac_confidence", 0.5, 0.999999)
-        for name in ("center", "sun_pixel"):
+        The same checks as the CLI's and the batch script's argparse, so every
+        interface refuses the same values with the same message.
+        """
+        from .. import options as O  # noqa: PLC0415
+
+        for opt in O.options_for("estimate"):
+            if hasattr(self, opt.key):
+                O.check_value(opt, getattr(self, opt.key))
+        for name, lo, hi in (("max_zenith_deg", 10.0, 90.0), ("sun_exclusion_deg", 0.0, 60.0),
+                             ("ransac_confidence", 0.5, 0.999999)):
             v = getattr(self, name)
-            if v is not None:
-                if len(v) != 2 or not all(math.isfinite(float(c)) for c in v):
-                    raise KasumiInputError(f"--{name.replace('_', '-')} needs two finite numbers X Y")
-        if not (50 <= int(self.samples) <= 20000):
-            raise KasumiInputError(f"--samples {self.samples}: use between 50 and 20000 (default 600)")
-        if int(self.seed) < 0:
-            raise KasumiInputError(f"--seed {self.seed}: use a non-negative integer (default 0)")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise KasumiInputError(f"{name} {v!r}: expected a finite value in [{lo:g}, {hi:g}]")
         if int(self.ransac_max_iterations) < 1:
             raise KasumiInputError("the RANSAC iteration cap must be at least 1")
+        if self.gamma is not None and self.linear:
+            raise KasumiInputError("give either --gamma or --linear, not both")
         if (self.sun_zenith_deg is None) != (self.sun_azimuth_deg is None):
             raise KasumiInputError("give both --sun-zenith and --sun-azimuth")
         geo = [self.latitude is not None, self.longitude is not None, self.time is not None]
         if any(geo) and not all(geo):
             raise KasumiInputError("the sun position from place and time needs all of --lat, --lon and --time")
+
+    @classmethod
+    def from_namespace(cls, args) -> "EstimateOptions":
+        """From a namespace of :func:`core.options.add_arguments` (CLI or batch): only the options given."""
+        names = {f.name for f in fields(cls)}
+        given = {k: v for k, v in vars(args).items() if k in names and v is not None}
+        for k in ("center", "sun_pixel"):
+            if k in given:
+                given[k] = tuple(given[k])
+        return cls(**given)
 
     @classmethod
     def from_mapping(cls, values: dict) -> "EstimateOptions":
@@ -216,7 +234,7 @@ def _load(image_or_path, options: EstimateOptions):
     if isinstance(image_or_path, SkyImage):
         img = image_or_path
     elif isinstance(image_or_path, (str, Path)):
-        img = read_image(image_or_path, gamma=options.gamma, linear=options.linear)
+        img = read_image(image_or_path, gamma=options.gamma, linear=options.linear, max_pixels=options.max_pixels)
     else:
         arr = np.asarray(image_or_path)
         if arr.ndim == 2:
@@ -231,10 +249,39 @@ def _load(image_or_path, options: EstimateOptions):
     return img, _time.perf_counter() - t0
 
 
+def _panorama_camera(img, options: EstimateOptions):
+    """The :class:`~core.fisheye.EquirectCamera` of a latitude-longitude panorama."""
+    from ..fisheye import EquirectCamera  # noqa: PLC0415
+
+    H, W = img.rgb.shape[:2]
+    cam = EquirectCamera(W, H, north_offset_deg=float(options.north_offset_deg), mirror=bool(options.mirror))
+    return cam, {"source": "equirectangular", "width": W, "height": H, "max_zenith_deg": math.degrees(cam.max_zenith)}
+
+
+def _perspective_camera(img, options: EstimateOptions):
+    """The :class:`~core.fisheye.PerspectiveCamera` of an ordinary photo (focal length, tilt and roll given)."""
+    from ..fisheye import PerspectiveCamera  # noqa: PLC0415
+
+    if options.focal_length_mm is None or options.tilt_deg is None:
+        raise KasumiInputError("--projection perspective needs --focal-length MM and --tilt DEG "
+                               "(the optical axis's angle above the horizon); --sensor-width defaults to 36 mm")
+    H, W = img.rgb.shape[:2]
+    cam = PerspectiveCamera(W, H, float(options.focal_length_mm), float(options.sensor_width_mm),
+                            north_offset_deg=float(options.north_offset_deg), tilt_deg=float(options.tilt_deg),
+                            roll_deg=float(options.roll_deg), mirror=bool(options.mirror))
+    return cam, {"source": "perspective", "width": W, "height": H, "focal_px": cam.f_px,
+                 "hfov_deg": cam.fov_deg, "tilt_deg": float(options.tilt_deg), "roll_deg": float(options.roll_deg)}
+
+
 def resolve_camera(img, options: EstimateOptions):
-    """The FisheyeCamera of a photo: given circle, or detected (centre and/or radius)."""
+    """The camera model of a photo: a FisheyeCamera with its circle given or detected
+    (centre and/or radius), or an EquirectCamera for ``projection="equirectangular"``."""
     from ..fisheye import FisheyeCamera, detect_image_circle  # noqa: PLC0415
 
+    if options.projection == "equirectangular":
+        return _panorama_camera(img, options)
+    if options.projection == "perspective":
+        return _perspective_camera(img, options)
     H, W = img.rgb.shape[:2]
     info = {"source": "given"}
     if options.center is not None and options.radius is not None:
@@ -258,59 +305,139 @@ def resolve_camera(img, options: EstimateOptions):
     return cam, info
 
 
-def _detect_sun(img, camera):
+def _detect_sun(img, camera, expected=None):
     try:
         from ..sun.detect import detect_sun  # noqa: PLC0415
     except ImportError:  # pragma: no cover - the sun package is part of core
         return None
     try:
-        return detect_sun(img, camera)
+        return detect_sun(img, camera, expected=expected)
     except KasumiInputError:
         return None
+
+
+SUN_REFUSE_DEG = 10.0
+"""A given sun (``--sun-pixel``, ``--sun-zenith``/``--sun-azimuth`` or
+``--lat``/``--lon``/``--time``) further than this from a confident saturated
+sun disc in the image is refused (exit 3): the disc is where the sun is, so
+the orientation (``--north-offset``, ``--mirror``), the pixel or the time is
+wrong, and a Preetham fit around the wrong sun gives a wrong T with a small
+sigma (measured: 55 deg off, T = 2.42 +- 0.03 against a true 2.94)."""
+
+SUN_WARN_DEG = 2.0
+"""Between this and :data:`SUN_REFUSE_DEG` the estimate goes on with a
+warning and an honest uncertainty: T is refitted on the same clear-sky
+samples with the sun at the disc, and ``turbidity_sigma`` becomes
+``hypot(sigma, |T_disc - T|)`` (``sigma_sun`` in the result is that
+difference). Below it the two agree within the disc, bloom and lens model."""
+
+SUN_MIN_CONFIDENCE = 0.5
+"""A detected disc is confident when it is a clipped (saturated) blob with
+:attr:`core.sun.detect.SunDetection.confidence` at least this (compact, solid
+and clearly the best candidate), of at least :data:`SUN_MIN_AREA_PX` pixels
+and at most :data:`SUN_MAX_RADIUS_DEG` in radius."""
+
+SUN_MIN_AREA_PX = 30
+"""Smaller clipped blobs are too small for the detector's shape tests (a few
+clipped pixels of a bright horizon pass them by chance)."""
+
+SUN_MAX_RADIUS_DEG = 10.0
+"""Larger clipped blobs are a clipped hazy aureole rather than a disc with its
+bloom (measured: 13-15 deg for Preetham skies of T 6-10 exposed to the sky's
+99th percentile; 4-8 deg for sun discs with bloom, the SKIPP'D photo's 7.6),
+and their centre is not the sun's."""
+
+SUN_NOTE_DEG = 3.0
+"""With place and time, a detection that is not confident (an HDR peak, a
+doubtful blob) further than this away gives a warning only, as before.
+``--sun-pixel`` and ``--sun-zenith``/``--sun-azimuth`` are only compared with
+confident discs (and the image is only searched when it has clipped pixels)."""
+
+_SUN_FLAGS = {"pixel": "--sun-pixel", "given": "--sun-zenith/--sun-azimuth", "geo": "--lat/--lon/--time"}
+
+
+def _given_sun(camera, options: EstimateOptions):
+    """(zenith_rad, azimuth_rad, source) of a sun the user gave, by precedence; None when none was."""
+    if options.sun_pixel is not None:
+        x, y = (float(v) for v in options.sun_pixel)
+        zen, az, inside = camera.pixel_to_direction(x, y)
+        if not bool(inside):
+            raise KasumiInputError(f"--sun-pixel {x:g} {y:g} lies outside the image circle; check the pixel or --center/--radius"
+                               if not hasattr(camera, "sky_mask") else f"--sun-pixel {x:g} {y:g} lies outside the image")
+        return float(zen), float(az), "pixel"
+    if options.sun_zenith_deg is not None:
+        return math.radians(float(options.sun_zenith_deg)), math.radians(float(options.sun_azimuth_deg) % 360.0), "given"
+    if options.latitude is None:
+        return None
+    from ..sun.position import solar_position  # noqa: PLC0415
+
+    pos = solar_position(
+        options.time,
+        float(options.latitude),
+        float(options.longitude),
+        elevation_m=float(options.elevation_m),
+        pressure_hpa=float(options.pressure_hpa),
+        temperature_c=float(options.temperature_c),
+    )
+    return math.radians(float(pos.zenith_deg)), math.radians(float(pos.azimuth_deg)), "geo"
+
+
+def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: dict, warnings: list) -> None:
+    """Compare a given sun with the disc in the image: report, warn, or refuse (see :data:`SUN_REFUSE_DEG`)."""
+    from ..sky.preetham import angle_between  # noqa: PLC0415
+
+    det = _detect_sun(img, camera, expected=(zen, az) if source == "geo" else None)
+    confident = det is not None and det.method == "saturated" and det.confidence >= SUN_MIN_CONFIDENCE \
+        and det.area_px >= SUN_MIN_AREA_PX and det.radius_px * camera.pixel_scale() <= math.radians(SUN_MAX_RADIUS_DEG)
+    if det is None or not (confident or source == "geo"):
+        return
+    dz, da = math.radians(det.zenith_deg), math.radians(det.azimuth_deg)
+    dis = math.degrees(float(angle_between(zen, az, dz, da)))
+    extras["sun_disagreement_deg"] = dis
+    extras["sun_detected"] = {"pixel": [det.x, det.y], "zenith_deg": det.zenith_deg, "azimuth_deg": det.azimuth_deg,
+                              "confidence": det.confidence, "method": det.method}
+    if source == "geo" or (confident and dis <= SUN_REFUSE_DEG):
+        # its bloom is kept out of the samples, as for a detected sun: the aureole
+        # exclusion does not depend on how the sun was given
+        extras["detection"] = det
+    flag = _SUN_FLAGS[source]
+    where = (f"the sun given by {flag} (zenith {math.degrees(zen):.1f}, azimuth {math.degrees(az) % 360:.1f} deg) is "
+             f"{dis:.1f} deg from the saturated sun disc in the image at pixel ({det.x:.0f}, {det.y:.0f}) "
+             f"(zenith {det.zenith_deg:.1f}, azimuth {det.azimuth_deg:.1f} deg)")
+    check = "check --north-offset, --mirror and " + ("--sun-pixel" if source == "pixel" else f"{flag}, or give --sun-pixel")
+    if confident and dis > SUN_REFUSE_DEG:
+        raise KasumiEstimationError(f"{where}, more than {SUN_REFUSE_DEG:g} deg: {check}")
+    if confident and dis > SUN_WARN_DEG:
+        extras["sun_disc"] = (dz, da)
+        warnings.append(f"{where}: {check}; turbidity_sigma includes the change of T with the sun at the disc")
+    elif not confident and dis > SUN_NOTE_DEG:
+        warnings.append(f"the sun found in the image is {dis:.1f} deg from the {flag} position: check --north-offset, "
+                        "--mirror, the time zone or the lens model")
 
 
 def resolve_sun(img, camera, options: EstimateOptions, warnings: list):
     """Sun direction by precedence: pixel, given angles, place/time, detected.
 
+    A given sun is cross-checked against the sun disc in the image
+    (:data:`SUN_REFUSE_DEG`, :data:`SUN_WARN_DEG`).
+
     Returns (zenith_rad, azimuth_rad, source, extras) where extras holds the
-    detection and the geo/detected disagreement when both exist.
+    detection and, for a given sun when a disc is found, ``sun_disagreement_deg``
+    and ``sun_detected`` (and ``sun_disc`` when it widens the uncertainty).
+
+    Raises
+    ------
+    KasumiEstimationError
+        No sun given and none found, or a given sun far from a confident disc.
     """
     extras: dict = {}
-    detection = None
-    if options.sun_pixel is not None:
-        x, y = (float(v) for v in options.sun_pixel)
-        zen, az, inside = camera.pixel_to_direction(x, y)
-        if not bool(inside):
-            raise KasumiInputError(f"--sun-pixel {x:g} {y:g} lies outside the image circle; check the pixel or --center/--radius")
-        return float(zen), float(az), "pixel", extras
-    if options.sun_zenith_deg is not None:
-        return math.radians(float(options.sun_zenith_deg)), math.radians(float(options.sun_azimuth_deg) % 360.0), "given", extras
-    if options.latitude is not None:
-        from ..sun.position import solar_position  # noqa: PLC0415
-
-        pos = solar_position(
-            options.time,
-            float(options.latitude),
-            float(options.longitude),
-            elevation_m=float(options.elevation_m),
-            pressure_hpa=float(options.pressure_hpa),
-            temperature_c=float(options.temperature_c),
-        )
-        zen, az = math.radians(float(pos.zenith_deg)), math.radians(float(pos.azimuth_deg))
-        if zen <= math.pi / 2:
-            detection = _detect_sun(img, camera)
-        if detection is not None:
-            from ..sky.preetham import angle_between  # noqa: PLC0415
-
-            dis = math.degrees(float(angle_between(zen, az, math.radians(detection.zenith_deg), math.radians(detection.azimuth_deg))))
-            extras["sun_disagreement_deg"] = dis
-            extras["sun_detected"] = {"pixel": [detection.x, detection.y], "zenith_deg": detection.zenith_deg, "azimuth_deg": detection.azimuth_deg, "confidence": detection.confidence}
-            if dis > 3.0:
-                warnings.append(
-                    f"the sun found in the image is {dis:.1f} deg from the place/time position: check --north-offset, --mirror, the time zone or the lens model"
-                )
-        extras["detection"] = detection
-        return zen, az, "geo", extras
+    given = _given_sun(camera, options)
+    if given is not None:
+        zen, az, source = given
+        # a disc can only be confident where pixels clip; place/time is always compared (its north offset)
+        if zen <= math.pi / 2 and (source == "geo" or bool(np.any(img.saturated))):
+            _cross_check_sun(img, camera, zen, az, source, extras, warnings)
+        return zen, az, source, extras
     detection = _detect_sun(img, camera)
     if detection is None:
         raise KasumiEstimationError(
@@ -319,6 +446,22 @@ def resolve_sun(img, camera, options: EstimateOptions, warnings: list):
     extras["detection"] = detection
     extras["sun_detected"] = {"pixel": [detection.x, detection.y], "confidence": detection.confidence}
     return math.radians(detection.zenith_deg), math.radians(detection.azimuth_deg), "image", extras
+
+
+def _sun_disc_sigma(fit, extras: dict, l, theta, azimuth, inliers, lo: float, hi: float):
+    """``fit`` with its sigma widened by the change of T with the sun at the disc (:data:`SUN_WARN_DEG`)."""
+    import dataclasses  # noqa: PLC0415
+
+    from ..sky.preetham import angle_between  # noqa: PLC0415
+    from .fit import fit_lm  # noqa: PLC0415
+
+    if "sun_disc" not in extras or fit is None:
+        return fit
+    dz, da = extras.pop("sun_disc")
+    gamma = angle_between(theta[inliers], azimuth[inliers], dz, da)
+    alt = fit_lm(l[inliers], theta[inliers], gamma, lo, hi).turbidity
+    extras["sigma_sun"] = abs(alt - fit.turbidity)
+    return dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, extras["sigma_sun"])))
 
 
 def _blocks(zenith, azimuth, sun_azimuth):
@@ -330,6 +473,13 @@ def _blocks(zenith, azimuth, sun_azimuth):
 
 GREY_SKY_BLUENESS = 0.15
 """|ln(B/R)| below this is a grey (neutral) sky."""
+
+GREY_SKY_RATIO = 0.3
+"""A 'clear sky' less blue than this fraction of the fitted Preetham sky's
+ln(B/R) is an overcast (measured ln B/R photo / model: 0.23 for the overcast
+bpy HDRI *city*; 0.35 for a rendered Hosek-Wilkie sky of T = 10, the greyest
+clear sky tested; 0.93-2.3 for the clear sunrise, sunset, SKIPP'D and UCEEB
+captures)."""
 
 MIN_MODEL_BLUENESS = 0.4
 """A fitted clear sky at least this blue (mean ln(B/R) over the inliers)
@@ -353,34 +503,477 @@ def _check_sky_colour(R, chroma, theta, gamma, sun_zenith, xyz_to_rgb, T):
             "the photo is probably overcast or fog"
         )
     model = float(np.mean(cm[ok, 1] - cm[ok, 0]))
-    if abs(photo) < GREY_SKY_BLUENESS and model > MIN_MODEL_BLUENESS:
+    if abs(photo) < GREY_SKY_BLUENESS and model > MIN_MODEL_BLUENESS or \
+            model > MIN_MODEL_BLUENESS and photo < GREY_SKY_RATIO * model:
         raise KasumiEstimationError(
             f"the 'clear sky' is grey (ln B/R = {photo:.2f}) where a Preetham sky of T = {T:.2f} is blue "
             f"({model:.2f}): an overcast or cloud deck, not a clear sky (or a strong white-balance shift)"
         )
 
 
-def _refusal_diagnostics(opts, img, camera, S, use, R, sz, sa, sx, sy, source, n_use, frac, xyz_to_rgb, image_or_path):
+# --------------------------------------------------------------------------
+# The pipeline: load -> camera -> sun -> samples -> consensus -> acceptance
+# -> report. Each stage is a function of the frozen run state returning a
+# new state (dataclasses.replace), so diagnostics and progress reuse it.
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What the stages of :func:`estimate_turbidity` have found so far."""
+
+    opts: EstimateOptions
+    source_ref: object = None  # the path, SkyImage or array given
+    progress: Callable | None = None
+    t_start: float = 0.0
+    warnings: list = field(default_factory=list)
+    img: object = None
+    decode_s: float = 0.0
+    t_decoded: float = 0.0
+    camera: object = None
+    circle: dict | None = None
+    sun_zenith: float = float("nan")
+    sun_azimuth: float = float("nan")
+    sun_source: str = ""
+    sun_extra: dict = field(default_factory=dict)
+    t_range: tuple = (1.0, 20.0)
+    sun_xy: tuple = (float("nan"), float("nan"))
+    exclusion: float = 0.0
+    max_zenith: float = 0.0
+    candidates: int = 0
+    samples: object = None
+    use_chroma: bool = True
+    xyz_to_rgb: np.ndarray | None = None
+    consensus: object = None
+    fit: object = None
+    colour_mismatch: float | None = None
+    member: int = 0  # which perturbed copy of the sampling and consensus (0: as given)
+    ensemble: tuple = ()  # T of every member that gave an estimate
+
+    def report(self, fraction: float, message: str) -> None:
+        if self.progress is not None and self.member == 0:
+            self.progress(float(fraction), message)
+
+    @property
+    def inputs(self) -> list:
+        return [self.source_ref] if isinstance(self.source_ref, (str, Path)) else []
+
+    @property
+    def use(self) -> np.ndarray:
+        return self.samples.usable
+
+    @property
+    def n_use(self) -> int:
+        return int(self.samples.usable.sum())
+
+    @property
+    def n_in(self) -> int:
+        return int(self.consensus.inliers.sum())
+
+    @property
+    def inlier_fraction(self) -> float:
+        return self.n_in / max(self.n_use, 1)
+
+    def used(self):
+        """(ln Y, zenith, gamma, azimuth, chroma) of the usable samples."""
+        S, u = self.samples, self.samples.usable
+        return np.log(S.luminance[u]), S.zenith[u], S.gamma[u], S.azimuth[u], S.chroma[u]
+
+
+def _check_diagnostics_path(run: _Run) -> None:
+    if not run.opts.diagnostics:
+        return
+    from ..io.images import check_output_path  # noqa: PLC0415
+
+    dp = check_output_path(run.opts.diagnostics, run.inputs)
+    if dp.suffix.lower() != ".png":
+        raise KasumiInputError(f"--diagnostics {dp}: the diagnostics image is a PNG; use a .png path")
+
+
+def _stage_load(run: _Run) -> _Run:
+    """Decode the photo (or take the SkyImage/array given)."""
+    run.report(0.0, "reading the photo")
+    img, decode_s = _load(run.source_ref, run.opts)
+    if img.invalid.all():
+        raise KasumiInputError("every pixel is NaN, infinite or negative; this is not a usable sky image")
+    return replace(run, img=img, decode_s=decode_s, t_decoded=_time.perf_counter())
+
+
+def _stage_camera(run: _Run) -> _Run:
+    """The camera model: a fisheye image circle, or a panorama's geometry."""
+    run.report(0.15, "finding the image circle")
+    camera, circle = resolve_camera(run.img, run.opts)
+    return replace(run, camera=camera, circle=circle)
+
+
+def _stage_sun(run: _Run) -> _Run:
+    """The sun direction and the model's valid T range for it."""
+    from ..sky.preetham import TURBIDITY_RANGE, valid_turbidity_range  # noqa: PLC0415
+
+    run.report(0.3, "locating the sun")
+    sz, sa, source, extra = resolve_sun(run.img, run.camera, run.opts, run.warnings)
+    if sz > math.pi / 2:
+        raise KasumiEstimationError(
+            f"the sun is {math.degrees(sz) - 90:.2f} deg below the horizon (zenith {math.degrees(sz):.2f} deg); "
+            "the Preetham sky model needs daylight"
+        )
+    if math.degrees(sz) > 87.0:
+        run.warnings.append("the sun is within 3 deg of the horizon, where the Preetham model is least reliable")
+    rng_T = valid_turbidity_range(sz, *TURBIDITY_RANGE)
+    if rng_T is None:  # pragma: no cover - non-empty for every daylight sun (tested)
+        raise KasumiEstimationError("the Preetham model has no valid turbidity for this sun position")
+    if rng_T[1] < TURBIDITY_RANGE[1]:
+        run.warnings.append(f"T limited to <= {rng_T[1]:.2f}: the model's zenith luminance turns negative above it for this low sun")
+    sx, sy = run.camera.direction_to_pixel(sz, sa)
+    return replace(run, sun_zenith=sz, sun_azimuth=sa, sun_source=source, sun_extra=extra,
+                   t_range=tuple(rng_T), sun_xy=(float(sx), float(sy)))
+
+
+AUREOLE_CLIP_FACTOR = 1.5
+"""Around a clipped sun the aureole exclusion reaches this many times the
+angle of the furthest clipped sample within :data:`AUREOLE_SEARCH_DEG`."""
+
+AUREOLE_SEARCH_DEG = 25.0
+AUREOLE_MAX_DEG = 30.0
+
+
+def _sun_exclusion(run: _Run) -> float:
+    """The aureole exclusion radius (radians) before the glare test."""
+    excl = math.radians(float(run.opts.sun_exclusion_deg))
+    det = run.sun_extra.get("detection")
+    if det is not None and getattr(det, "radius_px", 0) > 0:
+        # keep the bloom and its flare out of the samples
+        excl = max(excl, 2.0 * float(det.radius_px) * run.camera.pixel_scale() + math.radians(2.0))
+    return excl
+
+
+def _widen_aureole(S, excl: float) -> float:
+    """The glare around a clipped sun reaches beyond the clipped pixels: widen the aureole (in place)."""
+    near_sat = (S.reason == "saturated") & (S.gamma < math.radians(AUREOLE_SEARCH_DEG))
+    if not near_sat.any():
+        return excl
+    wide = min(max(excl, AUREOLE_CLIP_FACTOR * float(S.gamma[near_sat].max())), math.radians(AUREOLE_MAX_DEG))
+    grow = (S.reason == "") & (S.gamma < wide)
+    S.reason[grow] = "sun"
+    S.counts["sun"] += int(grow.sum())
+    S.counts["usable"] -= int(grow.sum())
+    return wide
+
+
+def _stage_samples(run: _Run) -> _Run:
+    """Candidate directions over the dome -> the usable sky samples."""
+    from .sampling import dome_directions, gather_samples  # noqa: PLC0415
+
+    run.report(0.4, "sampling the sky")
+    cam, opts = run.camera, run.opts
+    excl = _sun_exclusion(run)
+    max_zen = min(math.radians(float(opts.max_zenith_deg)), cam.max_zenith - 2.0 / cam.radius * cam.max_zenith)
+    n = int(opts.samples)
+    if hasattr(cam, "sky_fraction"):  # a perspective view holds part of the dome: as many samples in it
+        n = int(min(MAX_CANDIDATES, n / max(cam.sky_fraction(max_zen), 1e-3)))
+    zen, az = dome_directions(n, max_zen, int(opts.seed))
+    # the lattice turns with the sun, so a rotated photo is sampled at the same sky points
+    sz, sa = _member_sun(run)
+    az = np.mod(az + run.sun_azimuth + 2 * np.pi * run.member / ENSEMBLE_SIZE, 2 * np.pi)
+    S = gather_samples(run.img, cam, zen, az, sz, sa, max_zenith=max_zen,
+                       sun_exclusion=excl, colourspace=opts.colourspace)
+    excl = _widen_aureole(S, excl)
+    n_use = int(S.usable.sum())
+    if n_use < MIN_USABLE:
+        detail = ", ".join(f"{k} {v}" for k, v in S.counts.items() if k != "usable" and v)
+        raise KasumiEstimationError(
+            f"only {n_use} of {len(zen)} sky samples are usable ({detail}): the sky is saturated, black, "
+            "outside the image circle or hidden; check the exposure and --center/--radius"
+        )
+    return replace(run, samples=S, exclusion=excl, max_zenith=max_zen, candidates=int(len(zen)))
+
+
+def _check_gradient(run: _Run) -> None:
+    """A clear sky always has a luminance gradient (aureole, horizon): compare the spreads."""
+    from .fit import log_luminance_model  # noqa: PLC0415
+
+    l, th, ga, _, _ = run.used()
+    lo, hi = run.t_range
+    spread = float(np.subtract(*np.percentile(l, [95, 5])))
+    model_spreads = [float(np.subtract(*np.percentile(log_luminance_model(t, th, ga), [95, 5]))) for t in np.geomspace(lo, hi, 5)]
+    if spread < 0.25 * min(model_spreads):
+        raise KasumiEstimationError(
+            f"the sky is nearly uniform (luminance spread {spread:.3f} vs >= {min(model_spreads):.3f} for any clear sky): "
+            "overcast, fog, a flat or clipped image; no turbidity can be estimated"
+        )
+
+
+def _stage_colour(run: _Run) -> _Run:
+    """Whether chromaticity can tell clouds from sky, and the RGB <- XYZ matrix."""
+    from ..io.images import rgb_to_XYZ_matrix  # noqa: PLC0415
+
+    _check_gradient(run)
+    ch = run.used()[4]
+    use_chroma = bool(run.opts.use_chroma) and run.img.channels_in_file >= 3
+    if use_chroma and np.isfinite(ch).all(axis=1).mean() < 0.5:
+        use_chroma = False
+    if use_chroma and float(np.nanmax(np.abs(ch))) < 1e-6:
+        use_chroma = False  # R = G = B everywhere: a grey-scale image stored as RGB
+    if not use_chroma:
+        run.warnings.append("no colour information: clouds are told from the sky by luminance only")
+    return replace(run, use_chroma=use_chroma, xyz_to_rgb=np.linalg.inv(rgb_to_XYZ_matrix(run.opts.colourspace)))
+
+
+def _stage_consensus(run: _Run) -> _Run:
+    """RANSAC: the clear-sky samples (inliers) and the LM fit on them."""
+    from .fit import ransac  # noqa: PLC0415
+
+    run.report(0.55, "RANSAC: separating clear sky from clouds")
+    l, th, ga, az, ch = run.used()
+    R = ransac(
+        l, ch, th, ga, _member_sun(run)[0], *run.t_range,
+        xyz_to_rgb=run.xyz_to_rgb,
+        use_chroma=run.use_chroma,
+        confidence=float(run.opts.ransac_confidence),
+        max_iterations=int(run.opts.ransac_max_iterations),
+        seed=int(run.opts.seed) * ENSEMBLE_SIZE + run.member,
+        blocks=_blocks(th, az, run.sun_azimuth),
+    )
+    return replace(run, consensus=R)
+
+
+ENSEMBLE_SIZE = 5
+"""Sampling and consensus run this many times: as given, and with the sample
+lattice turned by 1/5 turn steps and a sun found in pixels (``--sun-pixel``
+or detected) moved one pixel (up, right, down, left). The reported T is the median member's, and
+``turbidity_sigma`` includes their spread (``sigma_perturbation``): with
+few clear samples the consensus set, and T with it, jumps between such
+near-equal choices (measured on the SKIPP'D photo: 2.01-2.65 for the sun
+one pixel away or another seed), so no single run's sigma covers it."""
+
+
+def _member_sun(run: _Run) -> tuple:
+    """The sun of an ensemble member: as given for member 0, else one pixel away."""
+    if run.member == 0 or run.sun_source not in ("pixel", "image"):
+        return run.sun_zenith, run.sun_azimuth  # a sun given as angles or by place and time is exact
+    k = (run.member - 1) % 4
+    d = run.camera.pixel_scale()
+    dz = (d, 0.0, -d, 0.0)[k]
+    da = (0.0, d, 0.0, -d)[k] / max(math.sin(run.sun_zenith), 1e-3)
+    return float(np.clip(run.sun_zenith + dz, 0.0, math.pi / 2)), float(run.sun_azimuth + da)
+
+
+def _run_member(run: _Run, member: int) -> _Run:
+    """Samples -> colour -> consensus -> clear-sky check of one ensemble member."""
+    m = replace(run, member=member, warnings=list(run.warnings) if member else run.warnings)
+    m = _stage_samples(m)
+    m = _stage_colour(m)
+    m = _stage_consensus(m)
+    _check_clear_fraction(m)
+    return m
+
+
+def _stage_ensemble(run: _Run) -> _Run:
+    """Member 0 (the photo as given) decides refusals; the median of the members that
+    give an estimate goes on, with all their T (see :data:`ENSEMBLE_SIZE`)."""
+    members = [_run_member(run, 0)]
+    for k in range(1, ENSEMBLE_SIZE):
+        try:
+            members.append(_run_member(run, k))
+        except KasumiEstimationError:
+            pass
+    Ts = np.array([m.consensus.fit.turbidity for m in members])
+    chosen = members[int(np.argsort(Ts, kind="stable")[(len(Ts) - 1) // 2])]  # the median member reports
+    return replace(chosen, member=0, warnings=run.warnings, ensemble=tuple(float(t) for t in Ts))
+
+
+def _check_clear_fraction(run: _Run) -> None:
+    """Refuse too little clear sky (with a diagnostics image saying why)."""
+    n_in, n_use, frac, R = run.n_in, run.n_use, run.inlier_fraction, run.consensus
+    if n_in >= MIN_INLIERS and frac >= MIN_INLIER_FRACTION and R.fit is not None:
+        return
+    if run.use_chroma and R.fit is not None:
+        _colour_mismatch(run)  # a cloud deck with a clear sky's luminance: say so
+    reason = (
+        f"too little clear sky: only {n_in} of {n_use} samples ({100 * frac:.0f} %) fit a clear Preetham sky "
+        f"(need {MIN_INLIERS} and {100 * MIN_INLIER_FRACTION:.0f} %): clouds, obstacles, lens vignetting or a camera "
+        "tone curve, or wrong sun/camera settings"
+    )
+    if run.opts.diagnostics and run.member == 0:
+        _refusal_diagnostics(run)
+        reason += f" (see {run.opts.diagnostics})"
+    raise KasumiEstimationError(reason)
+
+
+def _colour_mismatch(run: _Run) -> float:
+    """The fraction of the samples that fit the sky in luminance but not in colour; refused above
+    :data:`MAX_COLOUR_MISMATCH`."""
+    R, ch = run.consensus, run.used()[4]
+    lum_ok = np.abs(R.residual) < R.tolerance
+    cbad = ~(np.abs(R.chroma_residual) < R.chroma_tolerance).all(axis=1) & np.isfinite(ch).all(axis=1)
+    mismatch = float(np.mean(lum_ok & cbad))
+    if mismatch > MAX_COLOUR_MISMATCH:
+        raise KasumiEstimationError(
+            f"the sky's luminance follows a clear sky but its colour does not over {100 * mismatch:.0f} % of the samples: "
+            "a uniform cloud deck or fog, or a camera colour far from the --colourspace given"
+        )
+    return mismatch
+
+
+def _check_colour_match(run: _Run) -> float | None:
+    """The fraction of samples whose luminance but not colour fits; refuse a grey or mis-coloured 'clear sky'."""
+    if not run.use_chroma:
+        return None
+    R = run.consensus
+    l, th, ga, _, ch = run.used()
+    _check_sky_colour(R, ch, th, ga, run.sun_zenith, run.xyz_to_rgb, run.fit.turbidity)
+    mismatch = _colour_mismatch(run)
+    if mismatch > 0.2:
+        run.warnings.append(f"the sky colour departs from the Preetham sky over {100 * mismatch:.0f} % of the samples (camera colour or haze)")
+    return mismatch
+
+
+def _fit_warnings(run: _Run) -> None:
+    """Warnings about where the fitted T lies and how well it fits."""
+    from ..sky.preetham import SAFE_MIN_TURBIDITY  # noqa: PLC0415
+
+    fit, (lo, hi), w = run.fit, run.t_range, run.warnings
+    if fit.at_bound == "lower":
+        w.append(f"T is at the model's lower validity limit {lo:.2f}: the sky is as clear as (or clearer than) the Preetham model can represent")
+    elif fit.at_bound == "upper":
+        w.append(f"T is at the upper limit {hi:.2f} of the search range")
+    if fit.turbidity < SAFE_MIN_TURBIDITY and fit.at_bound is None:
+        w.append(f"T < {SAFE_MIN_TURBIDITY}: the Preetham luminance gradient is barely positive here")
+    if fit.secondary_minimum is not None:
+        w.append(f"ambiguous: T = {fit.secondary_minimum:.2f} explains the sky almost as well")
+    if fit.residual_rms > 0.08:
+        w.append(f"poor fit (RMS {fit.residual_rms:.3f} in ln ratio): the sky departs from the Preetham model")
+    if run.inlier_fraction < 0.5:
+        w.append(f"only {100 * run.inlier_fraction:.0f} % of the sky samples are clear sky")
+    if not run.img.is_hdr and run.opts.gamma is None and not run.opts.linear:
+        w.append("8/16-bit photo decoded as sRGB: a camera tone curve or lens vignetting biases T; prefer linear HDR/EXR")
+
+
+def _view_sigma(run: _Run, fit) -> float | None:
+    """For a perspective view: the largest change of T fitted on one half of the frame's clear
+    samples (left, right, lower, upper). A narrow patch of sky constrains T weakly and a real sky
+    departs from the model differently in each part; the halves say by how much."""
+    from .fit import fit_lm  # noqa: PLC0415
+
+    if run.camera.projection != "perspective":
+        return None
+    S, inl = run.samples, run.consensus.inliers
+    l, th, ga, _, _ = run.used()
+    x, y = S.x[run.use], S.y[run.use]
+    worst = 0.0
+    for half in (x < np.median(x[inl]), x >= np.median(x[inl]), y < np.median(y[inl]), y >= np.median(y[inl])):
+        m = inl & half
+        if m.sum() >= MIN_INLIERS // 2:
+            worst = max(worst, abs(fit_lm(l[m], th[m], ga[m], *run.t_range, quick=True).turbidity - fit.turbidity))
+    return worst
+
+
+def _perturbation_sigma(ts) -> float:
+    """The spread of the ensemble's T: the sample standard deviation."""
+    return float(np.std(np.asarray(ts, dtype=np.float64), ddof=1))
+
+
+def _stage_accept(run: _Run) -> _Run:
+    """Acceptance checks: enough clear sky, a clear sky's colour; the final fit and its sigma."""
+    run.report(0.85, "fitting T (Levenberg-Marquardt)")
+    _check_clear_fraction(run)
+    l, th, _, az, _ = run.used()
+    fit = _sun_disc_sigma(run.consensus.fit, run.sun_extra, l, th, az, run.consensus.inliers, *run.t_range)
+    if len(run.ensemble) >= 2:
+        fit = dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, _perturbation_sigma(run.ensemble))))
+    sv = _view_sigma(run, fit)
+    if sv is not None:
+        fit = dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, sv)))
+    run = replace(run, fit=fit, sun_extra={**run.sun_extra, "sigma_view": sv} if sv is not None else run.sun_extra)
+    run = replace(run, colour_mismatch=_check_colour_match(run))
+    _fit_warnings(run)
+    return run
+
+
+def _result(run: _Run) -> dict:
+    """The JSON-able result (keys of :data:`RESULT_KEYS` first)."""
+    fit, R, S = run.fit, run.consensus, run.samples
+    return {
+        "turbidity": fit.turbidity,
+        "turbidity_sigma": fit.sigma,
+        "sun_zenith_deg": math.degrees(run.sun_zenith),
+        "sun_azimuth_deg": math.degrees(run.sun_azimuth) % 360.0,
+        "sun_pixel": [float(run.sun_xy[0]), float(run.sun_xy[1])],
+        "sun_source": run.sun_source,
+        "inlier_fraction": run.inlier_fraction,
+        "samples_used": run.n_use,
+        "residual_rms": fit.residual_rms,
+        "seconds": 0.0,
+        "turbidity_range": list(run.t_range),
+        "sigma_gauss_newton": fit.sigma_gauss_newton,
+        "sigma_jackknife": fit.sigma_jackknife,
+        "sigma_split": fit.sigma_split,
+        "samples_candidates": run.candidates,
+        "samples_inliers": run.n_in,
+        "samples_excluded": {k: v for k, v in S.counts.items() if k != "usable"},
+        "reference": {
+            "method": "geometric mean of the clear-sky (inlier) samples, recomputed after RANSAC; exposure cancels",
+            "samples": run.n_in,
+        },
+        "thresholds": {"ln_luminance": R.tolerance, "ln_chroma": R.chroma_tolerance if run.use_chroma else None},
+        "colour_mismatch_fraction": run.colour_mismatch,
+        "ransac_iterations": R.iterations,
+        "circle": run.circle,
+        "projection": run.opts.projection,
+        "sun_exclusion_deg": math.degrees(run.exclusion),
+        "sigma_perturbation": _perturbation_sigma(run.ensemble) if len(run.ensemble) >= 2 else None,
+        "ensemble_turbidities": list(run.ensemble),
+        "model": "Preetham 1999 (paper Appendix A.2 coefficients)",
+        "warnings": run.warnings,
+    }
+
+
+def _refusal_diagnostics(run: _Run) -> None:
     """Diagnostics of a refused estimate, so the user can see why."""
     from .diagnostics import write_diagnostics  # noqa: PLC0415
 
+    R = run.consensus
     partial = {
         "turbidity": R.fit.turbidity if R.fit is not None else R.turbidity,
         "turbidity_sigma": R.fit.sigma if R.fit is not None else float("nan"),
-        "sun_zenith_deg": math.degrees(sz),
-        "sun_azimuth_deg": math.degrees(sa),
-        "sun_pixel": [float(sx), float(sy)],
-        "sun_source": source + " (REFUSED: too little clear sky)",
-        "inlier_fraction": frac,
-        "samples_used": n_use,
+        "sun_zenith_deg": math.degrees(run.sun_zenith),
+        "sun_azimuth_deg": math.degrees(run.sun_azimuth),
+        "sun_pixel": [float(run.sun_xy[0]), float(run.sun_xy[1])],
+        "sun_source": run.sun_source + " (REFUSED: too little clear sky)",
+        "inlier_fraction": run.inlier_fraction,
+        "samples_used": run.n_use,
         "residual_rms": R.fit.residual_rms if R.fit is not None else float("nan"),
     }
-    inputs = [image_or_path if isinstance(image_or_path, (str, Path)) else None]
-    write_diagnostics(opts.diagnostics, img, camera, S, use, R, partial, xyz_to_rgb, inputs=inputs)
+    write_diagnostics(run.opts.diagnostics, run.img, run.camera, run.samples, run.use, R, partial, run.xyz_to_rgb,
+                      inputs=run.inputs or [None])
+
+
+def _stage_report(run: _Run) -> dict:
+    """The result dict, the optional diagnostics image and the timings."""
+    result = _result(run)
+    S = run.samples
+    if run.opts.details:
+        result["sample_points"] = [[float(x), float(y), bool(i)]
+                                   for x, y, i in zip(S.x[run.use], S.y[run.use], run.consensus.inliers)]
+    for k in ("sun_disagreement_deg", "sun_detected", "sigma_sun", "sigma_view"):
+        if k in run.sun_extra:
+            result[k] = run.sun_extra[k]
+    if run.opts.diagnostics:
+        run.report(0.92, "writing the diagnostics image")
+        from .diagnostics import write_diagnostics  # noqa: PLC0415
+
+        result["diagnostics"] = str(write_diagnostics(run.opts.diagnostics, run.img, run.camera, S, run.use,
+                                                      run.consensus, result, run.xyz_to_rgb, inputs=run.inputs or [None]))
+    t_end = _time.perf_counter()
+    result["decode_seconds"] = run.decode_s
+    result["estimate_seconds"] = t_end - run.t_decoded
+    result["seconds"] = t_end - run.t_start
+    run.report(1.0, f"T = {run.fit.turbidity:.2f} +- {run.fit.sigma:.2f}")
+    return result
 
 
 def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, progress: Callable | None = None) -> dict:
-    """Estimate the turbidity of the sky in a fisheye photo.
+    """Estimate the turbidity of the sky in a fisheye photo or panorama.
 
     Parameters
     ----------
@@ -399,205 +992,25 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
         ``circle``, ``decode_seconds``, ``estimate_seconds``,
         ``ransac_iterations``, ``samples_candidates``, ``samples_inliers``,
         ``samples_excluded``, ``thresholds``, ``warnings``, ``model``,
-        ``sun_disagreement_deg`` (when place/time and a detected sun both
-        exist) and ``diagnostics`` (the PNG path, when asked).
+        ``projection``, ``sun_exclusion_deg``,
+        ``sun_disagreement_deg``, ``sun_detected``, ``sigma_sun`` (a given sun against the disc
+        in the photo, see :data:`SUN_WARN_DEG`) and ``diagnostics`` (the PNG path, when asked).
 
     Raises
     ------
     KasumiInputError
         Unreadable image or bad option (CLI exit 2).
     KasumiEstimationError
-        No honest estimate possible: sun below the horizon, too little clear
-        sky, a uniform sky, the model invalid for this sun (CLI exit 3).
+        No honest estimate possible: sun below the horizon, too little clear sky, a uniform sky, the
+        model invalid for this sun, a given sun far from the photo's sun disc (CLI exit 3).
     """
-    from ..io.images import rgb_to_XYZ_matrix  # noqa: PLC0415
-    from ..sky.preetham import SAFE_MIN_TURBIDITY, TURBIDITY_RANGE, valid_turbidity_range  # noqa: PLC0415
-    from .fit import log_luminance_model, ransac  # noqa: PLC0415
-    from .sampling import dome_directions, gather_samples  # noqa: PLC0415
-
-    t_start = _time.perf_counter()
     opts = options or EstimateOptions()
     opts.check()
-    warnings: list[str] = []
-
-    def report(frac, msg):
-        if progress is not None:
-            progress(float(frac), msg)
-
-    if opts.diagnostics:
-        from ..io.images import check_output_path  # noqa: PLC0415
-
-        inputs = [image_or_path] if isinstance(image_or_path, (str, Path)) else []
-        dp = check_output_path(opts.diagnostics, inputs)
-        if dp.suffix.lower() != ".png":
-            raise KasumiInputError(f"--diagnostics {dp}: the diagnostics image is a PNG; use a .png path")
-    report(0.0, "reading the photo")
-    img, decode_s = _load(image_or_path, opts)
-    t_after_decode = _time.perf_counter()
-    if img.invalid.all():
-        raise KasumiInputError("every pixel is NaN, infinite or negative; this is not a usable sky image")
-    report(0.15, "finding the image circle")
-    camera, circle = resolve_camera(img, opts)
-    report(0.3, "locating the sun")
-    sz, sa, source, sun_extra = resolve_sun(img, camera, opts, warnings)
-    if sz > math.pi / 2:
-        raise KasumiEstimationError(
-            f"the sun is {math.degrees(sz) - 90:.2f} deg below the horizon (zenith {math.degrees(sz):.2f} deg); "
-            "the Preetham sky model needs daylight"
-        )
-    if math.degrees(sz) > 87.0:
-        warnings.append("the sun is within 3 deg of the horizon, where the Preetham model is least reliable")
-    rng_T = valid_turbidity_range(sz, *TURBIDITY_RANGE)
-    if rng_T is None:  # pragma: no cover - non-empty for every daylight sun (tested)
-        raise KasumiEstimationError("the Preetham model has no valid turbidity for this sun position")
-    lo, hi = rng_T
-    if hi < TURBIDITY_RANGE[1]:
-        warnings.append(f"T limited to <= {hi:.2f}: the model's zenith luminance turns negative above it for this low sun")
-    sx, sy = camera.direction_to_pixel(sz, sa)
-    det = sun_extra.get("detection")
-    excl = math.radians(float(opts.sun_exclusion_deg))
-    if det is not None and getattr(det, "radius_px", 0) > 0:
-        # keep the bloom and its flare out of the samples
-        excl = max(excl, 2.0 * float(det.radius_px) * camera.pixel_scale() + math.radians(2.0))
-    max_zen = min(math.radians(float(opts.max_zenith_deg)), camera.max_zenith - 2.0 / camera.radius * camera.max_zenith)
-
-    report(0.4, "sampling the sky")
-    zen, az = dome_directions(int(opts.samples), max_zen, int(opts.seed))
-    S = gather_samples(img, camera, zen, az, sz, sa, max_zenith=max_zen, sun_exclusion=excl, colourspace=opts.colourspace)
-    # the glare around a clipped sun reaches beyond the clipped pixels: widen the aureole
-    near_sat = (S.reason == "saturated") & (S.gamma < math.radians(25.0))
-    if near_sat.any():
-        wide = min(max(excl, 1.5 * float(S.gamma[near_sat].max())), math.radians(30.0))
-        grow = (S.reason == "") & (S.gamma < wide)
-        S.reason[grow] = "sun"
-        S.counts["sun"] += int(grow.sum())
-        S.counts["usable"] -= int(grow.sum())
-        excl = wide
-    use = S.usable
-    n_use = int(use.sum())
-    if n_use < MIN_USABLE:
-        detail = ", ".join(f"{k} {v}" for k, v in S.counts.items() if k != "usable" and v)
-        raise KasumiEstimationError(
-            f"only {n_use} of {len(zen)} sky samples are usable ({detail}): the sky is saturated, black, "
-            "outside the image circle or hidden; check the exposure and --center/--radius"
-        )
-    l = np.log(S.luminance[use])
-    th, ga = S.zenith[use], S.gamma[use]
-    ch = S.chroma[use]
-    # a clear sky always has a luminance gradient (aureole, horizon): compare the spreads
-    spread = float(np.subtract(*np.percentile(l, [95, 5])))
-    model_spreads = [float(np.subtract(*np.percentile(log_luminance_model(t, th, ga), [95, 5]))) for t in np.geomspace(lo, hi, 5)]
-    if spread < 0.25 * min(model_spreads):
-        raise KasumiEstimationError(
-            f"the sky is nearly uniform (luminance spread {spread:.3f} vs >= {min(model_spreads):.3f} for any clear sky): "
-            "overcast, fog, a flat or clipped image; no turbidity can be estimated"
-        )
-    use_chroma = bool(opts.use_chroma) and img.channels_in_file >= 3
-    if use_chroma and np.isfinite(ch).all(axis=1).mean() < 0.5:
-        use_chroma = False
-    if use_chroma and float(np.nanmax(np.abs(ch))) < 1e-6:
-        use_chroma = False  # R = G = B everywhere: a grey-scale image stored as RGB
-    if not use_chroma:
-        warnings.append("no colour information: clouds are told from the sky by luminance only")
-    xyz_to_rgb = np.linalg.inv(rgb_to_XYZ_matrix(opts.colourspace))
-    report(0.55, "RANSAC: separating clear sky from clouds")
-    blocks = _blocks(th, S.azimuth[use], sa)
-    R = ransac(
-        l, ch, th, ga, sz, lo, hi,
-        xyz_to_rgb=xyz_to_rgb,
-        use_chroma=use_chroma,
-        confidence=float(opts.ransac_confidence),
-        max_iterations=int(opts.ransac_max_iterations),
-        seed=int(opts.seed),
-        blocks=blocks,
-    )
-    n_in = int(R.inliers.sum())
-    frac = n_in / n_use
-    report(0.85, "fitting T (Levenberg-Marquardt)")
-    if n_in < MIN_INLIERS or frac < MIN_INLIER_FRACTION or R.fit is None:
-        reason = (
-            f"too little clear sky: only {n_in} of {n_use} samples ({100 * frac:.0f} %) fit a clear Preetham sky "
-            f"(need {MIN_INLIERS} and {100 * MIN_INLIER_FRACTION:.0f} %): clouds, obstacles, lens vignetting or a camera "
-            "tone curve, or wrong sun/camera settings"
-        )
-        if opts.diagnostics:
-            _refusal_diagnostics(opts, img, camera, S, use, R, sz, sa, sx, sy, source, n_use, frac, xyz_to_rgb, image_or_path)
-            reason += f" (see {opts.diagnostics})"
-        raise KasumiEstimationError(reason)
-    fit = R.fit
-    colour_mismatch = None
-    if use_chroma:
-        _check_sky_colour(R, ch, th, ga, sz, xyz_to_rgb, fit.turbidity)
-        lum_ok = np.abs(R.residual) < R.tolerance
-        cbad = ~(np.abs(R.chroma_residual) < R.chroma_tolerance).all(axis=1) & np.isfinite(ch).all(axis=1)
-        colour_mismatch = float(np.mean(lum_ok & cbad))
-        if colour_mismatch > MAX_COLOUR_MISMATCH:
-            raise KasumiEstimationError(
-                f"the sky's luminance follows a clear sky but its colour does not over {100 * colour_mismatch:.0f} % of the samples: "
-                "a uniform cloud deck or fog, or a camera colour far from the --colourspace given"
-            )
-        if colour_mismatch > 0.2:
-            warnings.append(f"the sky colour departs from the Preetham sky over {100 * colour_mismatch:.0f} % of the samples (camera colour or haze)")
-    if fit.at_bound == "lower":
-        warnings.append(
-            f"T is at the model's lower validity limit {lo:.2f}: the sky is as clear as (or clearer than) the Preetham model can represent"
-        )
-    elif fit.at_bound == "upper":
-        warnings.append(f"T is at the upper limit {hi:.2f} of the search range")
-    if fit.turbidity < SAFE_MIN_TURBIDITY and fit.at_bound is None:
-        warnings.append(f"T < {SAFE_MIN_TURBIDITY}: the Preetham luminance gradient is barely positive here")
-    if fit.secondary_minimum is not None:
-        warnings.append(f"ambiguous: T = {fit.secondary_minimum:.2f} explains the sky almost as well")
-    if fit.residual_rms > 0.08:
-        warnings.append(f"poor fit (RMS {fit.residual_rms:.3f} in ln ratio): the sky departs from the Preetham model")
-    if frac < 0.5:
-        warnings.append(f"only {100 * frac:.0f} % of the sky samples are clear sky")
-    if not img.is_hdr and opts.gamma is None and not opts.linear:
-        warnings.append("8/16-bit photo decoded as sRGB: a camera tone curve or lens vignetting biases T; prefer linear HDR/EXR")
-    result = {
-        "turbidity": fit.turbidity,
-        "turbidity_sigma": fit.sigma,
-        "sun_zenith_deg": math.degrees(sz),
-        "sun_azimuth_deg": math.degrees(sa) % 360.0,
-        "sun_pixel": [float(sx), float(sy)],
-        "sun_source": source,
-        "inlier_fraction": frac,
-        "samples_used": n_use,
-        "residual_rms": fit.residual_rms,
-        "seconds": 0.0,
-        "turbidity_range": [lo, hi],
-        "sigma_gauss_newton": fit.sigma_gauss_newton,
-        "sigma_jackknife": fit.sigma_jackknife,
-        "sigma_split": fit.sigma_split,
-        "samples_candidates": int(len(zen)),
-        "samples_inliers": n_in,
-        "samples_excluded": {k: v for k, v in S.counts.items() if k != "usable"},
-        "reference": {
-            "method": "geometric mean of the clear-sky (inlier) samples, recomputed after RANSAC; exposure cancels",
-            "samples": n_in,
-        },
-        "thresholds": {"ln_luminance": R.tolerance, "ln_chroma": R.chroma_tolerance if use_chroma else None},
-        "colour_mismatch_fraction": colour_mismatch,
-        "ransac_iterations": R.iterations,
-        "circle": circle,
-        "model": "Preetham 1999 (paper Appendix A.2 coefficients)",
-        "warnings": warnings,
-    }
-    if opts.details:
-        result["sample_points"] = [[float(x), float(y), bool(i)] for x, y, i in zip(S.x[use], S.y[use], R.inliers)]
-    for k in ("sun_disagreement_deg", "sun_detected"):
-        if k in sun_extra:
-            result[k] = sun_extra[k]
-    if opts.diagnostics:
-        report(0.92, "writing the diagnostics image")
-        from .diagnostics import write_diagnostics  # noqa: PLC0415
-
-        result["diagnostics"] = str(
-            write_diagnostics(opts.diagnostics, img, camera, S, use, R, result, xyz_to_rgb, inputs=[image_or_path if isinstance(image_or_path, (str, Path)) else None])
-        )
-    t_end = _time.perf_counter()
-    result["decode_seconds"] = decode_s
-    result["estimate_seconds"] = t_end - t_after_decode
-    result["seconds"] = t_end - t_start
-    report(1.0, f"T = {fit.turbidity:.2f} +- {fit.sigma:.2f}")
-    return result
+    run = _Run(opts=opts, source_ref=image_or_path, progress=progress, t_start=_time.perf_counter())
+    _check_diagnostics_path(run)
+    run = _stage_load(run)
+    run = _stage_camera(run)
+    run = _stage_sun(run)
+    run = _stage_ensemble(run)  # samples -> colour -> consensus, perturbed
+    run = _stage_accept(run)
+    return _stage_report(run)

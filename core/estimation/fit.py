@@ -405,6 +405,7 @@ def ransac(
     seed: int = 0,
     blocks=None,
     grid_size: int = 121,
+    exhaustive: bool = True,
 ) -> RansacResult:
     """Separate clear-sky samples (inliers) from clouds and obstacles.
 
@@ -430,54 +431,135 @@ def ransac(
         Allowed T range.
     xyz_to_rgb : ndarray (3, 3)
         Of the photo's colourspace (required when ``use_chroma``).
+    exhaustive : bool
+        Search the consensus deterministically instead of by random minimal sets
+        (:func:`_grid_hypotheses`): every T of the grid with the reference that puts the most
+        samples within the luminance tolerance. The same photo then always gives the same
+        consensus, and a small change of the samples changes it little. ``iterations`` is
+        then the number of grid rows searched.
     """
-    rng = np.random.default_rng(seed)
     l = np.asarray(l, dtype=np.float64)
-    n = len(l)
     grid = turbidity_grid(lo, hi, grid_size)
-    Mt = log_luminance_model(grid[:, None], theta[None, :], gamma[None, :])  # (G, n)
-    chroma_ok = use_chroma and xyz_to_rgb is not None
-    if chroma_ok:
-        cvalid = np.isfinite(chroma).all(axis=1)
+    tab = _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma)
+    if exhaustive and len(l) >= 2 * _MIN_SET:
+        best, it, required = _grid_hypotheses(tab, l)
+    else:
+        best, it, required = _ransac_hypotheses(tab, l, confidence, max_iterations, batch, seed)
+    n = len(l)
+    inliers = best[1] if best is not None else np.ones(n, dtype=bool)
+    T_h = float(grid[best[0]]) if best is not None else float(grid[len(grid) // 2])
+    inliers, tolL, tolC, resid, cres = _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers, refinements)
+    fit = None
+    if inliers.sum() >= 5:
+        Mt = tab["Mt"]
+        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], blocks=None if blocks is None else blocks[inliers])
+        fit = _with_split_sigma(fit, l[inliers], theta[inliers], gamma[inliers], lo, hi, grid, Mt[:, inliers])
+    return RansacResult(inliers, T_h, it, int(min(required, 10**9)), tolL, tolC, resid, cres, fit)
+
+
+def _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma) -> dict:
+    """Model tables of every sample on the T grid (luminance; chromaticity on every 4th T)."""
+    tab = {"grid": grid, "Mt": log_luminance_model(grid[:, None], theta[None, :], gamma[None, :]),  # (G, n)
+           "chroma_ok": bool(use_chroma and xyz_to_rgb is not None)}
+    if tab["chroma_ok"]:
         cgrid_idx = np.arange(0, len(grid), 4)
         if cgrid_idx[-1] != len(grid) - 1:
             cgrid_idx = np.append(cgrid_idx, len(grid) - 1)
-        Ct = chroma_model(grid[cgrid_idx][:, None], theta[None, :], gamma[None, :], sun_zenith, xyz_to_rgb)  # (Gc, n, 2)
+        tab["cvalid"] = np.isfinite(chroma).all(axis=1)
+        tab["Ct"] = chroma_model(grid[cgrid_idx][:, None], theta[None, :], gamma[None, :], sun_zenith, xyz_to_rgb)  # (Gc, n, 2)
         # nearest chroma-grid row for every luminance-grid row
-        nearest = np.abs(np.log(grid)[:, None] - np.log(grid[cgrid_idx])[None, :]).argmin(axis=1)
-        cobs = np.where(np.isfinite(chroma), chroma, 0.0)
-    tolL = LUMINANCE_TOLERANCE[1]
-    tolC = CHROMA_TOLERANCE[1]
-    best_score = -1.0
-    best = None
-    it = 0
-    need = max_iterations
+        tab["nearest"] = np.abs(np.log(grid)[:, None] - np.log(grid[cgrid_idx])[None, :]).argmin(axis=1)
+        tab["cobs"] = np.where(np.isfinite(chroma), chroma, 0.0)
+    return tab
+
+
+def _score_batch(tab, l, idx, tolL: float, tolC: float):
+    """Inliers and truncated (MSAC) cost of a batch of minimal sets ``idx`` (B, s)."""
+    Mt = tab["Mt"]
+    B = idx.shape[0]
+    D = l[idx][None, :, :] - Mt[:, idx]  # (G, B, s)
+    Dc = D - D.mean(axis=2, keepdims=True)
+    g = np.argmin(np.sum(Dc * Dc, axis=2), axis=0)  # (B,)
+    off = D[g, np.arange(B)].mean(axis=1)  # (B,)
+    d = l[None, :] - Mt[g] - off[:, None]  # (B, n)
+    inl = np.abs(d) < tolL
+    score = np.sum(np.minimum(d * d, tolL * tolL), axis=1)
+    if tab["chroma_ok"]:
+        cobs = tab["cobs"]
+        Cg = tab["Ct"][tab["nearest"][g]]  # (B, n, 2)
+        cm = np.take_along_axis(Cg, idx[:, :, None], axis=1)
+        coff = np.nan_to_num((cobs[idx] - cm).mean(axis=1), nan=0.0)  # (B, 2)
+        dc = cobs[None] - Cg - coff[:, None, :]
+        cbad = ~(np.abs(dc) < tolC).all(axis=2) & tab["cvalid"][None, :]
+        dc = np.nan_to_num(dc, nan=10.0 * tolC)
+        inl &= ~cbad
+        score = score + np.sum(np.minimum(np.sum(dc * dc, axis=2), tolC * tolC), axis=1) * (tolL / tolC) ** 2
+    return g, inl, score
+
+
+def _masked_median(a, mask):
+    """Median over axis 1 of ``a`` (G, n, k) where ``mask`` (G, n); 0 for a row without any."""
+    v = np.sort(np.where(mask[..., None], a, np.inf), axis=1)
+    k = mask.sum(axis=1)  # (G,)
+    lo = np.clip((k - 1) // 2, 0, a.shape[1] - 1)
+    hi = np.clip(k // 2, 0, a.shape[1] - 1)
+    rows = np.arange(a.shape[0])
+    med = 0.5 * (v[rows, lo] + v[rows, hi])
+    return np.where((k > 0)[:, None] & np.isfinite(med), med, 0.0)
+
+
+def _grid_hypotheses(tab, l):
+    """The consensus over every (T, reference): for each grid T the densest luminance window
+    (width twice the tolerance) of ln Y - model, then the chromaticity test of its samples with
+    their median chromaticity offset; the most inliers win, the truncated cost breaks ties.
+
+    Returns (best (grid index, inliers), grid rows searched, grid rows searched)."""
+    Mt = tab["Mt"]
+    G, n = Mt.shape
+    tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
+    u = l[None, :] - Mt  # (G, n)
+    us = np.sort(u, axis=1)
+    span = float(us.max() - us.min()) + 4 * tolL + 1.0
+    flat = (us + span * np.arange(G)[:, None]).ravel()
+    end = np.searchsorted(flat, flat + 2 * tolL, side="right").reshape(G, n) - n * np.arange(G)[:, None]
+    count = end - np.arange(n)[None, :]
+    j = np.argmax(count, axis=1)
+    rows = np.arange(G)
+    # the window's centre: the mean of its members (a half-open running sum)
+    csum = np.concatenate([np.zeros((G, 1)), np.cumsum(us, axis=1)], axis=1)
+    off = (csum[rows, end[rows, j]] - csum[rows, j]) / np.maximum(count[rows, j], 1)
+    d = u - off[:, None]
+    inl = np.abs(d) < tolL
+    score = np.sum(np.minimum(d * d, tolL * tolL), axis=1)
+    if tab["chroma_ok"]:
+        Cg = tab["Ct"][tab["nearest"]]  # (G, n, 2)
+        dc = tab["cobs"][None] - Cg
+        valid = tab["cvalid"][None, :] & inl
+        coff = _masked_median(dc, valid)  # (G, 2)
+        dc = dc - coff[:, None, :]
+        cbad = ~(np.abs(dc) < tolC).all(axis=2) & tab["cvalid"][None, :]
+        inl &= ~cbad
+        dc = np.nan_to_num(dc, nan=10.0 * tolC)
+        score = score + np.sum(np.minimum(np.sum(dc * dc, axis=2), tolC * tolC), axis=1) * (tolL / tolC) ** 2
+    counts = inl.sum(axis=1)
+    g = int(np.argmax(counts - 0.5 * score / (score.max() + 1e-300)))
+    return (g, inl[g].copy()), G, G
+
+
+def _ransac_hypotheses(tab, l, confidence: float, max_iterations: int, batch: int, seed: int):
+    """Draw minimal sets in batches until the adaptive count or the cap: (best (g, inliers), iterations, required)."""
+    rng = np.random.default_rng(seed)
+    n = len(l)
+    tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
+    best_score, best, it, need = -1.0, None, 0, max_iterations
     logp = np.log(1.0 - confidence)
     while it < min(need, max_iterations):
         B = min(batch, max_iterations - it)  # a small cap is a small first batch
-        idx = np.argsort(rng.random((B, n)), axis=1)[:, :_MIN_SET] if n > _MIN_SET else np.tile(np.arange(n), (B, 1))
-        D = l[idx][None, :, :] - Mt[:, idx]  # (G, B, s)
-        Dc = D - D.mean(axis=2, keepdims=True)
-        sse = np.sum(Dc * Dc, axis=2)  # (G, B)
-        g = np.argmin(sse, axis=0)  # (B,)
-        off = D[g, np.arange(B)].mean(axis=1)  # (B,)
-        d = l[None, :] - Mt[g] - off[:, None]  # (B, n)
-        inl = np.abs(d) < tolL
-        score = np.sum(np.minimum(d * d, tolL * tolL), axis=1)
-        if chroma_ok:
-            Cg = Ct[nearest[g]]  # (B, n, 2)
-            ci = cobs[idx]  # (B, s, 2)
-            cm = np.take_along_axis(Cg, idx[:, :, None], axis=1)
-            coff = np.nan_to_num((ci - cm).mean(axis=1), nan=0.0)  # (B, 2)
-            dc = cobs[None] - Cg - coff[:, None, :]
-            cbad = ~(np.abs(dc) < tolC).all(axis=2) & cvalid[None, :]
-            dc = np.nan_to_num(dc, nan=10.0 * tolC)
-            inl &= ~cbad
-            score = score + np.sum(np.minimum(np.sum(dc * dc, axis=2), tolC * tolC), axis=1) * (tolL / tolC) ** 2
+        idx = _minimal_sets(rng, B, n)
+        g, inl, score = _score_batch(tab, l, idx, tolL, tolC)
         # most inliers wins; the truncated (MSAC) cost, scaled below 1, breaks ties
         counts = inl.sum(axis=1)
-        key = counts - 0.5 * score / (score.max() + 1e-300)
-        j = int(np.argmax(key))
+        j = int(np.argmax(counts - 0.5 * score / (score.max() + 1e-300)))
         if counts[j] > best_score:
             best_score = float(counts[j])
             best = (int(g[j]), inl[j].copy())
@@ -487,25 +569,43 @@ def ransac(
             elif w > 0:
                 need = int(np.ceil(logp / np.log(1.0 - w**_MIN_SET)))
         it += B
-    required = need
-    inliers = best[1] if best is not None else np.ones(n, dtype=bool)
-    T_h = float(grid[best[0]]) if best is not None else float(grid[len(grid) // 2])
-    fit = None
-    resid = np.zeros(n)
-    cres = np.zeros((n, 2))
+    return best, it, need
+
+
+def _minimal_sets(rng, B: int, n: int) -> np.ndarray:
+    """``B`` random sets of :data:`_MIN_SET` distinct sample indices (B, s)."""
+    if n <= _MIN_SET:
+        return np.tile(np.arange(n), (B, 1))
+    if n < 4 * _MIN_SET * _MIN_SET:
+        return np.argsort(rng.random((B, n)), axis=1)[:, :_MIN_SET]
+    # draw with replacement, redraw the (rare) sets with a repeated index
+    idx = rng.integers(0, n, (B, _MIN_SET))
+    while True:
+        s = np.sort(idx, axis=1)
+        dup = (s[:, 1:] == s[:, :-1]).any(axis=1)
+        if not dup.any():
+            return idx
+        idx[dup] = rng.integers(0, n, (int(dup.sum()), _MIN_SET))
+
+
+def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers, refinements: int):
+    """LM fit, thresholds from the inliers' robust spread, new inliers; repeated until stable."""
+    grid, Mt, chroma_ok = tab["grid"], tab["Mt"], tab["chroma_ok"]
+    n = len(l)
+    tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
+    resid, cres = np.zeros(n), np.zeros((n, 2))
     for _ in range(refinements):
         if inliers.sum() < 5:
             break
-        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], quick=True)
-        T = fit.turbidity
+        T = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], quick=True).turbidity
         u = l - log_luminance_model(T, theta, gamma)
         resid = u - u[inliers].mean()
         sL = 1.4826 * np.median(np.abs(resid[inliers] - np.median(resid[inliers])))
         tolL = float(np.clip(3.5 * sL, LUMINANCE_TOLERANCE[0], LUMINANCE_TOLERANCE[2]))
         new = np.abs(resid) < tolL
         if chroma_ok:
-            cm = chroma_model(T, theta, gamma, sun_zenith, xyz_to_rgb)
-            cu = cobs - cm
+            cvalid = tab["cvalid"]
+            cu = tab["cobs"] - chroma_model(T, theta, gamma, sun_zenith, xyz_to_rgb)
             sel = inliers & cvalid & np.isfinite(cu).all(axis=1)
             if sel.sum() >= 5:
                 cres = cu - np.median(cu[sel], axis=0)
@@ -517,7 +617,4 @@ def ransac(
         if np.array_equal(new, inliers):
             break
         inliers = new
-    if inliers.sum() >= 5:
-        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], blocks=None if blocks is None else blocks[inliers])
-        fit = _with_split_sigma(fit, l[inliers], theta[inliers], gamma[inliers], lo, hi, grid, Mt[:, inliers])
-    return RansacResult(inliers, T_h, it, int(min(required, 10**9)), tolL, tolC, resid, cres, fit)
+    return inliers, tolL, tolC, resid, cres

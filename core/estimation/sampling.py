@@ -186,7 +186,7 @@ def gather_samples(
     x, y = xi.astype(np.float64), yi.astype(np.float64)
     zenith, azimuth, _ = camera.pixel_to_direction(x, y)
     gamma = angle_between(zenith, azimuth, sun_zenith, sun_azimuth)
-    rho = np.hypot(x - camera.cx, y - camera.cy) / camera.radius
+    rho = camera.edge_rho(x, y)
     margin = (patch + 1.5) / camera.radius
     outside = (xi - patch < 0) | (yi - patch < 0) | (xi + patch > W - 1) | (yi + patch > H - 1) | (rho > 1.0 - margin)
     reason[zenith > max_zenith] = "horizon"

@@ -227,6 +227,10 @@ class FisheyeCamera:
         """Approximate angular size of one pixel at the centre (radians)."""
         return float(rho_to_zenith(1.0 / self.radius, self.projection, self.fov))
 
+    def edge_rho(self, x, y) -> np.ndarray:
+        """Distance from the circle's centre in units of the radius (1 at the field-of-view edge)."""
+        return np.hypot(np.asarray(x, dtype=np.float64) - self.cx, np.asarray(y, dtype=np.float64) - self.cy) / self.radius
+
 
 # --------------------------------------------------------------------------
 # Image circle

@@ -7,6 +7,9 @@ atomically.
 
 - :func:`read_image`: any sky or background photo -> linear float32 RGB plus
   masks of saturated and invalid pixels.
+- Every read first checks the header against the pixel limit (``max_pixels``,
+  ``--max-pixels``; :func:`core.io.headers.check_image_size`), so an image
+  claiming a huge size is refused before any pixel buffer is allocated.
 - :func:`read_exr_channels`: all channels of a (multi-layer) OpenEXR file.
 - :func:`exr_layer_rgba`, :func:`exr_find_channel`: pick a layer/pass out of
   the channels Blender writes (``ViewLayer.Combined.R``, ``Depth.Z``, ...).
@@ -16,7 +19,10 @@ atomically.
   RGB in a named colourspace (matrices from :mod:`core.colour_tables`).
 - :func:`write_exr`, :func:`write_png`, :func:`write_image`,
   :func:`write_bytes_atomic`: atomic writes that never leave a half-written
-  file and refuse to overwrite an input.
+  file and refuse to overwrite an input; :func:`check_output_path`, :func:`make_output_folder`. Output
+  policy (the CLI and the batch script alike): missing output folders are
+  created (as Blender's render output does), an output that is an input, or
+  a symlink or hard link to one, is refused (exit 2).
 
 References
 ----------
@@ -39,6 +45,7 @@ import numpy as np
 
 from ..colour_tables import lookup, tables
 from ..errors import KasumiInputError
+from .headers import check_image_size
 
 __all__ = [
     "SkyImage",
@@ -55,6 +62,8 @@ __all__ = [
     "write_png",
     "write_image",
     "check_output_path",
+    "make_output_folder",
+    "check_image_size",
     "LDR_EXTENSIONS",
     "HDR_EXTENSIONS",
 ]
@@ -268,18 +277,26 @@ def _c_stderr_silenced():
             sink.close()
 
 
-def read_exr_channels(path: str | os.PathLike) -> dict[str, np.ndarray]:
+def read_exr_channels(path: str | os.PathLike, *, max_pixels: int | None = None) -> dict[str, np.ndarray]:
     """Read every channel of an OpenEXR file as float32 2-D arrays.
 
     Handles half and float channels, single- and multi-layer files and the
     first part of multi-part files (what Blender writes).
 
+    Parameters
+    ----------
+    max_pixels : int, optional
+        Refuse a file whose header is over this limit before decoding it
+        (default :data:`core.options.MAX_PIXELS_DEFAULT`; see
+        :func:`core.io.headers.check_image_size`).
+
     Raises
     ------
     KasumiInputError
-        When the file is missing, empty, truncated or not an EXR.
+        When the file is missing, empty, truncated, not an EXR or too large.
     """
     p = _check_readable(path)
+    check_image_size(p, max_pixels)
     try:
         import OpenEXR  # noqa: PLC0415
 
@@ -386,6 +403,8 @@ def read_image(
     gamma: float | None = None,
     linear: bool = False,
     layer: str | None = None,
+    max_pixels: int | None = None,
+    response: np.ndarray | None = None,
 ) -> SkyImage:
     """Read a photo or render into linear float32 RGB.
 
@@ -400,6 +419,14 @@ def read_image(
         Integer images are already linear (no decoding, only scaling to 1).
     layer : str, optional
         EXR layer to read (default: Combined / Image / plain RGB).
+    max_pixels : int, optional
+        The pixel limit (``--max-pixels``, default
+        :data:`core.options.MAX_PIXELS_DEFAULT`): the header is read first
+        and a larger image refused before anything is decoded.
+    response : ndarray (256, 3), optional
+        A camera's inverse response (code -> linear, per R, G, B channel;
+        :func:`core.io.hdr.load_response`, ``--response``) that decodes
+        8-bit images instead of the sRGB curve.
 
     Returns
     -------
@@ -408,8 +435,8 @@ def read_image(
     Raises
     ------
     KasumiInputError
-        Missing, empty, truncated or undecodable file, or an image too small
-        to use.
+        Missing, empty, truncated or undecodable file, an unsupported format,
+        an image over the pixel limit or too small to use.
 
     Notes
     -----
@@ -420,27 +447,28 @@ def read_image(
     """
     if gamma is not None and linear:
         raise KasumiInputError("give either --gamma or --linear, not both")
+    if response is not None and (gamma is not None or linear):
+        raise KasumiInputError("give either --response or --gamma/--linear, not both")
     if gamma is not None and not (0.1 <= float(gamma) <= 10.0):
         raise KasumiInputError(f"--gamma {gamma}: expected a value between 0.1 and 10 (sRGB is about 2.2)")
     p = _check_readable(path)
     ext = p.suffix.lower()
     notes: list[str] = []
     if ext == ".exr":
-        channels = read_exr_channels(p)
+        channels = read_exr_channels(p, max_pixels=max_pixels)
         rgb, alpha, _ = exr_layer_rgba(channels, layer)
         n_in = 1 if rgb.shape[-1] == 3 and len(channels) == 1 else 3
         img = _finish_float(rgb, alpha, p, bit_depth=32, channels_in_file=n_in)
     else:
         import cv2  # noqa: PLC0415
 
+        check_image_size(p, max_pixels, decoded_in_memory=True)
         try:
             data = np.fromfile(str(p), dtype=np.uint8)
         except OSError as exc:
             raise KasumiInputError(f"{p}: cannot read the file ({exc.strerror or exc}); check its permissions") from None
         _check_jpeg_complete(data, p)
-        with _c_stderr_silenced() as decoder_messages:
-            arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
-        notes += [f"decoder: {m}" for m in decoder_messages[:3]]
+        arr = _imdecode(cv2, data, p, notes)
         if arr is None:
             raise KasumiInputError(
                 f"{p}: cannot decode the image (not an image, truncated or an unsupported format); "
@@ -476,8 +504,13 @@ def read_image(
             peak = np.maximum(np.maximum(arr[..., 0], arr[..., 1]), arr[..., 2])
             saturated = peak >= SATURATION_FRACTION * full
             transfer = "linear" if linear else ("gamma" if gamma is not None else "srgb")
-            lut = _decode_lut(bits, transfer, gamma)
-            rgb = cv2.LUT(arr, lut) if bits == 8 else lut[arr]
+            if response is not None:
+                if bits != 8:
+                    raise KasumiInputError(f"{p}: a camera response (--response) decodes 8-bit photos; this one is {bits}-bit")
+                rgb = cv2.LUT(arr, np.ascontiguousarray(np.asarray(response, np.float32).reshape(1, 256, 3)))
+            else:
+                lut = _decode_lut(bits, transfer, gamma)
+                rgb = cv2.LUT(arr, lut) if bits == 8 else lut[arr]
             if alpha_raw is not None:
                 alpha = alpha_raw.astype(np.float32) / full
             invalid = np.zeros(saturated.shape, dtype=bool)
@@ -489,6 +522,19 @@ def read_image(
         )
     img.notes.extend(notes)
     return img
+
+
+def _imdecode(cv2, data: np.ndarray, p: Path, notes: list):
+    """cv2.imdecode with the decoder's own stderr lines captured (into ``notes``)
+    and OpenCV's exceptions (its size limit, a failed allocation) as one-line input errors."""
+    try:
+        with _c_stderr_silenced() as decoder_messages:
+            arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+    except cv2.error as exc:
+        why = next((ln.strip() for ln in str(exc).splitlines() if "error:" in ln), str(exc).strip()[:120])
+        raise KasumiInputError(f"{p}: OpenCV cannot decode the image ({why}); re-save it as PNG, JPEG or EXR") from None
+    notes += [f"decoder: {m}" for m in decoder_messages[:3]]
+    return arr
 
 
 def _check_jpeg_complete(data: np.ndarray, p: Path) -> None:
@@ -516,19 +562,27 @@ def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
 
 
 def check_output_path(out: str | os.PathLike, inputs: Iterable[str | os.PathLike | None] = ()) -> Path:
-    """Validate an output path: its folder exists and it is not an input.
+    """Validate an output path before any work is done.
+
+    The output must not be a folder, nor one of ``inputs``, nor a symlink or
+    hard link to one (``os.path.samefile`` on existing files, resolved paths
+    otherwise). A missing folder is fine when it can be created: the writers
+    (:func:`write_bytes_atomic`, :func:`write_exr`) create it when they write
+    (:func:`make_output_folder`), so a run refused before writing leaves
+    nothing behind.
 
     Raises
     ------
     KasumiInputError
-        When ``out`` is one of ``inputs`` or its folder does not exist.
+        When ``out`` is a folder or an input, or its folder cannot be created
+        (a file in the way, no permission).
     """
     o = Path(out)
     if o.is_dir():
         raise KasumiInputError(f"{o}: is a folder; give a file name for the output")
     parent = o.resolve().parent
     if not parent.is_dir():
-        raise KasumiInputError(f"{o}: the folder {parent} does not exist; create it first")
+        _check_creatable(o, parent)
     for i in inputs:
         if i is None:
             continue
@@ -538,6 +592,52 @@ def check_output_path(out: str | os.PathLike, inputs: Iterable[str | os.PathLike
         if ip.resolve() == o.resolve():
             raise KasumiInputError(f"{o}: refusing to overwrite the input file; choose another --out")
     return o
+
+
+def _check_creatable(o: Path, parent: Path) -> None:
+    """A missing output folder: the nearest existing ancestor must be a folder we may write in."""
+    anc = parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise KasumiInputError(f"{o}: cannot create the folder {parent}: {anc} is a file, not a folder")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise KasumiInputError(
+            f"{o}: cannot create the folder {parent} (no permission to write in {anc}); choose another output path"
+        )
+
+
+def make_output_folder(path: str | os.PathLike) -> list[Path]:
+    """Create the missing folders above the file ``path``; returns those created (outermost first).
+
+    Raises
+    ------
+    KasumiInputError
+        When a folder cannot be created (one line, exit 2).
+    """
+    parent = Path(path).resolve().parent
+    missing = []
+    d = parent
+    while not d.exists() and d != d.parent:
+        missing.append(d)
+        d = d.parent
+    missing.reverse()
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _remove_folders(missing)
+        why = exc.strerror or str(exc).splitlines()[0]
+        raise KasumiInputError(f"{path}: cannot create the folder {parent} ({why}); check the path and its permissions") from None
+    return missing
+
+
+def _remove_folders(created: list[Path]) -> None:
+    """Remove folders :func:`make_output_folder` created, innermost first, when still empty."""
+    for d in reversed(created):
+        try:
+            d.rmdir()
+        except OSError:
+            pass
 
 
 def _new_file_mode() -> int:
@@ -553,11 +653,14 @@ def _new_file_mode() -> int:
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write bytes to ``path`` via a temporary file in the same folder and
-    an atomic rename, so readers never see a partial file."""
+    an atomic rename, so readers never see a partial file. Missing folders
+    are created (and removed again when the write fails)."""
     p = Path(path)
+    created = make_output_folder(p)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=str(p.resolve().parent))
     except OSError as exc:
+        _remove_folders(created)
         raise _cannot_write(p, exc) from None
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -569,6 +672,7 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
             os.unlink(tmp)
         except OSError:
             pass
+        _remove_folders(created)
         if isinstance(exc, OSError):
             raise _cannot_write(p, exc) from None
         raise
@@ -607,9 +711,11 @@ def write_exr(
     else:
         chans = {n: np.ascontiguousarray(a, dtype=dtype) for n, a in channels.items()}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    created = make_output_folder(p)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".part.exr", dir=str(p.resolve().parent))
     except OSError as exc:
+        _remove_folders(created)
         raise _cannot_write(p, exc) from None
     os.close(fd)
     try:
@@ -622,6 +728,7 @@ def write_exr(
             os.unlink(tmp)
         except OSError:
             pass
+        _remove_folders(created)
         if isinstance(exc, (OSError, RuntimeError)):  # OpenEXR reports I/O failures as RuntimeError
             raise _cannot_write(p, exc) from None
         raise

@@ -48,6 +48,8 @@ from __future__ import annotations
 
 import math
 
+from .. import options as _options
+
 __all__ = [
     "REFRACTIVE_INDEX_AIR",
     "DEPOLARISATION_FACTOR",
@@ -128,18 +130,20 @@ REFERENCE_STEP_NM = 1.0
 
 # --- Domain ----------------------------------------------------------------
 
-TURBIDITY_MIN = 1.0
+# The accepted domain is defined once, in the option schema (core/options.py).
+TURBIDITY_MIN = _options.TURBIDITY_MIN
 """Smallest turbidity accepted (c(1) = 0: Rayleigh only)."""
 
-TURBIDITY_MAX = 20.0
+TURBIDITY_MAX = _options.TURBIDITY_MAX
 """Largest turbidity accepted (haze; fog is beyond the model)."""
 
-HEIGHT_MIN_M = -500.0
+HEIGHT_MIN_M = _options.HEIGHT_MIN_M
 """Lowest observer height accepted (m; the Dead Sea shore is at -430 m)."""
 
-HEIGHT_MAX_M = 10000.0
-"""Highest observer height accepted (m); the fast path is specified to
-3000 m but the formulas hold further up."""
+HEIGHT_MAX_M = _options.HEIGHT_MAX_M
+"""Highest observer height accepted (m; Everest is 8849 m). The fast
+attenuation table is tested against the reference integral over the whole
+range [HEIGHT_MIN_M, HEIGHT_MAX_M] (tests/test_scattering_attenuation.py)."""
 
 # --- Visibility -------------------------------------------------------------
 

@@ -164,6 +164,9 @@ def _sky_disc_mask(camera, shape) -> tuple[np.ndarray, float]:
     """Pixels inside the image circle and above the horizon; also the
     usable radius in pixels."""
     H, W = shape
+    zmax = min(np.pi / 2, float(camera.max_zenith))
+    if hasattr(camera, "sky_mask"):  # a panorama: the rows above the horizon
+        return camera.sky_mask(zmax * (1.0 - RIM_MARGIN)), zmax * (1.0 - RIM_MARGIN) / camera.pixel_scale()
     # radius of the horizon (zenith 90 deg), or of the circle when fov < 180
     zmax = min(np.pi / 2, np.radians(float(camera.fov_deg)) / 2)
     hx, hy = camera.direction_to_pixel(np.array([zmax]), np.array([0.0]))
@@ -307,7 +310,28 @@ def _ring_mean(lum: _Luminance, allowed: np.ndarray, x: float, y: float, r0: flo
     return float(lum.crop(y0, y1, x0, x1)[ring].mean())
 
 
-def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
+EXPECTED_MIN_SCORE = 0.25
+"""With an expected sun (place and time), a candidate at least this fraction of the best
+candidate's score that lies nearer the expected direction is taken instead (a bright
+reflection or building outscoring the sun)."""
+
+
+def _pick_expected(results, camera, expected):
+    """Index of the candidate nearest the expected (zenith, azimuth) among those scoring
+    at least :data:`EXPECTED_MIN_SCORE` of the best; 0 without a better one."""
+    if expected is None or len(results) < 2:
+        return 0
+    ez, ea = (float(v) for v in expected)
+    e = np.array([np.sin(ez) * np.sin(ea), np.sin(ez) * np.cos(ea), np.cos(ez)])
+    zen, az, _ = camera.pixel_to_direction(np.array([r["x"] for r in results]), np.array([r["y"] for r in results]))
+    v = np.stack([np.sin(zen) * np.sin(az), np.sin(zen) * np.cos(az), np.cos(zen)], axis=-1)
+    ang = np.arccos(np.clip(v @ e, -1, 1))
+    ok = np.array([r["score"] >= EXPECTED_MIN_SCORE * results[0]["score"] for r in results])
+    ang = np.where(ok, ang, np.inf)
+    return int(np.argmin(ang))
+
+
+def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=None):
     """Find the solar disc in an upward fisheye photo.
 
     Parameters
@@ -320,6 +344,10 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
         (H, W), False where pixels must be ignored (obstacles, a mask the
         user painted). The area outside the image circle and below the
         horizon is always ignored.
+    expected : (zenith, azimuth) in radians, optional
+        Where the sun should be (place and time): picks between candidates
+        (:data:`EXPECTED_MIN_SCORE`); the estimator reports the remaining
+        disagreement (``sun_disagreement_deg``).
 
     Returns
     -------
@@ -458,13 +486,16 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None):
     if not results:
         return None
     results.sort(key=lambda d: -d["score"])
+    pick = _pick_expected(results, camera, expected)
+    if pick:
+        results.insert(0, results.pop(pick))
     best = results[0]
     zen, az, inside = camera.pixel_to_direction(np.array([best["x"]]), np.array([best["y"]]))
     zen_deg = float(np.degrees(np.asarray(zen).ravel()[0]))
     az_deg = float(np.degrees(np.asarray(az).ravel()[0]))
     if not (bool(np.asarray(inside).ravel()[0]) and np.isfinite(zen_deg) and zen_deg <= 90.0):
         return None
-    margin = 1.0 - (results[1]["score"] / best["score"] if len(results) > 1 and best["score"] > 0 else 0.0)
+    margin = 1.0 - (min(1.0, results[1]["score"] / best["score"]) if len(results) > 1 and best["score"] > 0 else 0.0)
     conf = float(np.clip(best["compact"] * best["solidity"] * (0.5 + 0.5 * margin), 0.0, 1.0))
     return SunDetection(
         x=float(best["x"]),

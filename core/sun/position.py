@@ -200,6 +200,8 @@ def parse_iso_time(text: str) -> _dt.datetime:
             f"time {text!r} has no UTC offset, so the sun position would depend on a guessed time zone; "
             f"add the offset of the clock that took the photo: {_TIME_HELP}"
         )
+    if abs(when.utcoffset()) > _dt.timedelta(hours=14):
+        raise KasumiInputError(f"time {text!r}: a UTC offset beyond -14:00..+14:00 is no time zone; {_TIME_HELP}")
     return when
 
 

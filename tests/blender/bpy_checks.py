@@ -76,6 +76,29 @@ def check_register(args):
             turbidity=sc.kasumi.turbidity, package=mod.__name__)
 
 
+# --------------------------------------------------- properties vs schema
+def check_schema_properties(args):
+    """Every sidebar option's RNA property: limits, default and tooltip as Blender holds them."""
+    import importlib
+
+    name, _mod = _load()
+    options = importlib.import_module(name + ".core.options")
+    rna = bpy.types.Scene.bl_rna.properties["kasumi"].fixed_type.properties
+    out = {}
+    for opt in options.options_for("sidebar"):
+        p = rna[opt.prop or opt.key]
+        rec = {"type": p.type, "description": p.description, "name": p.name, "animatable": p.is_animatable}
+        if p.type in ("FLOAT", "INT"):
+            rec.update(hard_min=p.hard_min, hard_max=p.hard_max, soft_min=p.soft_min, soft_max=p.soft_max,
+                       default=list(p.default_array) if p.is_array else p.default, subtype=p.subtype)
+        elif p.type == "ENUM":
+            rec.update(items=[i.identifier for i in p.enum_items], default=p.default)
+        elif p.type in ("STRING", "BOOLEAN"):
+            rec.update(default=p.default)
+        out[opt.key] = rec
+    _result(properties=out)
+
+
 # ------------------------------------------------------------------ panels
 class RecordingLayout:
     """A stand-in for ``UILayout`` that records calls and checks names."""
@@ -365,10 +388,31 @@ def check_save_scene(args):
         empty = sc.view_layers.new("AAA Empty")
         empty.layer_collection.children["Stuff"].exclude = True
         bpy.ops.wm.save_as_mainfile(filepath=args["blend_two_layers"])
+    for key, change in (("blend_other", _other_scene), ("blend_slow", _slow_scene), ("blend_slower", _slow_scene)):
+        if args.get(key):
+            bpy.ops.wm.read_factory_settings(use_empty=True)
+            change(build_test_scene(), args.get(key.replace("blend_", "") + "_samples"))
+            bpy.ops.wm.save_as_mainfile(filepath=args[key])
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.mesh.primitive_cube_add()
     bpy.ops.wm.save_as_mainfile(filepath=args["blend_nocam"])
     _result(saved=[args["blend"], args["blend_nocam"]])
+
+
+def _other_scene(sc, _samples):
+    """The test scene with the near box moved and the camera turned: another image of the same size."""
+    near = min((ob for ob in sc.objects if ob.type == "MESH"), key=lambda ob: ob.dimensions.x)
+    near.location.x -= 60.0
+    sc.camera.rotation_euler.z += math.radians(6.0)
+
+
+def _slow_scene(sc, samples):
+    """The test scene at 320x180 with ``samples`` samples on one thread: a render of seconds (the Ctrl-C tests;
+    about 25 samples a second on the 2-core machine)."""
+    sc.render.resolution_x, sc.render.resolution_y = 320, 180
+    sc.cycles.samples = int(samples or 200)
+    sc.cycles.use_adaptive_sampling = False
+    sc.render.threads = 1
 
 
 def check_estimate_installed(args):

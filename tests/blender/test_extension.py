@@ -281,3 +281,26 @@ def test_batch_exit_codes(python, test_blends, tmp_path):
     assert proc.returncode == 0 and len(lines) == 1, proc.stderr[-2000:]
     left = sorted(p.name for p in tmpdir.iterdir())
     assert len(left) == 1 and left[0].startswith("kasumi_ext_"), f"temp folders left behind: {left}"
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_sidebar_properties_are_the_schemas(python):
+    """The sidebar's properties hold the option schema's limits, defaults and tooltips (core/options.py)."""
+    from core import options as O
+
+    props = run_check(python, "schema_properties")["properties"]
+    assert sorted(props) == sorted(o.key for o in O.options_for("sidebar"))
+    for key, p in props.items():
+        opt, kw = O.option(key), O.blender_property_kwargs(key)
+        assert p["description"] == opt.help, key
+        assert p["name"] == kw["name"], key
+        if opt.kind in ("float", "int", "pair", "rgb") and opt.lo is not None:
+            assert (p["hard_min"], p["hard_max"]) == pytest.approx((opt.lo, opt.hi), rel=1e-6), key
+            if opt.soft:
+                assert (p["soft_min"], p["soft_max"]) == pytest.approx(opt.soft, rel=1e-6), key
+        if opt.kind == "choice":
+            assert tuple(p["items"]) == opt.choices, key
+        if opt.default is not None and opt.kind in ("float", "int", "choice", "bool", "str") and key != "camera":
+            # (camera: a dynamic menu has no stored default; its first item is the schema's default camera)
+            assert p["default"] == pytest.approx(opt.default) if opt.kind in ("float", "int") else \
+                p["default"] == opt.default, key

@@ -71,7 +71,7 @@ def test_zip_contents_and_manifest(line, linux_zips):
     assert manifest["platforms"] == ["linux-x64"]
     wheels = [n.split("/", 1)[1] for n in names if n.startswith("wheels/") and n.endswith(".whl")]
     dists = sorted(re.sub(r"-\d.*$", "", w).lower() for w in wheels)
-    assert dists == ["opencv_python_headless", "openexr"], wheels
+    assert dists == ["lensfunpy", "opencv_python_headless", "openexr", "rawpy"], wheels
     for w in wheels:  # every wheel loads on this line's Python
         tag = w[:-4].split("-")[-3]
         assert tag in (f"cp{python[0]}{python[1]}", "cp37"), w

@@ -1,0 +1,557 @@
+"""
+Exposure brackets and camera response curves
+============================================
+
+Several photos of one sky at different exposures (a bracket) are merged into
+one radiometrically linear HDR sky before the turbidity is estimated, and a
+camera's response curve, recovered once from a bracket, linearizes its later
+single 8-bit photos.
+
+- :func:`read_bracket`: decode a bracket at the resolution the estimate
+  needs (:data:`WORK_SIDE`; JPEGs are decoded reduced by libjpeg's DCT scaling,
+  1/2, 1/4 or 1/8, so five 2048x2048 JPEGs cost less than one full decode).
+- :func:`exposure_times`: ``--exposures``, else EXIF (``t * ISO / N**2``),
+  else estimated from the overlap of unclipped pixels (:func:`estimate_times`).
+- :func:`calibrate_response`: OpenCV's Debevec calibration
+  (``cv2.createCalibrateDebevec``) on pixels chosen to span the bracket's
+  radiance range; :func:`save_response` / :func:`load_response` (JSON,
+  written atomically).
+- :func:`merge_bracket`: the Debevec-Malik weighted average of
+  ``f^-1(z) / t`` with a hat weight that is zero for clipped and near-black
+  codes (OpenCV's MergeDebevec gives them weight 1, which biases a sky whose
+  long exposures are clipped), pixels clipped even in the shortest exposure
+  marked saturated (the sun).
+- :func:`load_bracket`: all of it -> :class:`core.io.images.SkyImage`.
+
+References
+----------
+- P. E. Debevec, J. Malik, "Recovering High Dynamic Range Radiance Maps from
+  Photographs", SIGGRAPH 1997.
+- OpenCV 4.x ``photo`` module: ``CalibrateDebevec``, ``MergeDebevec``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KasumiInputError
+
+__all__ = [
+    "Bracket",
+    "WORK_SIDE",
+    "read_bracket",
+    "exposure_times",
+    "estimate_times",
+    "calibrate_response",
+    "merge_bracket",
+    "load_bracket",
+    "save_response",
+    "load_response",
+    "decode_curve",
+    "RESPONSE_FORMAT",
+]
+
+WORK_SIDE = 512
+"""A bracket is decoded reduced (by 2, 4 or 8) while its shorter side stays at least this many
+pixels: the estimator box-averages a few thousand sample points, so a 512-pixel sky measures as a
+2048-pixel one does (tests/test_hdr_brackets.py: T 4.0010 at 512, 3.9988 at 1024 against 4.0000;
+five 2048x2048 JPEGs merge in about 85 ms at 512 against about 300 ms at 1024)."""
+
+LOW_CODE = 3 / 255
+"""Codes at or below this fraction of full scale carry no usable signal (weight 0 in the merge)."""
+
+HIGH_CODE = 0.98
+"""Codes at or above this fraction are clipped (as :data:`core.io.images.SATURATION_FRACTION`)."""
+
+OVERLAP_RANGE = (16 / 255, 0.92)
+"""Codes trusted when two exposures' ratio is estimated from their overlap (clear of the noise floor
+and of the shoulder where the response flattens)."""
+
+MIN_OVERLAP = 50
+"""Fewest pixels unclipped in both of two neighboring exposures to estimate their ratio."""
+
+RESPONSE_FORMAT = "kasumi-camera-response"
+"""The ``format`` field of a response JSON."""
+
+CALIBRATION_MAX_PIXELS = 300_000
+"""The polynomial response is fitted on at most about this many pixels per photo (a regular subsample)."""
+
+CALIBRATION_PIXELS = 24 * 24
+"""Pixels OpenCV's Debevec calibration (``method="debevec"``) is solved on, spread evenly over the bracket's log radiance."""
+
+
+@dataclass
+class Bracket:
+    """Integer codes of a bracket, decoded at one (reduced) resolution.
+
+    Attributes
+    ----------
+    codes : list of ndarray (h, w, 3) uint8/uint16, RGB
+    paths : list of str
+    bits : int
+    full_size : (W, H)
+        Size of the photos as stored.
+    scale : float
+        ``full width / decoded width`` (1 when decoded at full size).
+    exif : list of dict
+    """
+
+    codes: list
+    paths: list
+    bits: int
+    full_size: tuple
+    scale: float = 1.0
+    exif: list = field(default_factory=list)
+
+    @property
+    def full(self) -> int:
+        return 2**self.bits - 1
+
+
+def _reduction(width: int, height: int, work_side: int | None) -> int:
+    if not work_side:
+        return 1
+    f = 1
+    while f < 8 and min(width, height) // (2 * f) >= work_side:
+        f *= 2
+    return f
+
+
+def read_bracket(paths, *, work_side: int | None = WORK_SIDE, max_pixels: int | None = None) -> Bracket:
+    """Decode the photos of a bracket (same size, 8 or 16 bit) as RGB codes.
+
+    ``work_side`` None decodes at full size (for ``--save-hdr``).
+
+    Raises
+    ------
+    KasumiInputError
+        Fewer than two photos, a float (EXR/HDR) or RAW photo, photos of different sizes or bit depths.
+    """
+    import cv2  # noqa: PLC0415
+
+    from .exif import read_exif  # noqa: PLC0415
+    from .headers import check_image_size  # noqa: PLC0415
+    from .images import HDR_EXTENSIONS, _check_jpeg_complete, _check_readable, _imdecode  # noqa: PLC0415
+
+    paths = [str(p) for p in paths]
+    if len(paths) < 2:
+        raise KasumiInputError("a bracket needs at least two photos of the same sky")
+    codes, sizes, bits_seen, exif = [], set(), set(), []
+    factor = None
+    for path in paths:
+        p = _check_readable(path)
+        if p.suffix.lower() in HDR_EXTENSIONS:
+            raise KasumiInputError(f"{p}: a bracket is made of 8/16-bit photos; an EXR/HDR is already linear, "
+                                   "estimate it on its own")
+        head = check_image_size(p, max_pixels, decoded_in_memory=True)
+        sizes.add((head.width, head.height))
+        if len(sizes) > 1:
+            raise KasumiInputError(f"{p}: the photos of a bracket must all have the same size "
+                                   f"(got {' and '.join(f'{w}x{h}' for w, h in sorted(sizes))})")
+        if factor is None:
+            factor = _reduction(head.width, head.height, work_side)
+        data = np.fromfile(str(p), dtype=np.uint8)
+        _check_jpeg_complete(data, p)
+        notes: list = []
+        if head.format == "jpeg" and factor > 1:
+            flag = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}[factor]
+            # as read_image: the stored orientation (IMREAD_COLOR would apply the EXIF rotation)
+            arr = cv2.imdecode(data, flag | cv2.IMREAD_IGNORE_ORIENTATION)
+        else:
+            arr = _imdecode(cv2, data, p, notes)
+        if arr is None:
+            raise KasumiInputError(f"{p}: cannot decode the image (not an image, truncated or an unsupported "
+                                   "format); a bracket is made of 8/16-bit PNG, JPEG or TIFF photos")
+        if arr.dtype == np.uint8:
+            b = 8
+        elif arr.dtype == np.uint16:
+            b = 16
+        else:
+            raise KasumiInputError(f"{p}: a bracket is made of 8/16-bit photos, this one is {arr.dtype}")
+        bits_seen.add(b)
+        if len(bits_seen) > 1:
+            raise KasumiInputError(f"{p}: the photos of a bracket must all have the same bit depth")
+        if arr.ndim == 2:
+            arr = np.repeat(arr[..., None], 3, axis=2)
+        arr = arr[..., :3] if arr.shape[2] >= 3 else np.repeat(arr[..., :1], 3, axis=2)
+        arr = cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_BGR2RGB)
+        want = (-(-head.width // factor), -(-head.height // factor))
+        if (arr.shape[1], arr.shape[0]) != want and factor > 1:
+            arr = cv2.resize(arr, want, interpolation=cv2.INTER_AREA)
+        codes.append(arr)
+        exif.append(read_exif(p))
+    (W, H), = sizes
+    return Bracket(codes, paths, bits_seen.pop(), (W, H), W / codes[0].shape[1], exif)
+
+
+# ------------------------------------------------------------------ curves
+def decode_curve(bits: int, *, gamma: float | None = None, linear: bool = False) -> np.ndarray:
+    """The code -> linear table (2**bits, 3) of a standard decoding: sRGB, ``code**gamma`` or linear."""
+    from .images import _decode_lut  # noqa: PLC0415
+
+    transfer = "linear" if linear else ("gamma" if gamma is not None else "srgb")
+    lut = _decode_lut(bits, transfer, gamma)
+    return np.repeat(lut[:, None], 3, axis=1).astype(np.float32)
+
+
+def _linearize(codes: np.ndarray, curve: np.ndarray) -> np.ndarray:
+    import cv2  # noqa: PLC0415
+
+    if codes.dtype == np.uint8:
+        return cv2.LUT(codes, np.ascontiguousarray(curve.reshape(1, 256, 3), dtype=np.float32))
+    out = np.empty(codes.shape, np.float32)
+    for c in range(3):
+        out[..., c] = curve[:, c][codes[..., c]]
+    return out
+
+
+def _weight_table(bits: int) -> np.ndarray:
+    v = np.arange(2**bits, dtype=np.float64) / (2**bits - 1)
+    w = np.minimum(v - LOW_CODE, HIGH_CODE - v)
+    w[(v <= LOW_CODE) | (v >= HIGH_CODE)] = 0.0
+    return np.clip(w, 0.0, None).astype(np.float32)
+
+
+def _weights(codes: np.ndarray, table: np.ndarray) -> np.ndarray:
+    import cv2  # noqa: PLC0415
+
+    if codes.dtype == np.uint8:
+        return cv2.LUT(codes, table)
+    return table[codes]
+
+
+# ----------------------------------------------------------------- exposures
+def _order(br: Bracket) -> list:
+    """Photos from darkest to brightest (mean code)."""
+    means = [float(c[::4, ::4].mean()) for c in br.codes]
+    return sorted(range(len(br.codes)), key=lambda i: means[i])
+
+
+def estimate_times(br: Bracket, curve: np.ndarray) -> list:
+    """Relative exposures from the overlap of unclipped pixels (darkest usable photo = 1).
+
+    A photo with fewer than :data:`MIN_OVERLAP` usable codes (all clipped or black) carries nothing
+    and gets NaN (:func:`load_bracket` leaves it out).
+
+    Each neighboring pair (by mean brightness) is compared on the pixel channels whose codes lie
+    in :data:`OVERLAP_RANGE` in both: the ratio is the median of their linear-value ratios.
+
+    Raises
+    ------
+    KasumiInputError
+        Two neighbouring photos share fewer than :data:`MIN_OVERLAP` such pixels.
+    """
+    lo, hi = (int(math.ceil(x * br.full)) for x in OVERLAP_RANGE)
+    useful = [int(((c >= lo) & (c <= hi)).sum()) >= MIN_OVERLAP for c in br.codes]
+    order = [i for i in _order(br) if useful[i]]
+    if not order:
+        raise KasumiInputError("every photo of the bracket is clipped or black; nothing to merge")
+    times = {i: math.nan for i in range(len(br.codes))}
+    times[order[0]] = 1.0
+    for a, b in zip(order, order[1:]):
+        ca, cb = br.codes[a], br.codes[b]
+        ok = (ca >= lo) & (ca <= hi) & (cb >= lo) & (cb <= hi)  # per channel
+        n = int(ok.sum())
+        if n < MIN_OVERLAP:
+            raise KasumiInputError(
+                f"{Path(br.paths[a]).name} and {Path(br.paths[b]).name} share only {n} pixel values that are neither "
+                "clipped nor near black, too few to estimate their relative exposure; give --exposures"
+            )
+        la = _linearize(ca, curve)[ok]
+        lb = _linearize(cb, curve)[ok]
+        times[b] = times[a] * float(np.median(lb / la))
+    return [times[i] for i in range(len(br.codes))]
+
+
+def _check_order(br: Bracket, times: list, what: str) -> None:
+    """Refuse times that contradict the photos' brightness (a longer exposure must not be darker)."""
+    full = br.full
+    means = [float(c[::4, ::4].mean()) / full for c in br.codes]
+    for i in range(len(times)):
+        for j in range(len(times)):
+            if times[i] < times[j] and means[i] > means[j] + 0.02 and 0.02 < means[j] and means[i] < 0.98:
+                raise KasumiInputError(
+                    f"{what}: {Path(br.paths[i]).name} is brighter than {Path(br.paths[j]).name} but has the shorter "
+                    "exposure; give the times in the order of the photos"
+                )
+
+
+def exposure_times(br: Bracket, given=None, curve: np.ndarray | None = None) -> tuple[list, str]:
+    """The exposure of each photo and where it came from: ``"given"``, ``"exif"`` or ``"overlap"``."""
+    from .exif import relative_exposure  # noqa: PLC0415
+
+    if given:
+        given = [float(t) for t in given]
+        if len(given) != len(br.codes):
+            raise KasumiInputError(f"--exposures gives {len(given)} times for {len(br.codes)} photos; give one per photo")
+        _check_order(br, given, "--exposures")
+        return given, "given"
+    t = relative_exposure(br.exif)
+    if t is not None and len(set(t)) == len(t):
+        _check_order(br, t, "the EXIF exposure times")
+        return t, "exif"
+    return estimate_times(br, curve if curve is not None else decode_curve(br.bits)), "overlap"
+
+
+# ---------------------------------------------------------------- response
+def _calibration_pixels(br: Bracket, times: list, n: int) -> np.ndarray:
+    """Flat indices of ``n`` pixels spread evenly over the bracket's log radiance (a first sRGB merge)."""
+    rough = merge_bracket(br, times, decode_curve(br.bits), mark=False)[0]
+    y = rough.sum(axis=2).ravel()
+    usable = np.zeros(y.shape, bool)
+    full = br.full
+    for c in br.codes:
+        v = c.reshape(-1, 3)
+        usable |= (v.min(axis=1) > LOW_CODE * full) & (v.max(axis=1) < HIGH_CODE * full)
+    idx = np.flatnonzero(usable & (y > 0))
+    if idx.size < 16:
+        raise KasumiInputError("the bracket has almost no pixels that are neither clipped nor black in any photo")
+    logy = np.log(y[idx])
+    order = np.argsort(logy, kind="stable")
+    targets = np.linspace(logy[order[0]], logy[order[-1]], n)
+    pick = np.clip(np.searchsorted(logy[order], targets), 0, idx.size - 1)
+    return idx[order[pick]]
+
+
+def _polynomial_response(br: Bracket, times: list, degree: int) -> np.ndarray:
+    """Inverse response (256, 3) as a polynomial ``P(z) = sum c_n z^n`` (n = 1..degree, P(1) = 1).
+
+    Mitsunaga and Nayar's model (CVPR 1999) with the exposure ratios known: every channel value
+    usable in photos a and b (hat weight, zero when clipped or near black) says
+    ``P(z_b) = (t_b / t_a) P(z_a)``; the 2-D histogram of code pairs gives the normal matrix M
+    directly, so every pixel counts, and ``c = M^-1 1 / (1' M^-1 1)`` minimizes the relative
+    residuals under P(1) = 1. A low-degree polynomial cannot hide the wobble of period
+    ln(t_b / t_a) in log exposure that exposure ratios which are all powers of one step leave
+    unconstrained (measured: Debevec-Malik's per-code curve, OpenCV's CalibrateDebevec, errs by
+    up to 0.3 in ln on such a bracket, this by under 0.01).
+    """
+    t = np.asarray(times, np.float64)
+    wt = _weight_table(8).astype(np.float64)
+    z = np.arange(256, dtype=np.float64) / 255.0
+    basis = z[:, None] ** np.arange(1, degree + 1)[None, :]  # (256, N)
+    prior = np.maximum(decode_curve(8)[:, 0].astype(np.float64), 1e-4)
+    out = np.zeros((256, 3), np.float64)
+    h0, w0 = br.codes[0].shape[:2]
+    step = max(1, int(math.sqrt(h0 * w0 / CALIBRATION_MAX_PIXELS)))  # a smooth curve needs no more
+    order = np.argsort(t)
+    pairs = [(int(order[i]), int(order[j])) for i in range(len(t)) for j in range(i + 1, min(i + 3, len(t)))
+             if t[order[j]] > t[order[i]]]  # neighbors and next neighbors: farther ones rarely overlap
+    for c in range(3):
+        chan = [np.ascontiguousarray(x[::step, ::step, c]).ravel().astype(np.int32) for x in br.codes]
+        M = np.zeros((degree, degree))
+        for a, b in pairs:
+            h = np.bincount(chan[a] * 256 + chan[b], minlength=65536).reshape(256, 256).astype(np.float64)
+            h *= wt[:, None] * wt[None, :] / prior[None, :] ** 2
+            ia, ib = np.nonzero(h)
+            if ia.size == 0:
+                continue
+            v = basis[ib] - (t[b] / t[a]) * basis[ia]
+            M += (v * h[ia, ib][:, None]).T @ v
+        if not M.any():
+            raise KasumiInputError("no two photos of the bracket share unclipped pixels; the response cannot be recovered")
+        M += np.eye(degree) * 1e-12 * np.trace(M)
+        x = np.linalg.solve(M, np.ones(degree))
+        out[:, c] = basis @ (x / x.sum())
+    out = np.maximum.accumulate(np.clip(out, 0.0, None), axis=0)
+    return out
+
+
+def calibrate_response(br: Bracket, times: list, *, method: str = "polynomial", degree: int = 5,
+                       smoothness: float = 10.0) -> np.ndarray:
+    """The inverse response (256, 3) of an 8-bit camera: code -> linear, code 255 -> 1 per channel.
+
+    ``method`` ``"polynomial"`` (default, :func:`_polynomial_response`, every pixel) or
+    ``"debevec"``: OpenCV's ``CalibrateDebevec`` on :data:`CALIBRATION_PIXELS` pixels chosen over
+    the whole radiance range (its own grid would mostly sample the black corners), made
+    non-decreasing; slower (seconds) and less accurate on sky brackets (see tests/test_hdr_brackets.py).
+
+    Raises
+    ------
+    KasumiInputError
+        A 16-bit bracket, fewer than two photos, equal exposures.
+    """
+    if br.bits != 8:
+        raise KasumiInputError("the camera response is calibrated from 8-bit photos; this bracket is 16-bit")
+    if len(set(round(t, 12) for t in times)) < 2:
+        raise KasumiInputError("the photos of the bracket all have the same exposure; a response needs different ones")
+    if method == "polynomial":
+        return _polynomial_response(br, times, degree).astype(np.float32)
+    import cv2  # noqa: PLC0415
+
+    k = int(math.isqrt(CALIBRATION_PIXELS))
+    pix = _calibration_pixels(br, times, k * k)
+    stack = [np.ascontiguousarray(c.reshape(-1, 3)[pix].reshape(k, k, 3)) for c in br.codes]
+    cal = cv2.createCalibrateDebevec(samples=k * k, lambda_=float(smoothness), random=False)
+    resp = cal.process(stack, np.asarray(times, dtype=np.float32)).reshape(256, 3).astype(np.float64)
+    resp = np.maximum.accumulate(np.clip(np.nan_to_num(resp, nan=0.0), 0.0, None), axis=0)
+    top = resp[-1].copy()
+    top[top <= 0] = 1.0
+    return (resp / top).astype(np.float32)
+
+
+def save_response(path, curve: np.ndarray, *, photos=(), times=(), times_source: str = "", method: str = "polynomial",
+                  inputs=()) -> Path:
+    """Write a response JSON atomically (``kasumi calibrate-response --out``)."""
+    from .images import check_output_path, write_bytes_atomic  # noqa: PLC0415
+
+    p = check_output_path(path, inputs)
+    doc = {
+        "format": RESPONSE_FORMAT,
+        "version": 1,
+        "method": method,
+        "bits": 8,
+        "channels": ["R", "G", "B"],
+        "note": "inverse camera response: linear value of each 8-bit code per channel (code 255 -> 1)",
+        "photos": [Path(x).name for x in photos],
+        "exposures": [float(t) for t in times],
+        "exposures_from": times_source,
+        "response": [[round(float(v), 8) for v in row] for row in np.asarray(curve)],
+    }
+    return write_bytes_atomic(p, (json.dumps(doc, indent=1) + "\n").encode("utf-8"))
+
+
+def load_response(path) -> np.ndarray:
+    """Read a response JSON: (256, 3) float32, non-decreasing, finite, not all zero.
+
+    Raises
+    ------
+    KasumiInputError
+        Missing file, not JSON, not a Kasumi response, malformed table (one line, exit 2).
+    """
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise KasumiInputError(f"--response {p}: no such file; make one with kasumi calibrate-response") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise KasumiInputError(f"--response {p}: not a readable JSON file ({type(exc).__name__})") from None
+    if not isinstance(doc, dict) or doc.get("format") != RESPONSE_FORMAT:
+        raise KasumiInputError(f"--response {p}: not a Kasumi camera response (make one with kasumi calibrate-response)")
+    try:
+        curve = np.asarray(doc["response"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        curve = np.zeros(0)
+    if curve.shape != (256, 3) or not np.isfinite(curve).all() or (curve < 0).any() \
+            or (np.diff(curve, axis=0) < 0).any() or not (curve[-1] > 0).all():
+        raise KasumiInputError(f"--response {p}: the response table must be 256 non-decreasing, finite, "
+                               "non-negative R, G, B rows")
+    return curve.astype(np.float32)
+
+
+# -------------------------------------------------------------------- merge
+def merge_bracket(br: Bracket, times: list, curve: np.ndarray, *, mark: bool = True):
+    """Linear radiance (h, w, 3) float32 of a bracket, scaled to its median exposure, and the saturated mask.
+
+    Each channel is the weighted mean of ``curve[z] / t`` over the photos (hat weight in the code,
+    zero at or below :data:`LOW_CODE` and at or above :data:`HIGH_CODE`). A channel with no usable
+    code takes the shortest exposure's value where it is clipped there (a lower bound; the pixel is
+    marked saturated) and the longest exposure's elsewhere (near black).
+    """
+    t = np.asarray(times, dtype=np.float64)
+    t = t / float(np.median(t))
+    table = _weight_table(br.bits)
+    num = np.zeros(br.codes[0].shape, np.float32)
+    den = np.zeros(br.codes[0].shape, np.float32)
+    for codes, ti in zip(br.codes, t):
+        lin = _linearize(codes, curve)
+        w = _weights(codes, table)
+        den += w
+        w *= lin
+        w *= np.float32(1.0 / ti)
+        num += w
+    short, long_ = int(np.argmin(t)), int(np.argmax(t))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rgb = num / den
+    empty = den <= 0
+    if empty.any():
+        cs = br.codes[short]
+        clipped = cs >= HIGH_CODE * br.full
+        fb_short = _linearize(cs, curve) / np.float32(t[short])
+        fb_long = _linearize(br.codes[long_], curve) / np.float32(t[long_])
+        rgb = np.where(empty, np.where(clipped, fb_short, fb_long), rgb)
+    rgb = np.ascontiguousarray(rgb, dtype=np.float32)
+    saturated = None
+    if mark:
+        cs = br.codes[short]
+        peak = np.maximum(np.maximum(cs[..., 0], cs[..., 1]), cs[..., 2])
+        saturated = peak >= HIGH_CODE * br.full
+    return rgb, saturated
+
+
+def load_bracket(paths, *, exposures=None, response: np.ndarray | None = None, gamma: float | None = None,
+                 linear: bool = False, work_side: int | None = WORK_SIDE, max_pixels: int | None = None,
+                 calibrate: bool = True):
+    """Decode, time, (calibrate) and merge a bracket into a SkyImage.
+
+    The response: ``response`` (``--response``), else ``gamma``/``linear`` when given, else
+    recovered from the bracket itself when its exposures are known (given or EXIF) and it has at least
+    three photos, else the sRGB curve. Without exposure times they are estimated from the overlap of
+    unclipped pixels with that curve (a bracket alone cannot tell a response from its power, so the
+    response is never recovered from estimated times).
+
+    Returns
+    -------
+    (SkyImage, dict)
+        The merged sky (``path`` names the first photo) and what was done: ``exposures`` (one per
+        photo; NaN for a photo left out, all clipped or black), ``exposures_from``, ``left_out``, ``response_from``, ``scale`` (full / merged width), ``photos``.
+    """
+    from .images import SkyImage  # noqa: PLC0415
+
+    if response is not None and (gamma is not None or linear):
+        raise KasumiInputError("give either --response or --gamma/--linear, not both")
+    br = read_bracket(paths, work_side=work_side, max_pixels=max_pixels)
+    if response is not None:
+        if br.bits != 8:
+            raise KasumiInputError("a camera response (--response) decodes 8-bit photos; this bracket is 16-bit")
+        curve, source = np.asarray(response, np.float32), "given"
+    else:
+        curve = decode_curve(br.bits, gamma=gamma, linear=linear)
+        source = "linear" if linear else ("gamma" if gamma is not None else "sRGB")
+    times, t_source = exposure_times(br, exposures, curve)
+    all_times = [float(t) for t in times]
+    dropped = [br.paths[i] for i, t in enumerate(times) if not math.isfinite(t)]
+    if dropped:
+        keep = [i for i, t in enumerate(times) if math.isfinite(t)]
+        br = Bracket([br.codes[i] for i in keep], [br.paths[i] for i in keep], br.bits, br.full_size, br.scale,
+                     [br.exif[i] for i in keep])
+        times = [times[i] for i in keep]
+    if response is None and gamma is None and not linear and calibrate and t_source != "overlap" \
+            and br.bits == 8 and len(br.codes) >= 3:
+        curve, source = calibrate_response(br, times), "calibrated"
+    rgb, saturated = merge_bracket(br, times, curve)
+    invalid = ~np.isfinite(rgb).all(axis=2)
+    img = SkyImage(rgb, saturated, invalid, None, br.paths[0], True, 32, 3)
+    img.notes.append(f"merged from {len(br.codes)} photos ({t_source} exposures, {source} response)")
+    img.notes += [f"{Path(x).name}: every pixel clipped or black, left out of the merge" for x in dropped]
+    info = {"photos": [str(x) for x in paths], "exposures": all_times, "exposures_from": t_source,
+            "response_from": source, "scale": float(br.scale), "merged_size": [rgb.shape[1], rgb.shape[0]],
+            "curve": curve, "left_out": [Path(x).name for x in dropped], "warnings": []}
+    if t_source == "overlap" and source == "sRGB":
+        info["warnings"].append("bracket merged with the sRGB curve and exposures estimated from the photos: a camera "
+                                "tone curve biases T; give --exposures (or EXIF) to calibrate it, or --response")
+    return img, info
+
+
+def check_output_path_for_hdr(path, inputs=()) -> Path:
+    """Check ``--save-hdr`` before any work: an .exr that is none of the inputs."""
+    from .images import check_output_path  # noqa: PLC0415
+
+    p = check_output_path(path, inputs)
+    if p.suffix.lower() != ".exr":
+        raise KasumiInputError(f"--save-hdr {p}: the merged sky is written as OpenEXR; use a .exr path")
+    return p
+
+
+def save_hdr(path, img, inputs=()) -> Path:
+    """Write a merged sky as a float OpenEXR atomically (``--save-hdr``)."""
+    from .images import check_output_path, write_exr  # noqa: PLC0415
+
+    p = check_output_path(path, inputs)
+    if p.suffix.lower() != ".exr":
+        raise KasumiInputError(f"--save-hdr {p}: the merged sky is written as OpenEXR; use a .exr path")
+    return write_exr(p, img.rgb)

@@ -1,0 +1,177 @@
+"""
+Sky photo input: brackets, RAW, camera responses, vignetting -> one linear SkyImage
+===================================================================================
+
+The step before the estimate that every interface shares (``kasumi estimate``
+today; batch and the sidebar through the same EstimateOptions fields):
+
+- :func:`load_sky`: the photo(s) of one sky and the photo-input options
+  (``--exposures``, ``--save-hdr``, ``--response``, ``--vignetting``,
+  ``--lens``, ``--focal-length``, ``--aperture``) -> the SkyImage to estimate
+  on, the EstimateOptions for it (pixel options moved to its pixels, the
+  photo-input fields cleared), the scale and what was done. Several photos
+  are an exposure bracket (:func:`core.io.hdr.load_bracket`, decoded reduced
+  to the resolution the estimate needs unless ``--save-hdr`` keeps the full
+  size); a RAW file is decoded linearly (:func:`core.io.raw.read_raw`); an
+  8-bit photo through ``--response``; then the vignetting is divided out
+  (:mod:`core.io.vignetting`).
+- :func:`scaled_options`, :func:`unscale_result`: pixel positions between the
+  photos' pixels and the (reduced) merged image's (OpenCV's convention, pixel
+  centers at integers: ``x_small = (x + 0.5) / s - 0.5``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import KasumiInputError
+
+__all__ = ["load_sky", "scaled_options", "unscale_result", "PHOTO_INPUT_FIELDS"]
+
+_PIXEL_KEYS = ("center", "radius", "sun_pixel")
+
+
+def scaled_options(opts, scale: float):
+    """EstimateOptions with the pixel options moved from the photos' pixels to the merged image's."""
+    import dataclasses  # noqa: PLC0415
+
+    if scale == 1.0:
+        return opts
+    s = 1.0 / scale
+    kw = {}
+    if opts.center is not None:
+        kw["center"] = tuple((float(v) + 0.5) * s - 0.5 for v in opts.center)
+    if opts.radius is not None:
+        kw["radius"] = float(opts.radius) * s
+    if opts.sun_pixel is not None:
+        kw["sun_pixel"] = tuple((float(v) + 0.5) * s - 0.5 for v in opts.sun_pixel)
+    return dataclasses.replace(opts, **kw) if kw else opts
+
+
+def unscale_result(r: dict, scale: float) -> dict:
+    """Pixel positions of a result on the merged image -> the photos' own pixels."""
+    if scale == 1.0:
+        return r
+
+    def pt(v):
+        return (float(v) + 0.5) * scale - 0.5
+
+    if r.get("sun_pixel") is not None:
+        r["sun_pixel"] = [pt(v) for v in r["sun_pixel"]]
+    c = r.get("circle")
+    if isinstance(c, dict):
+        for k in ("cx", "cy"):
+            if c.get(k) is not None:
+                c[k] = pt(c[k])
+        for k in ("radius", "fit_rms_px"):
+            if c.get(k) is not None:
+                c[k] = float(c[k]) * scale
+    if r.get("sample_points"):
+        r["sample_points"] = [[pt(x), pt(y), i] for x, y, i in r["sample_points"]]
+    return r
+
+
+def _circle(img, opts):
+    """Where r = 1 for ``--vignetting``: a fisheye's image circle (given, else detected as the estimator
+    does); for a panorama or a perspective photo, the half-diagonal around the image center."""
+    from ..estimation import resolve_camera  # noqa: PLC0415
+
+    H, W = img.rgb.shape[:2]
+    if opts.projection in ("equirectangular", "perspective"):
+        return ((W - 1) / 2.0, (H - 1) / 2.0), 0.5 * math.hypot(W, H)
+    cam, info = resolve_camera(img, opts)
+    return (info["cx"], info["cy"]), info["radius"]
+
+
+PHOTO_INPUT_FIELDS = ("exposures", "save_hdr", "response", "vignetting", "lens", "aperture")
+"""EstimateOptions fields :func:`load_sky` consumes (cleared on the options it hands on, so the
+estimator never applies them a second time); ``focal_length_mm`` stays (perspective photos)."""
+
+
+def load_sky(paths, opts, *, exposures=None, save_hdr=None, response=None, vignetting=None, lens=None,
+             focal_length_mm=None, aperture=None):
+    """The photo(s) of one sky -> (SkyImage, EstimateOptions for it, scale, info dict).
+
+    Each photo-input keyword not given is taken from the EstimateOptions field of the same name
+    (so ``load_sky(paths, options)`` serves the batch script and the sidebar as well). ``scale``
+    is the photos' width over the image's (1 unless a bracket was decoded reduced); ``info`` holds
+    the bracket's exposures, where they and the response came from, the photos left out, the
+    vignetting correction and ``load_seconds``.
+
+    Raises
+    ------
+    KasumiInputError
+        Unreadable photos, options that do not fit the input (one line, exit 2).
+    """
+    exposures = exposures if exposures is not None else getattr(opts, "exposures", None)
+    save_hdr = save_hdr if save_hdr is not None else getattr(opts, "save_hdr", None)
+    response = response if response is not None else getattr(opts, "response", None)
+    vignetting = vignetting if vignetting is not None else getattr(opts, "vignetting", None)
+    lens = lens if lens is not None else getattr(opts, "lens", None)
+    focal_length_mm = focal_length_mm if focal_length_mm is not None else getattr(opts, "focal_length_mm", None)
+    aperture = aperture if aperture is not None else getattr(opts, "aperture", None)
+    import time  # noqa: PLC0415
+
+    from . import hdr  # noqa: PLC0415
+    from .images import read_image  # noqa: PLC0415
+    from .raw import is_raw, read_raw  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    paths = [str(x) for x in paths]
+    if aperture and not lens:
+        raise KasumiInputError("--aperture chooses the lens profile's vignetting; give --lens too")
+    curve = hdr.load_response(response) if response else None
+    info: dict = {}
+    scale = 1.0
+    if len(paths) > 1:
+        if any(is_raw(x) for x in paths):
+            raise KasumiInputError("a bracket cannot hold camera RAW files: a RAW file is linear already; estimate "
+                                   "the best-exposed RAW on its own (or merge them into an EXR elsewhere)")
+        if save_hdr:
+            hdr.check_output_path_for_hdr(save_hdr, paths)
+        img, info = hdr.load_bracket(paths, exposures=exposures, response=curve, gamma=opts.gamma,
+                                     linear=opts.linear, work_side=None if save_hdr else hdr.WORK_SIDE,
+                                     max_pixels=opts.max_pixels)
+        info.pop("curve", None)
+        scale = info["scale"]
+    else:
+        if exposures:
+            raise KasumiInputError("--exposures is for a bracket of several photos; give each photo's exposure")
+        if save_hdr:
+            raise KasumiInputError("--save-hdr writes the HDR merged from several photos; give the whole bracket")
+        if is_raw(paths[0]):
+            if curve is not None or opts.gamma is not None or opts.linear:
+                raise KasumiInputError("a camera RAW file is decoded linearly; --response, --gamma and --linear "
+                                       "are for 8/16-bit photos")
+            img = read_raw(paths[0], colourspace=opts.colourspace, max_pixels=opts.max_pixels)
+        else:
+            img = read_image(paths[0], gamma=opts.gamma, linear=opts.linear, max_pixels=opts.max_pixels,
+                             response=curve)
+            if curve is not None and img.is_hdr:
+                raise KasumiInputError(f"{paths[0]}: --response linearizes 8-bit photos; an EXR/HDR is linear already")
+    eopts = scaled_options(opts, scale)
+    done = {k: None for k in PHOTO_INPUT_FIELDS if getattr(eopts, k, None) is not None}
+    if done:
+        import dataclasses  # noqa: PLC0415
+
+        eopts = dataclasses.replace(eopts, **done)
+    if vignetting:
+        center, radius = _circle(img, eopts)
+        from .vignetting import correct_polynomial  # noqa: PLC0415
+
+        correct_polynomial(img, vignetting, center, radius)
+        info["vignetting"] = list(vignetting)
+    if lens:
+        from .exif import read_exif  # noqa: PLC0415
+        from .vignetting import correct_lens_profile  # noqa: PLC0415
+
+        tags = read_exif(paths[0])
+        f = focal_length_mm or tags.get("focal_length_mm")
+        a = aperture or tags.get("f_number")
+        correct_lens_profile(img, lens, f, a)
+        info["lens"] = img.notes[-1].split("lensfun ", 1)[-1]
+    if save_hdr:
+        hdr.save_hdr(save_hdr, img, inputs=paths)
+        info["saved_hdr"] = str(save_hdr)
+    info["load_seconds"] = time.perf_counter() - t0
+    return img, eopts, scale, info

@@ -1,0 +1,537 @@
+"""
+Kasumi's user-facing options: one schema for every interface
+============================================================
+
+Every option a user can set (name, type, unit, range, default, help text and
+the commands that take it) is defined once here, in :data:`OPTIONS`. The
+``kasumi`` CLI and ``addon/batch.py`` build their argparse options from it
+(:func:`add_arguments`), :class:`core.estimation.EstimateOptions` validates
+with it (:func:`check_value`), and the Blender sidebar's properties take their
+limits, defaults and tooltips from it (:func:`blender_property_kwargs`), so a
+limit cannot differ between them; ``tests/test_options.py`` and the Blender
+tests check that every generated interface agrees.
+
+Values are parsed in one place as well: numbers (finite, within range),
+integers, ISO 8601 times with a UTC offset (:func:`parse_iso_time`,
+:func:`compose_iso_time`), pixel pairs and linear RGB colours.
+
+Public: :class:`Option`, :data:`OPTIONS`, :data:`COMMANDS`, :func:`option`,
+:func:`options_for`, :func:`parse_value`, :func:`check_value`,
+:func:`add_arguments`, :func:`blender_property_kwargs`,
+:func:`parse_iso_time`, :func:`compose_iso_time`, :data:`MAX_PIXELS_DEFAULT`.
+
+Examples
+--------
+>>> option("fov_deg").flags
+('--fov',)
+>>> check_value(option("fov_deg"), 185.0)
+185.0
+>>> check_value(option("fov_deg"), 0)
+Traceback (most recent call last):
+...
+core.errors.KasumiInputError: --fov 0: expected a value in [10, 360] degrees
+>>> parse_iso_time("2017-05-20T08:00:00-07:00").utcoffset().total_seconds()
+-25200.0
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as _dt
+import math
+import re
+
+from .errors import KasumiInputError
+
+__all__ = [
+    "Option",
+    "OPTIONS",
+    "COMMANDS",
+    "MAX_PIXELS_DEFAULT",
+    "option",
+    "options_for",
+    "parse_value",
+    "check_value",
+    "add_arguments",
+    "argparse_message",
+    "blender_property_kwargs",
+    "parse_iso_time",
+    "compose_iso_time",
+]
+
+COMMANDS = frozenset({"estimate", "composite", "attenuation", "batch", "sidebar", "calibrate-response"})
+"""Where an option can appear: the three CLI sub-commands, addon/batch.py and the sidebar."""
+
+MAX_PIXELS_DEFAULT = 100_000_000
+"""Largest image (width x height) Kasumi decodes unless ``--max-pixels`` raises it:
+100 Mpx (a 10000 x 10000 sky, an 8K x 4K panorama is 33.5 Mpx), about 1.2 GB of
+float32 RGB. The header is read first, so a larger image is refused before any
+pixel is allocated."""
+
+TURBIDITY_MIN, TURBIDITY_MAX = 1.0, 20.0
+"""Turbidities accepted: c(1) = 0 is Rayleigh only; 20 is haze, fog is beyond the model
+(re-exported by :mod:`core.scattering.constants`)."""
+
+HEIGHT_MIN_M, HEIGHT_MAX_M = -500.0, 9000.0
+"""Observer heights accepted (m): the Dead Sea shore (-430 m) to Everest (8849 m). The fast
+attenuation table is tested against the reference integral over the whole range."""
+
+UNIT_WORDS = {"deg": "degrees", "m": "m", "px": "pixels", "km": "km", None: ""}
+"""How a unit is written in messages and help texts."""
+
+ESTIMATE = frozenset({"estimate", "batch", "sidebar"})
+COMPOSITE = frozenset({"composite", "batch", "sidebar"})
+IMAGES = frozenset({"estimate", "composite", "batch"})
+
+
+@dataclasses.dataclass(frozen=True)
+class Option:
+    """One user-facing option.
+
+    Attributes
+    ----------
+    key : str
+        Field of EstimateOptions / property of ``scene.kasumi`` (see ``prop``).
+    flags : tuple of str
+        Command-line spellings, the canonical one first.
+    kind : str
+        ``float``, ``int``, ``bool``, ``choice``, ``str``, ``path``, ``pair``
+        (two finite numbers), ``rgb`` (three), ``time`` (ISO 8601) or ``floats``
+        (one or more numbers).
+    help : str
+        One sentence, US English: the CLI help and the sidebar tooltip.
+    default : object
+        The value when the option is not given (None: not set / automatic).
+    lo, hi : float, optional
+        Inclusive hard range of every number in the value.
+    soft : (float, float), optional
+        The range a sidebar slider spans by default.
+    unit : str, optional
+        ``deg``, ``m``, ``px`` or None.
+    choices : tuple of str
+        The allowed words of a ``choice``.
+    commands : frozenset
+        Which of :data:`COMMANDS` take it.
+    why : str
+        Why the range is what it is.
+    prop : str, optional
+        The sidebar property's name when it differs from ``key``.
+    label : str, optional
+        The sidebar label (default: from ``key``).
+    metavar : str or tuple, optional
+        The placeholder(s) in the command-line help.
+    group : str
+        The heading it is listed under (filled in from :data:`GROUPS`).
+    """
+
+    key: str
+    flags: tuple
+    kind: str
+    help: str
+    default: object = None
+    lo: float | None = None
+    hi: float | None = None
+    soft: tuple | None = None
+    unit: str | None = None
+    choices: tuple = ()
+    commands: frozenset = ESTIMATE
+    why: str = ""
+    prop: str | None = None
+    label: str | None = None
+    metavar: object = None
+    group: str = ""
+
+    @property
+    def flag(self) -> str:
+        """The canonical command-line spelling."""
+        return self.flags[0]
+
+
+def _o(key, flags, kind, help, **kw) -> Option:  # noqa: A002
+    return Option(key, tuple(flags.split()), kind, help, **kw)
+
+
+OPTIONS: tuple = (
+    # --- sky photo geometry -------------------------------------------------
+    _o("projection", "--projection", "choice", "Mapping of the sky photo: a fisheye's radial mapping, or "
+       "equirectangular for a latitude-longitude panorama (Blender's Environment Texture convention: top row the "
+       "zenith, column u = 0.25 north, 0.5 east; 2:1 the full sphere, 4:1 the upper hemisphere), or perspective for "
+       "an ordinary photo (with --focal-length, --sensor-width, --tilt and --roll; --north-offset is the azimuth "
+       "it looks towards)",
+       default="equidistant", choices=("equidistant", "equisolid", "orthographic", "stereographic", "equirectangular",
+                                        "perspective")),
+    _o("fov_deg", "--fov", "float", "Full field of view of the fisheye lens", default=180.0, lo=10.0, hi=360.0,
+       soft=(90.0, 220.0), unit="deg", label="Field of View",
+       why="below 10 degrees a fisheye holds too little sky to constrain T; 360 is a full sphere"),
+    _o("center", "--center", "pair", "Image-circle center in pixels (OpenCV: the top-left pixel's center is 0, 0); "
+       "detected when not given", unit="px", lo=-1e6, hi=1e6, metavar=("X", "Y"), label="Center",
+       why="any finite pixel position; the estimator refuses a center far outside the image"),
+    _o("radius", "--radius", "float", "Image radius of the field-of-view edge in pixels; detected when not given",
+       lo=1.0, hi=1e6, unit="px", soft=(16.0, 8192.0), why="at least one pixel"),
+    _o("north_offset_deg", "--north-offset", "float", "North is rotated this many degrees clockwise on screen from "
+       "image-up", default=0.0, lo=-360.0, hi=360.0, soft=(-180.0, 180.0), unit="deg", label="North Offset",
+       why="one full turn either way covers every orientation"),
+    _o("mirror", "--mirror", "bool", "East is image-right (default: east image-left, the sky seen from below)",
+       default=False),
+    _o("sensor_width_mm", "--sensor-width", "float", "Sensor width in millimeters of a perspective photo "
+       "(--projection perspective; 36 is full frame)", default=36.0, lo=1.0, hi=200.0, soft=(4.0, 60.0),
+       unit="mm", label="Sensor Width", why="phone sensors to large-format backs"),
+    _o("tilt_deg", "--tilt", "float", "Angle of a perspective photo's optical axis above the horizon "
+       "(--projection perspective)", lo=-90.0, hi=90.0, unit="deg", label="Tilt",
+       why="straight down to straight up"),
+    _o("roll_deg", "--roll", "float", "Roll of a perspective photo: the camera turned clockwise about its "
+       "optical axis as the photographer sees it (--projection perspective)", default=0.0, lo=-180.0, hi=180.0,
+       unit="deg", label="Roll", why="half a turn either way covers every roll"),
+    # --- sun ---------------------------------------------------------------
+    _o("sun_pixel", "--sun-pixel", "pair", "Sun position in the sky photo in pixels (OpenCV convention)",
+       unit="px", lo=-1e6, hi=1e6, metavar=("X", "Y"), label="Sun Pixel"),
+    _o("sun_zenith_deg", "--sun-zenith", "float", "Sun zenith angle (0 overhead, 90 on the horizon)",
+       lo=0.0, hi=180.0, soft=(0.0, 90.0), unit="deg", label="Sun Zenith",
+       why="any direction; a sun below the horizon (over 90) is refused by the estimator (exit 3)"),
+    _o("sun_azimuth_deg", "--sun-azimuth", "float", "Sun azimuth from north towards east", lo=-360.0, hi=360.0,
+       soft=(0.0, 360.0), unit="deg", label="Sun Azimuth", why="one full turn either way"),
+    _o("latitude", "--lat", "float", "Latitude of the sky camera, north positive", lo=-90.0, hi=90.0,
+       unit="deg", label="Latitude"),
+    _o("longitude", "--lon", "float", "Longitude of the sky camera, east positive", lo=-180.0, hi=180.0,
+       unit="deg", label="Longitude"),
+    _o("time", "--time", "time", "Date and time of the sky photo, ISO 8601 with its UTC offset, e.g. "
+       "2017-05-20T08:00:00-07:00", metavar="ISO8601", why="offsets within -14:00..+14:00, the world's time zones",
+       commands=frozenset({"estimate", "batch"})),  # the sidebar composes it from Date, Time and UTC Offset
+    _o("elevation_m", "--elevation", "float", "Elevation of the sky camera above sea level (for the solar "
+       "position's refraction)", default=0.0, lo=-500.0, hi=9000.0, soft=(0.0, 4000.0), unit="m",
+       prop="site_elevation_m", label="Site Elevation",
+       why="the Dead Sea shore (-430 m) to Everest (8849 m)"),
+    # --- decoding ----------------------------------------------------------
+    _o("gamma", "--gamma", "float", "Decode 8/16-bit images as code**gamma instead of with the sRGB curve",
+       lo=0.1, hi=5.0, soft=(1.0, 3.0), label="Gamma", why="every display gamma in use lies well inside"),
+    _o("linear", "--linear", "bool", "8/16-bit images are already linear (no decoding curve)", default=False,
+       commands=frozenset({"estimate", "batch"})),  # the sidebar's Decode menu (sRGB / Gamma / Linear)
+    _o("colourspace", "--colourspace --colorspace", "str", "RGB primaries of the photo, for luminance (a "
+       "colour-science colorspace name such as sRGB or ACEScg)", default="sRGB", label="Color Space"),
+    _o("max_pixels", "--max-pixels", "int", "Refuse images larger than this many pixels (the header is read "
+       "first, before any memory is allocated)", default=MAX_PIXELS_DEFAULT, lo=1024, hi=2_000_000_000,
+       commands=IMAGES, why="about 12 bytes of float32 RGB per pixel: the default 100 Mpx needs about 1.2 GB"),
+    # --- photo input: brackets, camera response, RAW, vignetting -------------
+    _o("exposures", "--exposures", "floats", "Exposure times in seconds of the bracketed photos, one per photo in "
+       "the order given; read from EXIF, or estimated from the overlap of unclipped pixels, when not given",
+       lo=1e-6, hi=3600.0, metavar="SECONDS", commands=frozenset({"estimate", "calibrate-response"}),
+       label="Exposure Times", why="1/1000000 s to an hour covers every camera shutter"),
+    _o("save_hdr", "--save-hdr", "path", "Write the linear HDR merged from the bracketed photos to this OpenEXR "
+       "file", metavar="EXR", commands=frozenset({"estimate"}), label="Save HDR"),
+    _o("response", "--response", "path", "Camera response JSON from kasumi calibrate-response: linearizes 8-bit "
+       "photos of that camera instead of the sRGB curve", metavar="JSON", commands=frozenset({"estimate"}),
+       label="Camera Response"),
+    _o("vignetting", "--vignetting", "floats", "Radial vignetting polynomial k1 [k2 [k3]]: the gain "
+       "1 + k1 r^2 + k2 r^4 + k3 r^6 (r = 1 at a fisheye's image radius, at the half-diagonal of other photos) "
+       "is divided out", lo=-10.0, hi=10.0,
+       metavar="K", commands=frozenset({"estimate"}), label="Vignetting",
+       why="the gain must stay positive inside the image circle; the decoder refuses coefficients where it does not"),
+    _o("lens", "--lens", "str", "Lens name in the lensfun database (maker and model, e.g. \"Canon EF 8-15mm f/4L "
+       "Fisheye USM\"): its vignetting profile is divided out (the photo as the camera framed it, uncropped)", metavar="NAME",
+       commands=frozenset({"estimate"}), label="Lens Profile"),
+    _o("focal_length_mm", "--focal-length", "float", "Focal length of the lens in millimeters, for --projection "
+       "perspective and the --lens profile (default: from EXIF)", lo=0.5, hi=5000.0, soft=(4.0, 50.0), metavar="MM",
+       commands=frozenset({"estimate"}), label="Focal Length",
+       why="every lens from phone fisheyes to long telephotos"),
+    _o("aperture", "--aperture", "float", "F-number for the lens profile (default: from EXIF, else wide open)",
+       lo=0.5, hi=64.0, soft=(1.0, 22.0), metavar="F", commands=frozenset({"estimate"}),
+       label="Aperture", why="every f-number lensfun profiles"),
+    # --- estimation --------------------------------------------------------
+    _o("samples", "--samples", "int", "Sample points on the sky dome", default=2000, lo=50, hi=20000,
+       soft=(150, 2400), label="Samples", why="fewer than 50 cannot survive RANSAC; 20000 is past any gain"),
+    _o("seed", "--seed", "int", "Random seed of the sampling and RANSAC", default=0, lo=0, hi=2**31 - 1,
+       label="Seed"),
+    # --- atmosphere and compositing ----------------------------------------
+    _o("turbidity", "--turbidity", "float", "Atmospheric turbidity T (2 clear, 7 light haze, 20 haze)",
+       default=3.0, lo=TURBIDITY_MIN, hi=TURBIDITY_MAX,
+       commands=frozenset({"composite", "attenuation", "batch", "sidebar"}),
+       label="Turbidity", why="the range of the Preetham model and of the paper's Eqs. 5-6"),
+    _o("height_m", "--height", "float", "Observer height h0 above sea level in meters", default=0.0,
+       lo=HEIGHT_MIN_M, hi=HEIGHT_MAX_M, soft=(0.0, 3000.0), unit="m", label="Observer Height",
+       commands=frozenset({"composite", "attenuation", "batch", "sidebar"}),
+       why="the Dead Sea shore to Everest; the attenuation is tested against the reference integral over it"),
+    _o("camera", "--camera", "str", "Camera spectral sensitivities: a shipped or colour-science camera name, or a "
+       "CSV file wavelength_nm,r,g,b", default="Canon EOS 5D", metavar="NAME|CSV",
+       commands=frozenset({"composite", "attenuation", "batch", "sidebar"}), label="Camera Sensitivity"),
+    _o("airlight_from", "--airlight-from", "choice", "Where the airlight color comes from (Eq. 4): clear-sky pixels "
+       "of the background photo, the fisheye sky photo, or a constant color", default="background",
+       choices=("background", "sky", "color"), commands=COMPOSITE, label="Airlight"),
+    _o("airlight_color", "--airlight-color", "rgb", "Constant linear RGB airlight for --airlight-from color",
+       lo=0.0, hi=1e6, metavar=("R", "G", "B"), commands=COMPOSITE, label="Airlight Color",
+       why="non-negative linear radiance, far below float32's limit so Eq. 2 cannot overflow"),
+)
+"""Every user-facing option, in the order the interfaces list them."""
+
+GROUPS = {
+    "sky photo geometry": ("projection", "fov_deg", "center", "radius", "north_offset_deg", "mirror",
+                           "sensor_width_mm", "tilt_deg", "roll_deg"),
+    "sun": ("sun_pixel", "sun_zenith_deg", "sun_azimuth_deg", "latitude", "longitude", "time", "elevation_m"),
+    "decoding": ("gamma", "linear", "colourspace", "max_pixels"),
+    "photo input": ("exposures", "save_hdr", "response", "vignetting", "lens", "focal_length_mm", "aperture"),
+    "estimation": ("samples", "seed"),
+    "atmosphere and compositing": ("turbidity", "height_m", "camera", "airlight_from", "airlight_color"),
+}
+"""Headings of the command-line help, in order."""
+
+OPTIONS = tuple(dataclasses.replace(o, group=next(g for g, keys in GROUPS.items() if o.key in keys))
+                for o in OPTIONS)
+
+_BY_KEY = {o.key: o for o in OPTIONS}
+
+
+def option(key: str) -> Option:
+    """The option with this key."""
+    return _BY_KEY[key]
+
+
+def options_for(command: str) -> tuple:
+    """The options one command takes, in schema order."""
+    if command not in COMMANDS:
+        raise ValueError(f"unknown command {command!r}")
+    return tuple(o for o in OPTIONS if command in o.commands)
+
+
+# ------------------------------------------------------------------ parsing
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _range_text(opt: Option) -> str:
+    unit = UNIT_WORDS.get(opt.unit, opt.unit or "")
+    return f"[{_fmt(opt.lo)}, {_fmt(opt.hi)}]" + (f" {unit}" if unit else "")
+
+
+def _number(opt: Option, value) -> float:
+    """One finite number within the option's range (bools refused)."""
+    if isinstance(value, bool):
+        raise KasumiInputError(f"{opt.flag} {value!r} is not a number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise KasumiInputError(f"{opt.flag} {value!r} is not a number") from None
+    if not math.isfinite(x) or (opt.lo is not None and x < opt.lo) or (opt.hi is not None and x > opt.hi):
+        raise KasumiInputError(f"{opt.flag} {value}: expected a value in {_range_text(opt)}")
+    return x
+
+
+def _integer(opt: Option, value) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    try:
+        n = int(str(value).strip()) if not isinstance(value, int) or isinstance(value, bool) else value
+    except ValueError:
+        raise KasumiInputError(f"{opt.flag} {value!r} is not a whole number") from None
+    if isinstance(value, bool) or (opt.lo is not None and n < opt.lo) or (opt.hi is not None and n > opt.hi):
+        raise KasumiInputError(f"{opt.flag} {value}: expected a whole number in {_range_text(opt)}")
+    return n
+
+
+def _numbers(opt: Option, value, count: int | None) -> tuple:
+    try:
+        items = list(value)
+    except TypeError:
+        items = [value]
+    if count is not None and len(items) != count:
+        raise KasumiInputError(f"{opt.flag} needs {count} numbers, got {len(items)}")
+    if not items:
+        raise KasumiInputError(f"{opt.flag} needs at least one number")
+    return tuple(_number(opt, v) for v in items)
+
+
+def _choice(opt: Option, value) -> str:
+    text = str(value)
+    if text not in opt.choices:
+        raise KasumiInputError(f"{opt.flag} {text!r}: use one of {', '.join(opt.choices)}")
+    return text
+
+
+def _string(opt: Option, value) -> str:
+    text = str(value)
+    if not text.strip() or "\x00" in text:
+        raise KasumiInputError(f"{opt.flag}: expected a non-empty name")
+    return text
+
+
+def _time(opt: Option, value) -> str:
+    parse_iso_time(str(value), flag=opt.flag)
+    return str(value).strip()
+
+
+def _boolean(opt: Option, value) -> bool:
+    if not isinstance(value, bool):
+        raise KasumiInputError(f"{opt.flag} takes no value")
+    return value
+
+
+_CHECKS = {
+    "float": _number,
+    "int": _integer,
+    "bool": _boolean,
+    "choice": _choice,
+    "str": _string,
+    "path": _string,
+    "time": _time,
+    "pair": lambda o, v: _numbers(o, v, 2),
+    "rgb": lambda o, v: _numbers(o, v, 3),
+    "floats": lambda o, v: _numbers(o, v, None),
+}
+"""kind -> checker(option, value) returning the normalised value."""
+
+
+def check_value(opt: Option, value):
+    """The value, normalised, or KasumiInputError naming ``opt.flag``; None passes (not given)."""
+    if value is None:
+        return None
+    return _CHECKS[opt.kind](opt, value)
+
+
+def parse_value(opt: Option, text: str):
+    """Parse one command-line word of ``opt`` (for numbers, one of several)."""
+    if opt.kind in ("float", "pair", "rgb", "floats"):
+        return _number(opt, text)
+    return check_value(opt, text)
+
+
+# --------------------------------------------------------------------- time
+def parse_iso_time(text: str, flag: str = "--time") -> _dt.datetime:
+    """An aware datetime from ISO 8601 with a UTC offset, the one parser of every interface.
+
+    :func:`core.sun.position.parse_iso_time` with the option's flag in the message.
+
+    >>> parse_iso_time("2026-05-01 10:30+09:00").isoformat()
+    '2026-05-01T10:30:00+09:00'
+    """
+    from .sun.position import parse_iso_time as parse  # noqa: PLC0415
+
+    try:
+        return parse(text)
+    except KasumiInputError as exc:
+        raise KasumiInputError(f"{flag}: {exc}") from None
+
+
+def compose_iso_time(date: str, time: str, utc_offset_h: float) -> str:
+    """``YYYY-MM-DDTHH:MM:SS+HH:MM`` from a date, a local time and an offset in hours, validated.
+
+    >>> compose_iso_time("2026-05-01", "10:30", 9.0)
+    '2026-05-01T10:30:00+09:00'
+    """
+    t = str(time).strip()
+    if t.count(":") == 1:
+        t += ":00"
+    minutes = int(round(abs(float(utc_offset_h)) * 60))
+    sign = "+" if utc_offset_h >= 0 else "-"
+    text = f"{str(date).strip()}T{t}{sign}{minutes // 60:02d}:{minutes % 60:02d}"
+    parse_iso_time(text)
+    return text
+
+
+# ----------------------------------------------------------------- argparse
+class _SchemaType:
+    """argparse ``type=`` that checks one word against the schema.
+
+    Its message names the flag already; :func:`argparse_message` drops
+    argparse's own "argument --flag:" prefix before it."""
+
+    def __init__(self, opt: Option):
+        self.opt = opt
+        self.__name__ = opt.kind  # argparse's "invalid <name> value" fallback
+
+    def __call__(self, text: str):
+        try:
+            return parse_value(self.opt, text)
+        except KasumiInputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+_NARGS = {"pair": 2, "rgb": 3, "floats": "+"}
+
+
+def _help(opt: Option, command: str, default_text: str | None = None) -> str:
+    text = opt.help
+    if opt.lo is not None and opt.kind in ("float", "int"):
+        text += f"; {_range_text(opt)}"
+    if default_text:
+        text += f" (default: {default_text})"
+    elif opt.default not in (None, False) and command != "batch":
+        text += f" (default {opt.default})"
+    return text
+
+
+def _argument_kwargs(opt: Option, command: str) -> dict:
+    kw = {"dest": opt.key, "help": _help(opt, command), "default": None}
+    if opt.kind == "bool":
+        kw.update(action="store_true", default=False if command != "batch" else None)
+        return kw
+    kw["type"] = _SchemaType(opt)
+    if opt.kind == "choice":
+        kw["choices"] = opt.choices
+    if opt.kind in _NARGS:
+        kw["nargs"] = _NARGS[opt.kind]
+    if opt.metavar is not None:
+        kw["metavar"] = opt.metavar
+    elif opt.kind in ("float", "int"):
+        kw["metavar"] = {"deg": "DEG", "m": "M", "px": "PX"}.get(opt.unit, "N" if opt.kind == "int" else "X")
+    elif opt.kind != "choice":  # a choice shows its words
+        kw["metavar"] = opt.flag.lstrip("-").upper()
+    return kw
+
+
+def argparse_message(message: str) -> str:
+    """argparse's error text without its "argument --flag: " prefix when the rest names the flag.
+
+    >>> argparse_message("argument --fov: --fov 0: expected a value in [10, 360] degrees")
+    '--fov 0: expected a value in [10, 360] degrees'
+    """
+    m = re.match(r"argument (\S+): (.*)$", message, re.S)
+    if m and any(m.group(2).startswith(f) for f in m.group(1).split("/")):
+        return m.group(2)
+    return message
+
+
+def add_arguments(parser, command: str, *, skip=(), overrides=None) -> None:
+    """Add every option of ``command`` to an argparse parser, under the :data:`GROUPS` headings.
+
+    Defaults are None (False for flags; None for batch flags too), so a
+    caller can tell a given option from a default; :func:`option` gives the
+    default. ``overrides`` maps a key to extra ``add_argument`` keywords
+    (``required``, ``nargs``, ``help``).
+    """
+    groups = {}
+    for opt in options_for(command):
+        if opt.key in skip:
+            continue
+        if opt.group not in groups:
+            groups[opt.group] = parser.add_argument_group(opt.group)
+        extra = dict((overrides or {}).get(opt.key, {}))
+        kw = _argument_kwargs(opt, command)
+        if "default_text" in extra:
+            kw["help"] = _help(opt, command, extra.pop("default_text"))
+        kw.update(extra)
+        groups[opt.group].add_argument(*opt.flags, **kw)
+
+
+# ------------------------------------------------------------------ Blender
+_SUBTYPES = {"rgb": "COLOR"}
+
+
+def blender_property_kwargs(key: str) -> dict:
+    """Keyword arguments for a ``bpy.props`` property of ``key``: name, tooltip, default, limits.
+
+    Pure data (no bpy); the add-on adds ``update=`` and the property type.
+
+    >>> blender_property_kwargs("fov_deg")["max"]
+    360.0
+    """
+    opt = option(key)
+    kw = {"name": opt.label or opt.key.replace("_", " ").title(), "description": opt.help}
+    if opt.default is not None and opt.kind not in ("pair", "rgb", "str", "choice", "time"):
+        kw["default"] = opt.default
+    if opt.kind in ("float", "int", "pair", "rgb") and opt.lo is not None:
+        cast = int if opt.kind == "int" else float
+        kw["min"], kw["max"] = cast(opt.lo), cast(opt.hi)
+        if opt.soft:
+            kw["soft_min"], kw["soft_max"] = cast(opt.soft[0]), cast(opt.soft[1])
+    if opt.kind in _SUBTYPES:
+        kw["subtype"] = _SUBTYPES[opt.kind]
+    return kw

@@ -1,0 +1,101 @@
+"""The real world HDRIs that ship inside bpy (Poly Haven, CC0, 1024x512 linear EXR): as
+equirectangular panoramas (``--projection equirectangular``), reprojected to fisheyes and
+rotated, the clear skies give one T; the overcast and obstructed ones are refused (exit 3)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from core.cli.main import main
+from core.estimation import EstimateOptions, estimate_turbidity
+from hdri import hdri_path, load, rotate, to_fisheye
+
+SPREAD = 0.05
+"""Every view of one sky within this (issue 11)."""
+
+
+def views(name):
+    pano = load(name)
+    circle = dict(center=(255.5, 255.5), radius=256.0)
+    return {
+        "equirectangular": (pano, EstimateOptions(projection="equirectangular")),
+        "rotated 90": (rotate(pano), EstimateOptions(projection="equirectangular", north_offset_deg=-90.0)),
+        "equidistant": (to_fisheye(pano, 512, "equidistant"), EstimateOptions(projection="equidistant", **circle)),
+        "equisolid": (to_fisheye(pano, 512, "equisolid"), EstimateOptions(projection="equisolid", **circle)),
+    }
+
+
+@pytest.mark.parametrize("name", ["sunrise", "sunset"])
+def test_clear_hdri_one_turbidity_for_every_view(name):
+    res = {k: estimate_turbidity(img, o) for k, (img, o) in views(name).items()}
+    Ts = np.array([r["turbidity"] for r in res.values()])
+    assert Ts.max() - Ts.min() <= SPREAD, {k: r["turbidity"] for k, r in res.items()}
+    for k, r in res.items():
+        assert 1.7 <= r["turbidity"] <= 4.0, (k, r["turbidity"])
+        assert 0 < r["turbidity_sigma"] <= 0.3, (k, r["turbidity_sigma"])
+        assert r["sun_source"] == "image"
+    # the same sun in every view (the detected disc, in Kasumi's azimuth convention)
+    az = [r["sun_azimuth_deg"] for r in res.values()]
+    zen = [r["sun_zenith_deg"] for r in res.values()]
+    assert np.ptp(zen) < 0.6 and np.ptp(az) < 1.0
+
+
+@pytest.mark.parametrize("name", ["sunrise", "sunset"])
+def test_clear_hdri_seed_and_sun_pixel_within_sigma(name):
+    pano, o = views(name)["equirectangular"]
+    base = estimate_turbidity(pano, o)
+    sx, sy = base["sun_pixel"]
+    for kw in (dict(seed=1), dict(seed=2), dict(sun_pixel=(sx + 1.0, sy)), dict(sun_pixel=(sx, sy + 1.0))):
+        r = estimate_turbidity(pano, EstimateOptions(projection="equirectangular", **kw))
+        assert abs(r["turbidity"] - base["turbidity"]) < min(r["turbidity_sigma"], base["turbidity_sigma"]), (kw, r["turbidity"])
+
+
+@pytest.mark.parametrize("name,reason", [("city", "grey"), ("courtyard", "too little clear sky"), ("forest", "too little clear sky")])
+def test_unexplainable_hdri_is_refused(name, reason, capsys):
+    rc = main(["estimate", str(hdri_path(name)), "--projection", "equirectangular", "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 3, out
+    lines = [ln for ln in err.splitlines() if "error" in ln]
+    assert len(lines) == 1 and reason in lines[0], err
+
+
+def test_hemisphere_crop_matches_full_panorama():
+    pano = load("sunrise")
+    full = estimate_turbidity(pano, EstimateOptions(projection="equirectangular"))
+    half = estimate_turbidity(np.ascontiguousarray(pano[: pano.shape[0] // 2]), EstimateOptions(projection="equirectangular"))
+    assert abs(half["turbidity"] - full["turbidity"]) <= SPREAD
+    assert half["circle"]["max_zenith_deg"] == pytest.approx(90.0)
+
+
+def test_cli_equirectangular_json_keys(capsys):
+    rc = main(["estimate", str(hdri_path("sunrise")), "--projection", "equirectangular", "--json"])
+    out, _ = capsys.readouterr()
+    assert rc == 0
+    r = json.loads(out)
+    assert r["projection"] == "equirectangular" and r["circle"]["source"] == "equirectangular"
+    assert len(r["ensemble_turbidities"]) >= 3 and r["sigma_perturbation"] >= 0
+
+
+def test_perspective_view_of_sunrise():
+    """A 60-deg-wide view cut from sunrise, horizon in frame, facing away from the sun (given by angles):
+    T within its own sigma of the full sky's. (Views towards the sun, and sunset, do not meet this yet: issue 11.)"""
+    import math
+
+    from core.errors import KasumiInputError
+    from hdri import to_perspective
+
+    pano = load("sunrise")
+    full = estimate_turbidity(pano, EstimateOptions(projection="equirectangular"))
+    sz, sa = full["sun_zenith_deg"], full["sun_azimuth_deg"]
+    yaw = (sa + 180.0) % 360.0
+    f_mm = 18.0 / math.tan(math.radians(30.0))
+    view = to_perspective(pano, 900, 600, 60.0, yaw, 18.0)
+    o = dict(projection="perspective", focal_length_mm=f_mm, tilt_deg=18.0, north_offset_deg=yaw,
+             sun_zenith_deg=sz, sun_azimuth_deg=sa)
+    r = estimate_turbidity(view, EstimateOptions(**o))
+    assert abs(r["turbidity"] - full["turbidity"]) < r["turbidity_sigma"], (r["turbidity"], r["turbidity_sigma"])
+    assert r["turbidity_sigma"] > full["turbidity_sigma"] and r["sigma_view"] >= 0
+    assert r["circle"]["hfov_deg"] == pytest.approx(60.0)
+    with pytest.raises(KasumiInputError, match="--focal-length"):
+        estimate_turbidity(view, EstimateOptions(projection="perspective"))
