@@ -79,7 +79,7 @@ def test_cli_equirectangular_json_keys(capsys):
 
 def test_perspective_view_of_sunrise():
     """A 60-deg-wide view cut from sunrise, horizon in frame, facing away from the sun (given by angles):
-    T within its own sigma of the full sky's. (Views towards the sun, and sunset, do not meet this yet: issue 11.)"""
+    T within its own sigma of the full sky's (other headings and sunset: test_perspective_views_around_the_horizon)."""
     import math
 
     from core.errors import KasumiInputError
@@ -99,3 +99,29 @@ def test_perspective_view_of_sunrise():
     assert r["circle"]["hfov_deg"] == pytest.approx(60.0)
     with pytest.raises(KasumiInputError, match="--focal-length"):
         estimate_turbidity(view, EstimateOptions(projection="perspective"))
+
+
+@pytest.mark.parametrize("name", ["sunrise", "sunset"])
+def test_perspective_views_around_the_horizon(name):
+    """60-deg-wide views cut from the clear HDRIs at five headings, horizon in frame (sun given by
+    angles): sigma_view includes the patch's own zenith trend extrapolated to the dome, so T lies within
+    its own sigma of the full sky's in at least 4 of 5 views (2/5 and 1/5 with the halves term alone;
+    sunrise heading +144 deg and sunset +288 deg still miss: issue 11)."""
+    import math
+
+    from hdri import to_perspective
+
+    pano = load(name)
+    full = estimate_turbidity(pano, EstimateOptions(projection="equirectangular"))
+    sz, sa = full["sun_zenith_deg"], full["sun_azimuth_deg"]
+    f_mm = 18.0 / math.tan(math.radians(30.0))
+    hits = []
+    for k in range(5):
+        yaw = (sa + 180.0 + 72.0 * k) % 360.0
+        view = to_perspective(pano, 900, 600, 60.0, yaw, 18.0)
+        r = estimate_turbidity(view, EstimateOptions(projection="perspective", focal_length_mm=f_mm, tilt_deg=18.0,
+                                                     north_offset_deg=yaw, sun_zenith_deg=sz, sun_azimuth_deg=sa))
+        assert r["sigma_view"] >= r["sigma_view_trend"] >= 0.0
+        assert r["turbidity_sigma"] >= r["sigma_view"] - 1e-12
+        hits.append(abs(r["turbidity"] - full["turbidity"]) < r["turbidity_sigma"])
+    assert sum(hits) >= 4, hits

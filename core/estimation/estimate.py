@@ -25,7 +25,7 @@ and chromaticity ratios (an exhaustive search over the T grid) ->
 Levenberg-Marquardt on the inliers (Eq. 1), all repeated for
 :data:`ENSEMBLE_SIZE` perturbed sample sets (the median is reported) ->
 acceptance checks -> 1-sigma uncertainty (fit, perturbation spread, and for a
-perspective view the halves of the frame) -> optional diagnostics PNG.
+perspective view the halves of the frame and its zenith trend) -> optional diagnostics PNG.
 
 References
 ----------
@@ -850,9 +850,14 @@ def _fit_warnings(run: _Run) -> None:
 
 
 def _view_sigma(run: _Run, fit) -> float | None:
-    """For a perspective view: the largest change of T fitted on one half of the frame's clear
-    samples (left, right, lower, upper). A narrow patch of sky constrains T weakly and a real sky
-    departs from the model differently in each part; the halves say by how much."""
+    """For a perspective view: how far T of a narrow patch of sky may be from the whole dome's.
+
+    Two terms, added in quadrature: the largest change of T fitted on one half of the frame's clear
+    samples (left, right, lower, upper), and the change of T extrapolated from the patch's own zenith
+    trend (:func:`_view_zenith_trend`) to the mean zenith of the dome. A real sky departs from the
+    model differently in each part; the halves say by how much within the frame, the trend how much
+    further the dome reaches (measured on the bpy sunset: T 2.55 | 3.36 on the upper | lower half of
+    a view, 2.17 | 2.63 over the dome, and the views 0.4-1.0 above the dome's T)."""
     from .fit import fit_lm  # noqa: PLC0415
 
     if run.camera.projection != "perspective":
@@ -865,7 +870,35 @@ def _view_sigma(run: _Run, fit) -> float | None:
         m = inl & half
         if m.sum() >= MIN_INLIERS // 2:
             worst = max(worst, abs(fit_lm(l[m], th[m], ga[m], *run.t_range, quick=True).turbidity - fit.turbidity))
-    return worst
+    trend = _view_zenith_trend(run, l, th, ga, inl)
+    run.sun_extra["sigma_view_trend"] = trend
+    return float(math.hypot(worst, trend))
+
+
+VIEW_TREND_MIN_SEPARATION_DEG = 2.0
+"""The zenith trend of a view is only taken when its upper and lower halves' mean zeniths are this far apart."""
+
+
+def _view_zenith_trend(run: _Run, l, th, ga, inl) -> float:
+    """|dT/d zenith| of the view (T of its clear samples above vs below their median zenith, over the
+    halves' mean zenith difference) times the distance from the patch's mean zenith to the dome's
+    (samples uniform over the solid angle out to ``max_zenith``), at most the width of the T range."""
+    from .fit import fit_lm  # noqa: PLC0415
+
+    t = th[inl]
+    med = np.median(t)
+    a, b = inl & (th <= med), inl & (th > med)
+    if a.sum() < MIN_INLIERS // 2 or b.sum() < MIN_INLIERS // 2:
+        return 0.0
+    sep = float(th[b].mean() - th[a].mean())
+    if sep < math.radians(VIEW_TREND_MIN_SEPARATION_DEG):
+        return 0.0
+    ta = fit_lm(l[a], th[a], ga[a], *run.t_range, quick=True).turbidity
+    tb = fit_lm(l[b], th[b], ga[b], *run.t_range, quick=True).turbidity
+    mz = float(run.max_zenith)
+    dome = (math.sin(mz) - mz * math.cos(mz)) / (1.0 - math.cos(mz))  # mean zenith of the cap
+    lo, hi = run.t_range
+    return float(min(abs(tb - ta) / sep * abs(float(t.mean()) - dome), hi - lo))
 
 
 def _perturbation_sigma(ts) -> float:
@@ -955,7 +988,7 @@ def _stage_report(run: _Run) -> dict:
     if run.opts.details:
         result["sample_points"] = [[float(x), float(y), bool(i)]
                                    for x, y, i in zip(S.x[run.use], S.y[run.use], run.consensus.inliers)]
-    for k in ("sun_disagreement_deg", "sun_detected", "sigma_sun", "sigma_view"):
+    for k in ("sun_disagreement_deg", "sun_detected", "sigma_sun", "sigma_view", "sigma_view_trend"):
         if k in run.sun_extra:
             result[k] = run.sun_extra[k]
     if run.opts.diagnostics:

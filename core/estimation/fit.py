@@ -499,12 +499,14 @@ def _score_batch(tab, l, idx, tolL: float, tolC: float):
 
 def _masked_median(a, mask):
     """Median over axis 1 of ``a`` (G, n, k) where ``mask`` (G, n); 0 for a row without any."""
-    v = np.sort(np.where(mask[..., None], a, np.inf), axis=1)
     k = mask.sum(axis=1)  # (G,)
     lo = np.clip((k - 1) // 2, 0, a.shape[1] - 1)
     hi = np.clip(k // 2, 0, a.shape[1] - 1)
     rows = np.arange(a.shape[0])
-    med = 0.5 * (v[rows, lo] + v[rows, hi])
+    med = np.empty((a.shape[0], a.shape[2]))
+    for c in range(a.shape[2]):  # one contiguous (G, n) sort per channel: faster than a strided one
+        v = np.sort(np.where(mask, a[..., c], np.inf), axis=1)
+        med[:, c] = 0.5 * (v[rows, lo] + v[rows, hi])
     return np.where((k > 0)[:, None] & np.isfinite(med), med, 0.0)
 
 
@@ -519,9 +521,9 @@ def _grid_hypotheses(tab, l):
     tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
     u = l[None, :] - Mt  # (G, n)
     us = np.sort(u, axis=1)
-    span = float(us.max() - us.min()) + 4 * tolL + 1.0
-    flat = (us + span * np.arange(G)[:, None]).ravel()
-    end = np.searchsorted(flat, flat + 2 * tolL, side="right").reshape(G, n) - n * np.arange(G)[:, None]
+    end = np.empty((G, n), dtype=np.intp)
+    for r in range(G):  # the end of every sample's window, row by row (a sorted row: fast)
+        end[r] = np.searchsorted(us[r], us[r] + 2 * tolL, side="right")
     count = end - np.arange(n)[None, :]
     j = np.argmax(count, axis=1)
     rows = np.arange(G)
@@ -536,11 +538,14 @@ def _grid_hypotheses(tab, l):
         dc = tab["cobs"][None] - Cg
         valid = tab["cvalid"][None, :] & inl
         coff = _masked_median(dc, valid)  # (G, 2)
-        dc = dc - coff[:, None, :]
-        cbad = ~(np.abs(dc) < tolC).all(axis=2) & tab["cvalid"][None, :]
+        # per channel, on contiguous (G, n) arrays (the same values as over axis 2)
+        d0 = dc[..., 0] - coff[:, 0:1]
+        d1 = dc[..., 1] - coff[:, 1:2]
+        cbad = ~((np.abs(d0) < tolC) & (np.abs(d1) < tolC)) & tab["cvalid"][None, :]
         inl &= ~cbad
-        dc = np.nan_to_num(dc, nan=10.0 * tolC)
-        score = score + np.sum(np.minimum(np.sum(dc * dc, axis=2), tolC * tolC), axis=1) * (tolL / tolC) ** 2
+        np.nan_to_num(d0, copy=False, nan=10.0 * tolC)
+        np.nan_to_num(d1, copy=False, nan=10.0 * tolC)
+        score = score + np.sum(np.minimum(d0 * d0 + d1 * d1, tolC * tolC), axis=1) * (tolL / tolC) ** 2
     counts = inl.sum(axis=1)
     g = int(np.argmax(counts - 0.5 * score / (score.max() + 1e-300)))
     return (g, inl[g].copy()), G, G
