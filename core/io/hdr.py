@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import KasumiInputError
+from .images import INTEGER_BITS, SATURATION_FRACTION
 
 __all__ = [
     "Bracket",
@@ -65,8 +66,8 @@ five 2048x2048 JPEGs merge in about 85 ms at 512 against about 300 ms at 1024)."
 LOW_CODE = 3 / 255
 """Codes at or below this fraction of full scale carry no usable signal (weight 0 in the merge)."""
 
-HIGH_CODE = 0.98
-"""Codes at or above this fraction are clipped (as :data:`core.io.images.SATURATION_FRACTION`)."""
+HIGH_CODE = SATURATION_FRACTION
+"""Codes at or above this fraction are clipped: :data:`core.io.images.SATURATION_FRACTION`."""
 
 OVERLAP_RANGE = (16 / 255, 0.92)
 """Codes trusted when two exposures' ratio is estimated from their overlap (clear of the noise floor
@@ -167,11 +168,8 @@ def read_bracket(paths, *, work_side: int | None = WORK_SIDE, max_pixels: int | 
         if arr is None:
             raise KasumiInputError(f"{p}: cannot decode the image (not an image, truncated or an unsupported "
                                    "format); a bracket is made of 8/16-bit PNG, JPEG or TIFF photos")
-        if arr.dtype == np.uint8:
-            b = 8
-        elif arr.dtype == np.uint16:
-            b = 16
-        else:
+        b = INTEGER_BITS.get(arr.dtype)
+        if b is None:
             raise KasumiInputError(f"{p}: a bracket is made of 8/16-bit photos, this one is {arr.dtype}")
         bits_seen.add(b)
         if len(bits_seen) > 1:

@@ -122,6 +122,9 @@ class SkyImage:
 # Transfer functions
 # --------------------------------------------------------------------------
 
+INTEGER_BITS = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}
+"""Bit depth of the integer pixel types OpenCV decodes (other types are refused)."""
+
 _LUT_CACHE: dict = {}
 
 
@@ -493,11 +496,8 @@ def read_image(
         if arr.dtype.kind == "f":
             img = _finish_float(np.ascontiguousarray(arr, dtype=np.float32), None, p, 32, n_in)
         else:
-            if arr.dtype == np.uint8:
-                bits = 8
-            elif arr.dtype == np.uint16:
-                bits = 16
-            else:
+            bits = INTEGER_BITS.get(arr.dtype)
+            if bits is None:
                 raise KasumiInputError(f"{p}: unsupported pixel type {arr.dtype}; save as 8/16-bit or EXR")
             full = 2**bits - 1
             # per-channel maximum via two ufunc passes: much faster than arr.max(axis=2)
