@@ -3,9 +3,14 @@ Kasumi for Blender
 ==================
 
 The Blender side of Kasumi: the ``scene.kasumi`` settings, the operators
-(Estimate Turbidity, Set Up Aerial Perspective, Re-composite, Show
-Diagnostics), the sidebar panels and the "Kasumi Aerial Perspective"
-compositor node group. The headless core is imported relatively
+(Estimate Turbidity, Set Up / Remove Aerial Perspective, Use Standard View,
+Show Diagnostics), the sidebar panels, the handlers that keep the per-camera
+maps current and the "Kasumi Aerial Perspective" compositor node group.
+
+Imports point one way, down to :mod:`addon.compat` (which imports nothing of
+Kasumi): ``__init__`` -> ``panels``/``operators``/``handlers`` ->
+``pipeline`` -> ``properties`` / ``upgrade`` -> ``wiring`` -> ``view_maps``,
+``node_group`` -> ``compat``. The headless core is imported relatively
 (``from ..core import ...``) and only inside operators, so neither
 :func:`register` nor opening Blender imports OpenCV, OpenEXR, scipy or
 colour-science: they load on the first action that needs them (about 0.4 s
@@ -18,31 +23,22 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, panels, properties
+from . import handlers, operators, panels, properties
 
 __all__ = ["register", "unregister"]
 
 _CLASSES = properties.CLASSES + operators.CLASSES + panels.CLASSES
 
-
-@bpy.app.handlers.persistent
-def _save_pre(*args):
-    from . import pipeline  # noqa: PLC0415
-
-    pipeline.write_stale_airlight()
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(_CLASSES)
 
 
 def register() -> None:
-    for cls in _CLASSES:
-        bpy.utils.register_class(cls)
+    _register_classes()
     properties.register_properties()
-    bpy.app.handlers.save_pre.append(_save_pre)
+    handlers.register()
 
 
 def unregister() -> None:
-    if _save_pre in bpy.app.handlers.save_pre:
-        bpy.app.handlers.save_pre.remove(_save_pre)
+    handlers.unregister()
     properties.unregister_properties()
-    for cls in reversed(_CLASSES):
-        if getattr(cls, "is_registered", True):
-            bpy.utils.unregister_class(cls)
+    _unregister_classes()

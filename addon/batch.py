@@ -560,15 +560,15 @@ def _private_cache(a, out_abs: str, error) -> str:
 
 def _publish_cache(private: str, cache: str) -> None:
     """Move the last frame's passes from the private folder into ``--cache`` (each file atomically)."""
-    for name in ("passes.exr", "distance.exr", "camera_view.json"):
+    for name in ("passes.exr",):
         src = os.path.join(private, name)
         if os.path.isfile(src):
             os.replace(src, os.path.join(os.path.abspath(cache), name))
 
 
-def _check_height(scene, node_group, errors) -> None:
+def _check_height(scene, compat, errors) -> None:
     O = _core()
-    h = node_group.observer_height(scene)
+    h = compat.observer_height(scene)
     try:
         O.check_value(O.option("height_m"), h)
     except Exception:  # noqa: BLE001  (the private core's KasumiInputError)
@@ -596,14 +596,15 @@ def _prepare(a, interrupts, overrides):
     cache = _private_cache(a, out_abs, errors.KasumiInputError)
     interrupts.temp.append(cache)
     if a.max_pixels is not None:
-        pipeline.max_pixels = a.max_pixels  # the background (and sky) photos too, not only the estimate's sky
+        # the background (and sky) photos too, not only the estimate's sky
+        importlib.import_module(name + ".addon.view_maps").max_pixels = a.max_pixels
     st = scene.kasumi
     # the cache first: option changes below may update an already set-up
     # .blend's nodes, and must not write into the folder next to that .blend
     st.cache_dir = os.path.join(cache, "")
     _apply(st, a, props)
-    _check_height(scene, pipeline.node_group, errors)
-    pipeline.camera_view_dict(scene)  # a perspective camera, or exit 2 now
+    _check_height(scene, pipeline.compat, errors)
+    pipeline.wiring.check_scene(scene)  # a perspective camera, no crop-to-region, a view layer: or exit 2 now
     return {"scene": scene, "pipeline": pipeline, "outs": outs, "cache": cache, "overrides": overrides}
 
 
@@ -614,41 +615,52 @@ def _estimate(state) -> dict:
             "sun_source": res.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
 
 
-def run(a, emit, interrupts=None) -> int:
+def _render_all(state, a, emit, interrupts, estimate) -> None:
+    """One render per frame through the Kasumi group; several T of one frame re-composite one render."""
     import bpy  # noqa: PLC0415
 
+    scene, pipeline = state["scene"], state["pipeline"]
+    outs = state["outs"]
+    per_frame = {f: sum(1 for g, _, _ in outs if g == f) for f, _, _ in outs}
+    passes = None
+    t0 = time.perf_counter()
+    for i, (f, t, out) in enumerate(outs):
+        if i == 0 or f != outs[i - 1][0]:
+            scene.frame_set(f)  # the frame handler prepares a moving camera's maps
+            if i == 0:
+                pipeline.setup(scene)  # wires the group (no render)
+            passes = pipeline.render_passes(scene) if per_frame[f] > 1 else None
+            interrupts.check()
+        if t is not None:
+            pipeline.override_turbidity(scene, t)
+        res = pipeline.recomposite(scene, passes, out) if passes else pipeline.render_frame(scene, out)
+        interrupts.check()
+        line = {"frame": f, "turbidity": _turbidity_now(scene, pipeline), "seconds": time.perf_counter() - t0,
+                "output": res["output"], "seconds_composite": res["seconds"],
+                "airlight_from": scene.kasumi.airlight_from, "height_m": pipeline.compat.observer_height(scene),
+                "blender": ".".join(map(str, bpy.app.version))}
+        if estimate:
+            line.update(estimate)
+        emit(line)
+        t0 = time.perf_counter()
+
+
+def _turbidity_now(scene, pipeline) -> float:
+    """T as this frame's render used it (keys and drivers evaluated)."""
+    owner, prop = pipeline.wiring.turbidity_owner(scene)
+    return float(getattr(owner, prop))
+
+
+def run(a, emit, interrupts=None) -> int:
     interrupts = interrupts or _Interrupts()
     overrides = _check_options(a)
     interrupts.check()
     try:
         state = _prepare(a, interrupts, overrides)
-        scene, pipeline = state["scene"], state["pipeline"]
-        st = scene.kasumi
         turbidities = list(a.turbidity or [])
-        estimate = None
-        if turbidities:
-            st.turbidity = turbidities[0]
-        else:
-            estimate = _estimate(state)
+        estimate = None if turbidities else _estimate(state)
         interrupts.check()
-        t0 = time.perf_counter()
-        for i, (f, t, out) in enumerate(state["outs"]):
-            if i == 0 or f != state["outs"][i - 1][0]:
-                scene.frame_set(f)
-                pipeline.setup(scene, render=True)  # the only Cycles render of this frame
-                interrupts.check()
-            if t is not None:
-                st.turbidity = t  # the property update rewrites the node group; no re-render
-            res = pipeline.recomposite(scene, out)
-            interrupts.check()
-            line = {"frame": f, "turbidity": float(st.turbidity), "seconds": time.perf_counter() - t0,
-                    "output": res["output"], "seconds_composite": res["seconds"],
-                    "airlight_from": st.airlight_from, "height_m": pipeline.node_group.observer_height(scene),
-                    "blender": ".".join(map(str, bpy.app.version))}
-            if estimate:
-                line.update(estimate)
-            emit(line)
-            t0 = time.perf_counter()
+        _render_all(state, a, emit, interrupts, estimate)
         if a.cache:
             _publish_cache(state["cache"], a.cache)
     finally:

@@ -1,448 +1,284 @@
 """
-The "Kasumi Aerial Perspective" compositor node group
-=====================================================
+The "Kasumi Aerial Perspective" compositor node group (builds nodes only)
+=========================================================================
 
-Eq. 2 of the paper with premultiplied alpha, per channel c::
+Eqs. 2-6 of the paper in plain Math nodes, driven by the group's sockets,
+per channel c of the working space, with premultiplied alpha a::
 
-    out_c = a * Iinf_c + Gamma_c(s) * (I0_c - a * Iinf_c),   alpha_out = a
-    Gamma_c(s) ~= sum_k w_ck * exp(-r_ck * s)
+    s      = min-filtered Depth * Ray Factor * Metres per Unit      (ray length, m)
+    Gamma  = sum_k w_ck exp(-s (p_ck eR(h0) + q_ck (T - 1) eM(h0)))  (Eqs. 3, 5, 6)
+    F(th)  = 1 + A_Y(T) exp(B_Y(T) / cos th)                          (Eq. 4)
+    Iinf   = Airlight * (1 + g (F(View Zenith) / F(Reference Zenith) - 1))
+    Layer  = a Iinf + Gamma (I0 - a Iinf),  alpha a
+    Image  = Layer + (1 - a) Background
 
-``Gamma_c`` is the core's Gauss-rule exponential sum
-(:func:`core.scattering.mixture.gauss_mixture`) of the spectral attenuation,
-Eq. 3, evaluated with plain Math nodes, so the group works on Blender 4.2, 4.5
-and 5.0 (5.0 dropped the compositor-only Math/MixRGB/Composite nodes; 4.2
-refuses ShaderNodeMath; :data:`IS50` switches). The weights and rates are group
-inputs; :func:`update_node_group` rewrites them whenever T, h0 or the camera
-change, which re-runs only the compositor.
+with eR = exp(-h0 / H_R), eM = exp(-h0 / H_M), g = Airlight Gradient while
+T >= 1.7 (the Perez gradation is invalid below) and 0 otherwise. The constants
+w, p, q come from :func:`core.scattering.node_rule.node_rule` for the
+camera's sensitivity and the working space (a few scalars; within 3e-5 of the
+spectral integral); nothing that depends on T is computed in Python.
 
-The scene tree built by :func:`setup_scene_tree` reads the cached passes
-(multilayer EXR of the last Kasumi pass render), the ray-distance map and,
-for per-pixel airlight, the airlight map (both computed by the core), and
-alpha-overs the result onto the background photo. It has no Render Layers
-node, so ``bpy.ops.render.render`` composites without re-rendering.
+Stable sockets: keyframes and drivers address group-node inputs by index, so
+:data:`INPUTS` and :data:`OUTPUTS` only ever grow at the end (a test freezes
+the present order). :func:`ensure_group` rebuilds a group of another layout
+version in place; :mod:`addon.upgrade` moves the animation of groups made by
+Kasumi 0.1.0.
 
-Public: :data:`GROUP_NAME`, :data:`N_TERMS`, :func:`compositor_tree`,
-:func:`ensure_group`, :func:`setup_scene_tree`, :func:`update_node_group`,
-:func:`find_group_node`, :func:`mixture_for`.
+This module builds nodes and nothing else: no scene settings, no files.
+
+Public: :data:`INPUTS`, :data:`OUTPUTS`, :data:`GROUP_VERSION`,
+:func:`ensure_group`, :func:`group_key`, :func:`input_index`.
 """
 
 from __future__ import annotations
 
-import os
+import math
 
 import bpy
 
-__all__ = [
-    "GROUP_NAME",
-    "N_TERMS",
-    "IS50",
-    "NODE_PREFIX",
-    "compositor_tree",
-    "ensure_group",
-    "setup_scene_tree",
-    "update_node_group",
-    "find_group_node",
-    "mixture_for",
-    "observer_height",
-    "camera_source",
-    "has_render_layers",
-]
+from . import compat
 
-GROUP_NAME = "Kasumi Aerial Perspective"
-"""Name of the reusable node group (one per .blend)."""
+__all__ = ["INPUTS", "OUTPUTS", "GROUP_VERSION", "ensure_group", "group_key", "input_index", "Socket"]
 
-GROUP_VERSION = 2
-"""Bumped when the group's layout changes; an older group is rebuilt in place."""
-
-N_TERMS = 4
-"""Exponential terms per channel: a 4-point Gauss rule stays within 1e-5 of
-the spectral integral (Eq. 3) for T in [1, 20], h0 over the whole accepted
-range (-500 to 9000 m, measured worst 5.3e-6), s <= 100 km (3 points: 8e-5),
-so even HDR pixel values of 10 stay well inside 1e-3."""
-
-NODE_PREFIX = "Kasumi "
-"""Every node Kasumi adds to the scene's compositor starts with this name,
-so a second setup finds and reuses them and leaves the user's nodes alone."""
-
-IS50 = bpy.app.version >= (5, 0, 0)
-"""Blender 5.0 compositor API (compositing_node_group, no Composite node)."""
-
-CHANNELS = ("Red", "Green", "Blue")
-_CH = "RGB"
-
-_mixture_cache: dict = {}
-
-_relinking = False
-"""True while :func:`update_node_group` re-runs the set-up for a new airlight source."""
+GROUP_VERSION = 3
+"""Layout version (0.1.0 built version 2: cached-pass images and raw weights)."""
 
 
-def _math_type() -> str:
-    # 4.2 refuses ShaderNodeMath in compositor trees, 5.0 has only that one
-    return "ShaderNodeMath" if IS50 else "CompositorNodeMath"
+class Socket:
+    """One group socket: name, type, default, limits, tooltip, panel."""
+
+    __slots__ = ("name", "kind", "default", "lo", "hi", "help", "panel")
+
+    def __init__(self, name, kind, default, help, panel, lo=None, hi=None):
+        self.name, self.kind, self.default, self.help, self.panel = name, kind, default, help, panel
+        self.lo, self.hi = lo, hi
 
 
-def compositor_tree(scene, create: bool = True):
-    """The scene's compositor node tree (created on demand)."""
-    if IS50:
-        if scene.compositing_node_group is None and create:
-            scene.compositing_node_group = bpy.data.node_groups.new(f"{scene.name} Compositing", "CompositorNodeTree")
-        return scene.compositing_node_group
-    if create and not scene.use_nodes:
-        scene.use_nodes = True
-    return scene.node_tree
+_COLOR, _FLOAT = "NodeSocketColor", "NodeSocketFloat"
+
+INPUTS = (
+    Socket("Image", _COLOR, (0.0, 0.0, 0.0, 0.0), "The render, premultiplied (Render Layers Image)", "Layer"),
+    Socket("Depth", _FLOAT, 1e10, "Planar depth in scene units (Render Layers Depth)", "Layer", 0.0),
+    Socket("Airlight", _COLOR, (0.7, 0.75, 0.85, 1.0),
+           "Horizon airlight: the sky reference of the plate, or a constant colour", "Atmosphere"),
+    Socket("Turbidity", _FLOAT, 3.0, "Atmospheric turbidity T (1 pure air, 2 clear, 7 light haze, 20 haze)",
+           "Atmosphere", 1.0, 20.0),
+    Socket("Observer Height", _FLOAT, 0.0, "Camera height above sea level h0, metres", "Atmosphere", -500.0, 9000.0),
+    Socket("Airlight Gradient", _FLOAT, 1.0, "1: Eq. 4's Perez gradation from the reference to each pixel; "
+           "0: the airlight as given", "Atmosphere", 0.0, 1.0),
+    Socket("Background", _COLOR, (0.0, 0.0, 0.0, 0.0), "The plate the layer is composited over", "Plate"),
+    Socket("Ray Factor", _FLOAT, 1.0, "Ray length per unit of planar depth (camera intrinsics)", "View", 0.0),
+    Socket("View Zenith", _FLOAT, math.pi / 2 - 0.001, "Zenith angle of the pixel's view ray, radians",
+           "View", 0.0, math.pi),
+    Socket("Reference Zenith", _FLOAT, math.pi / 2 - 0.001, "Zenith angle of the airlight reference, radians",
+           "View", 0.0, math.pi),
+    Socket("Metres per Unit", _FLOAT, 1.0, "Scene unit scale (metres per Blender unit)", "View", 0.0),
+)
+"""Group inputs in their fixed order: add new ones only at the end."""
+
+OUTPUTS = (
+    Socket("Image", _COLOR, None, "The hazed layer over the background", None),
+    Socket("Layer", _COLOR, None, "The hazed layer alone, premultiplied", None),
+    Socket("Distance", _FLOAT, None, "Ray distance in metres (edge-filled)", None),
+)
+"""Group outputs in their fixed order: add new ones only at the end."""
+
+ALPHA_FULL = 1.0 - 1e-4
+"""Coverage below this is an edge pixel whose depth comes from its covered neighbours (as in the core)."""
+
+FAR_DEPTH = 1e9
+"""Depth at or beyond this is "no hit" (Blender writes 1e10), as core.compositing.distance.BACKGROUND_DEPTH."""
+
+EDGE_RADII = (1, 2)
+"""Min-filter radii tried at edge pixels, smallest first (core.compositing.distance.EDGE_RADIUS = 2)."""
 
 
-def _weight_name(c: int, k: int) -> str:
-    return f"{_CH[c]} Weight {k + 1}"
+def input_index(name: str) -> int:
+    """Index of a group input by name (the index keyframes and drivers use)."""
+    return next(i for i, s in enumerate(INPUTS) if s.name == name)
 
 
-def _rate_name(c: int, k: int) -> str:
-    return f"{_CH[c]} Rate {k + 1}"
+def group_key(rule, matrix) -> str:
+    """A short stable key of the constants (camera rule and working space)."""
+    import hashlib  # noqa: PLC0415
+
+    text = repr((rule.weights, rule.rayleigh, rule.mie, [[round(v, 9) for v in row] for row in matrix]))
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-def _build_group(g) -> None:
-    """(Re)build the group's sockets and nodes in place."""
+def _interface(g) -> None:
     itf = g.interface
     itf.clear()
-    g.nodes.clear()
-    itf.new_socket("Image", in_out="INPUT", socket_type="NodeSocketColor")
-    s = itf.new_socket("Distance", in_out="INPUT", socket_type="NodeSocketFloat")
-    s.description = "Ray distance from the camera, metres"
-    s = itf.new_socket("Airlight", in_out="INPUT", socket_type="NodeSocketColor")
-    s.default_value = (0.7, 0.75, 0.85, 1.0)
-    s = itf.new_socket("Turbidity", in_out="INPUT", socket_type="NodeSocketFloat")
-    s.default_value = 3.0
-    s.description = "Informational; the attenuation comes from the weights and rates"
-    for c in range(3):
-        for k in range(N_TERMS):
-            w = itf.new_socket(_weight_name(c, k), in_out="INPUT", socket_type="NodeSocketFloat")
-            w.default_value = 1.0 if k == 0 else 0.0
-            r = itf.new_socket(_rate_name(c, k), in_out="INPUT", socket_type="NodeSocketFloat")
-            r.default_value = 0.0
-            r.description = "Extinction rate, 1/m"
-    itf.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
+    for s in OUTPUTS:
+        item = itf.new_socket(s.name, in_out="OUTPUT", socket_type=s.kind)
+        item.description = s.help
+    panels = {}
+    for s in INPUTS:
+        if s.panel not in panels:
+            panels[s.panel] = itf.new_panel(s.panel, default_closed=s.panel == "View")
+        item = itf.new_socket(s.name, in_out="INPUT", socket_type=s.kind, parent=panels[s.panel])
+        item.description = s.help
+        item.default_value = s.default
+        if s.lo is not None:
+            item.min_value = s.lo
+        if s.hi is not None:
+            item.max_value = s.hi
+        if s.name in ("Ray Factor", "View Zenith", "Reference Zenith", "Metres per Unit"):
+            item.hide_value = False
 
-    nodes, links = g.nodes, g.links
-    gi = nodes.new("NodeGroupInput")
-    gi.location = (-900, 0)
-    go = nodes.new("NodeGroupOutput")
-    go.location = (900, 0)
-    math = _math_type()
-    y = [0]
 
-    def M(op, a, b=None, c=None):
-        n = nodes.new(math)
+class _Builder:
+    """Adds Math nodes to a group, laying them out in columns."""
+
+    def __init__(self, g):
+        self.g, self.nodes, self.links = g, g.nodes, g.links
+        self.kind = compat.math_node()
+        self.col = 0
+
+    def math(self, op, a, b=None, c=None, x=None, y=0.0):
+        n = self.nodes.new(self.kind)
         n.operation = op
-        n.location = (len(nodes) % 12 * 60 - 400, y[0])
+        n.location = (x if x is not None else 200.0 * (self.col % 40) - 3000.0, y)
+        self.col += 1
         for i, v in enumerate((a, b, c)):
             if v is None:
                 continue
             if isinstance(v, (int, float)):
                 n.inputs[i].default_value = float(v)
             else:
-                links.new(v, n.inputs[i])
+                self.links.new(v, n.inputs[i])
         return n.outputs[0]
 
-    si = nodes.new("CompositorNodeSeparateColor")
-    si.location = (-650, 200)
-    links.new(gi.outputs["Image"], si.inputs[0])
-    sa = nodes.new("CompositorNodeSeparateColor")
-    sa.location = (-650, -200)
-    links.new(gi.outputs["Airlight"], sa.inputs[0])
-    co = nodes.new("CompositorNodeCombineColor")
-    co.location = (700, 0)
-    alpha = si.outputs["Alpha"]
-    dist = gi.outputs["Distance"]
-    for c, ch in enumerate(CHANNELS):
-        y[0] = 400 - 300 * c
-        gamma = None
-        for k in range(N_TERMS):
-            e = M("EXPONENT", M("MULTIPLY", M("MULTIPLY", dist, gi.outputs[_rate_name(c, k)]), -1.0))
-            w = gi.outputs[_weight_name(c, k)]
-            gamma = M("MULTIPLY", e, w) if gamma is None else M("MULTIPLY_ADD", e, w, gamma)
-        a_inf = M("MULTIPLY", sa.outputs[ch], alpha)
-        links.new(M("MULTIPLY_ADD", gamma, M("SUBTRACT", si.outputs[ch], a_inf), a_inf), co.inputs[ch])
-    links.new(alpha, co.inputs["Alpha"])
-    links.new(co.outputs[0], go.inputs["Image"])
-    g["kasumi_version"] = GROUP_VERSION
+    def select(self, cond, a, b):
+        """cond ? a : b for cond in {0, 1}, exact: c a + (1 - c) b has one zero term (a blend
+        b + c (a - b) would lose a 10 m depth next to Blender's 1e10 "no hit" in float32)."""
+        return self.math("MULTIPLY_ADD", cond, a, self.math("MULTIPLY", self.math("SUBTRACT", 1.0, cond), b))
+
+    def erode(self, value, radius: int, y):
+        n = self.nodes.new("CompositorNodeDilateErode")
+        if hasattr(n, "mode"):  # 4.x properties (4.5 mirrors distance into a Size socket)
+            n.mode = "STEP"
+            n.distance = -int(radius)
+        else:  # 5.x: menu and integer sockets
+            n.inputs["Type"].default_value = "Steps"
+            n.inputs["Size"].default_value = -int(radius)
+        n.location = (-2600.0, y)
+        self.links.new(value, n.inputs[0])
+        return n.outputs[0]
 
 
-def ensure_group():
-    """The "Kasumi Aerial Perspective" group, built if missing or outdated."""
-    g = bpy.data.node_groups.get(GROUP_NAME)
-    if g is not None and g.bl_idname != "CompositorNodeTree":
-        g.name = GROUP_NAME + " (not Kasumi)"
-        g = None
+def _distance(b, gi, alpha):
+    """Ray length in metres with the core's edge fill (min-filtered depth at partly covered pixels)."""
+    z = gi.outputs["Depth"]
+    fills = [b.erode(z, r, -1400.0 - 150.0 * r) for r in EDGE_RADII]
+    fill = fills[-1]
+    for f in reversed(fills[:-1]):  # the smallest window that found a surface wins
+        fill = b.select(b.math("LESS_THAN", f, FAR_DEPTH), f, fill)
+    need = b.math("MAXIMUM", b.math("LESS_THAN", alpha, ALPHA_FULL), b.math("GREATER_THAN", z, FAR_DEPTH - 1.0))
+    z_eff = b.select(need, b.math("MINIMUM", z, fill), z)
+    return b.math("MULTIPLY", b.math("MULTIPLY", z_eff, gi.outputs["Ray Factor"]), gi.outputs["Metres per Unit"])
+
+
+def _amplitudes(b, gi):
+    """eR = exp(-h0/H_R) and (T - 1) exp(-h0/H_M): the only T and h0 dependence of Gamma."""
+    from ..core.scattering import constants as C  # noqa: PLC0415
+
+    h = gi.outputs["Observer Height"]
+    e_r = b.math("EXPONENT", b.math("MULTIPLY", h, -1.0 / C.RAYLEIGH_SCALE_HEIGHT_M), y=600.0)
+    e_m = b.math("EXPONENT", b.math("MULTIPLY", h, -1.0 / C.MIE_SCALE_HEIGHT_M), y=600.0)
+    return e_r, b.math("MULTIPLY", b.math("SUBTRACT", gi.outputs["Turbidity"], 1.0), e_m, y=600.0)
+
+
+def _gamma(b, rule, c: int, dist, e_r, t_m, y):
+    """Gamma_c = sum_k w_k exp(s (e_r (-R p_k) + t_m (-M q_k)))."""
+    from ..core.scattering.coefficients import rayleigh_factor  # noqa: PLC0415
+    from ..core.scattering.node_rule import mie_per_turbidity  # noqa: PLC0415
+
+    R, M = rayleigh_factor(), mie_per_turbidity()
+    gamma = None
+    for w, p, q in zip(rule.weights[c], rule.rayleigh[c], rule.mie[c]):
+        neg_rate = b.math("MULTIPLY_ADD", e_r, -R * p, b.math("MULTIPLY", t_m, -M * q, y=y), y=y)
+        e = b.math("EXPONENT", b.math("MULTIPLY", dist, neg_rate, y=y), y=y)
+        gamma = b.math("MULTIPLY", e, w, y=y) if gamma is None else b.math("MULTIPLY_ADD", e, w, gamma, y=y)
+    return gamma
+
+
+def _airlight_ratio(b, gi):
+    """1 + g (F(view) / F(reference) - 1), Eq. 4, with g = 0 below T = 1.7."""
+    from ..core.sky.preetham import PEREZ_COEFFICIENTS, SAFE_MIN_TURBIDITY  # noqa: PLC0415
+
+    (a1, a0), (b1, b0) = PEREZ_COEFFICIENTS["Y"][0], PEREZ_COEFFICIENTS["Y"][1]
+    T = gi.outputs["Turbidity"]
+    A = b.math("MULTIPLY_ADD", T, float(a1), float(a0), y=-900.0)
+    B = b.math("MULTIPLY_ADD", T, float(b1), float(b0), y=-900.0)
+
+    def F(theta):
+        return b.math("MULTIPLY_ADD", b.math("EXPONENT", b.math("DIVIDE", B, b.math("COSINE", theta, y=-1000.0),
+                                                               y=-1000.0), y=-1000.0), A, 1.0, y=-1000.0)
+
+    ratio = b.math("DIVIDE", F(gi.outputs["View Zenith"]), F(gi.outputs["Reference Zenith"]), y=-1000.0)
+    valid = b.math("SUBTRACT", 1.0, b.math("LESS_THAN", T, SAFE_MIN_TURBIDITY, y=-900.0), y=-900.0)
+    g = b.math("MULTIPLY", gi.outputs["Airlight Gradient"], valid, y=-900.0)
+    return b.math("MULTIPLY_ADD", g, b.math("SUBTRACT", ratio, 1.0, y=-1000.0), 1.0, y=-1000.0)
+
+
+def _build(g, rule) -> None:
+    """(Re)build the group's interface and nodes in place."""
+    _interface(g)
+    g.nodes.clear()
+    b = _Builder(g)
+    gi = g.nodes.new("NodeGroupInput")
+    gi.location = (-3400.0, 0.0)
+    go = g.nodes.new("NodeGroupOutput")
+    go.location = (5200.0, 0.0)
+    sep = {}
+    for k, name in enumerate(("Image", "Airlight", "Background")):
+        n = g.nodes.new("CompositorNodeSeparateColor")
+        n.location = (-3200.0, 400.0 - 300.0 * k)
+        g.links.new(gi.outputs[name], n.inputs[0])
+        sep[name] = n
+    alpha = sep["Image"].outputs["Alpha"]
+    dist = _distance(b, gi, alpha)
+    e_r, t_m = _amplitudes(b, gi)
+    ratio = _airlight_ratio(b, gi)
+    one_minus_a = b.math("SUBTRACT", 1.0, alpha)
+    layer = g.nodes.new("CompositorNodeCombineColor")
+    layer.location = (4800.0, 300.0)
+    over = g.nodes.new("CompositorNodeCombineColor")
+    over.location = (4800.0, -300.0)
+    for c, ch in enumerate(("Red", "Green", "Blue")):
+        y = 1500.0 - 500.0 * c
+        a_inf = b.math("MULTIPLY", b.math("MULTIPLY", sep["Airlight"].outputs[ch], ratio, y=y), alpha, y=y)
+        gamma = _gamma(b, rule, c, dist, e_r, t_m, y)
+        out = b.math("MULTIPLY_ADD", gamma, b.math("SUBTRACT", sep["Image"].outputs[ch], a_inf, y=y), a_inf, y=y)
+        g.links.new(out, layer.inputs[ch])
+        g.links.new(b.math("MULTIPLY_ADD", sep["Background"].outputs[ch], one_minus_a, out, y=y), over.inputs[ch])
+    g.links.new(alpha, layer.inputs["Alpha"])
+    g.links.new(b.math("MULTIPLY_ADD", sep["Background"].outputs["Alpha"], one_minus_a, alpha), over.inputs["Alpha"])
+    g.links.new(over.outputs[0], go.inputs["Image"])
+    g.links.new(layer.outputs[0], go.inputs["Layer"])
+    g.links.new(dist, go.inputs["Distance"])
+
+
+def ensure_group(rule, matrix, label: str = ""):
+    """The group for these constants, built (or rebuilt in place) when missing or of another layout.
+
+    ``rule``: :class:`core.scattering.node_rule.NodeRule`; ``matrix``: the
+    working-space matrix it was made with (only its key is stored); ``label``
+    names the variant (camera, working space) for groups other than the default.
+    """
+    key = group_key(rule, matrix)
+    g = next((ng for ng in bpy.data.node_groups if ng.bl_idname == "CompositorNodeTree"
+              and ng.get("kasumi_key") == key), None)
     if g is None:
-        g = bpy.data.node_groups.new(GROUP_NAME, "CompositorNodeTree")
-    if g.get("kasumi_version") != GROUP_VERSION:
-        _build_group(g)
+        name = compat.GROUP_NAME if not label else f"{compat.GROUP_NAME} ({label})"
+        g = bpy.data.node_groups.get(name)
+        if g is not None and (g.bl_idname != "CompositorNodeTree" or g.get("kasumi_key") not in (None, key)):
+            g = None
+        if g is None:
+            g = bpy.data.node_groups.new(name, "CompositorNodeTree")
+    if g.get("kasumi_version") != GROUP_VERSION or g.get("kasumi_key") != key:
+        _build(g, rule)
+        g["kasumi_version"] = GROUP_VERSION
+        g["kasumi_key"] = key
     return g
-
-
-def find_group_node(scene):
-    """The Kasumi group node in the scene's compositor, or None."""
-    nt = compositor_tree(scene, create=False)
-    if nt is None:
-        return None
-    n = nt.nodes.get(NODE_PREFIX + "Aerial Perspective")
-    return n if n is not None and n.bl_idname == "CompositorNodeGroup" else None
-
-
-def _node(nt, kind: str, name: str, location, frame=None):
-    full = NODE_PREFIX + name
-    n = nt.nodes.get(full)
-    if n is not None and n.bl_idname != kind:
-        nt.nodes.remove(n)
-        n = None
-    if n is None:
-        n = nt.nodes.new(kind)
-        n.name = full
-        n.label = full
-        n.location = location
-    if frame is not None and n.parent is None:
-        n.parent = frame
-    return n
-
-
-def _link(nt, out_sock, in_sock) -> None:
-    for lk in list(in_sock.links):
-        if lk.from_socket != out_sock:
-            nt.links.remove(lk)
-    if not in_sock.is_linked:
-        nt.links.new(out_sock, in_sock)
-
-
-def _load_image(path: str, name: str, colorspace: str | None = None):
-    """Load (or reuse and reload) an image datablock for ``path``."""
-    import os  # noqa: PLC0415
-
-    ap = os.path.abspath(bpy.path.abspath(path))
-    img = None
-    for im in bpy.data.images:
-        if im.source == "FILE" and os.path.abspath(bpy.path.abspath(im.filepath)) == ap:
-            img = im
-            break
-    if img is None:
-        img = bpy.data.images.load(ap, check_existing=False)
-        img.name = name
-    else:
-        img.reload()
-    if colorspace:
-        try:
-            img.colorspace_settings.name = colorspace
-        except TypeError:  # the OCIO config lacks the name; keep Blender's choice
-            pass
-    return img
-
-
-def _output_socket(node, *names):
-    for n in names:
-        if n in node.outputs:
-            return node.outputs[n]
-    return node.outputs[0]
-
-
-_DEFAULT_KINDS = {"CompositorNodeComposite", "CompositorNodeRLayers", "CompositorNodeViewer", "NodeReroute",
-                  "NodeGroupOutput"}
-
-
-def _drop_untouched_default(nt) -> None:
-    """Remove Blender's default compositor nodes when nobody customised them.
-
-    A new tree comes with Render Layers -> (Reroute) -> Composite/Viewer. A
-    Render Layers node makes every compositor run re-render the scene, which
-    is what the cached-pass design avoids; a tree with anything else in it is
-    the user's and stays as it is.
-    """
-    if not nt.nodes or any(n.name.startswith(NODE_PREFIX) for n in nt.nodes):
-        return
-    if all(n.bl_idname in _DEFAULT_KINDS for n in nt.nodes) and len(nt.nodes) <= 5:
-        nt.nodes.clear()
-
-
-def has_render_layers(scene) -> bool:
-    """True when the compositor has a Render Layers node (re-compositing then re-renders)."""
-    nt = compositor_tree(scene, create=False)
-    return nt is not None and any(n.bl_idname == "CompositorNodeRLayers" for n in nt.nodes)
-
-
-def setup_scene_tree(scene, *, render_exr: str, distance_exr: str, background: str | None,
-                     airlight_exr: str | None):
-    """Build or update Kasumi's nodes in the scene compositor (idempotent).
-
-    Parameters
-    ----------
-    render_exr : str
-        Cached multilayer EXR of the pass render (Combined, Depth).
-    distance_exr : str
-        Ray distance in metres in R=G=B (from the core).
-    background : str or None
-        Background photo; None composites onto transparency.
-    airlight_exr : str or None
-        Per-pixel airlight image, or None for the constant colour.
-
-    Returns
-    -------
-    bpy.types.Node
-        The group node.
-    """
-    nt = compositor_tree(scene)
-    _drop_untouched_default(nt)
-    frame = nt.nodes.get(NODE_PREFIX + "Frame")
-    if frame is None:
-        frame = nt.nodes.new("NodeFrame")
-        frame.name = NODE_PREFIX + "Frame"
-        frame.label = "Kasumi"
-        others = [n for n in nt.nodes if not n.name.startswith(NODE_PREFIX)]
-        x0 = max((n.location.x for n in others), default=0.0) + 400.0
-        frame.location = (x0, 0.0)
-    x0 = frame.location.x
-
-    g = ensure_group()
-    n_render = _node(nt, "CompositorNodeImage", "Render Passes", (x0, 300), frame)
-    n_render.image = _load_image(render_exr, "Kasumi Render Passes")
-    n_dist = _node(nt, "CompositorNodeImage", "Distance", (x0, 0), frame)
-    n_dist.image = _load_image(distance_exr, "Kasumi Distance", "Non-Color")
-    n_sep = _node(nt, "CompositorNodeSeparateColor", "Distance Channel", (x0 + 250, 0), frame)
-    _link(nt, n_dist.outputs[0], n_sep.inputs[0])
-    gn = _node(nt, "CompositorNodeGroup", "Aerial Perspective", (x0 + 500, 200), frame)
-    gn.node_tree = g
-    _link(nt, _output_socket(n_render, "Combined", "Image"), gn.inputs["Image"])
-    _link(nt, n_sep.outputs["Red"], gn.inputs["Distance"])
-
-    n_air = nt.nodes.get(NODE_PREFIX + "Airlight")
-    if airlight_exr:
-        n_air = _node(nt, "CompositorNodeImage", "Airlight", (x0, -300), frame)
-        n_air.image = _load_image(airlight_exr, "Kasumi Airlight", "Linear Rec.709" if IS50 else None)
-        _link(nt, n_air.outputs[0], gn.inputs["Airlight"])
-    else:
-        for lk in list(gn.inputs["Airlight"].links):
-            nt.links.remove(lk)
-        if n_air is not None:
-            nt.nodes.remove(n_air)
-
-    top = gn.outputs["Image"]
-    n_bg = nt.nodes.get(NODE_PREFIX + "Background")
-    n_over = nt.nodes.get(NODE_PREFIX + "Over")
-    if background:
-        n_bg = _node(nt, "CompositorNodeImage", "Background", (x0 + 500, -250), frame)
-        n_bg.image = _load_image(background, "Kasumi Background")
-        n_over = _node(nt, "CompositorNodeAlphaOver", "Over", (x0 + 800, 0), frame)
-        if IS50:
-            _link(nt, n_bg.outputs[0], n_over.inputs["Background"])
-            _link(nt, top, n_over.inputs["Foreground"])
-        else:
-            n_over.use_premultiply = False  # the render is premultiplied already
-            _link(nt, n_bg.outputs[0], n_over.inputs[1])
-            _link(nt, top, n_over.inputs[2])
-        top = n_over.outputs[0]
-    else:
-        for n in (n_bg, n_over):
-            if n is not None:
-                nt.nodes.remove(n)
-
-    if IS50:
-        if not any(s.in_out == "OUTPUT" and s.socket_type == "NodeSocketColor" for s in nt.interface.items_tree
-                   if getattr(s, "item_type", "SOCKET") == "SOCKET"):
-            nt.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
-        out = _node(nt, "NodeGroupOutput", "Output", (x0 + 1100, 0), frame)
-        for n in nt.nodes:
-            if n.bl_idname == "NodeGroupOutput":
-                n.is_active_output = n == out
-        _link(nt, top, out.inputs[0])
-    else:
-        out = _node(nt, "CompositorNodeComposite", "Composite", (x0 + 1100, 0), frame)
-        out.use_alpha = True
-        _link(nt, top, out.inputs["Image"])
-        nt.nodes.active = out
-    update_node_group(scene)
-    return gn
-
-
-def observer_height(scene) -> float:
-    """h0 in metres: the camera's world height (if asked) or the set value.
-
-    Never clamped: a height outside the core's range (core/options.py,
-    -500 to 9000 m) is refused by the core with a one-line error.
-    """
-    st = scene.kasumi
-    h = float(st.height_m)
-    if st.height_from_camera and scene.camera is not None:
-        h = float(scene.camera.matrix_world.translation.z) * float(scene.unit_settings.scale_length or 1.0)
-    return h
-
-
-def camera_source(settings) -> str:
-    """The camera sensitivity to load: the ``camera_file`` CSV (absolute) when set, else the ``camera`` name."""
-    path = (settings.camera_file or "").strip()
-    if path:
-        return os.path.abspath(bpy.path.abspath(path))
-    return settings.camera
-
-
-def mixture_for(turbidity: float, height_m: float, camera: str):
-    """``(weights (3, K), rates (3, K))`` of Gamma_c, cached per (T, h0, camera).
-
-    ``camera``: a name or a CSV path (:func:`camera_source`; a CSV is keyed by
-    its modification time and size too, so an edited file is read again). A
-    K-point Gauss rule of each channel's spectral measure
-    (:mod:`core.scattering.mixture`): microseconds per T, within 1e-5 of Eq. 3.
-    """
-    stamp = None
-    if os.path.isfile(camera):
-        info = os.stat(camera)
-        stamp = (info.st_mtime_ns, info.st_size)
-    key = (round(float(turbidity), 9), round(float(height_m), 6), camera, stamp)
-    hit = _mixture_cache.get(key)
-    if hit is None:
-        from ..core.scattering.mixture import gauss_mixture  # noqa: PLC0415
-
-        w, r = gauss_mixture(float(turbidity), float(height_m), camera, N_TERMS)
-        hit = (w.tolist(), r.tolist())
-        if len(_mixture_cache) > 256:
-            _mixture_cache.clear()
-        _mixture_cache[key] = hit
-    return hit
-
-
-def update_node_group(scene) -> bool:
-    """Write T's attenuation (and the airlight) into the group node; False if not set up."""
-    global _relinking
-    gn = find_group_node(scene)
-    if gn is None:
-        return False
-    st = scene.kasumi
-    T = float(st.turbidity)
-    w, r = mixture_for(T, observer_height(scene), camera_source(st))
-    inputs = gn.inputs
-    inputs["Turbidity"].default_value = T
-    for c in range(3):
-        for k in range(N_TERMS):
-            ww = w[c][k] if k < len(w[c]) else 0.0
-            rr = r[c][k] if k < len(r[c]) else 0.0
-            inputs[_weight_name(c, k)].default_value = ww
-            inputs[_rate_name(c, k)].default_value = rr
-    if bool(inputs["Airlight"].links) != (st.airlight_from != "color") and not _relinking:
-        # the airlight source changed since the set-up: relink (a colour, or the
-        # per-pixel map) from the cached passes; this calls back here once linked
-        from . import pipeline  # noqa: PLC0415
-
-        paths = pipeline.cache_paths(scene)
-        if not (os.path.isfile(paths["render"]) and os.path.isfile(paths["distance"])):
-            st.status = "Airlight source changed: run Set Up Aerial Perspective again"
-            return False
-        _relinking = True
-        try:
-            pipeline.setup(scene, render=False)
-        finally:
-            _relinking = False
-        return True
-    if st.airlight_from == "color":
-        col = tuple(float(v) for v in st.airlight_color)
-        inputs["Airlight"].default_value = (*col, 1.0)
-    else:
-        from . import pipeline  # noqa: PLC0415  (per-pixel airlight depends on T: Eq. 4)
-
-        pipeline.refresh_airlight(scene)
-    return True

@@ -7,9 +7,11 @@ Kasumi operators
   Blender data) and show progress in the status bar; background runs (batch,
   tests) estimate synchronously. Failures become an error report and change
   nothing.
-- :class:`KASUMI_OT_setup_compositor`: passes, maps and the
-  "Kasumi Aerial Perspective" nodes; safe to run again.
-- :class:`KASUMI_OT_recomposite`: re-run only the compositor (no render).
+- :class:`KASUMI_OT_setup_compositor`: wire the "Kasumi Aerial Perspective"
+  group between Render Layers and the output (no render); safe to run again.
+- :class:`KASUMI_OT_remove_compositor`: undo Set Up, settings included.
+- :class:`KASUMI_OT_use_standard_view`: the explicit choice of the Standard
+  view transform (Set Up never changes colour management).
 - :class:`KASUMI_OT_show_diagnostics`: the last estimate's diagnostics image
   in an Image Editor.
 """
@@ -153,20 +155,18 @@ class KASUMI_OT_estimate_turbidity(bpy.types.Operator):
         s.estimated = True
         s.status = (f"T = {float(result['turbidity']):.3f} ± {s.turbidity_sigma:.3f}, "
                     f"{100 * s.inlier_fraction:.0f}% inliers, sun from {s.sun_source}")
-        s.turbidity = min(max(float(result["turbidity"]), 1.0), 20.0)
+        from .pipeline import store_turbidity  # noqa: PLC0415
+
+        store_turbidity(scene, float(result["turbidity"]))
 
 
 class KASUMI_OT_setup_compositor(bpy.types.Operator):
-    """Render the passes Kasumi needs once and build the aerial-perspective compositor nodes"""
+    """Wire the Kasumi Aerial Perspective group between Render Layers and the output (no render): F12 and
+    animation renders then composite the haze, driven by T"""
 
     bl_idname = "kasumi.setup_compositor"
     bl_label = "Set Up Aerial Perspective"
     bl_options = {"REGISTER", "UNDO"}
-
-    render: bpy.props.BoolProperty(
-        name="Render Passes", default=True,
-        description="Render Combined and Depth now (off: reuse the cached passes if there are any)",
-    )
 
     @classmethod
     def poll(cls, context):
@@ -174,47 +174,60 @@ class KASUMI_OT_setup_compositor(bpy.types.Operator):
 
     def execute(self, context):
         from ..core.errors import KasumiError  # noqa: PLC0415
-        from . import pipeline  # noqa: PLC0415
+        from . import wiring  # noqa: PLC0415
 
         try:
-            pipeline.setup(context.scene, render=self.render)
-        except KasumiError as exc:
-            self.report({"ERROR"}, _one_line(exc))
-            return {"CANCELLED"}
-        except (RuntimeError, OSError) as exc:  # a failed render or an unwritable cache folder
-            self.report({"ERROR"}, f"set-up failed: {_one_line(exc)}")
-            return {"CANCELLED"}
-        from . import node_group  # noqa: PLC0415
-
-        if node_group.has_render_layers(context.scene):
-            self.report({"WARNING"}, "the compositor has a Render Layers node: re-compositing will re-render; "
-                                     "remove it to re-composite from the cached passes")
-            return {"FINISHED"}
-        self.report({"INFO"}, "Kasumi aerial perspective is set up; changing T re-runs only the compositor")
-        return {"FINISHED"}
-
-
-class KASUMI_OT_recomposite(bpy.types.Operator):
-    """Re-run only the compositor on the cached passes and write the result"""
-
-    bl_idname = "kasumi.recomposite"
-    bl_label = "Re-composite"
-
-    filepath: bpy.props.StringProperty(subtype="FILE_PATH", default="//kasumi_composite.png")
-
-    def execute(self, context):
-        from ..core.errors import KasumiError  # noqa: PLC0415
-        from . import pipeline  # noqa: PLC0415
-
-        try:
-            res = pipeline.recomposite(context.scene, self.filepath)
+            res = wiring.setup(context.scene)
         except KasumiError as exc:
             self.report({"ERROR"}, _one_line(exc))
             return {"CANCELLED"}
         except (RuntimeError, OSError) as exc:
-            self.report({"ERROR"}, f"re-compositing failed: {_one_line(exc)}")
+            self.report({"ERROR"}, f"set-up failed: {_one_line(exc)}")
             return {"CANCELLED"}
-        self.report({"INFO"}, f"wrote {res['output']} in {res['seconds']:.2f} s")
+        st = context.scene.kasumi
+        changed = "; ".join(res["changes"]) or "no settings changed"
+        st.status = f"Set up. Changed: {changed}"
+        self.report({"INFO"}, f"Kasumi aerial perspective is set up; changed: {changed}")
+        for line in res["warnings"]:
+            self.report({"WARNING"}, line)
+        if res["left"]:
+            self.report({"INFO"}, f"left to your animation: {', '.join(res['left'])}")
+        return {"FINISHED"}
+
+
+class KASUMI_OT_remove_compositor(bpy.types.Operator):
+    """Remove Kasumi's nodes, drivers and maps and restore every setting Set Up changed"""
+
+    bl_idname = "kasumi.remove_compositor"
+    bl_label = "Remove Aerial Perspective"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and "kasumi_setup" in context.scene
+
+    def execute(self, context):
+        from . import wiring  # noqa: PLC0415
+
+        restored = wiring.remove(context.scene)
+        context.scene.kasumi.status = f"Removed; restored {len(restored)} setting(s)"
+        self.report({"INFO"}, context.scene.kasumi.status)
+        return {"FINISHED"}
+
+
+class KASUMI_OT_use_standard_view(bpy.types.Operator):
+    """Set the view transform to Standard (look None), so PNG/JPEG output shows the background photo as shot"""
+
+    bl_idname = "kasumi.use_standard_view"
+    bl_label = "Use Standard View"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        vs = context.scene.view_settings
+        old = vs.view_transform
+        vs.view_transform = "Standard"
+        vs.look = "None"
+        self.report({"INFO"}, f"view transform {old} → Standard (your choice; Remove does not undo it)")
         return {"FINISHED"}
 
 
@@ -261,6 +274,7 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
 CLASSES = (
     KASUMI_OT_estimate_turbidity,
     KASUMI_OT_setup_compositor,
-    KASUMI_OT_recomposite,
+    KASUMI_OT_remove_compositor,
+    KASUMI_OT_use_standard_view,
     KASUMI_OT_show_diagnostics,
 )

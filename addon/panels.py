@@ -57,7 +57,12 @@ def draw_atmosphere(layout, context) -> None:
     st = scene.kasumi
     layout.use_property_split = True
     layout.use_property_decorate = False
-    layout.prop(st, "turbidity")
+    from . import wiring  # noqa: PLC0415
+
+    owner, prop = wiring.turbidity_owner(scene)
+    layout.prop(owner, prop, text="Turbidity")
+    if owner is not st:
+        layout.label(text="T is animated on the node's Turbidity socket", icon="DECORATE_KEYFRAME")
     row = layout.row(align=True)
     row.operator("kasumi.estimate_turbidity", icon="WORLD")
     row.operator("kasumi.show_diagnostics", text="", icon="IMAGE_DATA")
@@ -76,7 +81,7 @@ def draw_atmosphere(layout, context) -> None:
     sub.enabled = not st.height_from_camera
     sub.prop(st, "height_m")
     if st.height_from_camera:
-        from .node_group import observer_height  # noqa: PLC0415
+        from .compat import observer_height  # noqa: PLC0415
 
         col.label(text=f"h0 = {observer_height(scene):.1f} m (camera)")
     layout.prop(st, "camera")
@@ -86,7 +91,10 @@ def draw_atmosphere(layout, context) -> None:
 
 
 def draw_compositing(layout, context) -> None:
-    st = context.scene.kasumi
+    from . import wiring  # noqa: PLC0415
+
+    scene = context.scene
+    st = scene.kasumi
     layout.use_property_split = True
     layout.use_property_decorate = False
     layout.prop(st, "background_path")
@@ -95,10 +103,19 @@ def draw_compositing(layout, context) -> None:
         layout.prop(st, "airlight_color")
     layout.prop(st, "cache_dir")
     col = layout.column(align=True)
-    col.operator("kasumi.setup_compositor", icon="NODETREE")
-    op = col.operator("kasumi.setup_compositor", text="Rebuild Nodes (Cached Passes)", icon="FILE_REFRESH")
-    op.render = False
-    col.operator("kasumi.recomposite", icon="RENDER_RESULT")
+    set_up = wiring.is_set_up(scene)
+    col.operator("kasumi.setup_compositor", icon="NODETREE",
+                 text="Update Aerial Perspective" if set_up else "Set Up Aerial Perspective")
+    if "kasumi_setup" in scene:
+        col.operator("kasumi.remove_compositor", icon="X")
+    warning = wiring.colour_warning(scene)
+    if warning:
+        box = layout.box()
+        box.label(text=f"View transform {scene.view_settings.view_transform}: the plate is tone-mapped again",
+                  icon="ERROR")
+        box.operator("kasumi.use_standard_view", icon="COLOR")
+    if set_up:
+        layout.label(text="F12 / Ctrl+F12 render the haze; T and h0 animate", icon="CHECKMARK")
 
 
 class _Base:

@@ -8,13 +8,12 @@ codes.
 
 - :func:`estimate`: run the core's turbidity estimator on ``scene.kasumi``'s
   sky photo and store T, its uncertainty and the inlier fraction.
-- :func:`camera_view_dict`, :func:`camera_view`: the core's ``CameraView``
-  (intrinsics, camera-to-world matrix, unit scale) of the scene camera.
-- :func:`render_passes`: render Combined + Depth once into the cache
-  (multilayer EXR) and derive the ray-distance map with the core.
-- :func:`refresh_airlight`: the per-pixel airlight map (Eq. 4) for the current T.
-- :func:`setup`: passes, maps and the compositor nodes, idempotent.
-- :func:`recomposite`: re-run only the compositor and write the result.
+- :func:`render_frame`: render the current frame through the compositor (the
+  Kasumi group in the loop) and write it atomically.
+- :func:`render_passes`, :func:`cached_passes`, :func:`recomposite`: render
+  the passes once and re-run only the compositor on them (several T values of
+  one frame, the benchmark).
+- :func:`override_turbidity`: a T given on the command line wins over keys.
 - :func:`verify_image_file`: check that a file Blender wrote is complete
   (Blender's own writes fail silently on a full disk).
 
@@ -35,7 +34,8 @@ import time
 import bpy
 
 from ..core.errors import KasumiEstimationError, KasumiInputError
-from . import node_group
+from . import compat, view_maps, wiring
+from .view_maps import abspath, camera_view, camera_view_dict
 
 __all__ = [
     "abspath",
@@ -43,20 +43,17 @@ __all__ = [
     "camera_view_dict",
     "camera_view",
     "estimate",
+    "render_frame",
     "render_passes",
-    "refresh_airlight",
-    "write_stale_airlight",
-    "setup",
+    "cached_passes",
     "recomposite",
+    "override_turbidity",
+    "store_turbidity",
+    "setup",
     "configure_output",
     "partial_path",
     "verify_image_file",
 ]
-
-
-def abspath(path: str) -> str:
-    """Absolute path of a Blender path (``//`` relative to the .blend)."""
-    return os.path.abspath(bpy.path.abspath(path)) if path else ""
 
 
 def _cache_dir(scene) -> str:
@@ -79,42 +76,6 @@ def cache_paths(scene) -> dict:
         "airlight": os.path.join(d, "airlight.exr"),
         "view": os.path.join(d, "camera_view.json"),
     }
-
-
-def _resolution(scene) -> tuple[int, int]:
-    r = scene.render
-    return (max(1, int(r.resolution_x * r.resolution_percentage / 100)),
-            max(1, int(r.resolution_y * r.resolution_percentage / 100)))
-
-
-def camera_view_dict(scene, camera=None) -> dict:
-    """The ``CameraView`` JSON of the scene camera (the ``--view`` file of ``kasumi composite``)."""
-    cam = camera or scene.camera
-    if cam is None or cam.type != "CAMERA":
-        raise KasumiInputError(f"scene {scene.name!r} has no camera; add one and make it the scene camera")
-    data = cam.data
-    if data.type != "PERSP":
-        raise KasumiInputError(f"camera {cam.name!r} is {data.type.lower()}; Kasumi needs a perspective camera")
-    w, h = _resolution(scene)
-    return {
-        "width": w,
-        "height": h,
-        "focal_mm": float(data.lens),
-        "sensor_width_mm": float(data.sensor_width),
-        "sensor_height_mm": float(data.sensor_height),
-        "sensor_fit": data.sensor_fit,
-        "shift_x": float(data.shift_x),
-        "shift_y": float(data.shift_y),
-        "matrix_world": [[float(v) for v in row] for row in cam.matrix_world],
-        "unit_scale": float(scene.unit_settings.scale_length or 1.0),
-    }
-
-
-def camera_view(scene, camera=None):
-    """``core.compositing.CameraView`` of the scene camera."""
-    from ..core.compositing import CameraView  # noqa: PLC0415
-
-    return CameraView(**camera_view_dict(scene, camera))
 
 
 def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
@@ -151,8 +112,14 @@ def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
     st.estimated = True
     st.status = (f"T = {float(T):.3f} ± {st.turbidity_sigma:.3f}, "
                  f"{100 * st.inlier_fraction:.0f}% inliers, sun from {st.sun_source}")
-    st.turbidity = float(T)  # last: its update callback refreshes the node group
+    store_turbidity(scene, float(T))
     return result
+
+
+def store_turbidity(scene, T: float) -> None:
+    """Write an estimated T where the sidebar's T lives (the group socket when the artist keys it there)."""
+    owner, prop = wiring.turbidity_owner(scene)
+    setattr(owner, prop, float(T))
 
 
 def _set_attr(obj, name, value, saved):
@@ -160,68 +127,92 @@ def _set_attr(obj, name, value, saved):
     setattr(obj, name, value)
 
 
-def _render_layer(scene):
-    """The view layer whose passes Kasumi uses: the active one if it renders, else the first that does."""
-    active = getattr(bpy.context, "view_layer", None)
-    if active is not None and scene.view_layers.get(active.name) == active and active.use:
-        return active
-    layer = next((vl for vl in scene.view_layers if vl.use), None)
-    if layer is None:
-        raise KasumiInputError(f"scene {scene.name!r} has no view layer enabled for rendering")
-    return layer
+def render_passes(scene) -> str:
+    """Render the hazed view layer's passes (Combined, Depth) once into the cache; returns the EXR path.
 
-
-def render_passes(scene) -> dict:
-    """Render Combined + Depth to the cache and write the ray-distance map.
-
-    This is the only step that runs the render engine; every later T change
-    only re-runs the compositor on these files. The distance comes from the
-    core exactly as ``kasumi composite`` derives it (ray length, unit scale,
-    silhouette pixels given their covered neighbour's distance).
+    For re-compositing one frame at several T (:func:`cached_passes`); the
+    artist's settings are restored afterwards.
     """
-    import numpy as np  # noqa: PLC0415
-
-    from ..core.compositing import load_render, prepare_distance  # noqa: PLC0415
-    from ..core.io.images import write_bytes_atomic, write_exr  # noqa: PLC0415
-
-    view = camera_view(scene)
-    paths = cache_paths(scene)
-    tmp = partial_path(paths["render"])
+    path = cache_paths(scene)["render"]
+    tmp = partial_path(path)
     _remove(tmp)
-    for vl in scene.view_layers:
-        vl.use_pass_z = True
-    scene.render.film_transparent = True
     saved = []
     r = scene.render
     try:
-        # one view layer in the passes file: the compositor's Image node and
-        # the core's reader would otherwise each pick a layer (maybe an empty one)
-        layer = _render_layer(scene)
-        for vl in scene.view_layers:
+        layer = wiring.render_layer(scene)
+        for vl in scene.view_layers:  # one layer in the file: the compositor's Image node reads one
             if vl.use and vl != layer:
                 _set_attr(vl, "use", False, saved)
         _set_attr(r, "use_compositing", False, saved)
         _set_attr(r, "use_sequencer", False, saved)
         _set_attr(r, "filepath", tmp, saved)
         _set_attr(r, "use_file_extension", False, saved)
-        if hasattr(r.image_settings, "media_type"):  # 5.0: multilayer is a media type
+        if hasattr(r.image_settings, "media_type"):  # 5.x: multilayer is a media type
             _set_attr(r.image_settings, "media_type", "MULTI_LAYER_IMAGE", saved)
         _set_attr(r.image_settings, "file_format", "OPEN_EXR_MULTILAYER", saved)
         _set_attr(r.image_settings, "color_depth", "32", saved)
         _set_attr(r.image_settings, "exr_codec", "ZIP", saved)
-        _render_write(scene, tmp, paths["render"])
-        os.replace(tmp, paths["render"])
+        _render_write(scene, tmp, path)
+        os.replace(tmp, path)
     finally:
         _restore(saved)
         _remove(tmp)
-    planes, dpass, kind, _notes = load_render(paths["render"], max_pixels=RENDER_MAX_PIXELS)
-    dist, _stats = prepare_distance(dpass, view, alpha=planes[3], kind=kind)
-    # background rays are infinite; the compositor's float maths wants a
-    # finite "very far" (exp(-r*s) is exactly 0 either way)
-    dist = np.nan_to_num(dist, nan=1e30, posinf=1e30, neginf=0.0).astype(np.float32)
-    write_exr(paths["distance"], {"R": dist, "G": dist, "B": dist})
-    write_bytes_atomic(paths["view"], (view.to_json() + "\n").encode("utf-8"))
-    return paths
+    return path
+
+
+class cached_passes:
+    """Context: the compositor reads ``path`` (cached passes) instead of rendering.
+
+    Every link from the hazed layer's Render Layers node is moved to an Image
+    node of the cached EXR (same outputs: Image/Combined, Alpha, Depth) and
+    the Render Layers nodes are muted, so ``render.render`` only composites;
+    the artist's nodes between Render Layers and the group stay in the chain.
+    """
+
+    def __init__(self, scene, path: str):
+        self.scene, self.path, self.moved, self.muted, self.node = scene, path, [], [], None
+
+    def __enter__(self):
+        nt = compat.compositor_tree(self.scene)
+        img = bpy.data.images.load(self.path, check_existing=False)
+        self.node = n = compat.node(nt, "CompositorNodeImage", "Cached Passes", (-900.0, 300.0))
+        n.image = img
+        for rl in [x for x in nt.nodes if x.bl_idname == "CompositorNodeRLayers"]:
+            for lk in list(nt.links):
+                if lk.from_node == rl:
+                    name = {"Image": "Combined"}.get(lk.from_socket.name, lk.from_socket.name)
+                    src = n.outputs.get(name) or n.outputs.get(lk.from_socket.name)
+                    if src is not None:
+                        self.moved.append((lk.from_socket, lk.to_socket))
+                        nt.links.new(src, lk.to_socket)
+            if not rl.mute:
+                rl.mute = True
+                self.muted.append(rl)
+        return self
+
+    def __exit__(self, *exc):
+        nt = compat.compositor_tree(self.scene)
+        for src, dst in self.moved:
+            nt.links.new(src, dst)
+        for rl in self.muted:
+            rl.mute = False
+        img = self.node.image
+        nt.nodes.remove(self.node)
+        if img is not None and img.users == 0:
+            bpy.data.images.remove(img)
+        return False
+
+
+def override_turbidity(scene, T: float) -> None:
+    """Make T the value every render uses, whatever the file's keys say (batch ``--turbidity``)."""
+    owner, prop = wiring.turbidity_owner(scene)
+    tree = owner.id_data
+    path = owner.path_from_id(prop)
+    ad = tree.animation_data
+    for fc in compat.fcurves_of(tree) + (list(ad.drivers) if ad is not None and owner is not scene.kasumi else []):
+        if fc.data_path == path:
+            fc.mute = True
+    setattr(owner, prop, float(T))
 
 
 def _restore(saved) -> None:
@@ -318,7 +309,7 @@ def _render_write(scene, path: str, final: str) -> None:
         _remove(path)
         raise KasumiInputError(f"cannot write {final}: {why.group(1) if why else msg.removeprefix('Error: ')} "
                                "(disk full?)") from None
-    verify_image_file(path, final, _resolution(scene))
+    verify_image_file(path, final, compat.resolution(scene))
 
 
 def verify_image_file(path: str, final: str, size) -> None:
@@ -347,172 +338,6 @@ def verify_image_file(path: str, final: str, size) -> None:
     raise KasumiInputError(f"cannot write {final}: {why} (disk full?)")
 
 
-_photo_cache: dict = {}
-
-max_pixels: int | None = None
-"""Pixel limit of the photos read here (None: the core's default,
-``core.options.MAX_PIXELS_DEFAULT``); addon/batch.py sets its ``--max-pixels``."""
-
-
-def _read_photo(path: str):
-    """(rgb, unusable) of a photo, cached by path, modification time, size and the pixel limit."""
-    from ..core.io.images import read_image  # noqa: PLC0415
-
-    key = (path, os.path.getmtime(path), os.path.getsize(path), max_pixels)
-    hit = _photo_cache.get(path)
-    if hit is None or hit[0] != key:
-        img = read_image(path) if max_pixels is None else read_image(path, max_pixels=max_pixels)
-        hit = (key, img.rgb, img.saturated | img.invalid)
-        _photo_cache[path] = hit
-    return hit[1], hit[2]
-
-
-def sky_options(st) -> dict:
-    """``sky_options`` of the core's airlight (fisheye settings of the sky photo)."""
-    opts = {"projection": st.projection, "fov_deg": float(st.fov_deg),
-            "north_offset_deg": float(st.north_offset_deg), "mirror": bool(st.mirror)}
-    if not st.auto_circle:
-        opts.update(cx=float(st.center[0]), cy=float(st.center[1]), radius=float(st.radius))
-    return opts
-
-
-def _airlight_planes(scene):
-    """Per-pixel airlight, three (H, W) planes, for the current T (the core's Eq. 4)."""
-    from ..core.compositing import airlight_map  # noqa: PLC0415
-    from ..core.compositing.pipeline import _fit_background  # noqa: PLC0415
-
-    st = scene.kasumi
-    view = camera_view(scene)
-    kw = {}
-    if st.airlight_from == "background":
-        bg = abspath(st.background_path)
-        if not bg or not os.path.isfile(bg):
-            raise KasumiInputError("airlight from the background photo, but none is set; choose one or use a colour")
-        rgb, un = _read_photo(bg)
-        rgb, un = _fit_background(rgb, un, view.width, view.height, [])
-        kw.update(background=rgb, background_unusable=un)
-    else:
-        sky = abspath(st.sky_path)
-        if not sky or not os.path.isfile(sky):
-            raise KasumiInputError("airlight from the sky photo, but none is set; choose one or use a colour")
-        rgb, un = _read_photo(sky)
-        kw.update(sky=rgb, sky_unusable=un, sky_options=sky_options(st))
-    planes, _info = airlight_map(view, float(st.turbidity), source=st.airlight_from, **kw)
-    return planes
-
-
-_stale_airlight: set = set()
-"""Scenes whose airlight image was updated in memory only (written on save)."""
-
-
-def _write_airlight(path: str, planes) -> None:
-    from ..core.io.images import write_exr  # noqa: PLC0415
-
-    write_exr(path, {"R": planes[0], "G": planes[1], "B": planes[2]})
-
-
-def refresh_airlight(scene) -> None:
-    """Recompute the per-pixel airlight for the current T and push it to the image.
-
-    The image datablock is updated in memory (writing a 1080p EXR would cost
-    about 0.13 s of every T change); the cache file follows when the .blend is
-    saved (:func:`write_stale_airlight`) or at the next set-up.
-    """
-    import numpy as np  # noqa: PLC0415
-
-    planes = _airlight_planes(scene)
-    h, w = planes[0].shape
-    img = bpy.data.images.get("Kasumi Airlight")
-    if img is not None and tuple(img.size) == (w, h):
-        # Blender's pixel rows run bottom-up
-        rgba = np.ones((h, w, 4), np.float32)
-        for c in range(3):
-            rgba[..., c] = planes[c][::-1]
-        img.pixels.foreach_set(rgba.ravel())
-        img.update()
-        _stale_airlight.add(scene.name)
-        return
-    _write_airlight(cache_paths(scene)["airlight"], planes)
-    if img is not None:
-        img.reload()
-
-
-def write_stale_airlight(*_args) -> None:
-    """Write airlight maps that changed in memory only (a save_pre handler)."""
-    for name in list(_stale_airlight):
-        scene = bpy.data.scenes.get(name)
-        _stale_airlight.discard(name)
-        if scene is None or scene.kasumi.airlight_from == "color":
-            continue
-        try:
-            _write_airlight(cache_paths(scene)["airlight"], _airlight_planes(scene))
-            img = bpy.data.images.get("Kasumi Airlight")
-            if img is not None:
-                img.reload()  # file and memory agree again: no "modified images" prompt
-        except Exception:  # noqa: BLE001  (saving the .blend must not fail because of the cache)
-            pass
-
-
-def _prepare_scene(scene) -> None:
-    scene.view_settings.view_transform = "Standard"
-    scene.view_settings.look = "None"
-    scene.view_settings.exposure = 0.0
-    scene.view_settings.gamma = 1.0
-    scene.render.film_transparent = True
-    try:
-        scene.render.compositor_precision = "FULL"
-    except (AttributeError, TypeError):
-        pass
-    scene.render.use_compositing = True
-
-
-def _fitted_background(scene, path: str) -> str:
-    """The background photo at the render size.
-
-    A photo of another size (same aspect ratio) is resized exactly as
-    ``kasumi composite`` resizes it and cached as a linear EXR, so the
-    compositor's output has the render's size and matches the core.
-    """
-    from ..core.compositing.pipeline import _fit_background  # noqa: PLC0415
-    from ..core.io.images import write_exr  # noqa: PLC0415
-
-    w, h = _resolution(scene)
-    rgb, un = _read_photo(path)
-    if rgb.shape[:2] == (h, w):
-        return path
-    fitted, _ = _fit_background(rgb, un, w, h, [])
-    out = os.path.join(cache_paths(scene)["dir"], f"background_{w}x{h}.exr")
-    write_exr(out, fitted)
-    return out
-
-
-def setup(scene, *, render: bool = True) -> dict:
-    """Passes (rendered unless cached and ``render`` is False), maps and nodes.
-
-    The airlight map and the fitted background are computed first: when the
-    photos cannot be used (no clear sky for Eq. 4, another aspect ratio) the
-    error comes before the scene or its compositor are touched.
-    """
-    st = scene.kasumi
-    bg = abspath(st.background_path)
-    if bg and not os.path.isfile(bg):
-        raise KasumiInputError(f"{bg}: background photo not found")
-    paths = cache_paths(scene)
-    planes = _airlight_planes(scene) if st.airlight_from != "color" else None
-    fitted_bg = _fitted_background(scene, bg) if bg else None
-    if render or not (os.path.isfile(paths["render"]) and os.path.isfile(paths["distance"])):
-        render_passes(scene)
-    _prepare_scene(scene)
-    airlight = None
-    if planes is not None:
-        _write_airlight(paths["airlight"], planes)
-        _stale_airlight.discard(scene.name)
-        airlight = paths["airlight"]
-    node_group.setup_scene_tree(scene, render_exr=paths["render"], distance_exr=paths["distance"],
-                                background=fitted_bg, airlight_exr=airlight)
-    return paths
-
-
 def configure_output(scene, out_path: str) -> None:
     """Render output settings for ``out_path`` (.exr: 32-bit RGBA float, .png: 8-bit RGBA)."""
     ext = os.path.splitext(out_path)[1].lower()
@@ -535,22 +360,27 @@ def configure_output(scene, out_path: str) -> None:
         raise KasumiInputError(f"{out_path}: unsupported output type {ext!r}; use .exr, .png or .jpg")
 
 
-def recomposite(scene, out_path: str) -> dict:
-    """Re-run only the compositor and write ``out_path``; returns the batch JSON fields.
-
-    The compositor writes a temporary file next to ``out_path`` that replaces
-    it only once complete and checked (:func:`verify_image_file`: no
-    half-written or stale result on failure, e.g. a full disk), and the
-    scene's own output settings are restored afterwards.
-    """
-    if node_group.find_group_node(scene) is None:
-        raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
+def _frame_path(scene, out_path: str) -> str:
     out = abspath(out_path)
     if "#" in os.path.basename(out):  # Blender's frame-number placeholder, filled in here as Blender would
         import re  # noqa: PLC0415
 
         head, tail = os.path.split(out)
         out = os.path.join(head, re.sub(r"#+", lambda m: f"{scene.frame_current:0{len(m.group(0))}d}", tail))
+    return out
+
+
+def render_frame(scene, out_path: str) -> dict:
+    """Render the current frame through the compositor into ``out_path``; returns the batch JSON fields.
+
+    The Kasumi group is in the loop (Render Layers -> group -> output). The
+    result is written under a temporary name next to ``out_path`` and renamed
+    once complete and checked (:func:`verify_image_file`); the scene's own
+    output settings are restored afterwards.
+    """
+    if wiring.group_node(scene) is None:
+        raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
+    out = _frame_path(scene, out_path)
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     tmp = partial_path(out)
     t0 = time.perf_counter()
@@ -561,19 +391,11 @@ def recomposite(scene, out_path: str) -> dict:
     configure_output(scene, out)
     r.filepath = tmp
     r.use_file_extension = False
-    # a Render Layers node of the user's (a default 4.x tree has one) makes
-    # every compositor run re-render the scene; muted, it does not (4.2-5.0)
-    nt = node_group.compositor_tree(scene, create=False)
-    muted = [n for n in (nt.nodes if nt is not None else ()) if n.bl_idname == "CompositorNodeRLayers" and not n.mute]
-    for n in muted:
-        n.mute = True
     try:
         _remove(tmp)
         _render_write(scene, tmp, out)
         os.replace(tmp, out)
     finally:
-        for n in muted:
-            n.mute = False
         for obj, name, value in saved:  # in order: the media type decides the valid formats (5.0)
             try:
                 setattr(obj, name, value)
@@ -581,3 +403,14 @@ def recomposite(scene, out_path: str) -> dict:
                 pass
         _remove(tmp)
     return {"turbidity": float(scene.kasumi.turbidity), "output": out, "seconds": time.perf_counter() - t0}
+
+
+def recomposite(scene, passes: str, out_path: str) -> dict:
+    """Re-run only the compositor on cached ``passes`` (:func:`render_passes`) into ``out_path``."""
+    with cached_passes(scene, passes):
+        return render_frame(scene, out_path)
+
+
+def setup(scene) -> dict:
+    """Set Up (:func:`addon.wiring.setup`): wires the group; never renders."""
+    return wiring.setup(scene)

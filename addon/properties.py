@@ -7,10 +7,11 @@ Kasumi scene settings
 observer, the camera sensitivity, the background photo, the turbidity and the
 last estimate's quality numbers.
 
-Changing the turbidity, the observer height or the camera sensitivity calls
-:func:`_on_atmosphere_changed`, which writes the new attenuation into the
-"Kasumi Aerial Perspective" node group at once (no driver, so it works with
-auto-run scripts off).
+The turbidity, the observer height and the airlight colour reach the
+"Kasumi Aerial Perspective" group through single-property drivers (so they
+animate, and work with auto-run scripts off); a change of camera sensitivity,
+airlight source or height mode re-wires a set-up compositor
+(:func:`_on_setup_input_changed`).
 
 Public: :data:`CLASSES`, :func:`register_properties`,
 :func:`unregister_properties`, :func:`estimate_options_kwargs`.
@@ -112,15 +113,16 @@ def _camera_items(self, context):
     return _camera_items_cache
 
 
-def _on_atmosphere_changed(self, context):
-    """Push T, h0 and the camera into the node group (no re-render)."""
-    from . import node_group  # noqa: PLC0415
+def _on_setup_input_changed(self, context):
+    """Re-wire a set-up compositor after a change the drivers do not carry (sensitivity, airlight source,
+    height mode); T, h0 and the airlight colour reach the group through its drivers."""
+    from . import wiring  # noqa: PLC0415
 
     scene = self.id_data if isinstance(self.id_data, bpy.types.Scene) else context.scene
     try:
-        node_group.update_node_group(scene)
+        wiring.refresh(scene)
     except Exception as exc:  # noqa: BLE001  (an update callback must never raise into the UI)
-        self.status = f"Could not update the node group: {str(exc).splitlines()[0] if str(exc) else exc}"
+        self.status = f"Could not update the compositor: {str(exc).splitlines()[0] if str(exc) else exc}"
 
 
 class KasumiSceneSettings(bpy.types.PropertyGroup):
@@ -182,28 +184,28 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     # --- observer / camera -------------------------------------------------
     height_from_camera: BoolProperty(name="Height from Camera", default=True,
                                      description="Use the scene camera's world height as h0",
-                                     update=_on_atmosphere_changed)
+                                     update=_on_setup_input_changed)
     # plain meters, no unit="LENGTH": Blender would show and parse that in the
     # scene's unit scale (scale_length 0.01: "40 m" stored as 4000)
-    height_m: FloatProperty(update=_on_atmosphere_changed, **_schema("height_m"))
+    height_m: FloatProperty(**_schema("height_m"))
     # dynamic items: no default allowed; the first item is the schema's default camera
-    camera: EnumProperty(items=_camera_items, update=_on_atmosphere_changed, **_schema("camera", default=False))
-    camera_file: StringProperty(name="Sensitivity CSV", subtype="FILE_PATH", update=_on_atmosphere_changed,
+    camera: EnumProperty(items=_camera_items, update=_on_setup_input_changed, **_schema("camera", default=False))
+    camera_file: StringProperty(name="Sensitivity CSV", subtype="FILE_PATH", update=_on_setup_input_changed,
                                 description="A CSV of camera spectral sensitivities (wavelength_nm,r,g,b); when "
                                             "set, it is used instead of Camera Sensitivity")
 
     # --- compositing -------------------------------------------------------
     background_path: StringProperty(name="Background Photo", subtype="FILE_PATH",
                                     description="Photo the render is composited over")
-    airlight_from: EnumProperty(items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_atmosphere_changed,
+    airlight_from: EnumProperty(items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_setup_input_changed,
                                 **_schema("airlight_from"))
-    airlight_color: FloatVectorProperty(size=3, default=(0.7, 0.75, 0.85), update=_on_atmosphere_changed,
+    airlight_color: FloatVectorProperty(size=3, default=(0.7, 0.75, 0.85),
                                         soft_max=1.0, **_schema("airlight_color"))
     cache_dir: StringProperty(name="Cache", subtype="DIR_PATH", default="//kasumi_cache/",
                               description="Folder for the cached render passes and maps")
 
     # --- turbidity and the last estimate -----------------------------------
-    turbidity: FloatProperty(precision=3, update=_on_atmosphere_changed, **_schema("turbidity"))
+    turbidity: FloatProperty(precision=3, **_schema("turbidity"))
     turbidity_sigma: FloatProperty(name="Uncertainty", default=0.0, min=0.0, precision=3)
     inlier_fraction: FloatProperty(name="Inliers", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
     sun_source: StringProperty(name="Sun Source", default="")

@@ -52,6 +52,7 @@ from .camera_view import CameraView, view_directions
 
 __all__ = [
     "airlight_map",
+    "airlight_reference",
     "check_airlight_color",
     "gradient_ratio",
     "sky_reference_from_background",
@@ -410,6 +411,46 @@ def airlight_map(
             raise KasumiInputError("--airlight-from color needs --airlight-color R G B (linear values)")
         c = np.asarray(check_airlight_color(color), dtype=np.float64)
         return c.astype(np.float32), {"source": "color", "mean": c.tolist(), "gradient": False, "notes": notes}
+    zen, _az = _directions(view)
+    ref, theta_b, ref_notes = airlight_reference(
+        view, source, background=background, background_unusable=background_unusable, sky_mask=sky_mask,
+        sky=sky, sky_unusable=sky_unusable, sky_options=sky_options)
+    notes += ref_notes
+    ratio = gradient_ratio(t, zen.astype(np.float64), theta_b)
+    if ratio is None:
+        notes.append("Eq. 4 gradient not applied: the Perez Y gradation is invalid for T < 1.7")
+        ratio = 1.0
+        grad = False
+    else:
+        grad = True
+    ref32 = np.asarray(ref, dtype=np.float32)
+    r32 = np.asarray(ratio, dtype=np.float32)
+    planes = []
+    for c in range(3):
+        plane = np.empty(zen.shape, np.float32)
+        np.multiply(ref32[..., c], r32, out=plane)  # broadcasts (1, W) or (H, W) against (H, W)
+        planes.append(plane)
+    if region is not None and np.any(region):
+        mean = [float(p[region].mean()) for p in planes]
+    else:
+        mean = [float(p.mean()) for p in planes]
+    return planes, {"source": source, "mean": mean, "gradient": grad, "notes": notes}
+
+
+def airlight_reference(view: CameraView, source: str = "background", *, background=None, background_unusable=None,
+                       sky_mask=None, sky=None, sky_unusable=None, sky_options: dict | None = None):
+    """The T-independent half of Eq. 4: the sky reference I_inf^b and its zenith angle theta_b.
+
+    Returns
+    -------
+    ref : ndarray (1, W, 3) (background: one per column) or (H, W, 3) (sky: by azimuth)
+    theta_b : ndarray broadcastable to (H, W), radians
+    notes : list of str
+
+    :func:`airlight_map` multiplies ``ref`` by F(theta_a) / F(theta_b); the
+    Blender node group does the same from an image of ``ref`` and ``theta_b``.
+    """
+    notes: list[str] = []
     zen, az = _directions(view)
     if source == "background":
         if background is None:
@@ -442,22 +483,4 @@ def airlight_map(
         ref = colours[k] * exposure
         theta_b = np.full(zen.shape, tb)
         notes.append("airlight from the fisheye sky photo at the object's azimuth")
-    ratio = gradient_ratio(t, zen.astype(np.float64), theta_b)
-    if ratio is None:
-        notes.append("Eq. 4 gradient not applied: the Perez Y gradation is invalid for T < 1.7")
-        ratio = 1.0
-        grad = False
-    else:
-        grad = True
-    ref32 = np.asarray(ref, dtype=np.float32)
-    r32 = np.asarray(ratio, dtype=np.float32)
-    planes = []
-    for c in range(3):
-        plane = np.empty(zen.shape, np.float32)
-        np.multiply(ref32[..., c], r32, out=plane)  # broadcasts (1, W) or (H, W) against (H, W)
-        planes.append(plane)
-    if region is not None and np.any(region):
-        mean = [float(p[region].mean()) for p in planes]
-    else:
-        mean = [float(p.mean()) for p in planes]
-    return planes, {"source": source, "mean": mean, "gradient": grad, "notes": notes}
+    return np.asarray(ref, dtype=np.float32), np.asarray(theta_b, dtype=np.float64), notes

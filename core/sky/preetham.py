@@ -192,8 +192,9 @@ def perez_luminance_gradient(turbidity, theta) -> np.ndarray:
     """
     T = _T(turbidity)
     theta = np.minimum(np.asarray(theta, dtype=np.float64), HORIZON_CLAMP)
-    A = 0.1787 * T - 1.4630
-    B = -0.3554 * T + 0.4275
+    (a1, a0), (b1, b0) = PEREZ_COEFFICIENTS["Y"][:2]
+    A = a1 * T + a0
+    B = b1 * T + b0
     return 1.0 + A * np.exp(B / np.cos(theta))
 
 

@@ -244,8 +244,33 @@ def check_estimate(args):
 
 
 # --------------------------------------------------------------- composite
+def _pipeline(name):
+    from importlib import import_module
+
+    return import_module(name + ".addon.pipeline")
+
+
+def _cycles_stats():
+    stats = []
+    bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
+    return stats
+
+
+def _used_cycles(stats) -> bool:
+    return any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
+
+
+def _write_view(name, sc, path):
+    view = _pipeline(name).camera_view_dict(sc)
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(view, fh)
+    return path
+
+
 def check_composite(args):
+    """Set Up, then F12 renders through Render Layers -> group at each T; the passes for the core's comparison."""
     name, mod = _load()
+    pipeline = _pipeline(name)
     sc = build_test_scene()
     st = sc.kasumi
     st.cache_dir = args["cache"]
@@ -255,71 +280,63 @@ def check_composite(args):
     if args.get("sky"):
         st.sky_path = args["sky"]
     st.turbidity = args["turbidities"][0]
-    # the user's own compositor node, which must survive the set-up
-    nt = mod.addon.node_group.compositor_tree(sc)
-    nt.nodes.clear()
-    mine = nt.nodes.new("CompositorNodeBlur")
+    nt = mod.addon.compat.compositor_tree(sc)
+    mine = nt.nodes.new("CompositorNodeBlur")  # the artist's own node, which must survive the set-up
     mine.name = "My Blur"
-    if args.get("user_render_layers"):  # like a default 4.x tree: re-compositing must still not re-render
-        rl = nt.nodes.new("CompositorNodeRLayers")
-        rl.name = "My Render Layers"
-        nt.links.new(rl.outputs[0], mine.inputs[0])
+    chain = None
+    if args.get("user_chain"):  # the artist's Render Layers -> Blur -> Composite: the group goes after the Blur
+        rl = next((n for n in nt.nodes if n.bl_idname == "CompositorNodeRLayers"), None) or \
+            nt.nodes.new("CompositorNodeRLayers")
+        out = next((n for n in nt.nodes if n.bl_idname in ("CompositorNodeComposite", "NodeGroupOutput")), None)
+        if out is None:  # 5.x: a new compositing group is empty
+            nt.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
+            out = nt.nodes.new("NodeGroupOutput")
+        nt.links.new(rl.outputs["Image"], mine.inputs[0])
+        nt.links.new(mine.outputs[0], out.inputs[0])
+        chain = [rl.name, out.name]
     sc.render.filepath = "//my_renders/shot_"
-    if args.get("user_multilayer"):  # a pipeline's multilayer EXR output setting (5.0: a media type)
+    if args.get("user_multilayer"):  # a pipeline's multilayer EXR output setting (5.x: a media type)
         ims = sc.render.image_settings
         if hasattr(ims, "media_type"):
             ims.media_type = "MULTI_LAYER_IMAGE"
         ims.file_format = "OPEN_EXR_MULTILAYER"
-    stats = []
-    bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
+    stats = _cycles_stats()
     t0 = time.perf_counter()
     ret = bpy.ops.kasumi.setup_compositor()
     t_setup = time.perf_counter() - t0
-    render_stats = list(stats)
-    n_nodes = len(mod.addon.node_group.compositor_tree(sc).nodes)
-    ret2 = bpy.ops.kasumi.setup_compositor(render=False)  # again: no duplicates
-    n_nodes2 = len(mod.addon.node_group.compositor_tree(sc).nodes)
+    setup_rendered = _used_cycles(stats)
+    n_nodes = len(nt.nodes)
+    ret2 = bpy.ops.kasumi.setup_compositor()  # again: no duplicates
+    n_nodes2 = len(nt.nodes)
     groups = [g.name for g in bpy.data.node_groups if g.name.startswith("Kasumi Aerial")]
-    user_node_kept = "My Blur" in mod.addon.node_group.compositor_tree(sc).nodes
+    gn = mod.addon.wiring.group_node(sc)
+    after_blur = bool(chain) and gn.inputs["Image"].links[0].from_node.name == "My Blur"
+    passes = pipeline.render_passes(sc)
     outs = []
-    gn = mod.addon.node_group.find_group_node(sc)
     for T in args["turbidities"]:
-        stats.clear()
-        before = (gn.inputs["Turbidity"].default_value, gn.inputs["B Rate 1"].default_value)
         st.turbidity = T
-        # the update callback wrote the new attenuation at once (no driver, no re-render)
-        assert abs(gn.inputs["Turbidity"].default_value - T) < 1e-6
-        if abs(before[0] - T) > 1e-6:
-            assert gn.inputs["B Rate 1"].default_value != before[1]
-        res = mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], f"blender_T{T:g}.exr"))
-        res["cycles"] = any(("Sample" in s or "Path Tracing" in s or "Synchroniz" in s) for s in stats)
+        stats.clear()
+        res = pipeline.render_frame(sc, os.path.join(args["cache"], f"blender_T{T:g}.exr"))
+        res["cycles"] = _used_cycles(stats)
         outs.append(res)
+    cached = pipeline.recomposite(sc, passes, os.path.join(args["cache"], "cached.exr"))["output"]
     png = None
     if args.get("user_multilayer"):
-        png = mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], "blender.png"))["output"]
-    paths = mod.addon.pipeline.cache_paths(sc)
+        png = pipeline.render_frame(sc, os.path.join(args["cache"], "blender.png"))["output"]
     user_settings = {"png": png, "filepath": sc.render.filepath, "file_format": sc.render.image_settings.file_format,
                      "rl_muted": [n.mute for n in nt.nodes if n.bl_idname == "CompositorNodeRLayers"],
                      "partial_files": sorted(f for f in os.listdir(args["cache"]) if "partial" in f)}
-    airlight_file_diff = None
-    if st.airlight_from != "color":
-        # T changes update the airlight in memory; saving the .blend writes the file
-        import numpy as np
-
-        img = bpy.data.images["Kasumi Airlight"]
-        mem = np.empty(len(img.pixels), np.float32)
-        img.pixels.foreach_get(mem)
-        mem = mem.reshape(img.size[1], img.size[0], 4)[::-1, :, :3]
-        bpy.ops.wm.save_as_mainfile(filepath=os.path.join(args["cache"], "saved.blend"))
-        from importlib import import_module
-
-        io = import_module(name + ".core.io.images")
-        rgb = io.exr_layer_rgba(io.read_exr_channels(paths["airlight"]))[0]
-        airlight_file_diff = float(np.abs(rgb - mem).max())
-    _result(user_settings=user_settings, airlight_file_diff=airlight_file_diff, ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes, user_node_kept=user_node_kept, nodes_again=n_nodes2, groups=groups,
-            setup_seconds=t_setup, render_cycles=any("Sample" in s for s in render_stats),
-            outputs=outs, passes=paths["render"], view=paths["view"],
-            height_m=mod.addon.node_group.observer_height(sc), version=list(bpy.app.version))
+    removed = bpy.ops.kasumi.remove_compositor()
+    chain_back = None
+    if chain:
+        out = nt.nodes[chain[1]]
+        chain_back = [lk.from_node.name for lk in out.inputs[0].links]
+    _result(user_settings=user_settings, ret=sorted(ret), ret2=sorted(ret2), nodes=n_nodes,
+            user_node_kept="My Blur" in nt.nodes, nodes_again=n_nodes2, groups=groups,
+            setup_seconds=t_setup, setup_rendered=setup_rendered, outputs=outs, cached=cached, passes=passes,
+            view=_write_view(name, sc, os.path.join(args["cache"], "view.json")), after_blur=after_blur,
+            removed=sorted(removed), chain_back=chain_back, blur_after_remove="My Blur" in nt.nodes,
+            height_m=mod.addon.compat.observer_height(sc), version=list(bpy.app.version))
 
 
 def check_setup_fails_cleanly(args):
@@ -334,41 +351,39 @@ def check_setup_fails_cleanly(args):
                                                               sc.view_settings.bl_rna.properties["view_transform"].enum_items] else "AgX"
     sc.render.film_transparent = False
     before = (sc.view_settings.view_transform, sc.render.film_transparent)
-    nt = mod.addon.node_group.compositor_tree(sc, create=False)
+    nt = mod.addon.compat.compositor_tree(sc, create=False)
     nodes_before = sorted(n.name for n in nt.nodes) if nt is not None else []
     error = None
     try:
         bpy.ops.kasumi.setup_compositor()
     except RuntimeError as exc:
         error = str(exc)
-    nt = mod.addon.node_group.compositor_tree(sc, create=False)
+    nt = mod.addon.compat.compositor_tree(sc, create=False)
     _result(error=error, before=list(before), after=[sc.view_settings.view_transform, sc.render.film_transparent],
             nodes_before=nodes_before, nodes_after=sorted(n.name for n in nt.nodes) if nt is not None else [],
-            passes=os.path.isfile(os.path.join(args["cache"], "passes.exr")))
+            passes=os.path.isfile(os.path.join(args["cache"], "passes.exr")), setup_key="kasumi_setup" in sc)
 
 
 def check_airlight_switch(args):
-    """Switching the airlight source after the set-up relinks the group (no render, no second set-up)."""
+    """Switching the airlight source after the set-up relinks the group (no second set-up)."""
     name, mod = _load()
+    pipeline = _pipeline(name)
     sc = build_test_scene()
     st = sc.kasumi
     st.cache_dir = args["cache"]
     st.background_path = args["background"]
     st.airlight_from = "color"
     bpy.ops.kasumi.setup_compositor()
-    gn = mod.addon.node_group.find_group_node(sc)
-    stats = []
-    bpy.app.handlers.render_stats.append(lambda s, *a: stats.append(str(s)))
+    gn = mod.addon.wiring.group_node(sc)
     linked = [bool(gn.inputs["Airlight"].links)]
-    outs = [mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], "color.exr"))["output"]]
+    outs = [pipeline.render_frame(sc, os.path.join(args["cache"], "color.exr"))["output"]]
     st.airlight_from = "background"
     linked.append(bool(gn.inputs["Airlight"].links))
-    outs.append(mod.addon.pipeline.recomposite(sc, os.path.join(args["cache"], "background.exr"))["output"])
+    outs.append(pipeline.render_frame(sc, os.path.join(args["cache"], "background.exr"))["output"])
     st.airlight_from = "color"
     linked.append(bool(gn.inputs["Airlight"].links))
-    n_nodes = len(mod.addon.node_group.compositor_tree(sc).nodes)
-    _result(linked=linked, outputs=outs, status=st.status, nodes=n_nodes,
-            cycles=any(("Sample" in s or "Synchroniz" in s) for s in stats))
+    n_nodes = len(mod.addon.compat.compositor_tree(sc).nodes)
+    _result(linked=linked, outputs=outs, status=st.status, nodes=n_nodes)
 
 
 def check_save_scene(args):

@@ -63,9 +63,27 @@ def _read_rgb(path):
     return rgb
 
 
+def _core_composite(r, T, background, airlight_args, out):
+    proc = subprocess.run(
+        [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--background", str(background),
+         "--turbidity", str(T), "--height", str(r["height_m"]), "--view", r["view"], *airlight_args,
+         "--out", str(out), "--json"], cwd=str(ROOT), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return _read_rgb(out)
+
+
+def _regions(passes):
+    """Masks of the object, the background and the silhouette (partly covered) pixels of a render."""
+    from core.io.images import exr_layer_rgba, read_exr_channels
+
+    _rgb, alpha, _ = exr_layer_rgba(read_exr_channels(passes))
+    return {"object": alpha >= 1 - 1e-4, "background": alpha <= 0, "edges": (alpha > 0) & (alpha < 1 - 1e-4)}
+
+
 @pytest.mark.parametrize("airlight_from, bg_scale", [("color", 1), ("sky", 1), ("background", 1), ("color", 2)])
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, synthetic_sky, tmp_path):
+    """F12 through Render Layers -> Kasumi group matches `kasumi composite` on the same passes (1e-3)."""
     from core.io.images import write_exr
 
     h, w = 36, 64
@@ -81,32 +99,30 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, sy
     assert r["nodes"] == r["nodes_again"], "a second setup must not duplicate nodes"
     assert r["user_node_kept"], "the user's own compositor nodes must stay"
     assert r["groups"] == ["Kasumi Aerial Perspective"]
-    assert r["render_cycles"], "the first setup renders the passes"
+    assert not r["setup_rendered"], "Set Up only wires: it must not render"
     assert r["height_m"] == pytest.approx(40.0)
     if airlight_from == "color":
         airlight_args = ["--airlight-from", "color", "--airlight-color", *map(str, airlight)]
-    elif airlight_from == "background":  # Eq. 4 from the photo's sky rows, recomputed by the T update
+    elif airlight_from == "background":  # Eq. 4 from the photo's sky rows, the T factor in nodes
         airlight_args = ["--airlight-from", "background"]
-    else:  # per-pixel Eq. 4 airlight from the fisheye sky, recomputed by the T update
+    else:  # per-pixel Eq. 4 airlight from the fisheye sky, the T factor in nodes
         airlight_args = ["--airlight-from", "sky", "--sky", synthetic_sky["path"], "--sky-options",
                          '{"projection": "equidistant", "fov_deg": 180.0, "north_offset_deg": 0.0, "mirror": false}']
+    regions = _regions(r["passes"])
+    assert regions["object"].any() and regions["background"].any() and regions["edges"].any()
     outs = {}
     for T, res in zip(Ts, r["outputs"]):
-        assert not res["cycles"], f"re-compositing at T={T} re-rendered with Cycles"
-        ref = tmp_path / f"core_T{T:g}.exr"
-        proc = subprocess.run(
-            [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--background",
-             str(tmp_path / "background.exr"), "--turbidity", str(T), "--height", str(r["height_m"]),
-             "--view", r["view"], *airlight_args, "--out", str(ref), "--json"], cwd=str(ROOT), capture_output=True, text=True, timeout=120)
-        assert proc.returncode == 0, proc.stderr
-        ours, theirs = _read_rgb(res["output"]), _read_rgb(ref)
+        assert res["cycles"], "F12 renders the scene (Render Layers in the tree)"
+        theirs = _core_composite(r, T, tmp_path / "background.exr", airlight_args, tmp_path / f"core_T{T:g}.exr")
+        ours = _read_rgb(res["output"])
         assert ours.shape == theirs.shape == (h, w, 3)
-        err = np.abs(ours - theirs).max()
-        print(f"{airlight_from} T={T}: max |blender - kasumi composite| = {err:.2e}")
-        assert err <= 1e-3
+        for what, m in regions.items():
+            err = float(np.abs(ours - theirs)[m].max())
+            print(f"{airlight_from} T={T} {what}: max |blender - kasumi composite| = {err:.2e}")
+            assert err <= 1e-3, what
         outs[T] = ours
-    if airlight_from != "color":
-        assert r["airlight_file_diff"] is not None and r["airlight_file_diff"] < 1e-6, "save writes the airlight"
+    # re-compositing the cached passes gives the same frame as the render
+    assert np.abs(_read_rgb(r["cached"]) - outs[Ts[-1]]).max() <= 1e-5
     # the object is really attenuated: T changed the covered pixels, not the photo
     diff = np.abs(outs[Ts[0]] - outs[Ts[1]]).max(axis=-1)
     assert diff.max() > 1e-2
@@ -115,22 +131,19 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, sy
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
-def test_recomposite_with_users_render_layers_node(python, tmp_path):
-    """A user's Render Layers node (every default 4.x tree has one) must not make T changes re-render."""
+def test_setup_keeps_the_artists_chain(python, tmp_path):
+    """Render Layers -> the artist's Blur -> Composite: the group goes after the Blur; Remove puts it back."""
     from core.io.images import write_exr
 
     write_exr(tmp_path / "background.exr", np.full((36, 64, 3), 0.3, np.float32))
     r = run_check(python, "composite", {"cache": str(tmp_path), "background": str(tmp_path / "background.exr"),
                                         "airlight_color": [0.55, 0.62, 0.8], "turbidities": [2.0, 6.0],
-                                        "airlight_from": "color", "user_render_layers": True,
-                                        "user_multilayer": True})
-    assert r["render_cycles"], "the first setup renders the passes"
-    for res in r["outputs"]:
-        assert not res["cycles"], "re-compositing re-rendered because of the user's Render Layers node"
-        assert os.path.getsize(res["output"]) > 0
+                                        "airlight_from": "color", "user_chain": True, "user_multilayer": True})
+    assert r["after_blur"], "the group must take the artist's Blur output, not Render Layers directly"
+    assert r["chain_back"] == ["My Blur"] and r["blur_after_remove"], "Remove restores the artist's link"
     u = r["user_settings"]
     assert u["rl_muted"] == [False], "the user's Render Layers node is left as it was"
-    assert u["filepath"] == "//my_renders/shot_", "re-compositing must not change the scene's output path"
+    assert u["filepath"] == "//my_renders/shot_", "rendering must not change the scene's output path"
     assert u["partial_files"] == [], "no temporary files are left next to the outputs"
     assert u["file_format"] == "OPEN_EXR_MULTILAYER", "the scene's own output format is restored"
     assert u["png"] and os.path.getsize(u["png"]) > 0, "a PNG from a scene set to multilayer EXR output"
@@ -148,12 +161,12 @@ def test_setup_failure_leaves_scene_unchanged(python, tmp_path):
     assert r["error"] and "sky" in r["error"] and "Traceback" not in r["error"]
     assert r["after"] == r["before"], "a failed set-up must not change the view transform or the film"
     assert r["nodes_after"] == r["nodes_before"], "a failed set-up must not add compositor nodes"
-    assert not r["passes"], "a failed set-up must not render"
+    assert not r["passes"] and not r["setup_key"], "a failed set-up must not render or record anything"
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_airlight_source_switch_relinks(python, tmp_path):
-    """Colour -> background photo -> colour after the set-up: the group follows at once, without a render."""
+    """Colour -> background photo -> colour after the set-up: the group follows at once, no second Set Up."""
     from core.io.images import write_exr
 
     h, w = 36, 64
@@ -161,7 +174,6 @@ def test_airlight_source_switch_relinks(python, tmp_path):
     write_exr(tmp_path / "bg.exr", np.stack([0.5 - 0.2 * yy, 0.6 - 0.2 * yy, 0.9 - 0.3 * yy], -1).astype(np.float32))
     r = run_check(python, "airlight_switch", {"cache": str(tmp_path), "background": str(tmp_path / "bg.exr")})
     assert r["linked"] == [False, True, False], r
-    assert not r["cycles"], "switching the airlight source re-rendered"
     assert "again" not in r["status"]
     a, b = (_read_rgb(p) for p in r["outputs"])
     assert np.abs(a - b).max() > 1e-3, "the background airlight did not reach the compositor"

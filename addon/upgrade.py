@@ -1,0 +1,134 @@
+"""
+Upgrading .blend files made by older Kasumi versions
+====================================================
+
+Kasumi 0.1.0 built a group of another layout (Image, Distance, Airlight,
+Turbidity, then 24 raw weights and rates) fed by cached-pass images. Blender
+stores keyframes and drivers on group-node inputs by index
+(``nodes["Kasumi Aerial Perspective"].inputs[3].default_value``), so a rebuild
+that moved sockets would silently move the animation onto other inputs.
+:func:`upgrade_file` therefore
+
+1. reads the old socket names of every old Kasumi group,
+2. rewrites each F-curve and driver path on a node using it from the old
+   index to the new index of the same name (curves on sockets that no longer
+   exist, the raw weights and rates, are removed and reported),
+3. removes 0.1.0's cached-pass nodes and runs Set Up (Render Layers, the new
+   group in place of the old one, same node name).
+
+Public: :func:`upgrade_file`, :func:`old_groups`, :func:`remap_paths`.
+"""
+
+from __future__ import annotations
+
+import re
+
+import bpy
+
+from . import compat, node_group, wiring
+
+__all__ = ["upgrade_file", "old_groups", "remap_paths"]
+
+OLD_NODES = ("Render Passes", "Distance", "Distance Channel", "Airlight", "Background", "Over", "Frame")
+"""Nodes of 0.1.0's scene tree that the new wiring replaces (names without the prefix)."""
+
+_PATH = re.compile(r'^nodes\["((?:[^"\\]|\\.)*)"\]\.inputs\[(\d+)\](.*)$')
+
+
+def old_groups() -> list:
+    """Kasumi groups of an older layout, with their input names in index order."""
+    out = []
+    for g in bpy.data.node_groups:
+        if g.bl_idname != "CompositorNodeTree" or not g.name.startswith(compat.GROUP_NAME):
+            continue
+        if g.get("kasumi_version", 0) >= node_group.GROUP_VERSION:
+            continue
+        names = [i.name for i in g.interface.items_tree if i.item_type == "SOCKET" and i.in_out == "INPUT"]
+        out.append((g, names))
+    return out
+
+
+def remap_paths(tree, node_names, old_names) -> tuple[int, list]:
+    """Rewrite animation paths of ``node_names`` in ``tree`` from old to new input indices.
+
+    Returns (curves moved or kept, names of the removed curves' sockets).
+    """
+    new = {s.name: i for i, s in enumerate(node_group.INPUTS)}
+    ad = tree.animation_data
+    curves = compat.fcurves_of(tree) + (list(ad.drivers) if ad is not None else [])
+    kept, dropped, doomed = 0, [], []
+    for fc in curves:
+        m = _PATH.match(fc.data_path)
+        if m is None or m.group(1) not in node_names:
+            continue
+        old = int(m.group(2))
+        name = old_names[old] if old < len(old_names) else None
+        if name in new:
+            fc.data_path = f'nodes["{m.group(1)}"].inputs[{new[name]}]{m.group(3)}'
+            kept += 1
+        else:
+            dropped.append(name or f"input {old}")
+            doomed.append(fc)
+    for fc in doomed:
+        _remove_curve(tree, fc)
+    return kept, sorted(set(dropped))
+
+
+def _remove_curve(tree, fc) -> None:
+    ad = tree.animation_data
+    if fc in list(ad.drivers):
+        ad.drivers.remove(fc)
+        return
+    action = ad.action
+    legacy = getattr(action, "fcurves", None)
+    if legacy is not None:
+        legacy.remove(fc)
+        return
+    for layer in action.layers:
+        for strip in layer.strips:
+            bag = strip.channelbag(ad.action_slot)
+            if bag is not None and fc in list(bag.fcurves):
+                bag.fcurves.remove(fc)
+
+
+def _upgrade_scene(scene, groups) -> str:
+    nt = compat.compositor_tree(scene, create=False)
+    if nt is None:
+        return ""
+    notes = []
+    for g, names in groups:
+        users = [n.name for n in nt.nodes if n.bl_idname == "CompositorNodeGroup" and n.node_tree == g]
+        if not users:
+            continue
+        kept, dropped = remap_paths(nt, users, names)
+        notes.append(f"{kept} animation curve(s) kept" + (f", removed those on {', '.join(dropped)}" if dropped else ""))
+    if not notes:
+        return ""
+    for name in OLD_NODES:
+        n = nt.nodes.get(compat.NODE_PREFIX + name)
+        if n is not None:
+            nt.nodes.remove(n)
+    group = wiring.group_for(scene)  # rebuilt in place: the node keeps its name, so the paths stay valid
+    for n in nt.nodes:
+        if n.bl_idname == "CompositorNodeGroup" and n.node_tree is not None and n.node_tree != group \
+                and any(n.node_tree == g for g, _ in groups):
+            n.node_tree = group
+    wiring.setup(scene)
+    return "upgraded from Kasumi 0.1.0: " + "; ".join(notes)
+
+
+def upgrade_file() -> list:
+    """Upgrade every scene of the open file that uses an old Kasumi group; returns one note per scene."""
+    groups = old_groups()
+    if not groups:
+        return []
+    notes = []
+    for scene in bpy.data.scenes:
+        try:
+            note = _upgrade_scene(scene, groups)
+        except Exception as exc:  # noqa: BLE001  (opening a file must not fail; say why in the sidebar)
+            note = f"could not upgrade the Kasumi 0.1.0 compositor: {str(exc).splitlines()[0] if str(exc) else exc}"
+        if note:
+            scene.kasumi.status = note
+            notes.append(f"{scene.name}: {note}")
+    return notes

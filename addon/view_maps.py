@@ -1,0 +1,239 @@
+"""
+Per-camera inputs of the node group, prepared where nodes cannot
+================================================================
+
+What the group needs besides the render depends only on the camera and the
+photos, never on T, so it is prepared here and re-prepared only when one of
+those changes (a moving camera: every frame):
+
+- **Kasumi View** (Non-Color float image): R = ray length per unit of planar
+  depth (the camera's intrinsics), G = zenith angle of each pixel's ray
+  (clamped just above the horizon as the core clamps it), B = zenith angle of
+  the airlight reference (Eq. 4's theta_b).
+- **Kasumi Sky Reference** (linear Rec.709): the clear-sky colour I_inf^b
+  the core finds above the skyline of the background photo (per column) or
+  in the fisheye sky photo (at each pixel's azimuth).
+- **Kasumi Plate** (linear Rec.709): the background photo decoded and
+  resized exactly as ``kasumi composite`` does it.
+
+The images live in memory (generated, not packed: a 1080p set would add
+100 MB to the .blend); :mod:`addon.handlers` prepares them on load, on frame
+change and after edits. Each image stores the key of what it was made from,
+so an unchanged camera costs one comparison.
+
+Public: :func:`camera_view_dict`, :func:`camera_view`, :func:`maps_key`,
+:func:`prepare`, :func:`image_names`, :func:`read_photo`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import bpy
+
+from ..core.errors import KasumiInputError
+from . import compat
+
+__all__ = ["camera_view_dict", "camera_view", "maps_key", "prepare", "image_names", "read_photo", "abspath",
+           "sky_options", "max_pixels"]
+
+
+def abspath(path: str) -> str:
+    """Absolute path of a Blender path (``//`` relative to the .blend)."""
+    return os.path.abspath(bpy.path.abspath(path)) if path else ""
+
+
+def camera_view_dict(scene, camera=None) -> dict:
+    """The ``CameraView`` JSON of the scene camera (the ``--view`` file of ``kasumi composite``).
+
+    ``camera``: an (evaluated) camera object; default ``scene.camera``.
+    """
+    cam = camera or scene.camera
+    if cam is None or cam.type != "CAMERA":
+        raise KasumiInputError(f"scene {scene.name!r} has no camera; add one and make it the scene camera")
+    data = cam.data
+    if data.type != "PERSP":
+        raise KasumiInputError(f"camera {cam.name!r} is {data.type.lower()}; Kasumi needs a perspective camera")
+    w, h = compat.resolution(scene)
+    return {
+        "width": w,
+        "height": h,
+        "focal_mm": float(data.lens),
+        "sensor_width_mm": float(data.sensor_width),
+        "sensor_height_mm": float(data.sensor_height),
+        "sensor_fit": data.sensor_fit,
+        "shift_x": float(data.shift_x),
+        "shift_y": float(data.shift_y),
+        "matrix_world": [[float(v) for v in row] for row in cam.matrix_world],
+        "unit_scale": float(scene.unit_settings.scale_length or 1.0),
+    }
+
+
+def camera_view(scene, camera=None):
+    """``core.compositing.CameraView`` of the scene camera."""
+    from ..core.compositing import CameraView  # noqa: PLC0415
+
+    return CameraView(**camera_view_dict(scene, camera))
+
+
+def image_names(scene) -> dict:
+    """Names of the scene's prepared images (one set per scene)."""
+    return {k: f"{compat.NODE_PREFIX}{k} · {scene.name}" for k in ("View", "Sky Reference", "Plate")}
+
+
+def sky_options(st) -> dict:
+    """``sky_options`` of the core's airlight (fisheye settings of the sky photo)."""
+    opts = {"projection": st.projection, "fov_deg": float(st.fov_deg),
+            "north_offset_deg": float(st.north_offset_deg), "mirror": bool(st.mirror)}
+    if not st.auto_circle:
+        opts.update(cx=float(st.center[0]), cy=float(st.center[1]), radius=float(st.radius))
+    return opts
+
+
+def _file_stamp(path: str):
+    try:
+        info = os.stat(path)
+    except OSError:
+        return None
+    return [info.st_mtime_ns, info.st_size]
+
+
+def maps_key(scene, camera=None) -> str:
+    """JSON of everything the prepared images depend on (camera, photos, airlight source)."""
+    st = scene.kasumi
+    view = camera_view_dict(scene, camera)
+    view.pop("unit_scale")  # the group's Metres per Unit socket follows it (a driver)
+    bg, sky = abspath(st.background_path), abspath(st.sky_path)
+    key = {"view": [[round(v, 7) for v in row] for row in view.pop("matrix_world")], **view,
+           "background": [bg, _file_stamp(bg)], "airlight_from": st.airlight_from}
+    if st.airlight_from == "sky":
+        key["sky"] = [sky, _file_stamp(sky), sky_options(st)]
+    return json.dumps(key, sort_keys=True)
+
+
+_photo_cache: dict = {}
+
+max_pixels: int | None = None
+"""Pixel limit of the photos read here (None: the core's default,
+``core.options.MAX_PIXELS_DEFAULT``); addon/batch.py sets its ``--max-pixels``."""
+
+
+def read_photo(path: str):
+    """(rgb, unusable) of a photo, cached by path, modification time, size and pixel limit."""
+    from ..core.io.images import read_image  # noqa: PLC0415
+
+    key = (os.path.getmtime(path), os.path.getsize(path), max_pixels)
+    hit = _photo_cache.get(path)
+    if hit is None or hit[0] != key:
+        img = read_image(path) if max_pixels is None else read_image(path, max_pixels=max_pixels)
+        hit = (key, img.rgb, img.saturated | img.invalid)
+        if len(_photo_cache) > 4:
+            _photo_cache.clear()
+        _photo_cache[path] = hit
+    return hit[1], hit[2]
+
+
+def _reference(scene, view):
+    """(ref (H, W, 3), theta_b (H, W)) of the airlight source, or None for a constant colour."""
+    import numpy as np  # noqa: PLC0415
+
+    from ..core.compositing.airlight import airlight_reference  # noqa: PLC0415
+    from ..core.compositing.pipeline import fit_background  # noqa: PLC0415
+
+    st = scene.kasumi
+    if st.airlight_from == "color":
+        return None
+    if st.airlight_from == "background":
+        bg = abspath(st.background_path)
+        if not bg or not os.path.isfile(bg):
+            raise KasumiInputError("airlight from the background photo, but none is set; choose one or use a colour")
+        rgb, un = fit_background(*read_photo(bg), view.width, view.height, [])
+        kw = {"background": rgb, "background_unusable": un}
+    else:
+        sky = abspath(st.sky_path)
+        if not sky or not os.path.isfile(sky):
+            raise KasumiInputError("airlight from the sky photo, but none is set; choose one or use a colour")
+        rgb, un = read_photo(sky)
+        kw = {"sky": rgb, "sky_unusable": un, "sky_options": sky_options(st)}
+    ref, theta_b, _notes = airlight_reference(view, st.airlight_from, **kw)
+    shape = (view.height, view.width)
+    return np.broadcast_to(ref, shape + (3,)), np.broadcast_to(theta_b, shape)
+
+
+def _upload(name: str, planes, colorspace: str, key: str):
+    """Write (H, W) planes (top row first) into a float image named ``name`` (RGBA, rows bottom-up)."""
+    import numpy as np  # noqa: PLC0415
+
+    h, w = planes[0].shape
+    img = bpy.data.images.get(name)
+    if img is not None and (tuple(img.size) != (w, h) or not img.is_float):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
+    try:
+        img.colorspace_settings.name = colorspace
+    except TypeError:  # an OCIO config without the name: keep Blender's
+        pass
+    rgba = np.ones((h, w, 4), np.float32)
+    for c, p in enumerate(planes):
+        rgba[..., c] = p[::-1]
+    img.pixels.foreach_set(rgba.ravel())
+    img.update()
+    img["kasumi_key"] = key
+    return img
+
+
+def prepare(scene, camera=None, *, force: bool = False) -> dict:
+    """Make the scene's View, Sky Reference and (if needed) Plate images current.
+
+    ``camera``: the evaluated camera object (frame handlers pass it); returns
+    ``{"View": image, "Sky Reference": image or None, "Plate": image or None,
+    "changed": bool}``. Raises KasumiInputError before touching anything when a
+    photo cannot be used.
+    """
+    import numpy as np  # noqa: PLC0415
+
+    from ..core.sky.preetham import HORIZON_CLAMP  # noqa: PLC0415
+
+    names = image_names(scene)
+    key = maps_key(scene, camera)
+    view_img = bpy.data.images.get(names["View"])
+    out = {"View": view_img, "Sky Reference": bpy.data.images.get(names["Sky Reference"]),
+           "Plate": bpy.data.images.get(names["Plate"]), "changed": False}
+    if not force and view_img is not None and view_img.get("kasumi_key") == key and view_img.has_data:
+        return out
+    from ..core.compositing.airlight import _directions  # noqa: PLC0415
+    from ..core.compositing.camera_view import ray_length_factor  # noqa: PLC0415
+
+    view = camera_view(scene, camera)
+    plate = _plate(scene, view)
+    ref = _reference(scene, view)
+    zen = np.minimum(_directions(view)[0], np.float32(HORIZON_CLAMP))
+    theta_b = np.minimum(ref[1], HORIZON_CLAMP).astype(np.float32) if ref is not None else zen
+    out["View"] = _upload(names["View"], [ray_length_factor(view), zen, theta_b], "Non-Color", key)
+    if ref is not None:
+        out["Sky Reference"] = _upload(names["Sky Reference"], [ref[0][..., c] for c in range(3)],
+                                       "Linear Rec.709", key)
+    if plate is not None:
+        out["Plate"] = _upload(names["Plate"], [plate[..., c] for c in range(3)], "Linear Rec.709", key)
+    out["changed"] = True
+    return out
+
+
+def _plate(scene, view):
+    """The background photo decoded and resized to the render exactly as ``kasumi composite`` does (None: no photo).
+
+    Always the core's decode (sRGB curve, 16-bit, EXR, RAW...) rather than
+    Blender's, so the group's result matches ``kasumi composite``.
+    """
+    from ..core.compositing.pipeline import fit_background  # noqa: PLC0415
+
+    bg = abspath(scene.kasumi.background_path)
+    if not bg:
+        return None
+    if not os.path.isfile(bg):
+        raise KasumiInputError(f"{bg}: background photo not found")
+    rgb, un = read_photo(bg)
+    return fit_background(rgb, un, view.width, view.height, [])[0]
