@@ -74,7 +74,11 @@ def working_space_name(scene=None) -> str:
 
 
 def working_space_matrix():
-    """3x3 (rows) from linear Rec.709 to the scene-linear working space, as Blender converts colours."""
+    """3x3 (rows) from linear Rec.709 to the scene-linear working space, as Blender converts colours.
+
+    Rec.709 itself comes back from Blender's OCIO round trip within ~1e-5 of
+    the identity; that is snapped to the exact identity.
+    """
     from mathutils import Color  # noqa: PLC0415
 
     cols = []
@@ -82,7 +86,10 @@ def working_space_matrix():
         c = Color(unit)
         conv = getattr(c, "from_rec709_linear_to_scene_linear", None)
         cols.append(tuple(conv()) if conv is not None else unit)
-    return [[cols[j][i] for j in range(3)] for i in range(3)]
+    m = [[cols[j][i] for j in range(3)] for i in range(3)]
+    if all(abs(m[i][j] - (i == j)) < 1e-4 for i in range(3) for j in range(3)):
+        return [[float(i == j) for j in range(3)] for i in range(3)]
+    return m
 
 
 def node(nt, kind: str, name: str, location=(0.0, 0.0), parent=None):

@@ -10,6 +10,8 @@ Application handlers: keep the per-camera maps current
 - ``depsgraph_update_post``: the same after an edit (a camera moved in the
   viewport, a new render size); in the interface it waits for the edit to
   settle (a timer) instead of working on every drag step.
+- ``render_pre``: headless only (batch, scripts), the same before a render
+  that follows a scripted edit.
 
 An unchanged camera costs one key comparison (:func:`view_maps.maps_key`).
 A failure never raises into Blender: it is shown in the sidebar's status.
@@ -93,8 +95,16 @@ def on_depsgraph_update_post(scene, depsgraph=None) -> None:
         bpy.app.timers.register(_settled, first_interval=SETTLE_S)
 
 
+@bpy.app.handlers.persistent
+def on_render_pre(scene, *_args) -> None:
+    """Headless F12 right after a scripted edit (no interface, so no depsgraph update ran yet)."""
+    if bpy.app.background and compat.SETUP_KEY in scene:
+        _update(scene)
+
+
 HANDLERS = (
     ("load_post", on_load_post),
+    ("render_pre", on_render_pre),
     ("frame_change_post", on_frame_change_post),
     ("depsgraph_update_post", on_depsgraph_update_post),
 )

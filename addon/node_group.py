@@ -106,14 +106,28 @@ def group_key(rule, matrix) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
+def _names(itf, in_out: str) -> list:
+    return [i.name for i in itf.items_tree if i.item_type == "SOCKET" and i.in_out == in_out]
+
+
 def _interface(g) -> None:
+    """The group's sockets: kept (new ones appended) when the existing ones are a prefix of the layout.
+
+    Keeping them keeps their identifiers, and with them the keyframes and
+    drivers on group nodes (Blender 5.x deletes those when a socket goes);
+    only a foreign layout (0.1.0's) is cleared, and :mod:`addon.upgrade`
+    carries its animation over.
+    """
     itf = g.interface
-    itf.clear()
-    for s in OUTPUTS:
+    have_in, have_out = _names(itf, "INPUT"), _names(itf, "OUTPUT")
+    if have_in != [s.name for s in INPUTS][:len(have_in)] or have_out != [s.name for s in OUTPUTS][:len(have_out)]:
+        itf.clear()
+        have_in, have_out = [], []
+    for s in OUTPUTS[len(have_out):]:
         item = itf.new_socket(s.name, in_out="OUTPUT", socket_type=s.kind)
         item.description = s.help
-    panels = {}
-    for s in INPUTS:
+    panels = {i.name: i for i in itf.items_tree if i.item_type == "PANEL"}
+    for s in INPUTS[len(have_in):]:  # new sockets only at the end: the last panel or a new one after it
         if s.panel not in panels:
             panels[s.panel] = itf.new_panel(s.panel, default_closed=s.panel == "View")
         item = itf.new_socket(s.name, in_out="INPUT", socket_type=s.kind, parent=panels[s.panel])

@@ -13,7 +13,11 @@ that moved sockets would silently move the animation onto other inputs.
 2. rewrites each F-curve and driver path on a node using it from the old
    index to the new index of the same name (curves on sockets that no longer
    exist, the raw weights and rates, are removed and reported),
-3. removes 0.1.0's cached-pass nodes and runs Set Up (Render Layers, the new
+3. copies those curves (keys with their interpolation and handles; drivers
+   with their variables), because Blender 5.x deletes the animation of a
+   group node's sockets when the group's interface is rebuilt, then rebuilds
+   the group in place and writes the copies back,
+4. removes 0.1.0's cached-pass nodes and runs Set Up (Render Layers, the new
    group in place of the old one, same node name).
 
 Public: :func:`upgrade_file`, :func:`old_groups`, :func:`remap_paths`.
@@ -51,12 +55,12 @@ def old_groups() -> list:
 def remap_paths(tree, node_names, old_names) -> tuple[int, list]:
     """Rewrite animation paths of ``node_names`` in ``tree`` from old to new input indices.
 
-    Returns (curves moved or kept, names of the removed curves' sockets).
+    Returns (the curves kept, names of the removed curves' sockets).
     """
     new = {s.name: i for i, s in enumerate(node_group.INPUTS)}
     ad = tree.animation_data
     curves = compat.fcurves_of(tree) + (list(ad.drivers) if ad is not None else [])
-    kept, dropped, doomed = 0, [], []
+    kept, dropped, doomed = [], [], []
     for fc in curves:
         m = _PATH.match(fc.data_path)
         if m is None or m.group(1) not in node_names:
@@ -65,7 +69,7 @@ def remap_paths(tree, node_names, old_names) -> tuple[int, list]:
         name = old_names[old] if old < len(old_names) else None
         if name in new:
             fc.data_path = f'nodes["{m.group(1)}"].inputs[{new[name]}]{m.group(3)}'
-            kept += 1
+            kept.append(fc)
         else:
             dropped.append(name or f"input {old}")
             doomed.append(fc)
@@ -91,17 +95,82 @@ def _remove_curve(tree, fc) -> None:
                 bag.fcurves.remove(fc)
 
 
+_VAR_TARGET = ("id_type", "id", "data_path", "transform_type", "transform_space", "rotation_mode", "bone_target")
+
+
+def _copy_curve(tree, fc) -> dict:
+    """A plain copy of an F-curve (keys) or a driver, to write back after the rebuild."""
+    is_driver = fc in list(tree.animation_data.drivers)
+    copy = {"path": fc.data_path, "index": fc.array_index, "driver": is_driver, "extrapolation": fc.extrapolation}
+    if is_driver:
+        d = fc.driver
+        copy.update(type=d.type, expression=d.expression, use_self=d.use_self, variables=[
+            {"name": v.name, "type": v.type,
+             "targets": [{k: getattr(t, k) for k in _VAR_TARGET if hasattr(t, k)} for t in v.targets]}
+            for v in d.variables])
+    else:
+        copy["keys"] = [{"co": tuple(k.co), "interpolation": k.interpolation, "left": tuple(k.handle_left),
+                         "right": tuple(k.handle_right), "left_type": k.handle_left_type,
+                         "right_type": k.handle_right_type} for k in fc.keyframe_points]
+    return copy
+
+
+def _paste_curve(tree, copy) -> None:
+    """Write a :func:`_copy_curve` copy back (onto the rebuilt sockets)."""
+    m = _PATH.match(copy["path"])
+    node = tree.nodes.get(m.group(1)) if m else None
+    if node is None:
+        return
+    sock, prop = node.inputs[int(m.group(2))], m.group(3).lstrip(".")
+    index = copy["index"] if sock.bl_rna.properties[prop].is_array else -1
+    ad = tree.animation_data
+    if copy["driver"]:
+        if ad is not None and ad.drivers.find(copy["path"], index=copy["index"]) is not None:
+            return  # survived the rebuild (Blender 4.x keeps it)
+        fc = sock.driver_add(prop, index)
+        d = fc.driver
+        d.type, d.expression, d.use_self = copy["type"], copy["expression"], copy["use_self"]
+        for var in copy["variables"]:
+            v = d.variables.new()
+            v.name, v.type = var["name"], var["type"]
+            for t, spec in zip(v.targets, var["targets"]):
+                for k in _VAR_TARGET:  # id_type first: it decides which IDs the target accepts
+                    if k in spec and spec[k] is not None:
+                        try:
+                            setattr(t, k, spec[k])
+                        except (TypeError, AttributeError):
+                            pass
+        return
+    if any(f.data_path == copy["path"] and f.array_index == copy["index"] for f in compat.fcurves_of(tree)):
+        return  # survived the rebuild (Blender 4.x keeps it)
+    for key in copy["keys"]:
+        sock.keyframe_insert(prop, index=index, frame=key["co"][0])
+    fc = next((f for f in compat.fcurves_of(tree) if f.data_path == copy["path"] and f.array_index == copy["index"]),
+              None)
+    if fc is None:
+        return
+    fc.extrapolation = copy["extrapolation"]
+    for k, key in zip(fc.keyframe_points, copy["keys"]):
+        k.co = key["co"]
+        k.interpolation = key["interpolation"]
+        k.handle_left_type, k.handle_right_type = key["left_type"], key["right_type"]
+        k.handle_left, k.handle_right = key["left"], key["right"]
+    fc.update()
+
+
 def _upgrade_scene(scene, groups) -> str:
     nt = compat.compositor_tree(scene, create=False)
     if nt is None:
         return ""
-    notes = []
+    notes, copies = [], []
     for g, names in groups:
         users = [n.name for n in nt.nodes if n.bl_idname == "CompositorNodeGroup" and n.node_tree == g]
         if not users:
             continue
         kept, dropped = remap_paths(nt, users, names)
-        notes.append(f"{kept} animation curve(s) kept" + (f", removed those on {', '.join(dropped)}" if dropped else ""))
+        copies += [_copy_curve(nt, fc) for fc in kept]
+        notes.append(f"{len(kept)} animation curve(s) kept" +
+                     (f", removed those on {', '.join(dropped)}" if dropped else ""))
     if not notes:
         return ""
     for name in OLD_NODES:
@@ -113,6 +182,8 @@ def _upgrade_scene(scene, groups) -> str:
         if n.bl_idname == "CompositorNodeGroup" and n.node_tree is not None and n.node_tree != group \
                 and any(n.node_tree == g for g, _ in groups):
             n.node_tree = group
+    for copy in copies:
+        _paste_curve(nt, copy)
     wiring.setup(scene)
     return "upgraded from Kasumi 0.1.0: " + "; ".join(notes)
 

@@ -10,11 +10,15 @@ those changes (a moving camera: every frame):
   depth (the camera's intrinsics), G = zenith angle of each pixel's ray
   (clamped just above the horizon as the core clamps it), B = zenith angle of
   the airlight reference (Eq. 4's theta_b).
-- **Kasumi Sky Reference** (linear Rec.709): the clear-sky colour I_inf^b
+- **Kasumi Sky Reference** (working space): the clear-sky colour I_inf^b
   the core finds above the skyline of the background photo (per column) or
   in the fisheye sky photo (at each pixel's azimuth).
-- **Kasumi Plate** (linear Rec.709): the background photo decoded and
+- **Kasumi Plate** (working space): the background photo decoded and
   resized exactly as ``kasumi composite`` does it.
+
+Colours are converted from the core's linear Rec.709 to the scene-linear
+working space (Blender 5.x: Rec.709, Rec.2020 or ACEScg) before upload:
+Blender takes a generated float image as scene-linear whatever its tag.
 
 The images live in memory (generated, not packed: a 1080p set would add
 100 MB to the .blend); :mod:`addon.handlers` prepares them on load, on frame
@@ -106,7 +110,8 @@ def maps_key(scene, camera=None) -> str:
     view.pop("unit_scale")  # the group's Metres per Unit socket follows it (a driver)
     bg, sky = abspath(st.background_path), abspath(st.sky_path)
     key = {"view": [[round(v, 7) for v in row] for row in view.pop("matrix_world")], **view,
-           "background": [bg, _file_stamp(bg)], "airlight_from": st.airlight_from}
+           "background": [bg, _file_stamp(bg)], "airlight_from": st.airlight_from,
+           "space": compat.working_space_name()}
     if st.airlight_from == "sky":
         key["sky"] = [sky, _file_stamp(sky), sky_options(st)]
     return json.dumps(key, sort_keys=True)
@@ -213,11 +218,16 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     zen = np.minimum(_directions(view)[0], np.float32(HORIZON_CLAMP))
     theta_b = np.minimum(ref[1], HORIZON_CLAMP).astype(np.float32) if ref is not None else zen
     out["View"] = _upload(names["View"], [ray_length_factor(view), zen, theta_b], "Non-Color", key)
+    # Blender takes a generated float image as scene-linear whatever its tag: the colours go in converted
+    # from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the identity before)
+    m = np.asarray(compat.working_space_matrix(), dtype=np.float32)
+    space = compat.working_space_name()
     if ref is not None:
-        out["Sky Reference"] = _upload(names["Sky Reference"], [ref[0][..., c] for c in range(3)],
-                                       "Linear Rec.709", key)
+        rgb = ref[0] @ m.T
+        out["Sky Reference"] = _upload(names["Sky Reference"], [rgb[..., c] for c in range(3)], space, key)
     if plate is not None:
-        out["Plate"] = _upload(names["Plate"], [plate[..., c] for c in range(3)], "Linear Rec.709", key)
+        rgb = plate[..., :3] @ m.T
+        out["Plate"] = _upload(names["Plate"], [rgb[..., c] for c in range(3)], space, key)
     out["changed"] = True
     return out
 

@@ -127,10 +127,7 @@ def group_for(scene):
     st = scene.kasumi
     camera = compat.camera_source(st)
     matrix = compat.working_space_matrix()
-    # Rec.709 itself comes back from the OCIO round trip within ~1e-5 of the identity
-    identity = all(abs(matrix[i][j] - (i == j)) < 1e-4 for i in range(3) for j in range(3))
-    if identity:
-        matrix = [[float(i == j) for j in range(3)] for i in range(3)]
+    identity = matrix == [[float(i == j) for j in range(3)] for i in range(3)]
     rule = node_rule(camera, matrix=None if identity else matrix)
     default = not (st.camera_file or "").strip() and st.camera == options.option("camera").default
     parts = ([] if default else [bpy.path.basename(camera) or camera]) + \
@@ -378,6 +375,8 @@ def setup(scene) -> dict:
     check_scene(scene)
     maps = view_maps.prepare(scene, force=True)  # photo errors come first
     rec = _record(scene)
+    if "Viewer Node" not in bpy.data.images and "viewer image" not in rec["created"]:
+        rec["created"].append("viewer image")  # Blender makes it for the Viewer node Set Up adds
     if not compat.IS50 or scene.compositing_node_group is None:
         created = compat.IS50 or scene.node_tree is None
         if created and "tree" not in rec["created"]:
@@ -443,6 +442,9 @@ def remove(scene) -> list:
         img = bpy.data.images.get(name)
         if img is not None:
             bpy.data.images.remove(img)
+    viewer = bpy.data.images.get("Viewer Node")
+    if "viewer image" in rec["created"] and viewer is not None:
+        bpy.data.images.remove(viewer)
     restored = list(rec["settings"])
     if compat.SETUP_KEY in scene:
         del scene[compat.SETUP_KEY]

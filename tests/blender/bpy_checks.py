@@ -25,6 +25,7 @@ import bpy  # noqa: E402
 import devload  # noqa: E402
 from batch import _purge_session_tempdir  # noqa: E402  (os._exit leaves Blender's session temp folder)
 from bench_recomposite import build_test_scene  # noqa: E402  (one test scene for tests and benchmark)
+from group_checks import *  # noqa: E402,F403  (the node-group checks: test_node_group.py)
 
 HEAVY = ("scipy", "colour", "cv2", "OpenEXR")
 
