@@ -560,7 +560,7 @@ def _private_cache(a, out_abs: str, error) -> str:
 
 def _publish_cache(private: str, cache: str) -> None:
     """Move the last frame's passes from the private folder into ``--cache`` (each file atomically)."""
-    for name in ("passes.exr",):
+    for name in ("passes.exr", "camera_view.json"):
         src = os.path.join(private, name)
         if os.path.isfile(src):
             os.replace(src, os.path.join(os.path.abspath(cache), name))
@@ -633,7 +633,8 @@ def _render_all(state, a, emit, interrupts, estimate) -> None:
             interrupts.check()
         if t is not None:
             pipeline.override_turbidity(scene, t)
-        res = pipeline.recomposite(scene, passes, out) if passes else pipeline.render_frame(scene, out)
+        check = interrupts.check  # a Ctrl-C during the render: no output
+        res = pipeline.recomposite(scene, passes, out, check) if passes else pipeline.render_frame(scene, out, check)
         interrupts.check()
         line = {"frame": f, "turbidity": _turbidity_now(scene, pipeline), "seconds": time.perf_counter() - t0,
                 "output": res["output"], "seconds_composite": res["seconds"],

@@ -67,15 +67,9 @@ def _cache_dir(scene) -> str:
 
 
 def cache_paths(scene) -> dict:
-    """Files of the scene's cache: passes, distance, airlight, view JSON."""
+    """Files of the scene's cache: the passes (several T of one frame) and their camera view JSON."""
     d = _cache_dir(scene)
-    return {
-        "dir": d,
-        "render": os.path.join(d, "passes.exr"),
-        "distance": os.path.join(d, "distance.exr"),
-        "airlight": os.path.join(d, "airlight.exr"),
-        "view": os.path.join(d, "camera_view.json"),
-    }
+    return {"dir": d, "render": os.path.join(d, "passes.exr"), "view": os.path.join(d, "camera_view.json")}
 
 
 def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
@@ -157,6 +151,10 @@ def render_passes(scene) -> str:
     finally:
         _restore(saved)
         _remove(tmp)
+    from ..core.io.images import write_bytes_atomic  # noqa: PLC0415
+
+    # the camera beside its passes: `kasumi composite --render passes.exr --view camera_view.json` matches
+    write_bytes_atomic(cache_paths(scene)["view"], (camera_view(scene).to_json() + "\n").encode("utf-8"))
     return path
 
 
@@ -370,13 +368,15 @@ def _frame_path(scene, out_path: str) -> str:
     return out
 
 
-def render_frame(scene, out_path: str) -> dict:
+def render_frame(scene, out_path: str, before_publish=None) -> dict:
     """Render the current frame through the compositor into ``out_path``; returns the batch JSON fields.
 
     The Kasumi group is in the loop (Render Layers -> group -> output). The
     result is written under a temporary name next to ``out_path`` and renamed
     once complete and checked (:func:`verify_image_file`); the scene's own
-    output settings are restored afterwards.
+    output settings are restored afterwards. ``before_publish()`` runs just
+    before the rename and may raise (the batch script's Ctrl-C check): then
+    no output appears.
     """
     if wiring.group_node(scene) is None:
         raise KasumiInputError("the compositor is not set up; run Set Up Aerial Perspective first")
@@ -394,6 +394,8 @@ def render_frame(scene, out_path: str) -> dict:
     try:
         _remove(tmp)
         _render_write(scene, tmp, out)
+        if before_publish is not None:
+            before_publish()
         os.replace(tmp, out)
     finally:
         for obj, name, value in saved:  # in order: the media type decides the valid formats (5.0)
@@ -405,10 +407,10 @@ def render_frame(scene, out_path: str) -> dict:
     return {"turbidity": float(scene.kasumi.turbidity), "output": out, "seconds": time.perf_counter() - t0}
 
 
-def recomposite(scene, passes: str, out_path: str) -> dict:
+def recomposite(scene, passes: str, out_path: str, before_publish=None) -> dict:
     """Re-run only the compositor on cached ``passes`` (:func:`render_passes`) into ``out_path``."""
     with cached_passes(scene, passes):
-        return render_frame(scene, out_path)
+        return render_frame(scene, out_path, before_publish)
 
 
 def setup(scene) -> dict:

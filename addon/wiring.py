@@ -329,10 +329,15 @@ def _wire(scene, nt, layer, group, maps, rec):
     view = _image_node(nt, "View", maps["View"], None, (x - 250.0, y))
     sep = compat.node(nt, "CompositorNodeSeparateColor", "View Channels", (x, y))
     compat.link(nt, view.outputs["Image"], sep.inputs[0])
-    for ch, name in (("Red", "Ray Factor"), ("Green", "View Zenith"), ("Blue", "Reference Zenith")):
-        compat.link(nt, sep.outputs[ch], gn.inputs[name])
-    _image_node(nt, "Plate", maps["Plate"], gn.inputs["Background"], (x, y - 250.0))
     colour = scene.kasumi.airlight_from == "color"
+    compat.link(nt, sep.outputs["Red"], gn.inputs["Ray Factor"])
+    for ch, name in (("Green", "View Zenith"), ("Blue", "Reference Zenith")):
+        if colour:  # no Eq. 4 gradient: the zeniths stay constants, so the ratio is one value, not a map
+            for lk in list(gn.inputs[name].links):
+                nt.links.remove(lk)
+        else:
+            compat.link(nt, sep.outputs[ch], gn.inputs[name])
+    _image_node(nt, "Plate", maps["Plate"], gn.inputs["Background"], (x, y - 250.0))
     _image_node(nt, "Sky Reference", None if colour else maps["Sky Reference"], gn.inputs["Airlight"],
                 (x, y - 500.0))
     gn.inputs["Airlight Gradient"].default_value = 0.0 if colour else 1.0

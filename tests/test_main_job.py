@@ -114,8 +114,10 @@ def test_background_untouched(demo):
     from core.io.images import read_image
 
     out, s, _ = demo
-    _, alpha = _passes(s)
-    empty = alpha <= 0.0
+    rgb, alpha = _passes(s)
+    # where the render adds nothing: no coverage and no light (the denoiser leaves a little light at alpha 0
+    # beside the temple, which is added like any premultiplied light, as Blender's Alpha Over adds it)
+    empty = (alpha <= 0.0) & (np.abs(rgb).max(axis=-1) <= 1e-6)
     assert empty.sum() > 0.5 * alpha.size
     bg = read_image(s["background"]).rgb
     for c in s["composites"] + [{"exr": str(out / "no_aerial_perspective.exr")}]:

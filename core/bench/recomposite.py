@@ -2,16 +2,17 @@
 ``kasumi bench recomposite``: Blender re-compositing and Estimate-turbidity speed
 ================================================================================
 
-Two user-facing latencies of the Blender extension, each beside a baseline
-timed in the same Blender process:
+User-facing latencies of the Blender extension, each beside a baseline timed
+in the same Blender process:
 
-1. **Re-compositing a frame after a change of T** (default 1920x1080),
-   including the property update that rewrites the node group and writing
-   the file (PNG and 32-bit EXR). The passes are rendered once (Cycles, a few
-   samples); every T change re-runs only the compositor. Baseline: the stock
-   compositor path, an Image node of the same cached passes straight to the
-   output. Goal: <= 1 s.
-2. **Estimate Turbidity click to result** for a 2048x2048 JPEG sky
+1. **The compositor alone** at 1920x1080 (render result cached: the passes
+   rendered once by Cycles, no file written): the Kasumi group after each
+   change of T against a stock haze comp (Mist -> Map Range -> Mix). Goal:
+   the group within 1.5x the stock comp. Writing the composite (PNG, 32-bit
+   EXR) is timed separately.
+2. **Animation** (Ctrl+F12, 3 frames): the group's per-frame overhead
+   against the same render with the group bypassed.
+3. **Estimate Turbidity click to result** for a 2048x2048 JPEG sky
    (``bpy.ops.kasumi.estimate_turbidity``), cold (first call, lazy imports)
    and warm, beside the core's ``estimate_turbidity`` called directly.
    Goal: <= 0.5 s.
@@ -146,10 +147,10 @@ def run(args) -> dict:
     rows = res["recomposite"]
     with open(out / "recomposite.csv", "w", newline="", encoding="utf-8") as f:
         wr = csv.writer(f)
-        wr.writerow(["blender", "width", "height", "case", "median_s", "min_s", "max_s", "update_median_s", "n"])
+        wr.writerow(["blender", "width", "height", "case", "median_s", "min_s", "max_s", "first_s", "n"])
         for r in rows:
             wr.writerow([res["blender"], res["width"], res["height"], r["case"], f"{r['median_s']:.4f}",
-                         f"{r['min_s']:.4f}", f"{r['max_s']:.4f}", f"{r['update_median_s']:.5f}", r["n"]])
+                         f"{r['min_s']:.4f}", f"{r['max_s']:.4f}", f"{r['first_s']:.4f}", r["n"]])
         est = res.get("estimate")
         if est:
             for k in ("cold_s", "warm_median_s", "core_direct_median_s"):
@@ -163,12 +164,14 @@ def run(args) -> dict:
 
 
 def summary(res: dict) -> str:
-    lines = [f"Blender {res['blender']}, {res['width']}x{res['height']}; passes rendered once in "
-             f"{res['setup_seconds']:.2f} s; first compositor run {res.get('first_run_seconds', float('nan')):.3f} s",
-             f"{'case':<24} {'median s':>9} {'min s':>8} {'max s':>8} {'T update s':>11}"]
+    lines = [f"Blender {res['blender']}, {res['width']}x{res['height']}; Set Up {res['setup_seconds']:.3f} s "
+             f"(no render); passes rendered once in {res['pass_render_seconds']:.2f} s",
+             f"{'case':<30} {'median s':>9} {'min s':>8} {'max s':>8} {'first s':>8}"]
     for r in res["recomposite"]:
-        lines.append(f"{r['case']:<24} {r['median_s']:>9.3f} {r['min_s']:>8.3f} {r['max_s']:>8.3f} "
-                     f"{r['update_median_s']:>11.5f}")
+        lines.append(f"{r['case']:<30} {r['median_s']:>9.3f} {r['min_s']:>8.3f} {r['max_s']:>8.3f} "
+                     f"{r['first_s']:>8.3f}")
+    lines.append(f"compositor alone: Kasumi group / stock Mist comp = {res['group_over_stock']:.2f}x (goal <= 1.5x); "
+                 f"group overhead per animation frame {res['group_overhead_per_frame_s']:+.3f} s")
     est = res.get("estimate")
     if est:
         lines.append(f"Estimate Turbidity, {res['sky_size']}^2 JPEG: click-to-result cold {est['cold_s']:.3f} s, "

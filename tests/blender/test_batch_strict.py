@@ -314,7 +314,7 @@ def test_two_runs_into_one_folder_each_get_their_own_image(scenes, tmp_path):
                             "--cache", cache)
         assert proc.returncode == 0 and len(recs) == 4, proc.stderr[-2000:]
         refs[key] = {os.path.basename(r["output"]): _read_rgb(r["output"]) for r in recs}
-        assert sorted(os.listdir(cache)) == ["camera_view.json", "distance.exr", "passes.exr"], \
+        assert sorted(os.listdir(cache)) == ["camera_view.json", "passes.exr"], \
             "--cache keeps the last frame's passes (and no private folder)"
         _read_rgb(cache / "passes.exr")
     a, b = refs["blend"]["o_1_T3.00.exr"], refs["blend_other"]["o_1_T3.00.exr"]
