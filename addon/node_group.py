@@ -163,6 +163,23 @@ class _Builder:
                 self.links.new(v, n.inputs[i])
         return n.outputs[0]
 
+    def vmath(self, op, a, b=None, c=None, scale=None):
+        """A Vector Math node (5.x compositor): vectors as sockets or 3-tuples, ``scale`` for SCALE."""
+        n = self.nodes.new("ShaderNodeVectorMath")
+        n.operation = op
+        n.location = (200.0 * (self.col % 40) - 3000.0, -1600.0)
+        self.col += 1
+        for i, v in enumerate((a, b, c)):
+            if v is None:
+                continue
+            if isinstance(v, tuple):
+                n.inputs[i].default_value = v
+            else:
+                self.links.new(v, n.inputs[i])
+        if scale is not None:
+            self.links.new(scale, n.inputs["Scale"])
+        return n.outputs[0]
+
     def select(self, cond, a, b):
         """cond ? a : b for cond in {0, 1}, exact: c a + (1 - c) b has one zero term (a blend
         b + c (a - b) would lose a 10 m depth next to Blender's 1e10 "no hit" in float32)."""
@@ -236,6 +253,52 @@ def _airlight_ratio(b, gi):
     return b.math("MULTIPLY_ADD", g, b.math("SUBTRACT", ratio, 1.0, y=-1000.0), 1.0, y=-1000.0)
 
 
+def _vector_gamma(b, rule, dist, e_r, t_m):
+    """Gamma of all three channels as one vector: sum_k w_k e^(s r_k), three terms, vector nodes (5.x)."""
+    from ..core.scattering.coefficients import rayleigh_factor  # noqa: PLC0415
+    from ..core.scattering.node_rule import mie_per_turbidity  # noqa: PLC0415
+
+    R, M = rayleigh_factor(), mie_per_turbidity()
+    gamma = None
+    for k in range(rule.n_terms):
+        rate = b.g.nodes.new("CompositorNodeCombineColor")
+        rate.location = (-1200.0 + 300.0 * k, 900.0)
+        for c, ch in enumerate(("Red", "Green", "Blue")):
+            neg = b.math("MULTIPLY_ADD", e_r, -R * rule.rayleigh[c][k],
+                         b.math("MULTIPLY", t_m, -M * rule.mie[c][k], y=1100.0), y=1100.0)
+            b.links.new(neg, rate.inputs[ch])
+        e = b.vmath("POWER", (math.e,) * 3, b.vmath("SCALE", rate.outputs[0], scale=dist))
+        w = tuple(rule.weights[c][k] for c in range(3))
+        gamma = b.vmath("MULTIPLY", e, w) if gamma is None else b.vmath("MULTIPLY_ADD", e, w, gamma)
+    return gamma
+
+
+def _build_vector(g, rule, b, gi, go) -> None:
+    """Blender 5.x: the per-channel work in Vector Math nodes (a third of the scalar graph's nodes)."""
+    sep = g.nodes.new("CompositorNodeSeparateColor")
+    sep.location = (-3200.0, 400.0)
+    g.links.new(gi.outputs["Image"], sep.inputs[0])
+    alpha = sep.outputs["Alpha"]
+    dist = _distance(b, gi, alpha)
+    e_r, t_m = _amplitudes(b, gi)
+    a_inf = b.vmath("SCALE", gi.outputs["Airlight"], scale=b.math("MULTIPLY", _airlight_ratio(b, gi), alpha))
+    rgb = b.vmath("MULTIPLY_ADD", _vector_gamma(b, rule, dist, e_r, t_m),
+                  b.vmath("SUBTRACT", gi.outputs["Image"], a_inf), a_inf)
+    layer = g.nodes.new("CompositorNodeSetAlpha")
+    layer.location = (4400.0, 300.0)
+    layer.inputs["Type"].default_value = "Replace Alpha"
+    g.links.new(rgb, layer.inputs["Image"])
+    g.links.new(alpha, layer.inputs["Alpha"])
+    over = g.nodes.new("CompositorNodeAlphaOver")
+    over.location = (4800.0, -300.0)
+    over.inputs["Straight Alpha"].default_value = False  # the layer is premultiplied: fg + (1 - a) bg
+    g.links.new(gi.outputs["Background"], over.inputs["Background"])
+    g.links.new(layer.outputs[0], over.inputs["Foreground"])
+    g.links.new(over.outputs[0], go.inputs["Image"])
+    g.links.new(layer.outputs[0], go.inputs["Layer"])
+    g.links.new(dist, go.inputs["Distance"])
+
+
 def _build(g, rule) -> None:
     """(Re)build the group's interface and nodes in place."""
     _interface(g)
@@ -245,6 +308,9 @@ def _build(g, rule) -> None:
     gi.location = (-3400.0, 0.0)
     go = g.nodes.new("NodeGroupOutput")
     go.location = (5200.0, 0.0)
+    if compat.IS50:
+        _build_vector(g, rule, b, gi, go)
+        return
     sep = {}
     for k, name in enumerate(("Image", "Airlight", "Background")):
         n = g.nodes.new("CompositorNodeSeparateColor")

@@ -220,8 +220,10 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     out["View"] = _upload(names["View"], [ray_length_factor(view), zen, theta_b], "Non-Color", key)
     # Blender takes a generated float image as scene-linear whatever its tag: the colours go in converted
     # from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the identity before)
+    # (tagged Non-Color: the values are final, and Blender 5.x then skips a per-run colour conversion
+    # that cost 0.2 s per 1080p image)
     m = np.asarray(compat.working_space_matrix(), dtype=np.float32)
-    space = compat.working_space_name()
+    space = "Non-Color"
     if ref is not None:
         rgb = ref[0] @ m.T
         out["Sky Reference"] = _upload(names["Sky Reference"], [rgb[..., c] for c in range(3)], space, key)

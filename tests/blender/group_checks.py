@@ -30,6 +30,8 @@ __all__ = [
     "check_upgrade_010",
     "check_working_space",
     "check_shadow_catcher",
+    "check_eevee",
+    "check_refusals",
 ]
 
 
@@ -328,3 +330,46 @@ def check_shadow_catcher(args):
     out = pipeline.render_frame(sc, os.path.join(args["cache"], "catcher.exr"))["output"]
     passes, view = _passes_and_view(sc, pipeline, args["cache"], "catcher")
     _result(output=out, passes=passes, view=view, height_m=mod.addon.compat.observer_height(sc))
+
+
+# ---------------------------------------------------------------- EEVEE, refusals
+def check_eevee(args):
+    """The same group under EEVEE (its Depth pass says "no hit" with 2^20, not Cycles' 1e10)."""
+    name, mod, pipeline = _load()
+    sc = _scene(args, name, pipeline)
+    items = [i.identifier for i in sc.render.bl_rna.properties["engine"].enum_items]
+    sc.render.engine = "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in items else "BLENDER_EEVEE"
+    sc.kasumi.turbidity = args["turbidity"]
+    mod.addon.wiring.setup(sc)
+    out = pipeline.render_frame(sc, os.path.join(args["cache"], "eevee.exr"))["output"]
+    passes, view = _passes_and_view(sc, pipeline, args["cache"], "eevee")
+    _result(engine=sc.render.engine, output=out, passes=passes, view=view,
+            height_m=mod.addon.compat.observer_height(sc))
+
+
+def check_refusals(args):
+    """What the group cannot serve is refused with one line before anything changes."""
+    name, mod, pipeline = _load()
+    sc = _scene(args, name, pipeline)
+    out = {}
+    sc.render.use_border = True
+    sc.render.use_crop_to_border = True
+    out["crop"] = _try(mod, sc)
+    sc.render.use_crop_to_border = False
+    out["border"] = _try(mod, sc)  # a region alone is fine
+    mod.addon.wiring.remove(sc)
+    sc.render.use_border = False
+    sc.view_layers.new("Second")
+    out["layers"] = _try(mod, sc)
+    mod.addon.wiring.remove(sc)
+    sc.camera.data.type = "ORTHO"
+    out["ortho"] = _try(mod, sc)
+    _result(**out)
+
+
+def _try(mod, sc):
+    try:
+        res = mod.addon.wiring.setup(sc)
+    except Exception as exc:  # noqa: BLE001
+        return {"error": str(exc), "type": type(exc).__name__, "set_up": "kasumi_setup" in sc}
+    return {"warnings": res["warnings"], "set_up": "kasumi_setup" in sc}

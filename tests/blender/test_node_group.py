@@ -226,3 +226,25 @@ def test_shadow_catcher_and_holdout(python, plate, tmp_path):
     assert np.abs(got[shadow] - bg[shadow]).max() > 1e-2, "the shadow shows"
     hold = (alpha <= 0) & (np.abs(got - bg).max(axis=-1) <= 1e-6)
     assert hold.sum() > 0.3 * (alpha <= 0).sum(), "uncovered and holdout pixels show the plate as shot"
+
+
+def test_eevee_renders_through_the_group(plate, tmp_path):
+    """EEVEE (software GL here: ~50 s, so on one Blender only) matches `kasumi composite` like Cycles."""
+    python = INTERPRETERS[0].values[0]
+    T = 5.0
+    r = run_check(python, "eevee", {"cache": str(tmp_path), "background": str(plate), "turbidity": T}, timeout=600)
+    assert "EEVEE" in r["engine"]
+    ref = _composite(r["passes"], r["view"], T, r["height_m"], tmp_path / "core.exr", plate)
+    got = _rgba(r["output"])[0]
+    err = float(np.abs(got - ref).max())
+    print(f"EEVEE: max |blender - kasumi composite| = {err:.2e}")
+    assert err <= 1e-3
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_refusals_and_warnings(python, tmp_path):
+    r = run_check(python, "refusals", {"cache": str(tmp_path)})
+    assert "Crop to Render Region" in r["crop"]["error"] and not r["crop"]["set_up"]
+    assert "error" not in r["border"] and r["border"]["set_up"]
+    assert "error" not in r["layers"] and any("other enabled layer" in w for w in r["layers"]["warnings"])
+    assert "perspective camera" in r["ortho"]["error"] and r["ortho"]["type"] == "KasumiInputError"
