@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import pytest
 
-collect_ignore = ["bpy_checks.py"]
-"""bpy_checks.py imports bpy: it only ever runs in a subprocess, never in pytest's process
-(--doctest-modules would import it)."""
+collect_ignore = ["bpy_checks.py", "group_checks.py", "fixtures"]
+"""bpy_checks.py (and group_checks.py, which it imports) import bpy: they only ever run in a
+subprocess, never in pytest's process (--doctest-modules would import them); so does the
+fixture generator in fixtures/."""
 
 
 @pytest.fixture(scope="session")

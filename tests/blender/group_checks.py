@@ -32,6 +32,7 @@ __all__ = [
     "check_shadow_catcher",
     "check_eevee",
     "check_refusals",
+    "check_rebuild_keeps_keys",
 ]
 
 
@@ -373,3 +374,22 @@ def _try(mod, sc):
     except Exception as exc:  # noqa: BLE001
         return {"error": str(exc), "type": type(exc).__name__, "set_up": "kasumi_setup" in sc}
     return {"warnings": res["warnings"], "set_up": "kasumi_setup" in sc}
+
+
+def check_rebuild_keeps_keys(args):
+    """A rebuild of today's group (a new layout version) keeps the artist's keys on its sockets."""
+    name, mod, pipeline = _load()
+    sc = _scene(args, name, pipeline)
+    mod.addon.wiring.setup(sc)
+    gn = mod.addon.wiring.group_node(sc)
+    sock = gn.inputs["Airlight Gradient"]
+    for frame, v in ((1, 0.0), (3, 1.0)):
+        sock.default_value = v
+        sock.keyframe_insert("default_value", frame=frame)
+    ident = [s.identifier for s in gn.inputs]
+    del gn.node_tree["kasumi_version"]  # as a future layout version would find it
+    mod.addon.wiring.refresh(sc)
+    sc.frame_set(2)
+    curves = [fc.data_path for fc in mod.addon.compat.fcurves_of(gn.id_data)]
+    _result(version=gn.node_tree.get("kasumi_version"), curves=curves, value=gn.inputs["Airlight Gradient"].default_value,
+            same_identifiers=ident == [s.identifier for s in gn.inputs], inputs=[s.name for s in gn.inputs])

@@ -248,3 +248,13 @@ def test_refusals_and_warnings(python, tmp_path):
     assert "error" not in r["border"] and r["border"]["set_up"]
     assert "error" not in r["layers"] and any("other enabled layer" in w for w in r["layers"]["warnings"])
     assert "perspective camera" in r["ortho"]["error"] and r["ortho"]["type"] == "KasumiInputError"
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
+    """Rebuilding today's group in place keeps its sockets (same identifiers, same order) and their keys."""
+    r = run_check(python, "rebuild_keeps_keys", {"cache": str(tmp_path)})
+    assert r["version"] == 3 and r["same_identifiers"] and r["inputs"][:len(STABLE_INPUTS)] == STABLE_INPUTS
+    idx = STABLE_INPUTS.index("Airlight Gradient")
+    assert f'nodes["Kasumi Aerial Perspective"].inputs[{idx}].default_value' in r["curves"]
+    assert 0.0 < r["value"] < 1.0, "the key still animates the socket after the rebuild"
