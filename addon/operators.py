@@ -22,8 +22,12 @@ import os
 import threading
 
 import bpy
+from bl_operators.presets import AddPresetBase
 
-__all__ = ["CLASSES"]
+__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR"]
+
+VISIBILITY_PRESET_DIR = "kasumi/visibility"
+"""Visibility presets saved by the artist, under Blender's user presets folder."""
 
 
 def _one_line(exc: BaseException) -> str:
@@ -271,8 +275,47 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class KASUMI_OT_visibility_class(bpy.types.Operator):
+    """Set T to one of McCartney's visibility classes at the observer height h0"""
+
+    bl_idname = "kasumi.visibility_class"
+    bl_label = "Visibility Class"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: bpy.props.StringProperty(name="Class", description="McCartney's visibility class, e.g. Light Haze")
+
+    def execute(self, context):
+        from ..core.scattering.constants import VISIBILITY_CLASSES  # noqa: PLC0415
+
+        cls = next((c for c in VISIBILITY_CLASSES if c[0] == self.name), None)
+        if cls is None:
+            self.report({"ERROR"}, f"no visibility class {self.name!r}")
+            return {"CANCELLED"}
+        st = context.scene.kasumi
+        before = st.status
+        st.visibility_km = cls[3]
+        if st.status != before:  # out of reach at this h0: the setter said why and left T alone
+            self.report({"ERROR"}, st.status)
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"{cls[0]}: {cls[3]:g} km, T = {st.turbidity:.3f}")
+        return {"FINISHED"}
+
+
+class KASUMI_OT_visibility_preset_add(AddPresetBase, bpy.types.Operator):
+    """Save the current visibility as a preset (or remove the chosen one)"""
+
+    bl_idname = "kasumi.visibility_preset_add"
+    bl_label = "Add Visibility Preset"
+    preset_menu = "KASUMI_MT_visibility_presets"
+    preset_subdir = VISIBILITY_PRESET_DIR
+    preset_defines = ["kasumi = bpy.context.scene.kasumi"]
+    preset_values = ["kasumi.visibility_km"]
+
+
 CLASSES = (
     KASUMI_OT_estimate_turbidity,
+    KASUMI_OT_visibility_class,
+    KASUMI_OT_visibility_preset_add,
     KASUMI_OT_setup_compositor,
     KASUMI_OT_remove_compositor,
     KASUMI_OT_use_standard_view,

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import bpy
 
+from .operators import VISIBILITY_PRESET_DIR
+
 __all__ = ["CLASSES", "draw_sky", "draw_atmosphere", "draw_compositing"]
 
 
@@ -63,6 +65,13 @@ def draw_atmosphere(layout, context) -> None:
     layout.prop(owner, prop, text="Turbidity")
     if owner is not st:
         layout.label(text="T is animated on the node's Turbidity socket", icon="DECORATE_KEYFRAME")
+    row = layout.row(align=True)
+    row.prop(st, "visibility_km")
+    row.menu("KASUMI_MT_visibility_presets", text="", icon="PRESET")
+    row.operator("kasumi.visibility_preset_add", text="", icon="ADD")
+    from .compat import observer_height  # noqa: PLC0415
+
+    layout.label(text=f"Visibility at h0 = {observer_height(scene):.0f} m (550 nm)")
     row = layout.row(align=True)
     row.operator("kasumi.estimate_turbidity", icon="WORLD")
     row.operator("kasumi.show_diagnostics", text="", icon="IMAGE_DATA")
@@ -118,6 +127,26 @@ def draw_compositing(layout, context) -> None:
         layout.label(text="F12 / Ctrl+F12 render the haze; T and h0 animate", icon="CHECKMARK")
 
 
+class KASUMI_MT_visibility_presets(bpy.types.Menu):
+    """McCartney's visibility classes, then the presets you saved"""
+
+    bl_label = "Visibility Presets"
+    bl_idname = "KASUMI_MT_visibility_presets"
+    preset_subdir = VISIBILITY_PRESET_DIR
+    preset_operator = "script.execute_preset"
+
+    def draw(self, context):
+        from ..core.scattering.constants import VISIBILITY_CLASSES  # noqa: PLC0415
+
+        layout = self.layout
+        for name, lo, hi, km in VISIBILITY_CLASSES:
+            span = f"> {lo:g} km" if hi is None else f"{lo:g}-{hi:g} km"
+            op = layout.operator("kasumi.visibility_class", text=f"{name} ({span})")
+            op.name = name
+        layout.separator()
+        bpy.types.Menu.draw_preset(self, context)
+
+
 class _Base:
     bl_region_type = "UI"
     bl_category = "Kasumi"
@@ -168,4 +197,4 @@ def _panels(base, suffix, label_prefix=""):
     return (Sky, Atmosphere, Compositing)
 
 
-CLASSES = _panels(_View3D, "view3d") + _panels(_Compositor, "compositor")
+CLASSES = (KASUMI_MT_visibility_presets,) + _panels(_View3D, "view3d") + _panels(_Compositor, "compositor")

@@ -26,7 +26,6 @@ Public: the functions above, :func:`cache_paths` and :func:`partial_path`.
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 import time

@@ -125,6 +125,40 @@ def _on_setup_input_changed(self, context):
         self.status = f"Could not update the compositor: {str(exc).splitlines()[0] if str(exc) else exc}"
 
 
+def _scene_of(settings):
+    return settings.id_data if isinstance(settings.id_data, bpy.types.Scene) else bpy.context.scene
+
+
+def _get_visibility(self) -> float:
+    """Koschmieder visibility (km, 550 nm) of the scene's T at its observer height h0."""
+    from ..core.errors import KasumiError  # noqa: PLC0415
+    from ..core.scattering.coefficients import visibility_km  # noqa: PLC0415
+    from . import compat, wiring  # noqa: PLC0415
+
+    scene = _scene_of(self)
+    owner, prop = wiring.turbidity_owner(scene)
+    try:
+        return float(visibility_km(getattr(owner, prop), compat.observer_height(scene)))
+    except KasumiError:  # h0 outside the model's range: nothing to show
+        return 0.0
+
+
+def _set_visibility(self, value) -> None:
+    """Set T so that the visibility at h0 is ``value`` km; out of reach there: T stays, the status says why."""
+    from ..core.errors import KasumiError  # noqa: PLC0415
+    from ..core.scattering.coefficients import turbidity_for_visibility  # noqa: PLC0415
+    from . import compat, wiring  # noqa: PLC0415
+
+    scene = _scene_of(self)
+    try:
+        T = turbidity_for_visibility(value, compat.observer_height(scene))
+    except KasumiError as exc:
+        self.status = str(exc).splitlines()[0]
+        return
+    owner, prop = wiring.turbidity_owner(scene)
+    setattr(owner, prop, T)
+
+
 class KasumiSceneSettings(bpy.types.PropertyGroup):
     """Everything Kasumi needs for one scene."""
 
@@ -206,6 +240,13 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
 
     # --- turbidity and the last estimate -----------------------------------
     turbidity: FloatProperty(precision=3, **_schema("turbidity"))
+    # one get/set property, not a second stored value: always T's visibility at the current h0
+    visibility_km: FloatProperty(
+        name="Visibility", get=_get_visibility, set=_set_visibility, min=0.01, soft_min=1.0, soft_max=300.0,
+        precision=2, options=set(),
+        description="Koschmieder visibility at 550 nm (km) of this T at the observer height h0; setting it sets "
+                    "T (visibility grows with altitude: what a value means depends on h0)",
+    )
     turbidity_sigma: FloatProperty(name="Uncertainty", default=0.0, min=0.0, precision=3)
     inlier_fraction: FloatProperty(name="Inliers", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
     sun_source: StringProperty(name="Sun Source", default="")

@@ -104,3 +104,48 @@ def test_bad_wavelengths_and_heights():
         beta_rayleigh(550e-9, 1e6)
     with pytest.raises(KasumiInputError, match="height"):
         beta_mie(550e-9, 3.0, float("nan"))
+
+
+# ---------------------------------------------------------------- visibility <-> T
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(T=st.floats(1.0, 20.0), h=st.floats(-500.0, 9000.0))
+def test_visibility_round_trip_within_0_1_percent(T, h):
+    from core.scattering.coefficients import turbidity_for_visibility, visibility_km
+
+    v = visibility_km(T, h)
+    t2 = turbidity_for_visibility(v, h)
+    assert abs(visibility_km(t2, h) - v) <= 1e-3 * v
+    assert abs(t2 - T) <= 1e-6 * T
+
+
+def test_visibility_limits_move_with_height_and_are_refused_beyond():
+    import pytest
+
+    from core.errors import KasumiInputError
+    from core.scattering.coefficients import turbidity_for_visibility, visibility_limits_km
+
+    lo0, hi0 = visibility_limits_km(0.0)
+    lo3, hi3 = visibility_limits_km(3000.0)
+    assert lo3 > lo0 and hi3 > hi0, "visibility grows with altitude"
+    with pytest.raises(KasumiInputError, match="out of the model's reach at h0 = 0 m"):
+        turbidity_for_visibility(1.0, 0.0)  # thin fog: T > 20
+    with pytest.raises(KasumiInputError, match="reach"):
+        turbidity_for_visibility(hi0 * 1.01, 0.0)
+    with pytest.raises(KasumiInputError, match="not a number"):
+        turbidity_for_visibility("far", 0.0)
+
+
+def test_mccartney_presets_are_inside_their_classes_and_reachable_at_sea_level():
+    from core.scattering.coefficients import turbidity_for_visibility, visibility_km
+    from core.scattering.constants import VISIBILITY_CLASSES
+
+    Ts = []
+    for name, lo, hi, preset in VISIBILITY_CLASSES:
+        assert lo <= preset <= (hi or float("inf")), name
+        Ts.append(turbidity_for_visibility(preset, 0.0))
+        assert abs(visibility_km(Ts[-1], 0.0) - preset) < 1e-9 * preset
+    assert Ts == sorted(Ts), "clearer classes have lower T"

@@ -10,6 +10,8 @@ visibility they imply.
 - :func:`beta_total`: beta_R + beta_M.
 - :func:`haze_concentration`: c(T) = (0.65 T - 0.65) 1e-16.
 - :func:`visibility_km`: Koschmieder's 3.912 / beta at 550 nm.
+- :func:`turbidity_for_visibility`: its inverse in closed form (beta_M is linear
+  in T - 1); :func:`visibility_limits_km`: what T in [1, 20] can reach at h0.
 - :func:`check_turbidity`, :func:`check_height`: domain guards (one-line
   :class:`~core.errors.KasumiInputError`).
 
@@ -41,6 +43,8 @@ __all__ = [
     "check_height",
     "rayleigh_factor",
     "mie_factor",
+    "turbidity_for_visibility",
+    "visibility_limits_km",
 ]
 
 
@@ -196,3 +200,48 @@ def visibility_km(turbidity, height_m: float = 0.0) -> float:
     """
     b = beta_total(C.VISIBILITY_WAVELENGTH_NM * 1e-9, turbidity, height_m)
     return C.KOSCHMIEDER_CONSTANT / b / 1000.0
+
+
+def visibility_limits_km(height_m: float = 0.0) -> tuple[float, float]:
+    """(lowest, highest) visibility T in [1, 20] gives at observer height h0 (km).
+
+    Visibility grows with altitude (both scale heights), so the reachable
+    range moves with h0.
+
+    >>> [round(v, 1) for v in visibility_limits_km(0.0)]
+    [1.9, 277.4]
+    """
+    return (visibility_km(C.TURBIDITY_MAX, height_m), visibility_km(C.TURBIDITY_MIN, height_m))
+
+
+def turbidity_for_visibility(visibility, height_m: float = 0.0) -> float:
+    """T whose Koschmieder visibility at 550 nm and height h0 is ``visibility`` km (exact inverse).
+
+    beta(550) = beta_R + (T - 1) beta_M(T = 2), so T = 1 + (3.912 / V - beta_R) / beta_M(T = 2).
+
+    Raises
+    ------
+    KasumiInputError
+        Not a positive number, or outside what T in [1, 20] reaches at h0
+        (the message gives the reachable range there).
+
+    Examples
+    --------
+    >>> round(turbidity_for_visibility(visibility_km(3.7, 250.0), 250.0), 9)
+    3.7
+    """
+    try:
+        v = float(visibility)
+    except (TypeError, ValueError):
+        raise KasumiInputError(f"visibility {visibility!r} is not a number; give kilometres") from None
+    h = check_height(height_m)
+    lo, hi = visibility_limits_km(h)
+    if not math.isfinite(v) or not (lo * (1 - 1e-12) <= v <= hi * (1 + 1e-12)):
+        raise KasumiInputError(
+            f"visibility {visibility} km is out of the model's reach at h0 = {h:g} m "
+            f"(T 20 to 1 gives {lo:.3g} to {hi:.4g} km)"
+        )
+    lam = C.VISIBILITY_WAVELENGTH_NM * 1e-9
+    beta = C.KOSCHMIEDER_CONSTANT / (v * 1000.0)
+    t = 1.0 + (beta - beta_rayleigh(lam, h)) / beta_mie(lam, 2.0, h)
+    return min(max(t, C.TURBIDITY_MIN), C.TURBIDITY_MAX)  # only float rounding at the two ends

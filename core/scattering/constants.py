@@ -161,3 +161,14 @@ reference integral (s in [0, 100 km], T in [1, 20], h0 in [0, 3000 m])."""
 
 FAST_PATH_MAX_DISTANCE_M = 100_000.0
 """Distance up to which the fast-path accuracy is specified (m)."""
+
+VISIBILITY_CLASSES: tuple = (
+    ("Exceptionally Clear", 50.0, None, 60.0),
+    ("Very Clear", 20.0, 50.0, 32.0),
+    ("Clear", 10.0, 20.0, 14.0),
+    ("Light Haze", 4.0, 10.0, 6.3),
+    ("Haze", 2.0, 4.0, 2.8),
+)
+"""McCartney's (1976) visibility classes down to haze: (name, from km, to km or None, preset km).
+The preset is the geometric mean of the class bounds (60 km for "more than 50 km"); thin fog
+(1-2 km) needs T > 20 at sea level, beyond the model's range."""

@@ -146,6 +146,11 @@ class RecordingLayout:
         self._icon(kw.get("icon", "NONE"))
         self.log.append(("prop", {"prop": prop}))
 
+    def menu(self, idname, **kw):
+        assert hasattr(bpy.types, idname), f"no menu {idname}"
+        self._icon(kw.get("icon", "NONE"))
+        self.log.append(("menu", {"idname": idname}))
+
     def operator(self, idname, **kw):
         cat, op = idname.split(".")
         assert op in dir(getattr(bpy.ops, cat)), f"no operator {idname}"

@@ -33,6 +33,7 @@ __all__ = [
     "check_eevee",
     "check_refusals",
     "check_rebuild_keeps_keys",
+    "check_visibility",
 ]
 
 
@@ -393,3 +394,36 @@ def check_rebuild_keeps_keys(args):
     curves = [fc.data_path for fc in mod.addon.compat.fcurves_of(gn.id_data)]
     _result(version=gn.node_tree.get("kasumi_version"), curves=curves, value=gn.inputs["Airlight Gradient"].default_value,
             same_identifiers=ident == [s.identifier for s in gn.inputs], inputs=[s.name for s in gn.inputs])
+
+
+# ---------------------------------------------------------------- visibility
+def check_visibility(args):
+    """Visibility (km) <-> T both ways, McCartney classes, a saved preset loaded back."""
+    name, mod, pipeline = _load()
+    sc = build_test_scene()
+    st = sc.kasumi
+    coeff = import_module(name + ".core.scattering.coefficients")
+    h0 = mod.addon.compat.observer_height(sc)
+    trips = []
+    for v in args["visibilities"]:
+        st.visibility_km = v
+        trips.append([v, st.turbidity, st.visibility_km, coeff.turbidity_for_visibility(v, h0)])
+    st.turbidity = 3.0
+    st.status = ""
+    st.visibility_km = 0.5  # thin fog: out of reach
+    refused = [st.turbidity, st.status]
+    classes = {}
+    for cls in args["classes"]:
+        bpy.ops.kasumi.visibility_class(name=cls)
+        classes[cls] = st.turbidity
+    st.visibility_km = 17.0
+    bpy.ops.kasumi.visibility_preset_add(name="My Shot")
+    folder = bpy.utils.user_resource("SCRIPTS", path=os.path.join("presets", "kasumi", "visibility"))
+    files = sorted(os.listdir(folder)) if os.path.isdir(folder) else []
+    st.visibility_km = 5.0
+    if files:
+        bpy.ops.script.execute_preset(filepath=os.path.join(folder, files[0]),
+                                      menu_idname="KASUMI_MT_visibility_presets")
+    prop = st.bl_rna.properties["visibility_km"]
+    _result(h0=h0, trips=trips, refused=refused, classes=classes, files=files, after_preset=st.visibility_km,
+            animatable=prop.is_animatable, folder=folder)

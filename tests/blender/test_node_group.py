@@ -258,3 +258,22 @@ def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
     idx = STABLE_INPUTS.index("Airlight Gradient")
     assert f'nodes["Kasumi Aerial Perspective"].inputs[{idx}].default_value' in r["curves"]
     assert 0.0 < r["value"] < 1.0, "the key still animates the socket after the rebuild"
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_visibility_sets_turbidity_and_presets_round_trip(python, tmp_path):
+    from core.scattering.coefficients import turbidity_for_visibility
+    from core.scattering.constants import VISIBILITY_CLASSES
+
+    r = run_check(python, "visibility", {"visibilities": [60.0, 20.0, 8.0, 3.0],
+                                         "classes": [c[0] for c in VISIBILITY_CLASSES]},
+                  env={"BLENDER_USER_RESOURCES": str(tmp_path / "user")})
+    for v, t, v_back, t_core in r["trips"]:
+        assert abs(v_back - v) <= 1e-3 * v, "visibility -> T -> visibility within 0.1 %"
+        assert t == pytest.approx(t_core, rel=1e-6)
+    assert r["refused"][0] == pytest.approx(3.0) and "out of the model's reach" in r["refused"][1]
+    for name, _lo, _hi, km in VISIBILITY_CLASSES:
+        assert r["classes"][name] == pytest.approx(turbidity_for_visibility(km, r["h0"]), rel=1e-5)
+    assert [f.lower() for f in r["files"]] == ["my_shot.py"] and str(tmp_path) in r["folder"]
+    assert r["after_preset"] == pytest.approx(17.0, rel=1e-3), "the saved preset loads back"
+    assert not r["animatable"], "visibility is T seen another way, not a second animatable value"
