@@ -47,6 +47,10 @@ first item of the dynamic camera menu, so its default."""
 
 _camera_items_cache: list = []
 
+PATH_OPTIONS: set = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set()
+"""Path properties accept "//" (relative to the .blend) without Blender 4.5+'s relative-path warning;
+4.2 has no such flag. Strings are never animatable, so no ANIMATABLE either."""
+
 
 PROJECTION_HELP = {
     "equidistant": ("Equidistant", "r proportional to the zenith angle (most fisheye lenses)"),
@@ -166,7 +170,7 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     # Limits, defaults and tooltips of every option come from the core's option
     # schema (core/options.py), the same one the CLI and the batch script use.
     sky_path: StringProperty(
-        name="Sky Photo", subtype="FILE_PATH",
+        name="Sky Photo", subtype="FILE_PATH", options=PATH_OPTIONS,
         description="Upward fisheye photo of the sky (EXR, HDR, PNG, JPEG, TIFF)",
     )
     projection: EnumProperty(items=_choices("projection", PROJECTION_HELP), **_schema("projection"))
@@ -224,18 +228,19 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     height_m: FloatProperty(**_schema("height_m"))
     # dynamic items: no default allowed; the first item is the schema's default camera
     camera: EnumProperty(items=_camera_items, update=_on_setup_input_changed, **_schema("camera", default=False))
-    camera_file: StringProperty(name="Sensitivity CSV", subtype="FILE_PATH", update=_on_setup_input_changed,
+    camera_file: StringProperty(name="Sensitivity CSV", subtype="FILE_PATH", options=PATH_OPTIONS,
+                                update=_on_setup_input_changed,
                                 description="A CSV of camera spectral sensitivities (wavelength_nm,r,g,b); when "
                                             "set, it is used instead of Camera Sensitivity")
 
     # --- compositing -------------------------------------------------------
-    background_path: StringProperty(name="Background Photo", subtype="FILE_PATH",
+    background_path: StringProperty(name="Background Photo", subtype="FILE_PATH", options=PATH_OPTIONS,
                                     description="Photo the render is composited over")
     airlight_from: EnumProperty(items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_setup_input_changed,
                                 **_schema("airlight_from"))
     airlight_color: FloatVectorProperty(size=3, default=(0.7, 0.75, 0.85),
                                         soft_max=1.0, **_schema("airlight_color"))
-    cache_dir: StringProperty(name="Cache", subtype="DIR_PATH", default="//kasumi_cache/",
+    cache_dir: StringProperty(name="Cache", subtype="DIR_PATH", default="//kasumi_cache/", options=PATH_OPTIONS,
                               description="Folder for the cached render passes and maps")
 
     # --- turbidity and the last estimate -----------------------------------
@@ -247,12 +252,19 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         description="Koschmieder visibility at 550 nm (km) of this T at the observer height h0; setting it sets "
                     "T (visibility grows with altitude: what a value means depends on h0)",
     )
-    turbidity_sigma: FloatProperty(name="Uncertainty", default=0.0, min=0.0, precision=3)
-    inlier_fraction: FloatProperty(name="Inliers", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
-    sun_source: StringProperty(name="Sun Source", default="")
-    estimated: BoolProperty(name="Estimated", default=False)
-    diagnostics_path: StringProperty(name="Diagnostics", subtype="FILE_PATH", default="")
-    status: StringProperty(name="Status", default="")
+    # the last estimate's results and the sidebar's status: state, not settings (never animated)
+    turbidity_sigma: FloatProperty(name="Uncertainty", default=0.0, min=0.0, precision=3, options=set(),
+                                   description="1-sigma uncertainty of the last estimated T")
+    inlier_fraction: FloatProperty(name="Inliers", default=0.0, min=0.0, max=1.0, subtype="FACTOR", options=set(),
+                                   description="Fraction of the sky samples the last estimate's consensus kept")
+    sun_source: StringProperty(name="Sun Source", default="", options=set(),
+                               description="Where the last estimate's sun came from (image, place and time, given)")
+    estimated: BoolProperty(name="Estimated", default=False, options=set(),
+                            description="True once T has been estimated from the sky photo")
+    diagnostics_path: StringProperty(name="Diagnostics", subtype="FILE_PATH", default="", options=PATH_OPTIONS,
+                                     description="The last estimate's diagnostics image")
+    status: StringProperty(name="Status", default="", options=set(),
+                           description="What Kasumi did last, or why it could not")
 
 
 def _generated_property(opt):
@@ -266,7 +278,7 @@ def _generated_property(opt):
         "bool": lambda: BoolProperty(**kw),
         "choice": lambda: EnumProperty(items=_choices(opt.key, {}), **kw),
         "str": lambda: StringProperty(**kw),
-        "path": lambda: StringProperty(subtype="FILE_PATH", **kw),
+        "path": lambda: StringProperty(subtype="FILE_PATH", options=PATH_OPTIONS, **kw),
         "pair": lambda: FloatVectorProperty(size=2, **kw),
         "rgb": lambda: FloatVectorProperty(size=3, **kw),
         "floats": lambda: FloatVectorProperty(size=3, **kw),

@@ -34,6 +34,7 @@ __all__ = [
     "check_refusals",
     "check_rebuild_keeps_keys",
     "check_visibility",
+    "check_descriptions",
 ]
 
 
@@ -427,3 +428,20 @@ def check_visibility(args):
     prop = st.bl_rna.properties["visibility_km"]
     _result(h0=h0, trips=trips, refused=refused, classes=classes, files=files, after_preset=st.visibility_km,
             animatable=prop.is_animatable, folder=folder)
+
+
+def check_descriptions(args):
+    """Every scene.kasumi property and every Kasumi operator (and its properties) has a tooltip."""
+    name, mod, pipeline = _load()
+    st = bpy.context.scene.kasumi
+    props = {p.identifier: {"description": p.description, "animatable": p.is_animatable}
+             for p in st.bl_rna.properties if p.identifier not in ("rna_type", "name")}
+    ops = {}
+    for op in dir(bpy.ops.kasumi):
+        rna = getattr(bpy.ops.kasumi, op).get_rna_type()
+        ops[op] = {"description": rna.description,
+                   "properties": {p.identifier: p.description for p in rna.properties
+                                  if p.identifier != "rna_type" and not p.is_hidden}}  # hidden: not in any UI
+    paths = {p.identifier: getattr(p, "is_path_supports_blend_relative", None) for p in st.bl_rna.properties
+             if getattr(p, "subtype", "") in ("FILE_PATH", "DIR_PATH")}
+    _result(properties=props, operators=ops, paths=paths, version=list(bpy.app.version))

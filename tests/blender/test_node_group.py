@@ -277,3 +277,23 @@ def test_visibility_sets_turbidity_and_presets_round_trip(python, tmp_path):
     assert [f.lower() for f in r["files"]] == ["my_shot.py"] and str(tmp_path) in r["folder"]
     assert r["after_preset"] == pytest.approx(17.0, rel=1e-3), "the saved preset loads back"
     assert not r["animatable"], "visibility is T seen another way, not a second animatable value"
+
+
+STATE = ("turbidity_sigma", "inlier_fraction", "sun_source", "estimated", "diagnostics_path", "status",
+         "visibility_km")
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_every_property_and_operator_explains_itself(python):
+    r = run_check(python, "descriptions")
+    assert len(r["properties"]) >= 40 and len(r["operators"]) >= 7
+    missing = [k for k, v in r["properties"].items() if not v["description"].strip()]
+    assert missing == [], f"properties without a tooltip: {missing}"
+    for op, info in r["operators"].items():
+        assert info["description"].strip(), f"kasumi.{op} has no tooltip"
+        assert all(d.strip() for d in info["properties"].values()), f"kasumi.{op}: a property without a tooltip"
+    animated_state = [k for k in STATE if r["properties"][k]["animatable"]]
+    assert animated_state == [], f"state must not be animatable: {animated_state}"
+    assert len(r["paths"]) >= 5
+    if tuple(r["version"]) >= (4, 5, 0):  # 4.2 has no such flag
+        assert all(r["paths"].values()), f"paths without PATH_SUPPORTS_BLEND_RELATIVE: {r['paths']}"
