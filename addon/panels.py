@@ -2,11 +2,13 @@
 Kasumi sidebar panels
 =====================
 
-The same three panels in the 3D Viewport sidebar (N panel, tab "Kasumi") and
-in the Compositor's sidebar: Sky Photo (photo, fisheye geometry, sun),
-Atmosphere (turbidity, estimate, observer, camera sensitivity) and Compositing
-(background photo, airlight, set-up). The draw code lives in plain functions
-shared by both spaces.
+The same panels in the 3D Viewport sidebar (N panel, tab "Kasumi") and in the
+Compositor's sidebar: a main "Kasumi" panel (what happened last) with
+sub-panels (``bl_parent_id``) in the order of the work (:data:`SUB_PANELS`):
+Sky Photo (photo, fisheye geometry), Sun, Atmosphere (T, visibility, estimate,
+observer, camera sensitivity; Estimation Settings closed) and Aerial
+Perspective (background photo, airlight, Set Up / Remove). The draw code lives
+in plain functions shared by both spaces.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import bpy
 
 from .operators import VISIBILITY_PRESET_DIR
 
-__all__ = ["CLASSES", "draw_sky", "draw_atmosphere", "draw_compositing"]
+__all__ = ["CLASSES", "SUB_PANELS", "draw_main", "draw_sky", "draw_sun", "draw_atmosphere", "draw_estimation",
+           "draw_compositing"]
 
 
 def draw_sky(layout, context) -> None:
@@ -38,6 +41,12 @@ def draw_sky(layout, context) -> None:
     col = layout.column(align=True)
     col.prop(st, "north_offset_deg")
     col.prop(st, "mirror")
+
+
+def draw_sun(layout, context) -> None:
+    st = context.scene.kasumi
+    layout.use_property_split = True
+    layout.use_property_decorate = False
     layout.prop(st, "sun_mode")
     col = layout.column(align=True)
     if st.sun_mode == "MANUAL":
@@ -81,10 +90,6 @@ def draw_atmosphere(layout, context) -> None:
         col.label(text=f"T = {st.turbidity:.3f} ± {st.turbidity_sigma:.3f}")
         col.label(text=f"Inliers: {100.0 * st.inlier_fraction:.0f}%   Sun: {st.sun_source or '?'}")
     col = layout.column(align=True)
-    col.prop(st, "samples")
-    col.prop(st, "seed")
-    col.prop(st, "write_diagnostics")
-    col = layout.column(align=True)
     col.prop(st, "height_from_camera")
     sub = col.column(align=True)
     sub.enabled = not st.height_from_camera
@@ -95,8 +100,25 @@ def draw_atmosphere(layout, context) -> None:
         col.label(text=f"h0 = {observer_height(scene):.1f} m (camera)")
     layout.prop(st, "camera")
     layout.prop(st, "camera_file")
+
+
+def draw_estimation(layout, context) -> None:
+    st = context.scene.kasumi
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    col = layout.column(align=True)
+    col.prop(st, "samples")
+    col.prop(st, "seed")
+    col.prop(st, "write_diagnostics")
+
+
+def draw_main(layout, context) -> None:
+    """The parent panel: what Kasumi did last (or the next step)."""
+    st = context.scene.kasumi
     if st.status:
-        layout.label(text=st.status, icon="INFO")
+        layout.prop(st, "status", text="", icon="INFO", emboss=False)
+    else:
+        layout.label(text="1 Sky photo and sun · 2 Estimate T · 3 Set up aerial perspective")
 
 
 def draw_compositing(layout, context) -> None:
@@ -169,32 +191,32 @@ class _Compositor(_Base):
         return super().poll(context) and getattr(space, "tree_type", "") == "CompositorNodeTree"
 
 
-def _panels(base, suffix, label_prefix=""):
-    class Sky(base, bpy.types.Panel):
-        bl_label = "Sky Photo"
-        bl_idname = f"KASUMI_PT_sky_{suffix}"
+SUB_PANELS = (
+    # (name, label, draw function, parent (None: the main panel), closed by default), in the order of the work
+    ("sky", "Sky Photo", draw_sky, None, False),
+    ("sun", "Sun", draw_sun, None, False),
+    ("atmosphere", "Atmosphere", draw_atmosphere, None, False),
+    ("estimation", "Estimation Settings", draw_estimation, "atmosphere", True),
+    ("compositing", "Aerial Perspective", draw_compositing, None, False),
+)
+"""The sidebar's sub-panels (``bl_parent_id``) under the main "Kasumi" panel."""
 
-        def draw(self, context):
-            draw_sky(self.layout, context)
 
-    class Atmosphere(base, bpy.types.Panel):
-        bl_label = "Atmosphere"
-        bl_idname = f"KASUMI_PT_atmosphere_{suffix}"
+def _panel(base, idname, label, draw_fn, parent, closed):
+    cls = type(idname, (base, bpy.types.Panel), {
+        "bl_label": label, "bl_idname": idname, "bl_options": {"DEFAULT_CLOSED"} if closed else set(),
+        "draw": lambda self, context: draw_fn(self.layout, context), "__doc__": f"Kasumi: {label}"})
+    if parent is not None:
+        cls.bl_parent_id = parent
+    return cls
 
-        def draw(self, context):
-            draw_atmosphere(self.layout, context)
 
-    class Compositing(base, bpy.types.Panel):
-        bl_label = "Aerial Perspective"
-        bl_idname = f"KASUMI_PT_compositing_{suffix}"
-
-        def draw(self, context):
-            draw_compositing(self.layout, context)
-
-    for cls in (Sky, Atmosphere, Compositing):
-        cls.__name__ = cls.bl_idname
-        cls.__qualname__ = cls.bl_idname
-    return (Sky, Atmosphere, Compositing)
+def _panels(base, suffix):
+    main = _panel(base, f"KASUMI_PT_main_{suffix}", "Kasumi", draw_main, None, False)
+    subs = [_panel(base, f"KASUMI_PT_{key}_{suffix}", label, fn,
+                   f"KASUMI_PT_{parent}_{suffix}" if parent else main.bl_idname, closed)
+            for key, label, fn, parent, closed in SUB_PANELS]
+    return (main, *subs)  # parents before children
 
 
 CLASSES = (KASUMI_MT_visibility_presets,) + _panels(_View3D, "view3d") + _panels(_Compositor, "compositor")

@@ -197,8 +197,11 @@ def check_panels(args):
                 ctx = FakeContext(sc)
                 assert cls.poll(ctx), cls.bl_idname
                 cls.draw(type("P", (), {"layout": RecordingLayout(log)})(), ctx)
-                assert any(k == "prop" for k, _ in log), cls.bl_idname
-    _result(panels=[c.bl_idname for c in panels], spaces=sorted({c.bl_space_type for c in panels}),
+                assert any(k in ("prop", "label") for k, _ in log), cls.bl_idname
+    _result(panels=[c.bl_idname for c in panels], parents={c.bl_idname: getattr(c, "bl_parent_id", "") for c in panels},
+            closed=[c.bl_idname for c in panels if "DEFAULT_CLOSED" in getattr(c, "bl_options", set())],
+            registered=[c.bl_idname for c in panels if hasattr(bpy.types, c.bl_idname)],
+            spaces=sorted({c.bl_space_type for c in panels}),
             categories=sorted({c.bl_category for c in panels}), variants=len(variants))
 
 

@@ -35,7 +35,16 @@ def test_every_panel_draws(python):
     r = run_check(python, "panels")
     assert r["spaces"] == ["NODE_EDITOR", "VIEW_3D"]
     assert r["categories"] == ["Kasumi"]
-    assert len(r["panels"]) == 6
+    assert len(r["panels"]) == 12 and r["registered"] == r["panels"]
+    for space in ("view3d", "compositor"):
+        order = [p for p in r["panels"] if p.endswith(space)]
+        assert order == [f"KASUMI_PT_{k}_{space}" for k in ("main", "sky", "sun", "atmosphere", "estimation",
+                                                            "compositing")], "the order of the work"
+        assert r["parents"][f"KASUMI_PT_main_{space}"] == ""
+        assert r["parents"][f"KASUMI_PT_estimation_{space}"] == f"KASUMI_PT_atmosphere_{space}"
+        assert all(r["parents"][f"KASUMI_PT_{k}_{space}"] == f"KASUMI_PT_main_{space}"
+                   for k in ("sky", "sun", "atmosphere", "compositing"))
+        assert f"KASUMI_PT_estimation_{space}" in r["closed"]
     assert r["variants"] == 12
 
 
