@@ -137,8 +137,6 @@ def _interface(g) -> None:
             item.min_value = s.lo
         if s.hi is not None:
             item.max_value = s.hi
-        if s.name in ("Ray Factor", "View Zenith", "Reference Zenith", "Metres per Unit"):
-            item.hide_value = False
 
 
 class _Builder:

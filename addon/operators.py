@@ -291,12 +291,17 @@ class KASUMI_OT_visibility_class(bpy.types.Operator):
         if cls is None:
             self.report({"ERROR"}, f"no visibility class {self.name!r}")
             return {"CANCELLED"}
-        st = context.scene.kasumi
-        before = st.status
-        st.visibility_km = cls[3]
-        if st.status != before:  # out of reach at this h0: the setter said why and left T alone
-            self.report({"ERROR"}, st.status)
+        from ..core.errors import KasumiError  # noqa: PLC0415
+        from ..core.scattering.coefficients import turbidity_for_visibility  # noqa: PLC0415
+        from .compat import observer_height  # noqa: PLC0415
+
+        try:  # out of reach at this h0: say why and leave T alone
+            turbidity_for_visibility(cls[3], observer_height(context.scene))
+        except KasumiError as exc:
+            self.report({"ERROR"}, _one_line(exc))
             return {"CANCELLED"}
+        st = context.scene.kasumi
+        st.visibility_km = cls[3]
         self.report({"INFO"}, f"{cls[0]}: {cls[3]:g} km, T = {st.turbidity:.3f}")
         return {"FINISHED"}
 

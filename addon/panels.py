@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import bpy
 
+from . import compat, wiring
 from .operators import VISIBILITY_PRESET_DIR
 
 __all__ = ["CLASSES", "SUB_PANELS", "draw_main", "draw_sky", "draw_sun", "draw_atmosphere", "draw_estimation",
@@ -68,8 +69,6 @@ def draw_atmosphere(layout, context) -> None:
     st = scene.kasumi
     layout.use_property_split = True
     layout.use_property_decorate = False
-    from . import wiring  # noqa: PLC0415
-
     owner, prop = wiring.turbidity_owner(scene)
     layout.prop(owner, prop, text="Turbidity")
     if owner is not st:
@@ -78,9 +77,7 @@ def draw_atmosphere(layout, context) -> None:
     row.prop(st, "visibility_km")
     row.menu("KASUMI_MT_visibility_presets", text="", icon="PRESET")
     row.operator("kasumi.visibility_preset_add", text="", icon="ADD")
-    from .compat import observer_height  # noqa: PLC0415
-
-    layout.label(text=f"Visibility at h0 = {observer_height(scene):.0f} m (550 nm)")
+    layout.label(text=f"Visibility at h0 = {compat.observer_height(scene):.0f} m (550 nm)")
     row = layout.row(align=True)
     row.operator("kasumi.estimate_turbidity", icon="WORLD")
     row.operator("kasumi.show_diagnostics", text="", icon="IMAGE_DATA")
@@ -95,9 +92,7 @@ def draw_atmosphere(layout, context) -> None:
     sub.enabled = not st.height_from_camera
     sub.prop(st, "height_m")
     if st.height_from_camera:
-        from .compat import observer_height  # noqa: PLC0415
-
-        col.label(text=f"h0 = {observer_height(scene):.1f} m (camera)")
+        col.label(text=f"h0 = {compat.observer_height(scene):.1f} m (camera)")
     layout.prop(st, "camera")
     layout.prop(st, "camera_file")
 
@@ -122,8 +117,6 @@ def draw_main(layout, context) -> None:
 
 
 def draw_compositing(layout, context) -> None:
-    from . import wiring  # noqa: PLC0415
-
     scene = context.scene
     st = scene.kasumi
     layout.use_property_split = True

@@ -206,7 +206,7 @@ def override_turbidity(scene, T: float) -> None:
     tree = owner.id_data
     path = owner.path_from_id(prop)
     ad = tree.animation_data
-    for fc in compat.fcurves_of(tree) + (list(ad.drivers) if ad is not None and owner is not scene.kasumi else []):
+    for fc in compat.fcurves_of(tree) + (list(ad.drivers) if ad is not None else []):
         if fc.data_path == path:
             fc.mute = True
     setattr(owner, prop, float(T))

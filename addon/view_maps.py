@@ -139,22 +139,22 @@ def read_photo(path: str):
     return hit[1], hit[2]
 
 
-def _reference(scene, view):
-    """(ref (H, W, 3), theta_b (H, W)) of the airlight source, or None for a constant colour."""
+def _reference(scene, view, plate):
+    """(ref (H, W, 3), theta_b (H, W)) of the airlight source, or None for a constant colour.
+
+    ``plate``: :func:`_plate`'s fitted background (read and resized once for both uses).
+    """
     import numpy as np  # noqa: PLC0415
 
     from ..core.compositing.airlight import airlight_reference  # noqa: PLC0415
-    from ..core.compositing.pipeline import fit_background  # noqa: PLC0415
 
     st = scene.kasumi
     if st.airlight_from == "color":
         return None
     if st.airlight_from == "background":
-        bg = abspath(st.background_path)
-        if not bg or not os.path.isfile(bg):
+        if plate is None:
             raise KasumiInputError("airlight from the background photo, but none is set; choose one or use a colour")
-        rgb, un = fit_background(*read_photo(bg), view.width, view.height, [])
-        kw = {"background": rgb, "background_unusable": un}
+        kw = {"background": plate[0], "background_unusable": plate[1]}
     else:
         sky = abspath(st.sky_path)
         if not sky or not os.path.isfile(sky):
@@ -194,8 +194,7 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     """Make the scene's View, Sky Reference and (if needed) Plate images current.
 
     ``camera``: the evaluated camera object (frame handlers pass it); returns
-    ``{"View": image, "Sky Reference": image or None, "Plate": image or None,
-    "changed": bool}``. Raises KasumiInputError before touching anything when a
+    ``{"View": image, "Sky Reference": image or None, "Plate": image or None}``. Raises KasumiInputError before touching anything when a
     photo cannot be used.
     """
     import numpy as np  # noqa: PLC0415
@@ -206,7 +205,7 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     key = maps_key(scene, camera)
     view_img = bpy.data.images.get(names["View"])
     out = {"View": view_img, "Sky Reference": bpy.data.images.get(names["Sky Reference"]),
-           "Plate": bpy.data.images.get(names["Plate"]), "changed": False}
+           "Plate": bpy.data.images.get(names["Plate"])}
     if not force and view_img is not None and view_img.get("kasumi_key") == key and view_img.has_data:
         return out
     from ..core.compositing.airlight import _directions  # noqa: PLC0415
@@ -214,28 +213,25 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
 
     view = camera_view(scene, camera)
     plate = _plate(scene, view)
-    ref = _reference(scene, view)
+    ref = _reference(scene, view, plate)
     zen = np.minimum(_directions(view)[0], np.float32(HORIZON_CLAMP))
     theta_b = np.minimum(ref[1], HORIZON_CLAMP).astype(np.float32) if ref is not None else zen
     out["View"] = _upload(names["View"], [ray_length_factor(view), zen, theta_b], "Non-Color", key)
-    # Blender takes a generated float image as scene-linear whatever its tag: the colours go in converted
-    # from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the identity before)
-    # (tagged Non-Color: the values are final, and Blender 5.x then skips a per-run colour conversion
-    # that cost 0.2 s per 1080p image)
+    # Blender takes a generated float image as scene-linear whatever its tag, so the colours go in
+    # converted from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the
+    # identity before) and tagged Non-Color: the values are final, and Blender 5.x then skips a per-run
+    # colour conversion that cost 0.2 s per 1080p image
     m = np.asarray(compat.working_space_matrix(), dtype=np.float32)
-    space = "Non-Color"
-    if ref is not None:
-        rgb = ref[0] @ m.T
-        out["Sky Reference"] = _upload(names["Sky Reference"], [rgb[..., c] for c in range(3)], space, key)
-    if plate is not None:
-        rgb = plate[..., :3] @ m.T
-        out["Plate"] = _upload(names["Plate"], [rgb[..., c] for c in range(3)], space, key)
-    out["changed"] = True
+    for name, src in (("Sky Reference", ref), ("Plate", plate)):
+        if src is not None:
+            rgb = src[0][..., :3] @ m.T
+            out[name] = _upload(names[name], [rgb[..., c] for c in range(3)], "Non-Color", key)
     return out
 
 
 def _plate(scene, view):
-    """The background photo decoded and resized to the render exactly as ``kasumi composite`` does (None: no photo).
+    """(rgb, unusable) of the background photo decoded and resized to the render exactly as ``kasumi
+    composite`` does (None: no photo).
 
     Always the core's decode (sRGB curve, 16-bit, EXR, RAW...) rather than
     Blender's, so the group's result matches ``kasumi composite``.
@@ -248,4 +244,4 @@ def _plate(scene, view):
     if not os.path.isfile(bg):
         raise KasumiInputError(f"{bg}: background photo not found")
     rgb, un = read_photo(bg)
-    return fit_background(rgb, un, view.width, view.height, [])[0]
+    return fit_background(rgb, un, view.width, view.height, [])
