@@ -4,11 +4,12 @@ Kasumi for Blender
 
 The Blender side of Kasumi: the ``scene.kasumi`` settings, the operators
 (Estimate Turbidity, Set Up / Remove Aerial Perspective, Use Standard View,
-Show Diagnostics), the sidebar panels, the handlers that keep the per-camera
-maps current and the "Kasumi Aerial Perspective" compositor node group.
+Show Diagnostics; Match the Lighting in :mod:`addon.lighting`), the sidebar
+panels, the handlers that keep the per-camera maps current and the "Kasumi
+Aerial Perspective" compositor node group.
 
 Imports point one way, down to :mod:`addon.compat` (which imports nothing of
-Kasumi): ``__init__`` -> ``panels``/``operators``/``handlers`` ->
+Kasumi): ``__init__`` -> ``panels``/``operators``/``lighting``/``handlers`` ->
 ``pipeline`` -> ``properties`` / ``upgrade`` -> ``wiring`` -> ``view_maps``,
 ``node_group`` -> ``compat``. The headless core is imported relatively
 (``from ..core import ...``) and only inside operators, so neither
@@ -23,11 +24,12 @@ from __future__ import annotations
 
 import bpy
 
-from . import handlers, operators, panels, properties
+from . import handlers, lighting, operators, panels, preferences, properties, sequence
 
 __all__ = ["register", "unregister"]
 
-_CLASSES = properties.CLASSES + operators.CLASSES + panels.CLASSES
+_CLASSES = (properties.CLASSES + preferences.CLASSES + operators.CLASSES + lighting.CLASSES + sequence.CLASSES
+            + panels.CLASSES)
 
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(_CLASSES)
 

@@ -25,6 +25,26 @@ values would share a name). stdout carries only one JSON line
 per frame and T (``frame``, ``turbidity``, ``seconds``, ``output``, ...);
 Blender's own render log goes to stderr.
 
+A sky sequence (``--sky FOLDER`` or ``--sky 'sky_####.jpg'``, a time-lapse
+of an all-sky camera) is estimated photo by photo, smoothed and keyed per
+frame exactly as the sidebar's *Estimate Sky Sequence* does
+(:mod:`addon.sequence`, the options of ``kasumi estimate-sequence``:
+``--map-by``, ``--start-frame``, ``--start-time``, ``--utc-offset``,
+``--smoothing``, ``--outlier-sigma``; the frame rate is the scene's). Every
+rendered frame must lie within the sequence's frames (else exit 2 before any
+photo is estimated), and its JSON line adds ``turbidity_sigma`` (smoothed),
+``sky_status`` (ok | outlier | refused, or ``between`` two photos' frames),
+``sky_file``, ``turbidity_raw``, ``turbidity_raw_sigma``, ``bridged`` and
+``sky_reason``.
+
+``--sky-from world`` estimates T from the .blend's world HDRI (its Mapping
+rotation as north), ``--sky-from background`` from the sky in ``--background``
+seen through the scene camera, as the sidebar's *Sky From* does.
+``--match-lighting`` runs the sidebar's *Match the Lighting* once after the
+estimate (a Sun lamp and a Preetham sky, or the HDRI world kept), before the
+first render; every JSON line then adds ``lighting`` (its one-line summary)
+and ``lighting_changes``.
+
 Options and checks
 ------------------
 The sky-photo and compositing options are the ``kasumi`` CLI's, built from
@@ -145,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="kasumi batch", description="Estimate T, composite with aerial perspective, render frames.")
     g = p.add_argument_group("files and frames")
     g.add_argument("--blend", help="the .blend to render (required with the pip bpy module)")
-    g.add_argument("--sky", help="fisheye sky photo (for estimating T or --airlight-from sky)")
+    g.add_argument("--sky", help="fisheye sky photo (for estimating T or --airlight-from sky), or a sky sequence: a "
+                                 "folder or a pattern such as 'sky_####.jpg' (T keyed per frame, smoothed)")
     g.add_argument("--background", required=True, help="background photo the render is composited over")
     g.add_argument("--output", required=True, help="output image (.png, .exr or .jpg); '#' -> frame number; "
                                                    "missing folders are created, an input is never overwritten")
@@ -228,7 +249,9 @@ def _check_options(a) -> dict:
     Bad = _core("errors").KasumiInputError
     est = _core("estimation")
     opts = est.EstimateOptions.from_namespace(a)
-    opts.check()
+    a.sequence = _check_sequence(a, opts)  # --sky FOLDER or PATTERN: T per frame (checks the options itself)
+    if not a.sequence:
+        opts.check()
     overrides = {k: getattr(opts, k) for k, v in vars(a).items() if v is not None and hasattr(opts, k)}
     if a.airlight_from is None:
         a.airlight_from = "color" if a.airlight_color is not None else "background"
@@ -238,8 +261,10 @@ def _check_options(a) -> dict:
         raise Bad("--airlight-from color needs --airlight-color R G B")
     if a.airlight_from == "sky" and not a.sky:
         raise Bad("--airlight-from sky needs --sky SKY (the fisheye sky photo)")
-    if a.turbidity is None and not a.sky:
-        raise Bad("give --sky SKY (to estimate T) or --turbidity T")
+    if a.turbidity is None and not a.sky and a.sky_from in (None, "photo"):
+        raise Bad("give --sky SKY (to estimate T), --sky-from world or background, or --turbidity T")
+    if a.sky_from in ("world", "background") and (a.turbidity or a.sequence):
+        raise Bad(f"--sky-from {a.sky_from} estimates T once: it excludes --turbidity and a sky sequence")
     if (a.center is None) != (a.radius is None):
         raise Bad("--center and --radius go together")
     if a.turbidity and len(a.turbidity) > 1:
@@ -259,10 +284,38 @@ def _check_options(a) -> dict:
     if ext not in OUTPUT_TYPES:
         raise Bad(f"--output {a.output}: unsupported type {ext or '(none)'!r}; use .exr, .png or .jpg")
     for path, what in ((a.blend, "no such .blend"), (a.background, "background photo not found"),
-                       (a.sky, "sky photo not found")):
+                       (None if a.sequence else a.sky, "sky photo not found")):
         if path and not os.path.isfile(path):
             raise Bad(f"{path}: {what}")
     return overrides
+
+
+SEQUENCE_KEYS = ("map_by", "start_frame", "start_time", "utc_offset_h", "smoothing", "outlier_sigma")
+"""The schema's sky-sequence options the batch script takes (the frame rate is the scene's)."""
+
+
+def _sequence_options(a) -> dict:
+    """``SequenceOptions`` fields as given (offset and start time as given or None, like the CLI's)."""
+    seq = {k: getattr(a, k) for k in SEQUENCE_KEYS if getattr(a, k, None) is not None}
+    return {**seq, "utc_offset_h": a.utc_offset_h, "start_time": a.start_time}
+
+
+def _check_sequence(a, opts) -> bool:
+    """True when ``--sky`` is a sky sequence (a folder or a '#' pattern), checked as ``kasumi estimate-sequence``
+    checks it: its photos, their times and every option, before Blender opens the .blend."""
+    Bad = _core("errors").KasumiInputError
+    seq = _core("sequence")
+    if not a.sky or not seq.is_sequence(a.sky):
+        given = [_core().option(k).flag for k in SEQUENCE_KEYS if getattr(a, k, None) is not None]
+        if given:
+            raise Bad(f"{given[0]} is for a sky sequence: give --sky FOLDER or --sky 'sky_####.jpg'")
+        return False
+    if a.turbidity:
+        raise Bad("--turbidity and a sky sequence exclude each other: the sequence keys T per frame")
+    if a.airlight_from == "sky":
+        raise Bad("--airlight-from sky takes one sky photo, not a sequence; use background or color")
+    seq.plan_sequence(a.sky, opts, seq.SequenceOptions(**_sequence_options(a)))  # the scene's fps comes later
+    return True
 
 
 def _output_paths(template: str, frames, turbidities) -> list:
@@ -518,13 +571,16 @@ def _apply(st, a, props) -> None:
     elif a.sun_zenith_deg is not None:
         st.sun_mode = "MANUAL"
     elif a.latitude is not None:
-        when = O.parse_iso_time(a.time)  # the one parser of every interface
         st.sun_mode = "GEO"
-        st.date, st.time = when.date().isoformat(), when.time().isoformat()
-        st.utc_offset_h = when.utcoffset().total_seconds() / 3600.0
+        if a.time is not None:  # (a sky sequence: each photo's own time)
+            when = O.parse_iso_time(a.time)  # the one parser of every interface
+            st.date, st.time = when.date().isoformat(), when.time().isoformat()
+            st.utc_offset_h = when.utcoffset().total_seconds() / 3600.0
     else:
         st.sun_mode = "IMAGE"
-    if a.sky:
+    if a.sky and a.sequence:
+        st.sequence_path = os.path.abspath(a.sky)
+    elif a.sky:
         st.sky_path = os.path.abspath(a.sky)
     st.background_path = os.path.abspath(a.background)
 
@@ -591,6 +647,8 @@ def _prepare(a, interrupts, overrides):
     frames = parse_frames(a.frames, scene.frame_current)
     outs = _output_paths(out_abs, frames, list(a.turbidity or []))
     inputs = [a.background, a.sky, a.blend, a.camera_csv, bpy.data.filepath or None]
+    if a.sequence:  # every photo of the sequence is an input
+        inputs += [p.path for p in _core("sequence").expand_sequence(a.sky)]
     _check_outputs([o for _, _, o in outs], inputs, errors.KasumiInputError)
     interrupts.temp += [pipeline.partial_path(o) for _, _, o in outs]
     cache = _private_cache(a, out_abs, errors.KasumiInputError)
@@ -608,11 +666,31 @@ def _prepare(a, interrupts, overrides):
     return {"scene": scene, "pipeline": pipeline, "outs": outs, "cache": cache, "overrides": overrides}
 
 
+def _estimate_sequence(state, a, interrupts):
+    """Estimate the sky sequence and key T per frame (addon/sequence.py); returns frame -> the JSON line's fields.
+
+    A Ctrl-C stops it before the next photo (``interrupts.check`` raises from the core's cancel hook)."""
+    seq = importlib.import_module(state["pipeline"].__name__.rsplit(".", 1)[0] + ".sequence")
+    frames = sorted({f for f, _, _ in state["outs"]})
+    return seq.estimate_for_batch(state["scene"], os.path.abspath(a.sky), state["overrides"], _sequence_options(a),
+                                  frames, cancel=lambda: interrupts.check() or False)
+
+
 def _estimate(state) -> dict:
     t0 = time.perf_counter()
     res = state["pipeline"].estimate(state["scene"], overrides=state["overrides"])
     return {"turbidity_sigma": res.get("turbidity_sigma"), "inlier_fraction": res.get("inlier_fraction"),
             "sun_source": res.get("sun_source"), "estimate_seconds": time.perf_counter() - t0}
+
+
+def _match_lighting(state, estimate):
+    """Match the Lighting (addon/lighting.py) once, before the first render; its summary joins every JSON line."""
+    lighting = importlib.import_module(state["pipeline"].__name__.rsplit(".", 1)[0] + ".lighting")
+    res = lighting.match_lighting(state["scene"])
+    extra = {"lighting": res["summary"], "lighting_changes": res["changes"]}
+    if callable(estimate):
+        return lambda f: {**estimate(f), **extra}
+    return {**(estimate or {}), **extra}
 
 
 def _render_all(state, a, emit, interrupts, estimate) -> None:
@@ -641,7 +719,7 @@ def _render_all(state, a, emit, interrupts, estimate) -> None:
                 "airlight_from": scene.kasumi.airlight_from, "height_m": pipeline.compat.observer_height(scene),
                 "blender": ".".join(map(str, bpy.app.version))}
         if estimate:
-            line.update(estimate)
+            line.update(estimate(f) if callable(estimate) else estimate)  # a sequence: this frame's own
         emit(line)
         t0 = time.perf_counter()
 
@@ -659,8 +737,11 @@ def run(a, emit, interrupts=None) -> int:
     try:
         state = _prepare(a, interrupts, overrides)
         turbidities = list(a.turbidity or [])
-        estimate = None if turbidities else _estimate(state)
+        estimate = None if turbidities else _estimate_sequence(state, a, interrupts) if a.sequence else \
+            _estimate(state)
         interrupts.check()
+        if a.match_lighting:
+            estimate = _match_lighting(state, estimate)
         _render_all(state, a, emit, interrupts, estimate)
         if a.cache:
             _publish_cache(state["cache"], a.cache)

@@ -35,7 +35,13 @@ __all__ = [
     "fcurves_of",
     "observer_height",
     "camera_source",
+    "ADDON_ID",
+    "preferences",
+    "background_photo",
 ]
+
+ADDON_ID: str = __package__.rpartition(".")[0] or __package__
+"""The extension's module name (``bl_ext.<repository>.kasumi``): the AddonPreferences' bl_idname."""
 
 IS50: bool = bpy.app.version >= (5, 0, 0)
 """Blender 5.x compositor API (compositing_node_group, Group Output, ShaderNodeMath)."""
@@ -156,11 +162,44 @@ def observer_height(scene) -> float:
     return float(st.height_m)
 
 
+def preferences():
+    """The add-on's preferences (cache folder, default camera), or None when it is not enabled as an add-on."""
+    addon = bpy.context.preferences.addons.get(ADDON_ID)
+    return getattr(addon, "preferences", None)
+
+
 def camera_source(settings) -> str:
-    """The camera sensitivity: the ``camera_file`` CSV (absolute) when set, else the ``camera`` name."""
+    """The camera sensitivity: the ``camera_file`` CSV (absolute) when set, else the ``camera`` name.
+
+    A scene whose Camera Sensitivity was never chosen uses the preferences' default camera (when one is set).
+    """
     import os  # noqa: PLC0415
 
     path = (settings.camera_file or "").strip()
     if path:
         return os.path.abspath(bpy.path.abspath(path))
+    prefs = preferences()
+    default = (getattr(prefs, "default_camera", "") or "").strip()
+    if default and "camera" not in settings:  # never chosen in this scene: the stored enum is unset
+        return default
     return settings.camera
+
+
+def background_photo(scene) -> str:
+    """Absolute path of the background photo: the sidebar's, else the scene camera's own background image.
+
+    The camera's first shown background image with an image file (Camera properties > Background Images),
+    so a plate already lined up in the camera view needs no second choice. "" when there is none.
+    """
+    import os  # noqa: PLC0415
+
+    path = (scene.kasumi.background_path or "").strip()
+    if not path:
+        cam = scene.camera
+        data = getattr(cam, "data", None)
+        for bg in getattr(data, "background_images", ()):
+            img = getattr(bg, "image", None)
+            if bg.show_background_image and bg.source == "IMAGE" and img is not None and img.filepath:
+                path = bpy.path.abspath(img.filepath, library=img.library)
+                break
+    return os.path.abspath(bpy.path.abspath(path)) if path else ""

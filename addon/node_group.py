@@ -60,10 +60,10 @@ INPUTS = (
     Socket("Image", _COLOR, (0.0, 0.0, 0.0, 0.0), "The render, premultiplied (Render Layers Image)", "Layer"),
     Socket("Depth", _FLOAT, 1e10, "Planar depth in scene units (Render Layers Depth)", "Layer", 0.0),
     Socket("Airlight", _COLOR, (0.7, 0.75, 0.85, 1.0),
-           "Horizon airlight: the sky reference of the plate, or a constant colour", "Atmosphere"),
+           "Horizon airlight: the sky reference of the plate, or a constant color", "Atmosphere"),
     Socket("Turbidity", _FLOAT, 3.0, "Atmospheric turbidity T (1 pure air, 2 clear, 7 light haze, 20 haze)",
            "Atmosphere", 1.0, 20.0),
-    Socket("Observer Height", _FLOAT, 0.0, "Camera height above sea level h0, metres", "Atmosphere", -500.0, 9000.0),
+    Socket("Observer Height", _FLOAT, 0.0, "Camera height above sea level h0, meters", "Atmosphere", -500.0, 9000.0),
     Socket("Airlight Gradient", _FLOAT, 1.0, "1: Eq. 4's Perez gradation from the reference to each pixel; "
            "0: the airlight as given", "Atmosphere", 0.0, 1.0),
     Socket("Background", _COLOR, (0.0, 0.0, 0.0, 0.0), "The plate the layer is composited over", "Plate"),
@@ -72,14 +72,14 @@ INPUTS = (
            "View", 0.0, math.pi),
     Socket("Reference Zenith", _FLOAT, math.pi / 2 - 0.001, "Zenith angle of the airlight reference, radians",
            "View", 0.0, math.pi),
-    Socket("Metres per Unit", _FLOAT, 1.0, "Scene unit scale (metres per Blender unit)", "View", 0.0),
+    Socket("Metres per Unit", _FLOAT, 1.0, "Scene unit scale (meters per Blender unit)", "View", 0.0),
 )
 """Group inputs in their fixed order: add new ones only at the end."""
 
 OUTPUTS = (
     Socket("Image", _COLOR, None, "The hazed layer over the background", None),
     Socket("Layer", _COLOR, None, "The hazed layer alone, premultiplied", None),
-    Socket("Distance", _FLOAT, None, "Ray distance in metres (edge-filled)", None),
+    Socket("Distance", _FLOAT, None, "Ray distance in meters (edge-filled)", None),
 )
 """Group outputs in their fixed order: add new ones only at the end."""
 

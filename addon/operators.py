@@ -2,11 +2,11 @@
 Kasumi operators
 ================
 
-- :class:`KASUMI_OT_estimate_turbidity`: T from the sky photo. Interactive
-  runs estimate in a worker thread (the core is pure numpy and touches no
-  Blender data) and show progress in the status bar; background runs (batch,
-  tests) estimate synchronously. Failures become an error report and change
-  nothing.
+- :class:`KASUMI_OT_estimate_turbidity`: T from the sky source. Interactive
+  runs estimate in a worker thread (:func:`estimate_job`) and show progress in
+  the status bar (:mod:`addon.jobs`); Esc cancels between the estimator's
+  stages and changes nothing; background runs (batch, tests) estimate synchronously. Failures
+  become an error report and change nothing.
 - :class:`KASUMI_OT_setup_compositor`: wire the "Kasumi Aerial Perspective"
   group between Render Layers and the output (no render); safe to run again.
 - :class:`KASUMI_OT_remove_compositor`: undo Set Up, settings included.
@@ -19,149 +19,81 @@ Kasumi operators
 from __future__ import annotations
 
 import os
-import threading
 
 import bpy
 from bl_operators.presets import AddPresetBase
 
-__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR"]
+from .jobs import Job, ModalJobOperator, one_line, run_in_foreground
+
+__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR", "estimate_job"]
 
 VISIBILITY_PRESET_DIR = "kasumi/visibility"
 """Visibility presets saved by the artist, under Blender's user presets folder."""
 
 
-def _one_line(exc: BaseException) -> str:
-    s = str(exc)
-    return s.splitlines()[0] if s else type(exc).__name__
 
 
-def _status(context, text):
-    ws = getattr(context, "workspace", None)
-    if ws is not None:
-        try:
-            ws.status_text_set(text)
-        except (AttributeError, RuntimeError, TypeError):
-            pass
-
-
-class KASUMI_OT_estimate_turbidity(bpy.types.Operator):
-    """Estimate the atmospheric turbidity from the fisheye sky photo"""
+class KASUMI_OT_estimate_turbidity(ModalJobOperator, bpy.types.Operator):
+    """Estimate the atmospheric turbidity from the sky (Sky From: the sky photo, the world's HDRI or the
+    background photo); Esc cancels and changes nothing"""
 
     bl_idname = "kasumi.estimate_turbidity"
     bl_label = "Estimate Turbidity"
     bl_options = {"REGISTER", "UNDO"}
 
-    _timer = None
-    _thread = None
-    _state = None
+    job_title = "estimating turbidity"
+    cancelled_report = "estimate cancelled; nothing changed"
+    _diag = None
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def execute(self, context):
-        from ..core.errors import KasumiError  # noqa: PLC0415
         from . import pipeline  # noqa: PLC0415
 
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-
-        def progress(fraction, message=""):
-            wm.progress_update(int(100 * min(max(float(fraction), 0.0), 1.0)))
-
-        try:
-            result = pipeline.estimate(context.scene, progress=progress)
-        except KasumiError as exc:
-            self.report({"ERROR"}, _one_line(exc))
-            return {"CANCELLED"}
-        except Exception as exc:  # noqa: BLE001  (a report, never a traceback)
-            self.report({"ERROR"}, f"estimation failed: {_one_line(exc)}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
+        ok, result = run_in_foreground(self, context, lambda progress: pipeline.estimate(context.scene, progress),
+                                       "estimation failed")
+        if not ok:
+            return result
         self.report({"INFO"}, context.scene.kasumi.status or f"T = {result['turbidity']:.3f}")
         return {"FINISHED"}
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
-        from ..core.errors import KasumiError, KasumiInputError  # noqa: PLC0415
-        from . import pipeline  # noqa: PLC0415
-        from .properties import estimate_options_kwargs  # noqa: PLC0415
+        from ..core.errors import KasumiError  # noqa: PLC0415
+        from . import pipeline, sky_sources  # noqa: PLC0415
 
-        scene = context.scene
-        st = scene.kasumi
-        sky = pipeline.abspath(st.sky_path)
-        if not sky or not os.path.isfile(sky):
-            self.report({"ERROR"}, f"{sky or 'no sky photo'}: choose an existing sky photo in the Kasumi panel")
+        self._diag = pipeline.diagnostics_path(context.scene)
+        try:  # every input problem (no photo, a world without HDRI, no camera) is reported before starting
+            sky, kwargs = sky_sources.estimate_inputs(context.scene, self._diag)
+        except KasumiError as exc:
+            self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
-        diag = os.path.join(pipeline.cache_paths(scene)["dir"], "diagnostics.png") if st.write_diagnostics else None
+        return self.start_job(context, estimate_job(sky, kwargs))
+
+    def job_finished(self, context, result):
+        from ..core.errors import KasumiError  # noqa: PLC0415
+        from .pipeline import store_result  # noqa: PLC0415
+
         try:
-            kwargs = estimate_options_kwargs(st, diag)
-        except KasumiError as exc:  # e.g. a malformed date or time in the panel
-            self.report({"ERROR"}, _one_line(exc))
+            store_result(context.scene, result or {}, self._diag)
+        except KasumiError as exc:
+            self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
-        state = {"fraction": 0.0, "message": "starting", "result": None, "error": None}
-
-        def work():
-            try:
-                from ..core.estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
-
-                def progress(fraction, message=""):
-                    state["fraction"], state["message"] = float(fraction), str(message)
-
-                state["result"] = estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
-            except KasumiError as exc:
-                state["error"] = exc
-            except Exception as exc:  # noqa: BLE001  (report, never a traceback)
-                state["error"] = KasumiInputError(f"estimation failed: {_one_line(exc)}")
-
-        self._state = state
-        self._diag = diag
-        self._thread = threading.Thread(target=work, daemon=True)
-        self._thread.start()
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.modal_handler_add(self)
-        _status(context, "Kasumi: estimating turbidity…")
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        st = self._state
-        wm = context.window_manager
-        wm.progress_update(int(100 * min(max(st["fraction"], 0.0), 1.0)))
-        _status(context, f"Kasumi: {st['message']} ({100 * st['fraction']:.0f}%)")
-        if self._thread.is_alive():
-            return {"RUNNING_MODAL"}
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        _status(context, None)
-        if st["error"] is not None:
-            self.report({"ERROR"}, _one_line(st["error"]))
-            return {"CANCELLED"}
-        T = (st["result"] or {}).get("turbidity")
-        if T is None or not (1.0 <= float(T) <= 20.0):  # as pipeline.estimate: store nothing unusable
-            self.report({"ERROR"}, f"the estimator returned no usable turbidity ({T!r})")
-            return {"CANCELLED"}
-        self._store(context.scene, st["result"])
         self.report({"INFO"}, context.scene.kasumi.status)
         return {"FINISHED"}
 
-    def _store(self, scene, result):
-        s = scene.kasumi
-        s.turbidity_sigma = float(result.get("turbidity_sigma") or 0.0)
-        s.inlier_fraction = min(max(float(result.get("inlier_fraction") or 0.0), 0.0), 1.0)
-        s.sun_source = str(result.get("sun_source") or "")
-        s.diagnostics_path = self._diag if self._diag and os.path.isfile(self._diag) else ""
-        s.estimated = True
-        s.status = (f"T = {float(result['turbidity']):.3f} ± {s.turbidity_sigma:.3f}, "
-                    f"{100 * s.inlier_fraction:.0f}% inliers, sun from {s.sun_source}")
-        from .pipeline import store_turbidity  # noqa: PLC0415
 
-        store_turbidity(scene, float(result["turbidity"]))
+def estimate_job(sky: str, kwargs: dict) -> Job:
+    """The core's estimate of ``sky`` with ``EstimateOptions(**kwargs)`` as a :class:`addon.jobs.Job`."""
+    def work(progress, cancelled):
+        from ..core.estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
+
+        return estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+
+    return Job(work)
 
 
 class KASUMI_OT_setup_compositor(bpy.types.Operator):
@@ -183,10 +115,10 @@ class KASUMI_OT_setup_compositor(bpy.types.Operator):
         try:
             res = wiring.setup(context.scene)
         except KasumiError as exc:
-            self.report({"ERROR"}, _one_line(exc))
+            self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
         except (RuntimeError, OSError) as exc:
-            self.report({"ERROR"}, f"set-up failed: {_one_line(exc)}")
+            self.report({"ERROR"}, f"set-up failed: {one_line(exc)}")
             return {"CANCELLED"}
         st = context.scene.kasumi
         changed = "; ".join(res["changes"]) or "no settings changed"
@@ -298,7 +230,7 @@ class KASUMI_OT_visibility_class(bpy.types.Operator):
         try:  # out of reach at this h0: say why and leave T alone
             turbidity_for_visibility(cls[3], observer_height(context.scene))
         except KasumiError as exc:
-            self.report({"ERROR"}, _one_line(exc))
+            self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
         st = context.scene.kasumi
         st.visibility_km = cls[3]

@@ -5,9 +5,10 @@ Kasumi sidebar panels
 The same panels in the 3D Viewport sidebar (N panel, tab "Kasumi") and in the
 Compositor's sidebar: a main "Kasumi" panel (what happened last) with
 sub-panels (``bl_parent_id``) in the order of the work (:data:`SUB_PANELS`):
-Sky Photo (photo, fisheye geometry), Sun, Atmosphere (T, visibility, estimate,
-observer, camera sensitivity; Estimation Settings closed) and Aerial
-Perspective (background photo, airlight, Set Up / Remove). The draw code lives
+Sky (where the sky comes from: a photo and its geometry, the world's HDRI or the background photo), Sun, Atmosphere (T, visibility, estimate,
+observer, camera sensitivity; Estimation Settings closed), Aerial
+Perspective (background photo, airlight, Set Up / Remove) and Lighting (Match
+the Lighting, closed by default). The draw code lives
 in plain functions shared by both spaces.
 """
 
@@ -15,21 +16,33 @@ from __future__ import annotations
 
 import bpy
 
-from . import compat, wiring
+from . import compat, sequence, wiring
 from .operators import VISIBILITY_PRESET_DIR
 
-__all__ = ["CLASSES", "SUB_PANELS", "draw_main", "draw_sky", "draw_sun", "draw_atmosphere", "draw_estimation",
-           "draw_compositing"]
+__all__ = ["CLASSES", "SUB_PANELS", "draw_main", "draw_sky", "draw_world_source", "draw_plate_source", "draw_sun", "draw_atmosphere", "draw_estimation",
+           "draw_compositing", "draw_lighting"]
 
 
 def draw_sky(layout, context) -> None:
     st = context.scene.kasumi
     layout.use_property_split = True
     layout.use_property_decorate = False
+    layout.prop(st, "sky_source")
+    if st.sky_source == "world":
+        draw_world_source(layout, context)
+        return
+    if st.sky_source == "background":
+        draw_plate_source(layout, context)
+        return
     layout.prop(st, "sky_path")
     col = layout.column(align=True)
     col.prop(st, "projection")
-    col.prop(st, "fov_deg")
+    if st.projection == "perspective":
+        col.prop(st, "sensor_width_mm")
+        col.prop(st, "tilt")
+        col.prop(st, "roll")
+    elif st.projection != "equirectangular":
+        col.prop(st, "fov")
     col.prop(st, "decode")
     if st.decode == "GAMMA":
         col.prop(st, "gamma")
@@ -40,8 +53,42 @@ def draw_sky(layout, context) -> None:
         sub.prop(st, "center")
         sub.prop(st, "radius")
     col = layout.column(align=True)
-    col.prop(st, "north_offset_deg")
+    col.prop(st, "north_offset", **({"text": "Heading"} if st.projection == "perspective" else {}))
     col.prop(st, "mirror")
+    sequence.draw(layout, context)  # the sky sequence (time-lapse) of the same camera
+
+
+def draw_world_source(layout, context) -> None:
+    """What Estimate reads from the world: its HDRI and the north offset of its Mapping node."""
+    from ..core.errors import KasumiError  # noqa: PLC0415
+    from . import sky_sources  # noqa: PLC0415
+
+    found = sky_sources.world_environment(context.scene.world)
+    box = layout.box()
+    if found is None:
+        box.label(text="The world has no Environment Texture", icon="ERROR")
+        return
+    env, mapping = found
+    box.label(text=f"HDRI: {env.image.name if env.image else 'no image'}", icon="WORLD")
+    try:
+        north = sky_sources.mapping_north(mapping)  # what Estimate will use
+        box.label(text=f"North offset from Mapping: {north:.1f}°")
+    except KasumiError as exc:
+        box.label(text=str(exc).split(";")[0], icon="ERROR")
+
+
+def draw_plate_source(layout, context) -> None:
+    """The background photo and the camera that Estimate reads it with."""
+    scene = context.scene
+    path = compat.background_photo(scene)
+    box = layout.box()
+    box.label(text=f"Photo: {bpy.path.basename(path) if path else 'none (Aerial Perspective panel)'}",
+              icon="IMAGE_DATA")
+    cam = scene.camera
+    if cam is None or cam.type != "CAMERA":
+        box.label(text="No scene camera", icon="ERROR")
+        return
+    box.label(text=f"Camera {cam.name}: {cam.data.lens:.1f} mm, pose from its rotation", icon="CAMERA_DATA")
 
 
 def draw_sun(layout, context) -> None:
@@ -51,14 +98,14 @@ def draw_sun(layout, context) -> None:
     layout.prop(st, "sun_mode")
     col = layout.column(align=True)
     if st.sun_mode == "MANUAL":
-        col.prop(st, "sun_zenith_deg")
-        col.prop(st, "sun_azimuth_deg")
+        col.prop(st, "sun_zenith")
+        col.prop(st, "sun_azimuth")
     elif st.sun_mode == "PIXEL":
         col.prop(st, "sun_pixel")
     elif st.sun_mode == "GEO":
         col.prop(st, "latitude")
         col.prop(st, "longitude")
-        col.prop(st, "site_elevation_m")
+        col.prop(st, "site_elevation")
         col.prop(st, "date")
         col.prop(st, "time")
         col.prop(st, "utc_offset_h")
@@ -78,6 +125,9 @@ def draw_atmosphere(layout, context) -> None:
     row.menu("KASUMI_MT_visibility_presets", text="", icon="PRESET")
     row.operator("kasumi.visibility_preset_add", text="", icon="ADD")
     layout.label(text=f"Visibility at h0 = {compat.observer_height(scene):.0f} m (550 nm)")
+    g = wiring.gamma_preview(scene, 1000.0)
+    if g is not None:  # what T does to an object 1 km away: the share of its light that arrives
+        layout.label(text=f"Γ at 1 km: R {g[0]:.3f}  G {g[1]:.3f}  B {g[2]:.3f}")
     row = layout.row(align=True)
     row.operator("kasumi.estimate_turbidity", icon="WORLD")
     row.operator("kasumi.show_diagnostics", text="", icon="IMAGE_DATA")
@@ -90,10 +140,12 @@ def draw_atmosphere(layout, context) -> None:
     col.prop(st, "height_from_camera")
     sub = col.column(align=True)
     sub.enabled = not st.height_from_camera
-    sub.prop(st, "height_m")
+    sub.prop(st, "height")
     if st.height_from_camera:
         col.label(text=f"h0 = {compat.observer_height(scene):.1f} m (camera)")
     layout.prop(st, "camera")
+    if not (st.camera_file or "").strip() and compat.camera_source(st) != st.camera:
+        layout.label(text=f"Preferences default: {compat.camera_source(st)}", icon="PREFERENCES")
     layout.prop(st, "camera_file")
 
 
@@ -122,6 +174,9 @@ def draw_compositing(layout, context) -> None:
     layout.use_property_split = True
     layout.use_property_decorate = False
     layout.prop(st, "background_path")
+    if not (st.background_path or "").strip() and compat.background_photo(scene):
+        layout.label(text=f"From the camera: {bpy.path.basename(compat.background_photo(scene))}",
+                     icon="CAMERA_DATA")
     layout.prop(st, "airlight_from")
     if st.airlight_from == "color":
         layout.prop(st, "airlight_color")
@@ -140,6 +195,21 @@ def draw_compositing(layout, context) -> None:
         box.operator("kasumi.use_standard_view", icon="COLOR")
     if set_up:
         layout.label(text="F12 / Ctrl+F12 render the haze; T and h0 animate", icon="CHECKMARK")
+
+
+def draw_lighting(layout, context) -> None:
+    """Match the Lighting: the button and what it set last."""
+    scene = context.scene
+    st = scene.kasumi
+    layout.operator("kasumi.match_lighting", icon="LIGHT_SUN")
+    if st.lighting_status:
+        layout.label(text=st.lighting_status, icon="CHECKMARK")
+    elif st.estimated or st.sun_mode in ("MANUAL", "GEO"):
+        layout.label(text="A Sun lamp and sky at T with the sky model's sun/sky ratio", icon="INFO")
+    else:
+        layout.label(text="Estimate T first (or set the sun in the Sun panel)", icon="INFO")
+    if getattr(scene, "sun_pos_properties", None) is not None:
+        layout.label(text="Sun Position add-on: its North Offset turns the scene's north", icon="ORIENTATION_GLOBAL")
 
 
 class KASUMI_MT_visibility_presets(bpy.types.Menu):
@@ -186,11 +256,12 @@ class _Compositor(_Base):
 
 SUB_PANELS = (
     # (name, label, draw function, parent (None: the main panel), closed by default), in the order of the work
-    ("sky", "Sky Photo", draw_sky, None, False),
+    ("sky", "Sky", draw_sky, None, False),
     ("sun", "Sun", draw_sun, None, False),
     ("atmosphere", "Atmosphere", draw_atmosphere, None, False),
     ("estimation", "Estimation Settings", draw_estimation, "atmosphere", True),
     ("compositing", "Aerial Perspective", draw_compositing, None, False),
+    ("lighting", "Lighting", draw_lighting, None, True),
 )
 """The sidebar's sub-panels (``bl_parent_id``) under the main "Kasumi" panel."""
 

@@ -6,8 +6,10 @@ Each step raises :class:`core.errors.KasumiError` subclasses with a one-line
 message; the operators turn them into reports, :mod:`addon.batch` into exit
 codes.
 
-- :func:`estimate`: run the core's turbidity estimator on ``scene.kasumi``'s
-  sky photo and store T, its uncertainty and the inlier fraction.
+- :func:`estimate`: run the core's turbidity estimator on the scene's sky
+  source (:mod:`addon.sky_sources`: the sky photo, the world's HDRI or the
+  background photo) and store T, its uncertainty and the inlier fraction
+  (:func:`store_result`).
 - :func:`render_frame`: render the current frame through the compositor (the
   Kasumi group in the loop) and write it atomically.
 - :func:`render_passes`, :func:`cached_passes`, :func:`recomposite`: render
@@ -33,7 +35,7 @@ import time
 import bpy
 
 from ..core.errors import KasumiEstimationError, KasumiInputError
-from . import compat, view_maps, wiring
+from . import compat, sky_sources, view_maps, wiring
 from .view_maps import abspath, camera_view, camera_view_dict
 
 __all__ = [
@@ -48,6 +50,8 @@ __all__ = [
     "recomposite",
     "override_turbidity",
     "store_turbidity",
+    "store_result",
+    "diagnostics_path",
     "setup",
     "configure_output",
     "partial_path",
@@ -56,7 +60,8 @@ __all__ = [
 
 
 def _cache_dir(scene) -> str:
-    d = scene.kasumi.cache_dir or "//kasumi_cache/"
+    prefs = compat.preferences()
+    d = scene.kasumi.cache_dir or getattr(prefs, "cache_dir", "") or "//kasumi_cache/"
     if d.startswith("//") and not bpy.data.filepath:
         # unsaved file: "//" has no anchor, use a per-session temp folder
         d = os.path.join(tempfile.gettempdir(), f"kasumi_cache_{os.getpid()}", bpy.path.clean_name(scene.name))
@@ -71,8 +76,13 @@ def cache_paths(scene) -> dict:
     return {"dir": d, "render": os.path.join(d, "passes.exr"), "view": os.path.join(d, "camera_view.json")}
 
 
+def diagnostics_path(scene) -> str | None:
+    """Where an estimate writes its diagnostics image (None: the sidebar turned it off)."""
+    return os.path.join(cache_paths(scene)["dir"], "diagnostics.png") if scene.kasumi.write_diagnostics else None
+
+
 def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
-    """Estimate T from ``scene.kasumi.sky_path``; on success store it in the scene.
+    """Estimate T from the scene's sky source (``scene.kasumi.sky_source``); on success store it in the scene.
 
     ``overrides``: ``EstimateOptions`` fields that replace those made from
     ``scene.kasumi`` (the batch script passes the options exactly as given,
@@ -80,33 +90,33 @@ def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
     Nothing in the scene changes when the core raises.
     """
     from ..core.estimation import EstimateOptions, estimate_turbidity  # noqa: PLC0415
-    from .properties import estimate_options_kwargs  # noqa: PLC0415
 
-    st = scene.kasumi
-    sky = abspath(st.sky_path)
-    if not sky:
-        raise KasumiInputError("no sky photo: choose one in the Kasumi panel (Sky Photo)")
-    if not os.path.isfile(sky):
-        raise KasumiInputError(f"{sky}: sky photo not found")
-    diag = None
-    if st.write_diagnostics:
-        diag = os.path.join(cache_paths(scene)["dir"], "diagnostics.png")
-    kwargs = estimate_options_kwargs(st, diag)
+    diag = diagnostics_path(scene)
+    sky, kwargs = sky_sources.estimate_inputs(scene, diag)
     kwargs.update(overrides or {})
-    opts = EstimateOptions(**kwargs)
-    result = estimate_turbidity(sky, opts, progress=progress)
+    result = estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+    store_result(scene, result, diag)
+    return result
+
+
+def store_result(scene, result: dict, diagnostics: str | None = None) -> None:
+    """Store an estimate's T (where the sidebar's T lives), σ, inliers, sun and status; an unusable T raises
+    :class:`KasumiEstimationError` and stores nothing."""
     T = result.get("turbidity")
     if T is None or not (1.0 <= float(T) <= 20.0):
         raise KasumiEstimationError(f"the estimator returned no usable turbidity ({T!r})")
+    st = scene.kasumi
     st.turbidity_sigma = float(result.get("turbidity_sigma") or 0.0)
     st.inlier_fraction = min(max(float(result.get("inlier_fraction") or 0.0), 0.0), 1.0)
     st.sun_source = str(result.get("sun_source") or "")
-    st.diagnostics_path = diag if diag and os.path.isfile(diag) else ""
+    if result.get("sun_zenith_deg") is not None:  # the sun Match the Lighting aims the lamp along
+        st.estimated_sun_zenith_deg = min(max(float(result["sun_zenith_deg"]), 0.0), 180.0)
+        st.estimated_sun_azimuth_deg = float(result.get("sun_azimuth_deg") or 0.0) % 360.0
+    st.diagnostics_path = diagnostics if diagnostics and os.path.isfile(diagnostics) else ""
     st.estimated = True
     st.status = (f"T = {float(T):.3f} ± {st.turbidity_sigma:.3f}, "
                  f"{100 * st.inlier_fraction:.0f}% inliers, sun from {st.sun_source}")
     store_turbidity(scene, float(T))
-    return result
 
 
 def store_turbidity(scene, T: float) -> None:

@@ -39,6 +39,9 @@ __all__ = [
     "unregister_properties",
     "estimate_options_kwargs",
     "DEFAULT_CAMERA",
+    "PATH_OPTIONS",
+    "camera_names",
+    "SKY_SOURCES",
 ]
 
 DEFAULT_CAMERA = _options.option("camera").default
@@ -46,6 +49,7 @@ DEFAULT_CAMERA = _options.option("camera").default
 first item of the dynamic camera menu, so its default."""
 
 _camera_items_cache: list = []
+_camera_enum_items: list = []
 
 PATH_OPTIONS: set = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set()
 """Path properties accept "//" (relative to the .blend) without Blender 4.5+'s relative-path warning;
@@ -69,6 +73,25 @@ AIRLIGHT_HELP = {
 }
 """Sidebar labels and tooltips of the schema's --airlight-from words."""
 
+SEQUENCE_MAP_HELP = {
+    "order": ("In Order", "One photo per frame from the start frame (a sky_####.jpg pattern keeps its numbers' "
+                          "spacing)"),
+    "time": ("By Time", "Each photo's time (EXIF, else its file name) from the first photo's, at the scene's frame "
+                        "rate"),
+}
+"""Sidebar labels and tooltips of the schema's --map-by words (Estimate Sky Sequence)."""
+
+
+SKY_SOURCES = {
+    "photo": ("Sky Photo", "The sky photo below: an upward fisheye, a panorama or a perspective photo"),
+    "world": ("World HDRI", "The Environment Texture of the scene's world; north from its Mapping rotation, so "
+                            "the sun Kasumi reports is the one that world lights the scene from"),
+    "background": ("Background Photo", "The sky in the background photo, seen through the scene camera (its "
+                                       "lens, sensor, tilt, roll and heading); a narrow patch of sky: expect a "
+                                       "larger uncertainty"),
+}
+"""Sidebar labels and tooltips of the schema's --sky-from words (:mod:`addon.sky_sources` reads each)."""
+
 
 def _choices(key: str, labels: dict) -> list:
     """Enum items in the schema's order; a word without a label here still appears (title-cased)."""
@@ -90,8 +113,8 @@ def _schema(key: str, default: bool = True) -> dict:
     return kw
 
 
-def _camera_items(self, context):
-    """Enum items of the core's camera sensitivities (cached; the list is static)."""
+def camera_names() -> list:
+    """Names of the core's camera sensitivities, the schema's default (the paper's camera) first (cached)."""
     if not _camera_items_cache:
         import sys  # noqa: PLC0415
 
@@ -112,9 +135,15 @@ def _camera_items(self, context):
         except Exception:  # noqa: BLE001  (data missing: keep the default)
             names = []
         # the first item is the enum's default: the paper's camera
-        names = [DEFAULT_CAMERA] + [n for n in names if n != DEFAULT_CAMERA]
-        _camera_items_cache.extend((n, n, f"Spectral sensitivity of the {n}") for n in names)
-    return _camera_items_cache
+        _camera_items_cache.extend([DEFAULT_CAMERA] + [n for n in names if n != DEFAULT_CAMERA])
+    return list(_camera_items_cache)
+
+
+def _camera_items(self, context):
+    """Enum items of :func:`camera_names` (Blender needs the list kept alive: module-level cache)."""
+    if not _camera_enum_items:
+        _camera_enum_items.extend((n, n, f"Spectral sensitivity of the {n}") for n in camera_names())
+    return _camera_enum_items
 
 
 def _on_setup_input_changed(self, context):
@@ -163,16 +192,67 @@ def _set_visibility(self, value) -> None:
     setattr(owner, prop, T)
 
 
+DEFAULT_DATE, DEFAULT_TIME = "2026-05-01", "12:00:00"
+
+
+def _parse_date(text: str) -> str:
+    """``YYYY-MM-DD`` of a real calendar day, normalised; ValueError otherwise."""
+    import datetime as dt  # noqa: PLC0415
+    import re  # noqa: PLC0415
+
+    t = str(text).strip()
+    if not re.fullmatch(r"\d{4}-\d{2}-\d{2}", t):
+        raise ValueError(f"date {t!r}: expected YYYY-MM-DD, e.g. 2026-05-01")
+    return dt.date.fromisoformat(t).isoformat()
+
+
+def _parse_time(text: str) -> str:
+    """``HH:MM:SS`` (24-hour) of ``HH:MM`` or ``HH:MM:SS``; ValueError otherwise."""
+    import datetime as dt  # noqa: PLC0415
+    import re  # noqa: PLC0415
+
+    t = str(text).strip()
+    if not re.fullmatch(r"\d{1,2}:\d{2}(:\d{2}(\.\d+)?)?", t):
+        raise ValueError(f"time {t!r}: expected HH:MM or HH:MM:SS (24-hour), e.g. 10:30")
+    return dt.time.fromisoformat(t.zfill(len(t) + (t.index(":") == 1))).isoformat()
+
+
+def _date_getter(key: str, default: str):
+    def get(self) -> str:
+        return str(self.get(key, default))
+    return get
+
+
+def _date_setter(key: str, parse):
+    def set_(self, value) -> None:
+        try:
+            self[key] = parse(value)
+        except ValueError as exc:  # refused: the field keeps its last good value
+            msg = str(exc)
+            if "expected" not in msg:  # datetime's own words ("day is out of range for month")
+                msg = f"{key} {str(value).strip()!r}: {msg}"
+            self.status = f"Not changed: {msg}"
+    return set_
+
+
 class KasumiSceneSettings(bpy.types.PropertyGroup):
     """Everything Kasumi needs for one scene."""
 
     # --- sky photo ---------------------------------------------------------
+    sky_source: EnumProperty(items=_choices("sky_from", SKY_SOURCES), **_schema("sky_from"))
     # Limits, defaults and tooltips of every option come from the core's option
     # schema (core/options.py), the same one the CLI and the batch script use.
     sky_path: StringProperty(
         name="Sky Photo", subtype="FILE_PATH", options=PATH_OPTIONS,
         description="Upward fisheye photo of the sky (EXR, HDR, PNG, JPEG, TIFF)",
     )
+    # --- sky sequence (Estimate Sky Sequence, addon/sequence.py); the other fields come from the schema
+    sequence_path: StringProperty(
+        name="Sky Sequence", subtype="FILE_PATH", options=PATH_OPTIONS,
+        description="A folder of sky photos or a pattern such as sky_####.jpg ('#' run: the frame number); a "
+                    "picked photo of a numbered sequence stands for its pattern",
+    )
+    sequence_map_by: EnumProperty(items=_choices("map_by", SEQUENCE_MAP_HELP), **_schema("map_by"))
     projection: EnumProperty(items=_choices("projection", PROJECTION_HELP), **_schema("projection"))
     fov_deg: FloatProperty(**_schema("fov_deg"))
     auto_circle: BoolProperty(name="Detect Image Circle", default=True,
@@ -207,8 +287,13 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     sun_pixel: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("sun_pixel"))
     latitude: FloatProperty(default=34.47, **_schema("latitude"))
     longitude: FloatProperty(default=135.82, **_schema("longitude"))
-    date: StringProperty(name="Date", default="2026-05-01", description="Date of the sky photo, YYYY-MM-DD")
-    time: StringProperty(name="Time", default="12:00:00", description="Local time of the sky photo, HH:MM[:SS]")
+    # validated on entry: a malformed or impossible value (2026-02-30, 25:00) is refused and the field keeps
+    # its last good value (the status says why), so an estimate never meets a bad date
+    date: StringProperty(name="Date", get=_date_getter("date", DEFAULT_DATE), set=_date_setter("date", _parse_date),
+                         description="Date of the sky photo, YYYY-MM-DD (a malformed or impossible date is refused)")
+    time: StringProperty(name="Time", get=_date_getter("time", DEFAULT_TIME), set=_date_setter("time", _parse_time),
+                         description="Local time of the sky photo, HH:MM or HH:MM:SS, 24-hour "
+                                     "(a malformed time is refused)")
     utc_offset_h: FloatProperty(name="UTC Offset", default=9.0, min=-14.0, max=14.0,
                                 description="Time zone of the time above, hours east of UTC")
     site_elevation_m: FloatProperty(**_schema("elevation_m"))
@@ -240,8 +325,10 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
                                 **_schema("airlight_from"))
     airlight_color: FloatVectorProperty(size=3, default=(0.7, 0.75, 0.85),
                                         soft_max=1.0, **_schema("airlight_color"))
-    cache_dir: StringProperty(name="Cache", subtype="DIR_PATH", default="//kasumi_cache/", options=PATH_OPTIONS,
-                              description="Folder for the cached render passes and maps")
+    cache_dir: StringProperty(name="Cache", subtype="DIR_PATH", default="", options=PATH_OPTIONS,
+                              description="Folder for this scene's cached render passes, maps and diagnostics "
+                                          "(empty: the Cache Folder of the add-on preferences, by default "
+                                          "//kasumi_cache/ next to the .blend)")
 
     # --- turbidity and the last estimate -----------------------------------
     turbidity: FloatProperty(precision=3, **_schema("turbidity"))
@@ -261,6 +348,16 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
                                description="Where the last estimate's sun came from (image, place and time, given)")
     estimated: BoolProperty(name="Estimated", default=False, options=set(),
                             description="True once T has been estimated from the sky photo")
+    # the last estimate's sun (Match the Lighting aims the Sun lamp along it); -1: none stored yet
+    estimated_sun_zenith_deg: FloatProperty(
+        name="Estimated Sun Zenith", default=-1.0, min=-1.0, max=180.0, precision=3, options=set(),
+        description="Sun zenith angle (degrees) of the last estimate, which Match the Lighting aims the Sun "
+                    "lamp along; -1 until an estimate has stored one")
+    estimated_sun_azimuth_deg: FloatProperty(
+        name="Estimated Sun Azimuth", default=0.0, min=0.0, max=360.0, precision=3, options=set(),
+        description="Sun azimuth (degrees from north towards east) of the last estimate")
+    lighting_status: StringProperty(name="Lighting", default="", options=set(),
+                                    description="What Match the Lighting set last (lamp, world, sun/sky ratio)")
     diagnostics_path: StringProperty(name="Diagnostics", subtype="FILE_PATH", default="", options=PATH_OPTIONS,
                                      description="The last estimate's diagnostics image")
     status: StringProperty(name="Status", default="", options=set(),
@@ -295,6 +392,50 @@ def _complete_from_schema(cls) -> None:
 
 
 _complete_from_schema(KasumiSceneSettings)
+
+ANGLE_VIEWS = {"fov": "fov_deg", "north_offset": "north_offset_deg", "tilt": "tilt_deg", "roll": "roll_deg",
+               "sun_zenith": "sun_zenith_deg", "sun_azimuth": "sun_azimuth_deg"}
+"""Sidebar fields (``subtype='ANGLE'``: degrees shown with the scene's rotation units, typed as "45°" or
+"0.5r") over the schema's stored degree values, which the CLI, batch and core share."""
+
+DISTANCE_VIEWS = {"height": "height_m", "site_elevation": "site_elevation_m"}
+"""Sidebar fields (``subtype='DISTANCE'``, unit LENGTH) over the stored metres. Blender shows a length in the
+scene's unit system times its Unit Scale, so the view holds metres / Unit Scale: "40 m" typed is 40 m at the
+site whatever the scene's scale (the stored value stays plain metres)."""
+
+
+def _unit_scale(settings) -> float:
+    return float(_scene_of(settings).unit_settings.scale_length or 1.0)
+
+
+def _view(stored: str, to_view, from_view, **kw):
+    """A get/set property showing ``stored`` through ``to_view``/``from_view`` (no storage of its own)."""
+    return FloatProperty(get=lambda self: to_view(self, getattr(self, stored)),
+                         set=lambda self, v: setattr(self, stored, from_view(self, v)), options=set(), **kw)
+
+
+def _limits(kw: dict, f) -> dict:
+    return {k: f(v) for k, v in kw.items() if k in ("min", "max", "soft_min", "soft_max")}
+
+
+def _add_unit_views(cls) -> None:
+    """The ANGLE and DISTANCE views of :data:`ANGLE_VIEWS` and :data:`DISTANCE_VIEWS` (limits, name and
+    tooltip from the stored property's schema option)."""
+    import math  # noqa: PLC0415
+
+    for view, stored in ANGLE_VIEWS.items():
+        kw = _options.blender_property_kwargs(stored)
+        cls.__annotations__[view] = _view(
+            stored, lambda self, d: math.radians(d), lambda self, r: math.degrees(r), subtype="ANGLE",
+            name=kw["name"], description=kw["description"], **_limits(kw, math.radians))
+    for view, stored in DISTANCE_VIEWS.items():
+        kw = _options.blender_property_kwargs("elevation_m" if stored == "site_elevation_m" else stored)
+        cls.__annotations__[view] = _view(
+            stored, lambda self, m: m / _unit_scale(self), lambda self, v: v * _unit_scale(self),
+            subtype="DISTANCE", unit="LENGTH", name=kw["name"], description=kw["description"])
+
+
+_add_unit_views(KasumiSceneSettings)
 
 CLASSES = (KasumiSceneSettings,)
 

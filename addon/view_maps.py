@@ -108,7 +108,7 @@ def maps_key(scene, camera=None) -> str:
     st = scene.kasumi
     view = camera_view_dict(scene, camera)
     view.pop("unit_scale")  # the group's Metres per Unit socket follows it (a driver)
-    bg, sky = abspath(st.background_path), abspath(st.sky_path)
+    bg, sky = compat.background_photo(scene), abspath(st.sky_path)
     key = {"view": [[round(v, 7) for v in row] for row in view.pop("matrix_world")], **view,
            "background": [bg, _file_stamp(bg)], "airlight_from": st.airlight_from,
            "space": compat.working_space_name()}
@@ -153,12 +153,12 @@ def _reference(scene, view, plate):
         return None
     if st.airlight_from == "background":
         if plate is None:
-            raise KasumiInputError("airlight from the background photo, but none is set; choose one or use a colour")
+            raise KasumiInputError("airlight from the background photo, but none is set; choose one or use a color")
         kw = {"background": plate[0], "background_unusable": plate[1]}
     else:
         sky = abspath(st.sky_path)
         if not sky or not os.path.isfile(sky):
-            raise KasumiInputError("airlight from the sky photo, but none is set; choose one or use a colour")
+            raise KasumiInputError("airlight from the sky photo, but none is set; choose one or use a color")
         rgb, un = read_photo(sky)
         kw = {"sky": rgb, "sky_unusable": un, "sky_options": sky_options(st)}
     ref, theta_b, _notes = airlight_reference(view, st.airlight_from, **kw)
@@ -238,7 +238,7 @@ def _plate(scene, view):
     """
     from ..core.compositing.pipeline import fit_background  # noqa: PLC0415
 
-    bg = abspath(scene.kasumi.background_path)
+    bg = compat.background_photo(scene)
     if not bg:
         return None
     if not os.path.isfile(bg):

@@ -42,7 +42,7 @@ from ..core.errors import KasumiInputError
 from . import compat, node_group, view_maps
 
 __all__ = ["setup", "remove", "refresh", "is_set_up", "group_node", "render_layer", "check_scene",
-           "turbidity_owner", "colour_warning", "GROUP_NODE", "group_for"]
+           "turbidity_owner", "colour_warning", "GROUP_NODE", "group_for", "gamma_preview"]
 
 GROUP_NODE = "Aerial Perspective"
 """The group node's name in the scene tree (with :data:`compat.NODE_PREFIX`)."""
@@ -111,12 +111,33 @@ def colour_warning(scene) -> str:
     """A warning when the view transform would tone-map a display-referred background photo again."""
     import os  # noqa: PLC0415
 
-    bg = view_maps.abspath(scene.kasumi.background_path)
+    bg = compat.background_photo(scene)
     vt = scene.view_settings.view_transform
     if not bg or vt == "Standard" or os.path.splitext(bg)[1].lower() in (".exr", ".hdr"):
         return ""
     return (f"the view transform is {vt}: PNG/JPEG output tone-maps the photo again (EXR output is "
             "unaffected); use Standard View to keep the plate as shot")
+
+
+_rules: dict = {}
+
+
+def gamma_preview(scene, distance_m: float = 1000.0):
+    """The group's attenuation Γ (R, G, B) at ``distance_m`` for the scene's T, h0 and camera, or None when
+    T or h0 is outside the model (the sidebar shows it beside T; one rule per camera, cached)."""
+    from ..core.errors import KasumiError  # noqa: PLC0415
+    from ..core.scattering.node_rule import node_rule, rule_gamma  # noqa: PLC0415
+
+    camera = compat.camera_source(scene.kasumi)
+    owner, prop = turbidity_owner(scene)
+    try:
+        if camera not in _rules:
+            _rules.clear()  # one camera at a time is what a sidebar shows
+            _rules[camera] = node_rule(camera)
+        g = rule_gamma(_rules[camera], float(getattr(owner, prop)), compat.observer_height(scene), distance_m)
+    except (KasumiError, OSError, ValueError):
+        return None
+    return tuple(float(v) for v in g)
 
 
 # ------------------------------------------------------------------ the group
@@ -129,7 +150,7 @@ def group_for(scene):
     matrix = compat.working_space_matrix()
     identity = matrix == [[float(i == j) for j in range(3)] for i in range(3)]
     rule = node_rule(camera, matrix=None if identity else matrix)
-    default = not (st.camera_file or "").strip() and st.camera == options.option("camera").default
+    default = camera == options.option("camera").default
     parts = ([] if default else [bpy.path.basename(camera) or camera]) + \
         ([] if identity else [compat.working_space_name()])
     return node_group.ensure_group(rule, matrix, ", ".join(parts))

@@ -60,7 +60,8 @@ __all__ = [
     "compose_iso_time",
 ]
 
-COMMANDS = frozenset({"estimate", "composite", "attenuation", "batch", "sidebar", "calibrate-response"})
+COMMANDS = frozenset({"estimate", "composite", "attenuation", "batch", "sidebar", "calibrate-response",
+                      "estimate-sequence"})
 """Where an option can appear: the three CLI sub-commands, addon/batch.py and the sidebar."""
 
 MAX_PIXELS_DEFAULT = 100_000_000
@@ -80,9 +81,12 @@ attenuation table is tested against the reference integral over the whole range.
 UNIT_WORDS = {"deg": "degrees", "m": "m", "px": "pixels", "km": "km", None: ""}
 """How a unit is written in messages and help texts."""
 
-ESTIMATE = frozenset({"estimate", "batch", "sidebar"})
+ESTIMATE = frozenset({"estimate", "estimate-sequence", "batch", "sidebar"})
 COMPOSITE = frozenset({"composite", "batch", "sidebar"})
-IMAGES = frozenset({"estimate", "composite", "batch"})
+IMAGES = frozenset({"estimate", "estimate-sequence", "composite", "batch"})
+SEQUENCE = frozenset({"estimate-sequence", "batch", "sidebar"})
+MAX_FRAME = 1048574
+"""Blender's largest frame number (MAXFRAME); frames run from -MAX_FRAME to MAX_FRAME."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,6 +158,11 @@ def _o(key, flags, kind, help, **kw) -> Option:  # noqa: A002
 
 OPTIONS: tuple = (
     # --- sky photo geometry -------------------------------------------------
+    _o("sky_from", "--sky-from", "choice", "Where T is estimated from: the sky photo (--sky), the Environment "
+       "Texture of the scene's world (its Mapping node's Z rotation is north), or the background photo seen through "
+       "the scene camera (its lens, sensor, tilt, roll and heading)", default="photo",
+       choices=("photo", "world", "background"), commands=frozenset({"batch", "sidebar"}), prop="sky_source",
+       label="Sky From"),
     _o("projection", "--projection", "choice", "Mapping of the sky photo: a fisheye's radial mapping, or "
        "equirectangular for a latitude-longitude panorama (Blender's Environment Texture convention: top row the "
        "zenith, column u = 0.25 north, 0.5 east; 2:1 the full sphere, 4:1 the upper hemisphere), or perspective for "
@@ -206,7 +215,7 @@ OPTIONS: tuple = (
     _o("gamma", "--gamma", "float", "Decode 8/16-bit images as code**gamma instead of with the sRGB curve",
        lo=0.1, hi=5.0, soft=(1.0, 3.0), label="Gamma", why="every display gamma in use lies well inside"),
     _o("linear", "--linear", "bool", "8/16-bit images are already linear (no decoding curve)", default=False,
-       commands=frozenset({"estimate", "batch"})),  # the sidebar's Decode menu (sRGB / Gamma / Linear)
+       commands=frozenset({"estimate", "estimate-sequence", "batch"})),  # the sidebar's Decode menu (sRGB / Gamma / Linear)
     _o("colourspace", "--colourspace --colorspace", "str", "RGB primaries of the photo, for luminance (a "
        "colour-science colorspace name such as sRGB or ACEScg)", default="sRGB", label="Color Space"),
     _o("max_pixels", "--max-pixels", "int", "Refuse images larger than this many pixels (the header is read "
@@ -260,17 +269,50 @@ OPTIONS: tuple = (
     _o("airlight_color", "--airlight-color", "rgb", "Constant linear RGB airlight for --airlight-from color",
        lo=0.0, hi=1e6, metavar=("R", "G", "B"), commands=COMPOSITE, label="Airlight Color",
        why="non-negative linear radiance, far below float32's limit so Eq. 2 cannot overflow"),
+    _o("match_lighting", "--match-lighting", "bool", "Light the scene with the estimated sun and sky before "
+       "rendering (the sidebar's Match the Lighting: a Sun lamp along the sun with the strength and color the "
+       "atmosphere at T transmits, a Preetham sky at T or the HDRI world kept)", default=False,
+       commands=frozenset({"batch"})),
+    # --- sky sequences (kasumi estimate-sequence, batch --sky PATTERN, Estimate Sky Sequence) ---------
+    _o("map_by", "--map-by", "choice", "How the photos of a sky sequence map to render frames: in order from "
+       "--start-frame (a sky_####.jpg pattern keeps its numbers' spacing), or by each photo's time (EXIF "
+       "DateTimeOriginal, else a time in its name) from --start-time at the frame rate",
+       default="order", choices=("order", "time"), commands=SEQUENCE, prop="sequence_map_by", label="Map Photos By"),
+    _o("start_frame", "--start-frame", "int", "Render frame of the sequence's first photo (with --map-by time: "
+       "of --start-time)", default=1, lo=-MAX_FRAME, hi=MAX_FRAME, soft=(0, 10000), commands=SEQUENCE,
+       prop="sequence_start_frame", label="Start Frame", why="Blender's frames (its MAXFRAME is 1048574)"),
+    _o("fps", "--fps", "float", "Render frames per second for --map-by time (the batch script and the sidebar "
+       "use the scene's frame rate)", default=24.0, lo=1e-6, hi=1000.0, commands=frozenset({"estimate-sequence"}),
+       metavar="FPS", label="Frame Rate",
+       why="from a frame every 11.6 days (1e6 s: real time compressed) to 1000 frames a second"),
+    _o("start_time", "--start-time", "time", "Time at --start-frame for --map-by time, ISO 8601 with its UTC "
+       "offset (default: the first photo's time)", metavar="ISO8601",
+       commands=frozenset({"estimate-sequence", "batch"}), why="offsets within -14:00..+14:00, the world's time zones"),
+    _o("utc_offset_h", "--utc-offset", "float", "UTC offset in hours of the clock that stamped the photos of a "
+       "sequence (EXIF and file-name times carry none); needed for the sun from --lat/--lon", lo=-14.0, hi=14.0,
+       metavar="HOURS", commands=frozenset({"estimate-sequence", "batch"}), label="Photos' UTC Offset",
+       why="the world's time zones"),
+    _o("smoothing", "--smoothing", "float", "Half-width in photos of the smoothing of T over a sequence (a "
+       "cubic smoothing spline weighted by each photo's 1-sigma)", default=3.0, lo=0.1, hi=1000.0,
+       soft=(0.5, 20.0), commands=SEQUENCE, prop="sequence_smoothing", label="Smoothing",
+       why="from almost none to almost a straight line through the whole sequence"),
+    _o("outlier_sigma", "--outlier-sigma", "float", "A photo whose T lies more than this many predictive sigmas "
+       "from what the other photos of the sequence predict is an outlier, bridged by the curve", default=3.5,
+       lo=1.5, hi=100.0, soft=(2.5, 10.0), commands=SEQUENCE, prop="sequence_outlier_sigma",
+       label="Outlier Threshold", why="below 1.5 clean photos become outliers; at 100 none does"),
 )
 """Every user-facing option, in the order the interfaces list them."""
 
 GROUPS = {
-    "sky photo geometry": ("projection", "fov_deg", "center", "radius", "north_offset_deg", "mirror",
+    "sky photo geometry": ("sky_from", "projection", "fov_deg", "center", "radius", "north_offset_deg", "mirror",
                            "sensor_width_mm", "tilt_deg", "roll_deg"),
     "sun": ("sun_pixel", "sun_zenith_deg", "sun_azimuth_deg", "latitude", "longitude", "time", "elevation_m"),
     "decoding": ("gamma", "linear", "colourspace", "max_pixels"),
     "photo input": ("exposures", "save_hdr", "response", "vignetting", "lens", "focal_length_mm", "aperture"),
     "estimation": ("samples", "seed"),
     "atmosphere and compositing": ("turbidity", "height_m", "camera", "airlight_from", "airlight_color"),
+    "lighting": ("match_lighting",),
+    "sky sequence": ("map_by", "start_frame", "fps", "start_time", "utc_offset_h", "smoothing", "outlier_sigma"),
 }
 """Headings of the command-line help, in order."""
 

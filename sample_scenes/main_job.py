@@ -22,11 +22,15 @@ extension's own code path:
 6. **composite**: collects those composites (PNG copies) and makes the
    no-aerial-perspective tile from the same passes;
 7. **figure**: writes the Figure 1 panel (no aerial perspective, then the
-   three T) and ``summary.json``.
+   three T) and ``summary.json``;
+8. **lighting**: the temple lit by a generic studio rig (``relight.py``) and
+   by ``addon/batch.py --match-lighting`` (sun and sky from T and the sun),
+   both hazed at the middle sky's T: ``lighting.png``.
 
 Output (``--out``, default ``out/demo/``): ``figure1.png``, ``figure1_full.png``,
 ``composite_T<T>.exr`` / ``.png`` per T, ``no_aerial_perspective.exr`` / ``.png``,
-``diagnostics_<sky>.png``, ``skies/``, ``background.png``, ``summary.json``,
+``diagnostics_<sky>.png``, ``lighting.png`` (+ ``lighting_studio.exr``, ``lighting_matched.exr``),
+``skies/``, ``background.png``, ``summary.json``,
 and ``cache/`` (the .blend, the plate and the render passes).
 
 Public functions: :func:`run`, :func:`make_panel`, :func:`main`.
@@ -317,6 +321,35 @@ def stage_render(args, blend: Path, sky: Path, background: Path, turbidities: li
     return recs
 
 
+LIGHTING_PERCENTAGE = 50
+"""Render size (percent) of the two lighting renders: they show shading, not detail."""
+
+
+def stage_lighting(args, blend: Path, background: Path, estimate: dict, scene_info: dict, height_m: float,
+                   out: Path, cache: Path, progress: Progress) -> dict:
+    """The temple lit by a generic studio rig (``relight.py``) and by Match the Lighting, both at the middle
+    sky's estimated T through ``addon/batch.py`` (``--match-lighting`` with the scene's sun)."""
+    progress.start("lighting")
+    studio = cache / f"studio_{_file_hash(blend, HERE / 'relight.py')}.blend"
+    if not studio.is_file():
+        _run_logged([sys.executable, str(HERE / "relight.py"), "--blend", str(blend), "--out", str(studio),
+                     "--percentage", str(LIGHTING_PERCENTAGE)], progress, timeout=300, log=cache / "relight.log")
+    runs = {}
+    for i, (name, extra) in enumerate((("studio", []), ("matched", ["--match-lighting"]))):
+        progress.update(i / 2, name)
+        cmd = [sys.executable, str(REPO / "addon" / "batch.py"), "--blend", str(studio), "--background",
+               str(background), "--output", str(out / f"lighting_{name}.exr"),
+               "--turbidity", f"{float(estimate['turbidity']):.6f}", "--airlight-from", "background",
+               "--height", f"{height_m:g}", "--sun-zenith", f"{scene_info['sun_zenith_deg']:g}",
+               "--sun-azimuth", f"{scene_info['sun_azimuth_deg']:g}", "--cache", str(cache / f"kasumi_{name}"), *extra]
+        recs = _json_lines(_run_logged(cmd, progress, timeout=RENDER_TIMEOUT_S, log=cache / f"lighting_{name}.log"))
+        if len(recs) != 1:
+            _fail(f"addon/batch.py printed {len(recs)} JSON lines for the {name} lighting render", 3)
+        runs[name] = recs[0]
+    progress.finish(runs["matched"].get("lighting", ""))
+    return runs
+
+
 def _passes_path(cache: Path, rec: dict) -> Path:
     for key in ("render", "passes", "render_exr"):
         if rec.get(key) and Path(rec[key]).is_file():
@@ -424,7 +457,7 @@ def run(args) -> dict:
     cache = out / "cache"
     cache.mkdir(parents=True, exist_ok=True)
     progress = Progress({"scene": 3, "skies": 2, "background": 12, "estimate": 3, "render": 25,
-                         "composite": 3, "figure": 1})
+                         "composite": 3, "figure": 1, "lighting": 12})
     t_all = time.perf_counter()
     blend, scene_info = stage_scene(args, cache, progress)
     skies = stage_skies(args, out, scene_info, progress)
@@ -445,6 +478,16 @@ def run(args) -> dict:
     make_panel(tiles, labels, out / "figure1_full.png", alpha=None,
                tile_width=min(960, tiles[0].shape[1]))
     progress.finish("figure1.png")
+    middle = figure[len(figure) // 2]
+    lighting = stage_lighting(args, blend, background, middle, scene_info, scene_info["observer_height_m"], out,
+                              cache, progress)
+    lit = [read_image(lighting[k]["output"]).rgb for k in ("studio", "matched")]
+    import cv2  # noqa: PLC0415
+
+    small_alpha = None if alpha is None else cv2.resize(alpha, (lit[0].shape[1], lit[0].shape[0]),
+                                                        interpolation=cv2.INTER_AREA)
+    make_panel(lit, ["lit by a studio rig", f"Match the Lighting (T = {float(middle['turbidity']):.2f})"],
+               out / "lighting.png", alpha=small_alpha)
 
     summary = {
         "out": str(out),
@@ -462,6 +505,8 @@ def run(args) -> dict:
         "stage_seconds": {k: round(v, 2) for k, v in progress.times.items()},
         "total_seconds": round(time.perf_counter() - t_all, 2),
         "coverage_pixels": int(np.count_nonzero(alpha > 0)) if alpha is not None else None,
+        "lighting": {"png": str(out / "lighting.png"), **{k: {f: v.get(f) for f in ("output", "lighting", "seconds")}
+                                                           for k, v in lighting.items()}},
     }
     if getattr(args, "readme_images", None):
         summary["readme_images"] = write_readme_images(summary, Path(args.readme_images))
@@ -470,16 +515,20 @@ def run(args) -> dict:
 
 
 def write_readme_images(summary: dict, folder: Path, max_width: int = 1600) -> list[str]:
-    """Small PNG copies of the Figure 1 panel and the middle sky's diagnostics for the README."""
+    """Small PNG copies for the README: the Figure 1 panel, the lighting pair, the middle sky's diagnostics and
+    the first real capture's."""
     import cv2  # noqa: PLC0415
 
     from core.io.images import write_bytes_atomic  # noqa: PLC0415
 
     folder.mkdir(parents=True, exist_ok=True)
     figure_skies = [e for e in summary["estimates"] if e["figure"] and e.get("diagnostics")]
-    pairs = [(summary["figure"], folder / "figure1.png")]
+    pairs = [(summary["figure"], folder / "figure1.png"), (summary["lighting"]["png"], folder / "lighting.png")]
     if figure_skies:
         pairs.append((figure_skies[len(figure_skies) // 2]["diagnostics"], folder / "diagnostics.png"))
+    real = [e for e in summary["estimates"] if not e["figure"] and e.get("diagnostics") and e.get("turbidity")]
+    if real:  # a real capture's diagnostics (SKIPP'D) for the README's table of real captures
+        pairs.append((real[0]["diagnostics"], folder / "diagnostics_real.png"))
     written = []
     for src, dst in pairs:
         img = cv2.imread(str(src), cv2.IMREAD_COLOR)

@@ -104,9 +104,10 @@ def test_perspective_view_of_sunrise():
 @pytest.mark.parametrize("name", ["sunrise", "sunset"])
 def test_perspective_views_around_the_horizon(name):
     """60-deg-wide views cut from the clear HDRIs at five headings, horizon in frame (sun given by
-    angles): sigma_view includes the patch's own zenith trend extrapolated to the dome, so T lies within
-    its own sigma of the full sky's in at least 4 of 5 views (2/5 and 1/5 with the halves term alone;
-    sunrise heading +144 deg and sunset +288 deg still miss: issue 11)."""
+    angles): sigma_view includes the patch's parts (halves and zenith quarters), its own zenith trend
+    extrapolated to the dome and the clear-coloured sky its consensus left out, so T lies within its
+    own sigma of the full sky's in every view (8 of 10 with the halves and the trend alone: sunrise
+    +144 deg kept 38 % of a clear frame, sunset +288 deg fits T 17.6 on its lowest zenith quarter)."""
     import math
 
     from hdri import to_perspective
@@ -115,13 +116,36 @@ def test_perspective_views_around_the_horizon(name):
     full = estimate_turbidity(pano, EstimateOptions(projection="equirectangular"))
     sz, sa = full["sun_zenith_deg"], full["sun_azimuth_deg"]
     f_mm = 18.0 / math.tan(math.radians(30.0))
-    hits = []
+    misses, sigmas = [], []
     for k in range(5):
         yaw = (sa + 180.0 + 72.0 * k) % 360.0
         view = to_perspective(pano, 900, 600, 60.0, yaw, 18.0)
         r = estimate_turbidity(view, EstimateOptions(projection="perspective", focal_length_mm=f_mm, tilt_deg=18.0,
                                                      north_offset_deg=yaw, sun_zenith_deg=sz, sun_azimuth_deg=sa))
-        assert r["sigma_view"] >= r["sigma_view_trend"] >= 0.0
+        assert r["sigma_view"] >= max(r["sigma_view_trend"], r["sigma_view_parts"], r["sigma_view_unexplained"]) >= 0.0
         assert r["turbidity_sigma"] >= r["sigma_view"] - 1e-12
-        hits.append(abs(r["turbidity"] - full["turbidity"]) < r["turbidity_sigma"])
-    assert sum(hits) >= 4, hits
+        sigmas.append(r["turbidity_sigma"])
+        if not abs(r["turbidity"] - full["turbidity"]) < r["turbidity_sigma"]:
+            misses.append((k, r["turbidity"], r["turbidity_sigma"]))
+        if r["turbidity_sigma"] > r["turbidity"]:
+            assert any("constrains T only weakly" in w for w in r["warnings"])
+    assert not misses, misses
+    assert sorted(sigmas)[2] < 1.0  # the median view still says something
+
+
+@pytest.mark.parametrize("name", ["sunrise", "sunset"])
+def test_sun_on_the_panorama_seam(name):
+    """The panorama turned so that the sun sits on its left/right seam (u = 0 = 1): the sun is found
+    whole (its blob and the aureole exclusion wrap around) and T is the one away from the seam."""
+    pano = load(name)
+    W = pano.shape[1]
+    base = estimate_turbidity(pano, EstimateOptions(projection="equirectangular"))
+    sx = base["sun_pixel"][0]
+    for target in (0.0, W - 1.0, W / 2):
+        k = int(round(target - sx))
+        turned = np.ascontiguousarray(np.roll(pano, k, axis=1))
+        r = estimate_turbidity(turned, EstimateOptions(projection="equirectangular", north_offset_deg=-360.0 * k / W))
+        assert r["turbidity"] == pytest.approx(base["turbidity"], abs=1e-3), (target, r["turbidity"])
+        assert r["sun_azimuth_deg"] == pytest.approx(base["sun_azimuth_deg"], abs=0.02)
+        assert ((r["sun_pixel"][0] - sx - k + 0.5 * W) % W) - 0.5 * W == pytest.approx(0.0, abs=0.02)
+        assert r["samples_excluded"]["outside"] == base["samples_excluded"]["outside"]

@@ -77,3 +77,18 @@ def test_sigma_includes_the_perturbation_spread():
     assert r["turbidity_sigma"] >= r["sigma_perturbation"] - 1e-12
     assert r["turbidity"] in r["ensemble_turbidities"]  # the median member's
     assert abs(r["turbidity"] - float(np.median(r["ensemble_turbidities"]))) <= r["sigma_perturbation"] + 1e-12
+
+
+@pytest.mark.parametrize("dx, dy, dr", [(2.0, 0.0, 0.0), (-2.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, -2.5), (0.0, 0.0, 2.5)])
+def test_skippd_image_circle_moved_two_pixels(dx, dy, dr):
+    """The image circle given 2 pixels off the detected one (a calibration a user types in): T within
+    sigma, sigma useful. The sky has two near-equal consensus basins (the zenith fits T 2.0, the
+    mid-sky 2.43); before the refined basins were compared (core.estimation.fit.CONSENSUS_CANDIDATES)
+    such a change sent one ensemble member of five to the other in 4 of these 5 cases (sigma 0.18-0.21)."""
+    img, meta = photo("stanford")
+    base = estimate_turbidity(img, EstimateOptions(sun_pixel=tuple(meta["sun_pixel"])))
+    c = base["circle"]
+    other = estimate_turbidity(img, EstimateOptions(sun_pixel=tuple(meta["sun_pixel"]), center=(c["cx"] + dx, c["cy"] + dy),
+                                                    radius=c["radius"] + dr))
+    assert_within_sigma(base, other, (dx, dy, dr))
+    assert other["turbidity_sigma"] <= 0.2

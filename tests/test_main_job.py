@@ -144,3 +144,27 @@ def test_scene_matches_the_paper_view(demo):
     assert 0.30 <= (xs.max() - xs.min() + 1) / alpha.shape[1] <= 0.55
     ys = np.nonzero((alpha > 0.5).any(axis=1))[0]
     assert ys.min() > 0.2 * alpha.shape[0], "no room for hills and sky above the temple"
+
+
+def test_lighting_pair(demo):
+    """Stage 8: the same temple lit by the studio rig and by Match the Lighting (addon/batch.py
+    --match-lighting): a lamp and a Preetham sky replace the rig, and the lit temple takes the warm color
+    of the transmitted sun (the rig's lamp and grey world are white)."""
+    from core.io.images import read_image
+
+    out, s, _ = demo
+    light = s["lighting"]
+    assert Path(light["png"]).is_file()
+    assert light["studio"]["lighting"] is None  # the rig as it is
+    assert "Kasumi Sky" in light["matched"]["lighting"] and "Sun" in light["matched"]["lighting"]
+    plate = read_image(str(out / "background.png")).rgb
+    ratios = {}
+    for k in ("studio", "matched"):
+        img = read_image(light[k]["output"]).rgb
+        import cv2
+
+        bg = cv2.resize(plate, (img.shape[1], img.shape[0]), interpolation=cv2.INTER_AREA)
+        temple = np.abs(img - bg).sum(axis=2) > 0.02  # where the CG is (the rest is the plate)
+        assert temple.sum() > 20, k
+        ratios[k] = float(img[temple, 0].mean() / img[temple, 2].mean())
+    assert ratios["matched"] > ratios["studio"] + 0.02, ratios

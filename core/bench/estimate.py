@@ -100,8 +100,36 @@ def _run(args):
         out=args.out,
     )
     photos = shipped_photos() if args.photos is None else [(p, {}) for p in args.photos]
-    r["single_estimates"] = single_estimates(photos, repeats=args.repeats)
+    with tempfile.TemporaryDirectory() as d:
+        rendered = rendered_photos(d, size=args.size, turbidity=args.turbidities[0], cover=args.cover)
+        r["single_estimates"] = single_estimates(photos + rendered, repeats=args.repeats)
     return r
+
+
+def rendered_photos(folder, *, size: int = 2048, turbidity: float = 2.0, cover: float = 0.3) -> list:
+    """(path, EstimateOptions keywords) of the benchmark's skies as files, for a decode-included timing:
+    the clear and the cloudy sky of ``turbidity`` as half-float EXR and as JPEG q90 (the sun given)."""
+    import cv2  # noqa: PLC0415
+
+    from ..fisheye import FisheyeCamera  # noqa: PLC0415
+    from ..io.images import write_exr  # noqa: PLC0415
+    from ..sky import render_fisheye_sky  # noqa: PLC0415
+
+    cam = FisheyeCamera.centered(size, size)
+    rgb = render_fisheye_sky(cam, float(turbidity), math.radians(50.0), math.radians(135.0), luminance_scale=0.06)
+    rgb *= (1.0 + NOISE * np.random.default_rng(0).standard_normal(rgb.shape[:2]).astype(np.float32))[..., None]
+    rgb = np.clip(rgb, 0.0, None)
+    out = []
+    for tag, img in (("clear", rgb), ("cloudy", synthetic_clouds(rgb, cover, seed=0))):
+        exr = Path(folder) / f"bench_{tag}_T{turbidity:g}.exr"
+        write_exr(exr, img, half=True)
+        x = np.clip(img / float(np.percentile(img, 99.5)), 0, 1)
+        enc = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+        jpg = Path(folder) / f"bench_{tag}_T{turbidity:g}.jpg"
+        jpg.write_bytes(cv2.imencode(".jpg", np.rint(enc[..., ::-1] * 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes())
+        kw = {"sun_zenith_deg": 50.0, "sun_azimuth_deg": 135.0}
+        out += [(exr, kw), (jpg, kw)]
+    return out
 
 
 def shipped_photos() -> list:
@@ -137,12 +165,13 @@ def _time(fn, repeats):
         t = time.perf_counter()
         v = fn()
         ts.append(time.perf_counter() - t)
-    return statistics.median(ts), v
+    return min(ts), v
 
 
 def single_estimates(photos, repeats: int = 3) -> list:
-    """For each (path, options keywords): the median time of one full estimate (decode included)
-    and of ``cv2.imread(path, IMREAD_UNCHANGED)``, measured alternately in the same run."""
+    """For each (path, options keywords): the fastest of ``repeats`` full estimates (decode included)
+    and of ``cv2.imread(path, IMREAD_UNCHANGED)``, measured alternately in the same run (the fastest:
+    on a shared machine the others measure its load)."""
     import os  # noqa: PLC0415
 
     os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
@@ -154,13 +183,17 @@ def single_estimates(photos, repeats: int = 3) -> list:
     rows = []
     for path, kw in photos:
         path = str(path)
-        try:
-            t_est, r = _time(lambda: estimate_turbidity(path, EstimateOptions(**kw)), repeats)
-            res = {"turbidity": r["turbidity"], "sigma": r["turbidity_sigma"], "inlier_fraction": r["inlier_fraction"],
-                   "ransac_iterations": r["ransac_iterations"], "decode_s": r["decode_seconds"]}
-        except KasumiEstimationError as exc:
-            t_est, res = float("nan"), {"refused": str(exc)}
-        t_cv, img = _time(lambda: cv2.imread(path, cv2.IMREAD_UNCHANGED), repeats)
+        t_est, t_cv, res, img = float("inf"), float("inf"), {}, None
+        for _ in range(max(1, repeats)):  # alternately, so both see the same load
+            a, img = _time(lambda: cv2.imread(path, cv2.IMREAD_UNCHANGED), 1)
+            t_cv = min(t_cv, a)
+            try:
+                b, r = _time(lambda: estimate_turbidity(path, EstimateOptions(**kw)), 1)
+                t_est = min(t_est, b)
+                res = {"turbidity": r["turbidity"], "sigma": r["turbidity_sigma"], "inlier_fraction": r["inlier_fraction"],
+                       "ransac_iterations": r["ransac_iterations"], "decode_s": r["decode_seconds"]}
+            except KasumiEstimationError as exc:
+                t_est, res = float("nan"), {"refused": str(exc)}
         rows.append({"path": path, "estimate_s": t_est, "imread_s": t_cv if img is not None else float("nan"),
                      "ratio": t_est / t_cv if img is not None and t_cv > 0 else float("nan"), **res})
     return rows
@@ -353,7 +386,7 @@ def _summary(r: dict) -> str:
         )
     lines.append(f"csv: {r['csv']}  plot: {r['png']}")
     if r.get("single_estimates"):
-        lines.append("one estimate, decode included, against cv2.imread of the same file (same run):")
+        lines.append("one estimate, decode included, against cv2.imread of the same file (same run, fastest of the repeats):")
         for row in r["single_estimates"]:
             what = (f"T {row['turbidity']:.2f} +- {row['sigma']:.2f}" if "turbidity" in row else "refused")
             lines.append(f"  {Path(row['path']).name:<40} estimate {1000 * row['estimate_s']:7.1f} ms  imread "

@@ -32,7 +32,7 @@ from ..errors import EXIT_BAD_INPUT, KasumiError
 
 __all__ = ["main", "build_parser", "number", "SUBCOMMAND_MODULES"]
 
-SUBCOMMAND_MODULES = ("estimate", "attenuation", "composite", "bench", "calibrate")
+SUBCOMMAND_MODULES = ("estimate", "sequence", "attenuation", "composite", "bench", "calibrate")
 """Modules of :mod:`core.cli` that register a sub-command each."""
 
 EXIT_INTERNAL_ERROR = 1

@@ -204,6 +204,51 @@ def _row_col_spans(alpha: np.ndarray, block_rows: int):
     return spans
 
 
+def _input_planes(rgba, distance_m, background):
+    """(4 render planes, the float32 distance, 3 background planes), checked to share one size."""
+    render = _planes(rgba, 4, "render")
+    h, w = render[3].shape
+    s_all = np.asarray(distance_m, dtype=np.float32)
+    if s_all.shape != (h, w):
+        raise KasumiInputError(f"distance {s_all.shape} and render {(h, w)} differ in size")
+    bgp = _planes(background, 3, "background")
+    if bgp[0].shape != (h, w):
+        raise KasumiInputError(
+            f"background {bgp[0].shape[1]}x{bgp[0].shape[0]} and render {w}x{h} differ; "
+            "resize the photo to the render resolution"
+        )
+    return render, s_all, bgp
+
+
+def _airlight_planes(airlight, h: int, w: int):
+    """(3 float32 planes, None) of an airlight map, or (None, 3 float32 constants) of an RGB triple."""
+    if isinstance(airlight, (list, tuple)) and len(airlight) == 3 and np.ndim(airlight[0]) == 2:
+        alp = [np.asarray(p, dtype=np.float32) for p in airlight]
+    else:
+        arr = np.asarray(airlight, dtype=np.float32)
+        if arr.shape == (3,):
+            return None, [np.float32(x) for x in arr]
+        if arr.shape != (h, w, 3):
+            raise KasumiInputError(f"airlight must be an RGB triple or an (H, W, 3) map; got {arr.shape}")
+        alp = [arr[..., c] for c in range(3)]
+    if alp[0].shape != (h, w):
+        raise KasumiInputError("the airlight map and the render differ in size")
+    return alp, None
+
+
+def _output_planes(out, h: int, w: int):
+    """(3 writeable float32 planes, what to return) of ``composite_over``'s ``out`` (None: a new array)."""
+    if out is None:
+        out_arr = np.empty((h, w, 3), np.float32)
+        return [out_arr[..., c] for c in range(3)], out_arr
+    raw = list(out[:3]) if isinstance(out, (list, tuple)) else [np.asarray(out)[..., c] for c in range(3)]
+    if any(not isinstance(p, np.ndarray) or p.dtype != np.float32 or not p.flags.writeable for p in raw):
+        raise KasumiInputError("out must be writeable float32 planes or an (H, W, 3) float32 array")
+    if raw[0].shape != (h, w):
+        raise KasumiInputError("out and the render differ in size")
+    return raw, out
+
+
 def composite_over(
     rgba,
     distance_m,
@@ -255,45 +300,10 @@ def composite_over(
     stats : dict
         ``pixels_processed``; ``pixels_skipped`` (empty or below tolerance).
     """
-    fr, fgc, fb, fa = _planes(rgba, 4, "render")
+    (fr, fgc, fb, fa), s_all, bgp = _input_planes(rgba, distance_m, background)
     h, w = fa.shape
-    s_all = np.asarray(distance_m, dtype=np.float32)
-    if s_all.shape != (h, w):
-        raise KasumiInputError(f"distance {s_all.shape} and render {(h, w)} differ in size")
-    bgp = _planes(background, 3, "background")
-    if bgp[0].shape != (h, w):
-        raise KasumiInputError(
-            f"background {bgp[0].shape[1]}x{bgp[0].shape[0]} and render {w}x{h} differ; "
-            "resize the photo to the render resolution"
-        )
-    al = airlight
-    if isinstance(al, (list, tuple)) and len(al) == 3 and np.ndim(al[0]) == 2:
-        alp = [np.asarray(p, dtype=np.float32) for p in al]
-        al_const = None
-    else:
-        arr = np.asarray(al, dtype=np.float32)
-        if arr.shape == (3,):
-            al_const = [np.float32(x) for x in arr]
-            alp = None
-        elif arr.shape == (h, w, 3):
-            alp = [arr[..., c] for c in range(3)]
-            al_const = None
-        else:
-            raise KasumiInputError(f"airlight must be an RGB triple or an (H, W, 3) map; got {arr.shape}")
-    if alp is not None and alp[0].shape != (h, w):
-        raise KasumiInputError("the airlight map and the render differ in size")
-    if out is None:
-        out_arr = np.empty((h, w, 3), np.float32)
-        outp = [out_arr[..., c] for c in range(3)]
-        ret = out_arr
-    else:
-        raw = list(out[:3]) if isinstance(out, (list, tuple)) else [np.asarray(out)[..., c] for c in range(3)]
-        if any(not isinstance(p, np.ndarray) or p.dtype != np.float32 or not p.flags.writeable for p in raw):
-            raise KasumiInputError("out must be writeable float32 planes or an (H, W, 3) float32 array")
-        outp = raw
-        ret = out
-        if outp[0].shape != (h, w):
-            raise KasumiInputError("out and the render differ in size")
+    alp, al_const = _airlight_planes(airlight, h, w)
+    outp, ret = _output_planes(out, h, w)
     inplace = [outp[c] is bgp[c] or (outp[c].__array_interface__["data"] == bgp[c].__array_interface__["data"]) for c in range(3)]
     block_rows = max(1, int(block_pixels) // max(w, 1))
     spans = _row_col_spans(fa, block_rows)

@@ -13,6 +13,9 @@ in Blender's conventions, and the per-pixel ray geometry it implies.
 - :func:`ray_length_factor`: |ray| on that plane, i.e. radial distance per unit
   of planar depth, sqrt(1 + x^2 + y^2).
 - :func:`view_directions`: per-pixel zenith and azimuth (radians) in the world.
+- :func:`perspective_pose`: the same camera as ``--projection perspective``
+  options (focal length, sensor width, tilt, roll, heading), for estimating T
+  from the sky in the background photo.
 
 JSON format (``--view CAMERA.json``)
 ------------------------------------
@@ -64,7 +67,11 @@ __all__ = [
     "ray_length_factor",
     "view_directions",
     "world_directions",
+    "perspective_pose",
 ]
+
+MAX_POSE_TILT_DEG = 89.0
+"""Steeper than this the view's heading (the azimuth of its optical axis) is undefined."""
 
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 """Blender's ``Camera.sensor_fit`` values."""
@@ -285,3 +292,37 @@ def view_directions(view: CameraView):
     zen = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
     az = np.mod(np.arctan2(d[..., 0], d[..., 1]), 2 * np.pi)
     return zen, az
+
+
+def perspective_pose(view: CameraView) -> dict:
+    """``EstimateOptions`` fields that make :class:`core.fisheye.PerspectiveCamera` the camera of ``view``.
+
+    The heading (azimuth of the optical axis from north towards east) becomes
+    ``north_offset_deg``, the axis' elevation ``tilt_deg``, the turn of
+    image-right below the horizon ``roll_deg``, and the sensor width is the
+    one that gives the view's focal length in pixels across its width (any
+    ``sensor_fit``). A photo of another resolution but the same aspect keeps
+    the pose. Lens shift moves the optical axis off the frame's centre, which
+    the pinhole model of the estimate does not take: refused.
+
+    >>> v = CameraView(width=400, height=300, focal_mm=50.0, sensor_width_mm=36.0,
+    ...                matrix_world=[[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 1.6], [0, 0, 0, 1]])
+    >>> {k: round(v, 6) for k, v in perspective_pose(v).items()}  # level, looking north
+    {'focal_length_mm': 50.0, 'sensor_width_mm': 36.0, 'tilt_deg': 0.0, 'roll_deg': 0.0, 'north_offset_deg': 0.0}
+    """
+    if abs(view.shift_x) > 1e-4 or abs(view.shift_y) > 1e-4:
+        raise KasumiInputError(f"camera lens shift ({view.shift_x:g}, {view.shift_y:g}): estimating from the "
+                               "background photo needs Shift X and Y at 0 (or use a sky photo)")
+    r = view.rotation()
+    right, up, fwd = r[:, 0], r[:, 1], -r[:, 2]
+    tilt = math.degrees(math.asin(float(np.clip(fwd[2], -1.0, 1.0))))
+    if abs(tilt) > MAX_POSE_TILT_DEG:
+        raise KasumiInputError(f"the camera looks {tilt:.1f} degrees from the horizon: its heading is undefined; "
+                               "estimate from a fisheye sky photo instead")
+    return {
+        "focal_length_mm": float(view.focal_mm),
+        "sensor_width_mm": float(view.focal_mm) * view.width / view.focal_px(),
+        "tilt_deg": tilt + 0.0,  # + 0.0: no "-0.0" in the JSON
+        "roll_deg": math.degrees(math.atan2(-float(right[2]), float(up[2]))) + 0.0,
+        "north_offset_deg": math.degrees(math.atan2(float(fwd[0]), float(fwd[1]))) % 360.0,
+    }

@@ -206,6 +206,49 @@ def fit_background(rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes:
 _fit_background = fit_background  # the add-on imported the private name first
 
 
+def _check_airlight_source(airlight_from: str, sky, airlight_color):
+    """The airlight source and what it needs; returns the checked constant color (or None)."""
+    if airlight_from not in AIRLIGHT_SOURCES:
+        raise KasumiInputError(f"--airlight-from {airlight_from!r}: use one of {', '.join(AIRLIGHT_SOURCES)}")
+    if airlight_from == "sky" and sky is None:
+        raise KasumiInputError("--airlight-from sky needs --sky SKY (a fisheye sky photo)")
+    if airlight_from == "color" and airlight_color is None:
+        raise KasumiInputError("--airlight-from color needs --airlight-color R G B")
+    return check_airlight_color(airlight_color)
+
+
+def _coverage_ranges(dist, covered, table, warns, notes) -> tuple[dict, dict]:
+    """(gamma_range, distance_m) of the summary over covered pixels; an empty render adds a note."""
+    if not covered.any():
+        negative = any("negative alpha" in w for w in warns)
+        why = "alpha <= 0 everywhere, negative alpha clipped to 0" if negative else "alpha = 0 everywhere"
+        notes.append(f"the render is empty ({why}): the output is the background")
+        return {"min": None, "max": None}, {"min": None, "max": None}
+    dcov = dist[covered]
+    finite = dcov[np.isfinite(dcov)]
+    dmin = float(finite.min()) if finite.size else math.inf
+    dmax = float(dcov.max())
+    g_hi = table(np.array([dmin], np.float32))[0]
+    g_lo = table(np.array([dmax if math.isfinite(dmax) else np.inf], np.float32))[0]
+    return {"min": [float(x) for x in g_lo], "max": [float(x) for x in g_hi]}, {"min": dmin, "max": dmax}
+
+
+def _plate_and_airlight(background, sky, airlight_from, sky_options, airlight_color, view, turbidity, covered,
+                        limit, notes):
+    """(the plate fitted to the render, the airlight I_inf, its info): Eq. 4 from the chosen source."""
+    bg = read_image(background, max_pixels=limit)
+    bg_rgb, bg_un = fit_background(bg.rgb, bg.saturated | bg.invalid, view.width, view.height, notes)
+    sky_rgb = sky_un = None
+    if airlight_from == "sky":
+        si = read_image(sky, max_pixels=limit)
+        sky_rgb, sky_un = si.rgb, si.saturated | si.invalid
+    al, ainfo = airlight_map(view, turbidity, source=airlight_from, background=bg_rgb, background_unusable=bg_un,
+                             sky=sky_rgb, sky_unusable=sky_un, sky_options=sky_options, color=airlight_color,
+                             region=covered)
+    notes += ainfo["notes"]
+    return bg_rgb, al, ainfo
+
+
 def composite_files(
     render,
     background,
@@ -285,13 +328,7 @@ def composite_files(
     t = check_turbidity(turbidity)
     h0 = check_height(height_m)
     cam = load_camera(camera)
-    if airlight_from not in AIRLIGHT_SOURCES:
-        raise KasumiInputError(f"--airlight-from {airlight_from!r}: use one of {', '.join(AIRLIGHT_SOURCES)}")
-    if airlight_from == "sky" and sky is None:
-        raise KasumiInputError("--airlight-from sky needs --sky SKY (a fisheye sky photo)")
-    if airlight_from == "color" and airlight_color is None:
-        raise KasumiInputError("--airlight-from color needs --airlight-color R G B")
-    airlight_color = check_airlight_color(airlight_color)
+    airlight_color = _check_airlight_source(airlight_from, sky, airlight_color)
     limit = check_max_pixels(max_pixels)
     out_p = check_output_path(out, [render, background, depth, sky, view if isinstance(view, (str, Path)) else None])
     ext = out_p.suffix.lower()
@@ -316,27 +353,9 @@ def composite_files(
         eff_view = CameraView(width=wid, height=hgt)
         notes.append("no --view: assumed a level 50 mm full-frame camera looking north for the airlight geometry")
 
-    bg = read_image(background, max_pixels=limit)
-    bg_rgb, bg_un = fit_background(bg.rgb, bg.saturated | bg.invalid, wid, hgt, notes)
-
-    sky_rgb = sky_un = None
-    if airlight_from == "sky":
-        si = read_image(sky, max_pixels=limit)
-        sky_rgb, sky_un = si.rgb, si.saturated | si.invalid
     covered = planes[3] > 0
-    al, ainfo = airlight_map(
-        eff_view,
-        t,
-        source=airlight_from,
-        background=bg_rgb,
-        background_unusable=bg_un,
-        sky=sky_rgb,
-        sky_unusable=sky_un,
-        sky_options=sky_options,
-        color=airlight_color,
-        region=covered,
-    )
-    notes += ainfo["notes"]
+    bg_rgb, al, ainfo = _plate_and_airlight(background, sky, airlight_from, sky_options, airlight_color, eff_view, t,
+                                            covered, limit, notes)
 
     table = attenuation_table(t, h0, cam)
     bg_planes = [np.ascontiguousarray(bg_rgb[..., c], dtype=np.float32) for c in range(3)]
@@ -354,21 +373,7 @@ def composite_files(
     else:
         write_png(out_p, np.stack(result, axis=-1))
 
-    if covered.any():
-        dcov = dist[covered]
-        finite = dcov[np.isfinite(dcov)]
-        dmin = float(finite.min()) if finite.size else math.inf
-        dmax = float(dcov.max())
-        g_hi = table(np.array([dmin], np.float32))[0]
-        g_lo = table(np.array([dmax if math.isfinite(dmax) else np.inf], np.float32))[0]
-        gamma_range = {"min": [float(x) for x in g_lo], "max": [float(x) for x in g_hi]}
-        distance = {"min": dmin, "max": dmax}
-    else:
-        gamma_range = {"min": None, "max": None}
-        distance = {"min": None, "max": None}
-        negative = any("negative alpha" in w for w in warns)
-        why = "alpha <= 0 everywhere, negative alpha clipped to 0" if negative else "alpha = 0 everywhere"
-        notes.append(f"the render is empty ({why}): the output is the background")
+    gamma_range, distance = _coverage_ranges(dist, covered, table, warns, notes)
     return {
         "output": str(out_p),
         "width": wid,

@@ -47,7 +47,8 @@ def _srgb8(lin):
     return np.rint(x * 255).astype(np.uint8)
 
 
-def write_diagnostics(path, img, camera, samples, used, ransac_result, result, xyz_to_rgb=None, *, inputs=(), width: int = 640):
+def write_diagnostics(path, img, camera, samples, used, ransac_result, result, xyz_to_rgb=None, *, inputs=(), width: int = 640,
+                      scale: int = 1):
     """Draw and write the diagnostics PNG; returns the path written.
 
     Parameters
@@ -63,6 +64,8 @@ def write_diagnostics(path, img, camera, samples, used, ransac_result, result, x
     ransac_result : RansacResult
     result : dict
         The estimate (for the title and the sun).
+    scale : int
+        ``img`` is reduced by this factor from the pixels of ``camera`` and ``samples``.
     """
     import cv2  # noqa: PLC0415
 
@@ -78,6 +81,7 @@ def write_diagnostics(path, img, camera, samples, used, ransac_result, result, x
     s = width / max(H, W)
     w2, h2 = max(1, int(round(W * s))), max(1, int(round(H * s)))
     small = cv2.resize(img.rgb, (w2, h2), interpolation=cv2.INTER_AREA)
+    s = s / scale  # panel pixels per pixel of the camera's image
     lum_used = samples.luminance[used]
     expo = 0.8 / max(float(np.percentile(lum_used, 95)), 1e-12)
     left = np.ascontiguousarray(_srgb8(small * expo)[..., ::-1])  # BGR for drawing

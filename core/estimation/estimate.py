@@ -14,18 +14,24 @@ the batch script.
   the cross-check of a given sun against the sun disc in the photo.
 
 Pipeline (one function per stage over a frozen :class:`_Run`, see
-:func:`estimate_turbidity`): decode -> camera (a fisheye's image circle, given or
-detected; an equirectangular panorama; a perspective photo) -> sun (``sun_pixel``,
+:func:`estimate_turbidity`): decode (an 8/16-bit photo's codes are linearised only where
+sampled, :func:`core.io.images.read_sky_pixels`; a copy reduced to the resolution the
+estimate needs, :data:`core.io.images.WORK_SIDE`, serves the whole-image searches) -> camera
+(a fisheye's image circle, given or detected in the reduced copy; an equirectangular panorama;
+a perspective photo) -> sun (``sun_pixel``,
 then ``sun_zenith_deg``/``sun_azimuth_deg``, then ``latitude``/``longitude``/
-``time``, then detected in the image; a given sun is cross-checked against a
-saturated disc in the photo) -> the model's valid T range for this
+``time``, then detected in the image: found in the reduced copy, measured again at full
+resolution around it; a given sun is cross-checked against a saturated disc in the photo)
+-> the model's valid T range for this
 sun -> samples spread over the dome (excluding the horizon, the aureole,
 saturated, invalid, dark and out-of-circle pixels) -> consensus on luminance
-and chromaticity ratios (an exhaustive search over the T grid) ->
+and chromaticity ratios (an exhaustive search over the T grid; the best consensus of each
+basin refined and the one holding the most samples kept) ->
 Levenberg-Marquardt on the inliers (Eq. 1), all repeated for
 :data:`ENSEMBLE_SIZE` perturbed sample sets (the median is reported) ->
 acceptance checks -> 1-sigma uncertainty (fit, perturbation spread, and for a
-perspective view the halves of the frame and its zenith trend) -> optional diagnostics PNG.
+perspective view the parts of the frame, its zenith trend and the clear sky its consensus
+left out) -> optional diagnostics PNG.
 
 References
 ----------
@@ -228,13 +234,20 @@ class EstimateOptions:
 
 
 def _load(image_or_path, options: EstimateOptions):
-    from ..io.images import SkyImage, read_image  # noqa: PLC0415
+    """(the pixels the samples read, at the resolution given; a reduced SkyImage for whole-image work
+    (:data:`core.io.images.WORK_SIDE`: the image circle, the sun, the diagnostics); seconds).
+
+    A path's 8/16-bit codes are decoded once and linearised only where sampled
+    (:func:`core.io.images.read_sky_pixels`)."""
+    from ..io.images import WORK_SIDE, SkyImage, read_sky_pixels, reduce_image, reduction_factor  # noqa: PLC0415
 
     t0 = _time.perf_counter()
+    if isinstance(image_or_path, (str, Path)):
+        img, work = read_sky_pixels(image_or_path, gamma=options.gamma, linear=options.linear,
+                                    max_pixels=options.max_pixels, work_side=WORK_SIDE)
+        return img, work, _time.perf_counter() - t0
     if isinstance(image_or_path, SkyImage):
         img = image_or_path
-    elif isinstance(image_or_path, (str, Path)):
-        img = read_image(image_or_path, gamma=options.gamma, linear=options.linear, max_pixels=options.max_pixels)
     else:
         arr = np.asarray(image_or_path)
         if arr.ndim == 2:
@@ -246,14 +259,32 @@ def _load(image_or_path, options: EstimateOptions):
         invalid = ~finite | (np.where(finite[..., None], rgb, 0) < 0).any(axis=-1)
         rgb = np.where(invalid[..., None], 0.0, rgb).astype(np.float32)
         img = SkyImage(rgb, np.zeros(invalid.shape, bool), invalid, None, "<array>", True, 32, 3)
-    return img, _time.perf_counter() - t0
+    H, W = img.shape
+    work = reduce_image(img, reduction_factor(W, H, WORK_SIDE))
+    return img, work, _time.perf_counter() - t0
+
+
+def _work_camera(camera, work_shape, f: int):
+    """``camera`` for the image reduced by ``f`` (pixel x there is (x + 0.5) f - 0.5 here)."""
+    if f == 1:
+        return camera
+    h, w = work_shape
+    kw = {"width": int(w), "height": int(h)}
+    if camera.projection not in ("equirectangular", "perspective"):
+        kw.update(cx=(camera.cx + 0.5) / f - 0.5, cy=(camera.cy + 0.5) / f - 0.5, radius=camera.radius / f)
+    return replace(camera, **kw)
+
+
+def _to_image_px(v, f: int) -> float:
+    """A coordinate of the reduced image in the pixels of the image given."""
+    return (float(v) + 0.5) * f - 0.5 if f != 1 else float(v)
 
 
 def _panorama_camera(img, options: EstimateOptions):
     """The :class:`~core.fisheye.EquirectCamera` of a latitude-longitude panorama."""
     from ..fisheye import EquirectCamera  # noqa: PLC0415
 
-    H, W = img.rgb.shape[:2]
+    H, W = img.shape
     cam = EquirectCamera(W, H, north_offset_deg=float(options.north_offset_deg), mirror=bool(options.mirror))
     return cam, {"source": "equirectangular", "width": W, "height": H, "max_zenith_deg": math.degrees(cam.max_zenith)}
 
@@ -265,7 +296,7 @@ def _perspective_camera(img, options: EstimateOptions):
     if options.focal_length_mm is None or options.tilt_deg is None:
         raise KasumiInputError("--projection perspective needs --focal-length MM and --tilt DEG "
                                "(the optical axis's angle above the horizon); --sensor-width defaults to 36 mm")
-    H, W = img.rgb.shape[:2]
+    H, W = img.shape
     cam = PerspectiveCamera(W, H, float(options.focal_length_mm), float(options.sensor_width_mm),
                             north_offset_deg=float(options.north_offset_deg), tilt_deg=float(options.tilt_deg),
                             roll_deg=float(options.roll_deg), mirror=bool(options.mirror))
@@ -273,25 +304,28 @@ def _perspective_camera(img, options: EstimateOptions):
                  "hfov_deg": cam.fov_deg, "tilt_deg": float(options.tilt_deg), "roll_deg": float(options.roll_deg)}
 
 
-def resolve_camera(img, options: EstimateOptions):
+def resolve_camera(img, options: EstimateOptions, work=None):
     """The camera model of a photo: a FisheyeCamera with its circle given or detected
-    (centre and/or radius), or an EquirectCamera for ``projection="equirectangular"``."""
-    from ..fisheye import FisheyeCamera, detect_image_circle  # noqa: PLC0415
+    (centre and/or radius), or an EquirectCamera for ``projection="equirectangular"``.
+
+    The circle is detected in ``work``, a reduced copy of ``img`` (made here when None, as the
+    estimator makes it; the result in ``img``'s pixels)."""
+    from ..fisheye import FisheyeCamera  # noqa: PLC0415
 
     if options.projection == "equirectangular":
         return _panorama_camera(img, options)
     if options.projection == "perspective":
         return _perspective_camera(img, options)
-    H, W = img.rgb.shape[:2]
+    H, W = img.shape
     info = {"source": "given"}
     if options.center is not None and options.radius is not None:
         cx, cy = (float(v) for v in options.center)
         r = float(options.radius)
     else:
-        (dcx, dcy, dr), det = detect_image_circle(img.rgb, return_details=True)
+        (dcx, dcy, dr), rms, cropped = _detect_circle(img, work)
         cx, cy = (float(v) for v in options.center) if options.center is not None else (dcx, dcy)
         r = float(options.radius) if options.radius is not None else dr
-        info = {"source": "detected", "fit_rms_px": det["rms_px"], "cropped_by_frame": det["cropped"]}
+        info = {"source": "detected", "fit_rms_px": rms, "cropped_by_frame": cropped}
     if not (-0.5 * W <= cx <= 1.5 * W and -0.5 * H <= cy <= 1.5 * H):
         raise KasumiInputError(f"image-circle centre ({cx:g}, {cy:g}) lies far outside the {W}x{H} image; check --center")
     cam = FisheyeCamera(
@@ -305,7 +339,41 @@ def resolve_camera(img, options: EstimateOptions):
     return cam, info
 
 
-def _detect_sun(img, camera, expected=None):
+def _work_image(img):
+    """The reduced copy of ``img`` the estimator finds the image circle and the sun in
+    (:data:`core.io.images.WORK_SIDE`; ``img`` itself when it is small)."""
+    from ..io.images import WORK_SIDE, reduce_image, reduction_factor  # noqa: PLC0415
+
+    H, W = img.shape
+    return reduce_image(img, reduction_factor(W, H, WORK_SIDE))
+
+
+def _detect_circle(img, work):
+    """The image circle (cx, cy, r), its fit RMS and whether the frame crops it, in ``img``'s pixels;
+    found in ``work``, the reduced copy of ``img`` (:func:`_work_image` when None)."""
+    from ..fisheye import detect_image_circle  # noqa: PLC0415
+
+    work = _work_image(img) if work is None else work
+    src, f = work, _relative_scale(img, work)
+    (cx, cy, r), det = detect_image_circle(src.rgb, return_details=True)
+    return (_to_image_px(cx, f), _to_image_px(cy, f), r * f), det["rms_px"] * f, det["cropped"]
+
+
+def _relative_scale(img, work) -> int:
+    """How many pixels of ``img`` one pixel of its reduced copy ``work`` spans."""
+    return max(1, int(round(img.shape[0] / work.shape[0]))) if work is not img else 1
+
+
+def _detect_sun(img, camera, expected=None, work=None):
+    """The sun disc in the image (:func:`core.sun.detect.detect_sun`), found in ``work`` (a reduced copy,
+    when given) and reported in ``img``'s pixels; None when there is none."""
+    if work is not None and work is not img:
+        from ..sun.detect import refine_detection  # noqa: PLC0415
+
+        f = _relative_scale(img, work)
+        det = _detect_sun(work, _work_camera(camera, work.shape, f), expected)
+        return None if det is None else refine_detection(img, camera, _scale_detection(det, camera, f), f)
+
     try:
         from ..sun.detect import detect_sun  # noqa: PLC0415
     except ImportError:  # pragma: no cover - the sun package is part of core
@@ -314,6 +382,36 @@ def _detect_sun(img, camera, expected=None):
         return detect_sun(img, camera, expected=expected)
     except KasumiInputError:
         return None
+
+
+def _scale_detection(det, camera, f: int):
+    """A SunDetection in a reduced image -> in the pixels of ``camera``'s image (its direction from ``camera``)."""
+    if f == 1:
+        return det
+    x, y = _to_image_px(det.x, f), _to_image_px(det.y, f)
+    zen, az, _ = camera.pixel_to_direction(np.array([x]), np.array([y]))
+    alts = tuple((_to_image_px(a[0], f), _to_image_px(a[1], f)) + tuple(a[2:]) for a in det.alternatives)
+    return replace(det, x=x, y=y, radius_px=det.radius_px * f, area_px=int(det.area_px * f * f), alternatives=alts,
+                   zenith_deg=float(np.degrees(zen[0])), azimuth_deg=float(np.degrees(az[0])) % 360.0)
+
+
+def _detected_info(det, camera, given=None) -> dict:
+    """``sun_detected`` of the result: the disc found, whether the sky falls off around it as around the
+    sun, and the other candidates (with their angle from a given sun)."""
+    from ..sky.preetham import angle_between  # noqa: PLC0415
+
+    info = {"pixel": [det.x, det.y], "confidence": det.confidence, "method": det.method,
+            "zenith_deg": det.zenith_deg, "azimuth_deg": det.azimuth_deg,
+            "aureole": getattr(det, "aureole", 0.0), "sunlike": bool(getattr(det, "sunlike", False))}
+    alts = []
+    for x, y, method, sunlike in getattr(det, "alternatives", ())[:8]:
+        a = {"pixel": [float(x), float(y)], "method": method, "sunlike": bool(sunlike)}
+        if given is not None:
+            z, az, _ = camera.pixel_to_direction(np.array([x]), np.array([y]))
+            a["disagreement_deg"] = math.degrees(float(angle_between(given[0], given[1], float(z[0]), float(az[0]))))
+        alts.append(a)
+    info["alternatives"] = alts
+    return info
 
 
 SUN_REFUSE_DEG = 10.0
@@ -382,11 +480,11 @@ def _given_sun(camera, options: EstimateOptions):
     return math.radians(float(pos.zenith_deg)), math.radians(float(pos.azimuth_deg)), "geo"
 
 
-def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: dict, warnings: list) -> None:
+def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: dict, warnings: list, work=None) -> None:
     """Compare a given sun with the disc in the image: report, warn, or refuse (see :data:`SUN_REFUSE_DEG`)."""
     from ..sky.preetham import angle_between  # noqa: PLC0415
 
-    det = _detect_sun(img, camera, expected=(zen, az) if source == "geo" else None)
+    det = _detect_sun(img, camera, expected=(zen, az) if source == "geo" else None, work=work)
     confident = det is not None and det.method == "saturated" and det.confidence >= SUN_MIN_CONFIDENCE \
         and det.area_px >= SUN_MIN_AREA_PX and det.radius_px * camera.pixel_scale() <= math.radians(SUN_MAX_RADIUS_DEG)
     if det is None or not (confident or source == "geo"):
@@ -394,8 +492,7 @@ def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: di
     dz, da = math.radians(det.zenith_deg), math.radians(det.azimuth_deg)
     dis = math.degrees(float(angle_between(zen, az, dz, da)))
     extras["sun_disagreement_deg"] = dis
-    extras["sun_detected"] = {"pixel": [det.x, det.y], "zenith_deg": det.zenith_deg, "azimuth_deg": det.azimuth_deg,
-                              "confidence": det.confidence, "method": det.method}
+    extras["sun_detected"] = _detected_info(det, camera, (zen, az))
     if source == "geo" or (confident and dis <= SUN_REFUSE_DEG):
         # its bloom is kept out of the samples, as for a detected sun: the aureole
         # exclusion does not depend on how the sun was given
@@ -415,11 +512,14 @@ def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: di
                         "--mirror, the time zone or the lens model")
 
 
-def resolve_sun(img, camera, options: EstimateOptions, warnings: list):
+def resolve_sun(img, camera, options: EstimateOptions, warnings: list, work=None):
     """Sun direction by precedence: pixel, given angles, place/time, detected.
 
     A given sun is cross-checked against the sun disc in the image
     (:data:`SUN_REFUSE_DEG`, :data:`SUN_WARN_DEG`).
+
+    The sun disc is looked for in ``work``, a reduced copy of ``img`` (made here when None, as the
+    estimator makes it), and measured again around it at full resolution.
 
     Returns (zenith_rad, azimuth_rad, source, extras) where extras holds the
     detection and, for a given sun when a disc is found, ``sun_disagreement_deg``
@@ -431,20 +531,21 @@ def resolve_sun(img, camera, options: EstimateOptions, warnings: list):
         No sun given and none found, or a given sun far from a confident disc.
     """
     extras: dict = {}
+    work = _work_image(img) if work is None else work
     given = _given_sun(camera, options)
     if given is not None:
         zen, az, source = given
         # a disc can only be confident where pixels clip; place/time is always compared (its north offset)
-        if zen <= math.pi / 2 and (source == "geo" or bool(np.any(img.saturated))):
-            _cross_check_sun(img, camera, zen, az, source, extras, warnings)
+        if zen <= math.pi / 2 and (source == "geo" or bool(np.any((work if work is not None else img).saturated))):
+            _cross_check_sun(img, camera, zen, az, source, extras, warnings, work)
         return zen, az, source, extras
-    detection = _detect_sun(img, camera)
+    detection = _detect_sun(img, camera, work=work)
     if detection is None:
         raise KasumiEstimationError(
             "no sun given and none found in the image; give --sun-pixel X Y, --sun-zenith/--sun-azimuth or --lat/--lon/--time"
         )
     extras["detection"] = detection
-    extras["sun_detected"] = {"pixel": [detection.x, detection.y], "confidence": detection.confidence}
+    extras["sun_detected"] = _detected_info(detection, camera)
     return math.radians(detection.zenith_deg), math.radians(detection.azimuth_deg), "image", extras
 
 
@@ -527,7 +628,8 @@ class _Run:
     progress: Callable | None = None
     t_start: float = 0.0
     warnings: list = field(default_factory=list)
-    img: object = None
+    img: object = None  # the pixels the samples read (a SkyImage or core.io.images.CodedPixels)
+    work: object = None  # a reduced SkyImage of it for the image circle, the sun and the diagnostics
     decode_s: float = 0.0
     t_decoded: float = 0.0
     camera: object = None
@@ -549,6 +651,7 @@ class _Run:
     colour_mismatch: float | None = None
     member: int = 0  # which perturbed copy of the sampling and consensus (0: as given)
     ensemble: tuple = ()  # T of every member that gave an estimate
+    used_arrays: tuple | None = None  # the usable samples' arrays (_used_arrays), once the samples are final
 
     def report(self, fraction: float, message: str) -> None:
         if self.progress is not None and self.member == 0:
@@ -560,11 +663,11 @@ class _Run:
 
     @property
     def use(self) -> np.ndarray:
-        return self.samples.usable
+        return self.used_arrays[5] if self.used_arrays is not None else self.samples.usable
 
     @property
     def n_use(self) -> int:
-        return int(self.samples.usable.sum())
+        return int(self.use.sum())
 
     @property
     def n_in(self) -> int:
@@ -576,8 +679,15 @@ class _Run:
 
     def used(self):
         """(ln Y, zenith, gamma, azimuth, chroma) of the usable samples."""
-        S, u = self.samples, self.samples.usable
-        return np.log(S.luminance[u]), S.zenith[u], S.gamma[u], S.azimuth[u], S.chroma[u]
+        if self.used_arrays is not None:
+            return self.used_arrays[:5]
+        return _used_arrays(self.samples)[:5]
+
+
+def _used_arrays(S) -> tuple:
+    """(ln Y, zenith, gamma, azimuth, chroma, mask) of the usable samples of ``S``."""
+    u = S.usable
+    return np.log(S.luminance[u]), S.zenith[u], S.gamma[u], S.azimuth[u], S.chroma[u], u
 
 
 def _check_diagnostics_path(run: _Run) -> None:
@@ -593,16 +703,16 @@ def _check_diagnostics_path(run: _Run) -> None:
 def _stage_load(run: _Run) -> _Run:
     """Decode the photo (or take the SkyImage/array given)."""
     run.report(0.0, "reading the photo")
-    img, decode_s = _load(run.source_ref, run.opts)
-    if img.invalid.all():
+    img, work, decode_s = _load(run.source_ref, run.opts)
+    if getattr(img, "invalid", None) is not None and img.invalid.all():
         raise KasumiInputError("every pixel is NaN, infinite or negative; this is not a usable sky image")
-    return replace(run, img=img, decode_s=decode_s, t_decoded=_time.perf_counter())
+    return replace(run, img=img, work=work, decode_s=decode_s, t_decoded=_time.perf_counter())
 
 
 def _stage_camera(run: _Run) -> _Run:
     """The camera model: a fisheye image circle, or a panorama's geometry."""
     run.report(0.15, "finding the image circle")
-    camera, circle = resolve_camera(run.img, run.opts)
+    camera, circle = resolve_camera(run.img, run.opts, work=run.work)
     return replace(run, camera=camera, circle=circle)
 
 
@@ -611,7 +721,7 @@ def _stage_sun(run: _Run) -> _Run:
     from ..sky.preetham import TURBIDITY_RANGE, valid_turbidity_range  # noqa: PLC0415
 
     run.report(0.3, "locating the sun")
-    sz, sa, source, extra = resolve_sun(run.img, run.camera, run.opts, run.warnings)
+    sz, sa, source, extra = resolve_sun(run.img, run.camera, run.opts, run.warnings, work=run.work)
     if sz > math.pi / 2:
         raise KasumiEstimationError(
             f"the sun is {math.degrees(sz) - 90:.2f} deg below the horizon (zenith {math.degrees(sz):.2f} deg); "
@@ -685,7 +795,8 @@ def _stage_samples(run: _Run) -> _Run:
             f"only {n_use} of {len(zen)} sky samples are usable ({detail}): the sky is saturated, black, "
             "outside the image circle or hidden; check the exposure and --center/--radius"
         )
-    return replace(run, samples=S, exclusion=excl, max_zenith=max_zen, candidates=int(len(zen)))
+    return replace(run, samples=S, exclusion=excl, max_zenith=max_zen, candidates=int(len(zen)),
+                   used_arrays=_used_arrays(S))
 
 
 def _check_gradient(run: _Run) -> None:
@@ -716,7 +827,8 @@ def _stage_colour(run: _Run) -> _Run:
         use_chroma = False  # R = G = B everywhere: a grey-scale image stored as RGB
     if not use_chroma:
         run.warnings.append("no colour information: clouds are told from the sky by luminance only")
-    return replace(run, use_chroma=use_chroma, xyz_to_rgb=np.linalg.inv(rgb_to_XYZ_matrix(run.opts.colourspace)))
+    M = run.xyz_to_rgb if run.xyz_to_rgb is not None else np.linalg.inv(rgb_to_XYZ_matrix(run.opts.colourspace))
+    return replace(run, use_chroma=use_chroma, xyz_to_rgb=M)
 
 
 def _stage_consensus(run: _Run) -> _Run:
@@ -845,6 +957,10 @@ def _fit_warnings(run: _Run) -> None:
         w.append(f"poor fit (RMS {fit.residual_rms:.3f} in ln ratio): the sky departs from the Preetham model")
     if run.inlier_fraction < 0.5:
         w.append(f"only {100 * run.inlier_fraction:.0f} % of the sky samples are clear sky")
+    sv = run.sun_extra.get("sigma_view")
+    if sv is not None and fit.sigma > fit.turbidity:
+        w.append(f"the frame constrains T only weakly (sigma {fit.sigma:.2f}, of which {sv:.2f} from how T changes across "
+                 "the frame and beyond it): a narrow patch of sky near the horizon, where the model departs most from a real sky")
     if not run.img.is_hdr and run.opts.gamma is None and not run.opts.linear:
         w.append("8/16-bit photo decoded as sRGB: a camera tone curve or lens vignetting biases T; prefer linear HDR/EXR")
 
@@ -852,12 +968,23 @@ def _fit_warnings(run: _Run) -> None:
 def _view_sigma(run: _Run, fit) -> float | None:
     """For a perspective view: how far T of a narrow patch of sky may be from the whole dome's.
 
-    Two terms, added in quadrature: the largest change of T fitted on one half of the frame's clear
-    samples (left, right, lower, upper), and the change of T extrapolated from the patch's own zenith
-    trend (:func:`_view_zenith_trend`) to the mean zenith of the dome. A real sky departs from the
-    model differently in each part; the halves say by how much within the frame, the trend how much
-    further the dome reaches (measured on the bpy sunset: T 2.55 | 3.36 on the upper | lower half of
-    a view, 2.17 | 2.63 over the dome, and the views 0.4-1.0 above the dome's T)."""
+    Three terms, added in quadrature:
+
+    - parts of the frame: the largest change of T fitted on one part of the frame's clear samples,
+      a half (left, right, lower, upper) or a quarter by zenith angle (the model departs from a real
+      sky most towards the horizon, and a median split dilutes that band: a sunset view measured
+      T 2.3, 2.5, 3.0 and 17.6 on its four zenith quarters, 3.4 on all);
+    - the zenith trend: the change of T extrapolated from the patch's own zenith trend
+      (:func:`_view_trend`) to the mean zenith of the dome;
+    - unexplained clear sky (:func:`_view_unexplained`): the change of T when the frame's samples that
+      have the clear sky's colour but that the consensus left out are fitted too.
+
+    A real sky departs from the model differently in each part; the parts say by how much within the
+    frame, the trend how much further the dome reaches, the last how much T depends on the
+    consensus keeping only part of a clear frame (measured on the bpy sunset: T 2.55 | 3.36 on the
+    upper | lower half of a view, 2.17 | 2.63 over the dome, and the views 0.4-1.0 above the dome's T;
+    a sunrise view whose consensus kept 38 % of a clear frame: T 1.82, 2.22 with the rest of its
+    clear-coloured sky, 2.02 over the dome)."""
     from .fit import fit_lm  # noqa: PLC0415
 
     if run.camera.projection != "perspective":
@@ -865,40 +992,63 @@ def _view_sigma(run: _Run, fit) -> float | None:
     S, inl = run.samples, run.consensus.inliers
     l, th, ga, _, _ = run.used()
     x, y = S.x[run.use], S.y[run.use]
+    parts = [x < np.median(x[inl]), x >= np.median(x[inl]), y < np.median(y[inl]), y >= np.median(y[inl])]
+    q = np.quantile(th[inl], [0.25, 0.5, 0.75]) if inl.any() else []
+    parts += [th <= q[0], (th > q[0]) & (th <= q[1]), (th > q[1]) & (th <= q[2]), th > q[2]] if len(q) else []
     worst = 0.0
-    for half in (x < np.median(x[inl]), x >= np.median(x[inl]), y < np.median(y[inl]), y >= np.median(y[inl])):
-        m = inl & half
+    for part in parts:
+        m = inl & part
         if m.sum() >= MIN_INLIERS // 2:
             worst = max(worst, abs(fit_lm(l[m], th[m], ga[m], *run.t_range, quick=True).turbidity - fit.turbidity))
-    trend = _view_zenith_trend(run, l, th, ga, inl)
+    mz = float(run.max_zenith)
+    dome = (math.sin(mz) - mz * math.cos(mz)) / (1.0 - math.cos(mz))  # mean zenith of the cap
+    trend = _view_trend(run, l, th, ga, inl, th, dome)
+    unexplained = _view_unexplained(run, l, th, ga, fit)
     run.sun_extra["sigma_view_trend"] = trend
-    return float(math.hypot(worst, trend))
+    run.sun_extra["sigma_view_parts"] = worst
+    run.sun_extra["sigma_view_unexplained"] = unexplained
+    lo, hi = run.t_range
+    return float(min(math.hypot(worst, trend, unexplained), hi - lo))
+
+
+def _view_unexplained(run: _Run, l, th, ga, fit) -> float:
+    """|T refitted on the clear samples plus those outside the consensus whose colour still matches the
+    fitted sky - T|: a narrow frame's consensus may keep one part of a clear sky and leave the rest,
+    which the model cannot fit at the same T, out (a cloud has a cloud's colour and stays out)."""
+    from .fit import fit_lm  # noqa: PLC0415
+
+    R = run.consensus
+    if not run.use_chroma or R.chroma_residual is None:
+        return 0.0
+    colour_ok = (np.abs(R.chroma_residual) < R.chroma_tolerance).all(axis=1)
+    wide = R.inliers | colour_ok
+    if wide.sum() <= R.inliers.sum() or wide.sum() < MIN_INLIERS:
+        return 0.0
+    return float(abs(fit_lm(l[wide], th[wide], ga[wide], *run.t_range, quick=True).turbidity - fit.turbidity))
 
 
 VIEW_TREND_MIN_SEPARATION_DEG = 2.0
-"""The zenith trend of a view is only taken when its upper and lower halves' mean zeniths are this far apart."""
+"""The zenith trend of a view is only taken when its two halves' mean zeniths are this far apart."""
 
 
-def _view_zenith_trend(run: _Run, l, th, ga, inl) -> float:
-    """|dT/d zenith| of the view (T of its clear samples above vs below their median zenith, over the
-    halves' mean zenith difference) times the distance from the patch's mean zenith to the dome's
-    (samples uniform over the solid angle out to ``max_zenith``), at most the width of the T range."""
+def _view_trend(run: _Run, l, th, ga, inl, key, dome_mean: float) -> float:
+    """|dT/d key| of the view (T of its clear samples below vs above their median ``key``, a zenith angle
+    or an angle from the sun, over the halves' mean ``key`` difference) times the distance from the
+    patch's mean ``key`` to the dome's, at most the width of the T range."""
     from .fit import fit_lm  # noqa: PLC0415
 
-    t = th[inl]
-    med = np.median(t)
-    a, b = inl & (th <= med), inl & (th > med)
+    k = key[inl]
+    med = np.median(k)
+    a, b = inl & (key <= med), inl & (key > med)
     if a.sum() < MIN_INLIERS // 2 or b.sum() < MIN_INLIERS // 2:
         return 0.0
-    sep = float(th[b].mean() - th[a].mean())
+    sep = float(key[b].mean() - key[a].mean())
     if sep < math.radians(VIEW_TREND_MIN_SEPARATION_DEG):
         return 0.0
     ta = fit_lm(l[a], th[a], ga[a], *run.t_range, quick=True).turbidity
     tb = fit_lm(l[b], th[b], ga[b], *run.t_range, quick=True).turbidity
-    mz = float(run.max_zenith)
-    dome = (math.sin(mz) - mz * math.cos(mz)) / (1.0 - math.cos(mz))  # mean zenith of the cap
     lo, hi = run.t_range
-    return float(min(abs(tb - ta) / sep * abs(float(t.mean()) - dome), hi - lo))
+    return float(min(abs(tb - ta) / sep * abs(float(k.mean()) - dome_mean), hi - lo))
 
 
 def _perturbation_sigma(ts) -> float:
@@ -977,8 +1127,8 @@ def _refusal_diagnostics(run: _Run) -> None:
         "samples_used": run.n_use,
         "residual_rms": R.fit.residual_rms if R.fit is not None else float("nan"),
     }
-    write_diagnostics(run.opts.diagnostics, run.img, run.camera, run.samples, run.use, R, partial, run.xyz_to_rgb,
-                      inputs=run.inputs or [None])
+    write_diagnostics(run.opts.diagnostics, run.work, run.camera, run.samples, run.use, R, partial, run.xyz_to_rgb,
+                      inputs=run.inputs or [None], scale=_relative_scale(run.img, run.work))
 
 
 def _stage_report(run: _Run) -> dict:
@@ -988,15 +1138,17 @@ def _stage_report(run: _Run) -> dict:
     if run.opts.details:
         result["sample_points"] = [[float(x), float(y), bool(i)]
                                    for x, y, i in zip(S.x[run.use], S.y[run.use], run.consensus.inliers)]
-    for k in ("sun_disagreement_deg", "sun_detected", "sigma_sun", "sigma_view", "sigma_view_trend"):
+    for k in ("sun_disagreement_deg", "sun_detected", "sigma_sun", "sigma_view", "sigma_view_trend", "sigma_view_parts",
+              "sigma_view_unexplained"):
         if k in run.sun_extra:
             result[k] = run.sun_extra[k]
     if run.opts.diagnostics:
         run.report(0.92, "writing the diagnostics image")
         from .diagnostics import write_diagnostics  # noqa: PLC0415
 
-        result["diagnostics"] = str(write_diagnostics(run.opts.diagnostics, run.img, run.camera, S, run.use,
-                                                      run.consensus, result, run.xyz_to_rgb, inputs=run.inputs or [None]))
+        result["diagnostics"] = str(write_diagnostics(run.opts.diagnostics, run.work, run.camera, S, run.use,
+                                                      run.consensus, result, run.xyz_to_rgb, inputs=run.inputs or [None],
+                                                      scale=_relative_scale(run.img, run.work)))
     t_end = _time.perf_counter()
     result["decode_seconds"] = run.decode_s
     result["estimate_seconds"] = t_end - run.t_decoded

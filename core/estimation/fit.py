@@ -47,11 +47,13 @@ References
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..sky.preetham import (
+    HORIZON_CLAMP,
     perez_coefficients,
     perez_function,
     zenith_chromaticity,
@@ -108,8 +110,8 @@ def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> 
     chromaticity leaves the gamut at very high T) the result is NaN.
     """
     T = np.asarray(T, dtype=np.float64)
-    cx = perez_coefficients(T)["x"]
-    cy = perez_coefficients(T)["y"]
+    coeffs = perez_coefficients(T)
+    cx, cy = coeffs["x"], coeffs["y"]
     xz, yz = zenith_chromaticity(T, sun_zenith)
     zero = np.zeros_like(T)
     x = xz * perez_function(theta, gamma, cx) / perez_function(zero, sun_zenith, cx)
@@ -200,24 +202,22 @@ class FitResult:
 
 
 def _jackknife_sigma(T, l, theta, gamma, blocks, h=1e-4) -> float:
-    """Delete-one-block jackknife standard error, one Gauss-Newton step per block."""
+    """Delete-one-block jackknife standard error, one Gauss-Newton step per block.
+
+    Each block's sums are the totals less that block's (one ``bincount`` each), so the cost does
+    not grow with the number of blocks."""
     u = l - log_luminance_model(T, theta, gamma)
     du = -(log_luminance_model(T + h, theta, gamma) - log_luminance_model(T - h, theta, gamma)) / (2 * h)
-    ids = np.unique(blocks)
+    ids, inv = np.unique(blocks, return_inverse=True)
     if len(ids) < 4:
         return float("nan")
-    ests = []
-    for b in ids:
-        keep = blocks != b
-        if keep.sum() < 5:
-            continue
-        uk = u[keep] - u[keep].mean()
-        jk = du[keep] - du[keep].mean()
-        den = float(jk @ jk)
-        if den <= 0:
-            continue
-        ests.append(T - float(jk @ uk) / den)
-    ests = np.asarray(ests)
+    tot = [np.bincount(inv, weights=v, minlength=len(ids)) for v in (None, u, du, du * u, du * du)]
+    k_n, k_u, k_d, k_du, k_dd = (float(np.sum(t)) - np.asarray(t, dtype=np.float64) for t in tot)  # the kept samples
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = k_dd - k_d * k_d / k_n  # jk @ jk with jk = du - mean(du) over the kept samples
+        num = k_du - k_d * k_u / k_n  # jk @ uk
+    ok = (k_n >= 5) & (den > 0)
+    ests = T - num[ok] / den[ok]
     k = len(ests)
     if k < 4:
         return float("nan")
@@ -228,10 +228,14 @@ def _parabolic_vertex(grid, cost, i0: int) -> float:
     """T at the vertex of the parabola (in ln T) through the coarse minimum and its neighbours."""
     T = float(grid[i0])
     if 0 < i0 < len(grid) - 1:
-        x = np.log(grid[i0 - 1 : i0 + 2])
-        c2, c1, _ = np.polyfit(x - x[1], cost[i0 - 1 : i0 + 2], 2)
+        # the parabola through the three points (in ln T), in closed form
+        a, b = math.log(grid[i0 - 1]) - math.log(T), math.log(grid[i0 + 1]) - math.log(T)
+        fa, f0, fb = (float(v) for v in cost[i0 - 1 : i0 + 2])
+        da, db = (fa - f0) / a, (fb - f0) / b
+        c2 = (db - da) / (b - a)
         if c2 > 0:
-            T = float(np.exp(x[1] + np.clip(-c1 / (2 * c2), x[0] - x[1], x[2] - x[1])))
+            c1 = da - c2 * a
+            T = float(np.exp(math.log(T) + min(max(-c1 / (2 * c2), a), b)))
     return T
 
 
@@ -260,7 +264,33 @@ def _secondary_minimum(grid, cost, T: float, sigma: float, best: float, s2: floa
     return None
 
 
-def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, table=None, quick: bool = False) -> FitResult:
+def _scan(l, theta, gamma, grid, table, cost, coarse):
+    """The coarse-scan minimum of Eq. 1's cost: (its index in ``grid``, the T values and costs the
+    parabola through it uses with its index there, the T values and costs searched for a secondary
+    minimum). With ``coarse`` = (rows, costs there) the grid is scanned only between the neighbours of
+    the coarse minimum (:data:`COARSE_STEP`)."""
+    if coarse is not None:
+        rows, ccost = coarse
+        c = int(np.argmin(ccost))
+        a = max(int(rows[max(c - 1, 0)]) - 1, 0)
+        b = min(int(rows[min(c + 1, len(rows) - 1)]) + 1, len(grid) - 1)
+        local = coarse_scan(grid[a : b + 1], l, theta, gamma)
+        j = int(np.argmin(local))
+        return a + j, grid[a : b + 1], local, j, grid[rows], np.asarray(ccost, dtype=np.float64)
+    if cost is not None:
+        cost = np.asarray(cost, dtype=np.float64)
+    elif table is None:
+        cost = coarse_scan(grid, l, theta, gamma)
+    else:
+        u = l[None, :] - table
+        u = u - u.mean(axis=1, keepdims=True)
+        cost = np.sum(u * u, axis=1)
+    i0 = int(np.argmin(cost))
+    return i0, grid, cost, i0, grid, cost
+
+
+def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, table=None, quick: bool = False,
+           cost=None, coarse=None) -> FitResult:
     """Fit T in [lo, hi] to log luminances ``l`` at (theta, gamma).
 
     A coarse scan over a geometric grid picks the start, Levenberg-Marquardt
@@ -279,6 +309,12 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     grid, table : ndarray, optional
         The coarse-scan T grid and, to skip recomputing it, the model's log
         luminance on it, ``log_luminance_model(grid[:, None], theta, gamma)``.
+    cost : ndarray, optional
+        The coarse scan itself (:func:`coarse_scan` on ``grid``), when the caller has it.
+    coarse : (rows, costs), optional
+        The scan at ``grid[rows]`` only (:data:`COARSE_STEP`): the grid is then scanned between the
+        neighbours of its minimum (the same minimum as a whole-grid scan where the cost has one
+        minimum per coarse cell, for a fraction of the model evaluations).
     quick : bool
         Refine the coarse minimum by a parabola through the three grid
         points around it instead of running LM, and skip the uncertainty
@@ -297,20 +333,14 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     n = len(l)
     if grid is None:
         grid = turbidity_grid(lo, hi)
-    if table is None:
-        cost = coarse_scan(grid, l, theta, gamma)
-    else:
-        u = l[None, :] - table
-        u = u - u.mean(axis=1, keepdims=True)
-        cost = np.sum(u * u, axis=1)
-    i0 = int(np.argmin(cost))
+    i0, vgrid, vcost, vj, sgrid, scost = _scan(l, theta, gamma, grid, table, cost, coarse)
     T0 = float(grid[i0])
 
     def fun(t):
         return projected_residual(t, l, theta, gamma)
 
     if quick:
-        T = _parabolic_vertex(grid, cost, i0)
+        T = _parabolic_vertex(vgrid, vcost, vj)
         r = fun(T)
         return FitResult(T, float("nan"), float("nan"), float("nan"), float(np.sqrt(np.mean(r * r))), None, None, 0, T0)
 
@@ -329,32 +359,75 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     sig_gn = float(np.sqrt(s2 / jj)) if jj > 0 else float("inf")
     sig_jk = _jackknife_sigma(T, l, theta, gamma, blocks) if blocks is not None else float("nan")
     sigma = float(np.nanmax([sig_gn, sig_jk]))
-    second = _secondary_minimum(grid, cost, T, sigma, float(np.sum(r * r)), s2)
+    second = _secondary_minimum(sgrid, scost, T, sigma, float(np.sum(r * r)), s2)
     return FitResult(T, sigma, sig_gn, sig_jk, float(np.sqrt(np.mean(r * r))), at_bound, second, nfev, T0)
 
 
-def _with_split_sigma(fit: FitResult, l, theta, gamma, lo, hi, grid, table=None, min_half: int = 30) -> FitResult:
+def _with_split_sigma(fit: FitResult, l, theta, gamma, lo, hi, grid, table=None, min_half: int = 30, *,
+                      costs=None) -> FitResult:
     """Add a model-consistency term to the uncertainty.
 
     The inliers are split in halves near/far from the sun and high/low in
     the sky, each half is fitted alone; half the largest disagreement is a
     systematic error (lens vignetting, tone curve, model mismatch) that the
     statistical errors miss. For a sky the model explains, it is at the
-    noise level.
+    noise level. ``costs(mask)``, when given, is the coarse scan of the samples ``mask``
+    (:func:`_masked_costs`); else ``table`` (the model on ``grid``) or the model itself is scanned.
     """
     diffs = []
     for key in (gamma, theta):
         med = np.median(key)
         a, b = key <= med, key > med
         if a.sum() >= min_half and b.sum() >= min_half:
-            ta = fit_lm(l[a], theta[a], gamma[a], lo, hi, grid=grid, table=None if table is None else table[:, a], quick=True).turbidity
-            tb = fit_lm(l[b], theta[b], gamma[b], lo, hi, grid=grid, table=None if table is None else table[:, b], quick=True).turbidity
+            ta, tb = (_half_T(l, theta, gamma, m, lo, hi, grid, table, costs) for m in (a, b))
             diffs.append(abs(ta - tb))
     if not diffs:
         return fit
     fit.sigma_split = 0.5 * max(diffs)
     fit.sigma = float(max(fit.sigma, fit.sigma_split))
     return fit
+
+
+def _half_T(l, theta, gamma, m, lo, hi, grid, table, costs) -> float:
+    """The quick fit of T on the samples ``m``."""
+    if costs is not None:
+        return fit_lm(l[m], theta[m], gamma[m], lo, hi, grid=grid, coarse=costs(m), quick=True).turbidity
+    tab = None if table is None else table[:, m]
+    return fit_lm(l[m], theta[m], gamma[m], lo, hi, grid=grid, table=tab, quick=True).turbidity
+
+
+COARSE_STEP = 4
+"""The fits inside the consensus scan every 4th T of the 121-point grid (where the chromaticity is
+tabulated too) from a table of the model, then the grid between the neighbours of that minimum
+from the model itself (:func:`fit_lm` ``coarse``)."""
+
+
+def coarse_rows(n: int, step: int = COARSE_STEP) -> np.ndarray:
+    """Grid indices of the coarse scan: every ``step``-th of ``n`` and the last.
+
+    Examples
+    --------
+    >>> coarse_rows(121)[[0, 1, -1]].tolist(), len(coarse_rows(121)), coarse_rows(10).tolist()
+    ([0, 4, 120], 31, [0, 4, 8, 9])
+    """
+    idx = np.arange(0, int(n), int(step))
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def _masked_costs(tab, l, w):
+    """The coarse scan of the samples ``w`` (bool, or indices) as ``fit_lm``'s ``coarse``: the cost at
+    every tabulated T from three matrix-vector products with the (row-centred) table."""
+    M, M2 = tab["Mc"], tab["Mc2"]
+    lc = l - tab["l_ref"]
+    wf = np.zeros(len(l))
+    wf[w] = 1.0
+    lw = lc * wf
+    nw = max(float(wf.sum()), 1.0)
+    s_l = float(lw.sum())
+    Mw = M @ wf
+    # sum_w (l - m)^2 - (sum_w (l - m))^2 / n_w for every row m of the table (a constant per row cancels)
+    cost = float(lw @ lc) - 2.0 * (M @ lw) + M2 @ wf - (s_l - Mw) ** 2 / nw
+    return tab["rows"], np.maximum(cost, 0.0)
 
 
 @dataclass
@@ -374,6 +447,9 @@ class RansacResult:
         Final inlier thresholds.
     residual, chroma_residual : ndarray
         Residuals of all samples at the final estimate.
+    candidates : list of (int, float, int)
+        Every consensus the search refined (:data:`CONSENSUS_CANDIDATES`), the chosen one first:
+        the grid index it started from, its refined T and its samples within the first-pass thresholds.
     """
 
     inliers: np.ndarray
@@ -385,6 +461,26 @@ class RansacResult:
     residual: np.ndarray = field(repr=False, default=None)
     chroma_residual: np.ndarray = field(repr=False, default=None)
     fit: FitResult | None = None
+    candidates: list = field(default_factory=list)
+
+
+CONSENSUS_CANDIDATES = 4
+"""The exhaustive search refines the best consensus of up to this many basins of the first-pass
+inlier count over T (peaks :data:`BASIN_ROWS` apart, at least :data:`CANDIDATE_FRACTION` of the
+best) and keeps the one that, refined, holds the most samples within the first-pass thresholds
+(locally optimised RANSAC, Chum et al. 2003: hypotheses are compared after their local
+optimisation, at one threshold). The first-pass count alone is a noisy choice between basins that
+nearly tie: on the SKIPP'D photo the zenith (T 2.0) and the mid-sky (T 2.43) hold 159 and 154
+samples, and moving the image circle by 2 pixels sent one ensemble member of five to the other basin
+in 4 of 5 cases (sigma 0.18-0.21 instead of 0.06); refined and compared at the first-pass
+thresholds (165-174 against 142-158 samples) none of 55 members of 11 perturbed runs flips
+(tests/test_estimate_stability.py)."""
+
+CANDIDATE_FRACTION = 0.7
+"""A basin is refined when its first-pass count is at least this fraction of the best."""
+
+BASIN_ROWS = 3
+"""First-pass peaks closer than this many rows of the T grid (3 x 2.1 %) are one basin."""
 
 
 def ransac(
@@ -406,6 +502,7 @@ def ransac(
     blocks=None,
     grid_size: int = 121,
     exhaustive: bool = True,
+    start_rows=None,
 ) -> RansacResult:
     """Separate clear-sky samples (inliers) from clouds and obstacles.
 
@@ -434,48 +531,88 @@ def ransac(
     exhaustive : bool
         Search the consensus deterministically instead of by random minimal sets
         (:func:`_grid_hypotheses`): every T of the grid with the reference that puts the most
-        samples within the luminance tolerance. The same photo then always gives the same
-        consensus, and a small change of the samples changes it little. ``iterations`` is
-        then the number of grid rows searched.
+        samples within the luminance tolerance; the best of each basin is refined and the one
+        that then holds the most samples kept (:data:`CONSENSUS_CANDIDATES`). The same photo then
+        always gives the same consensus, and a small change of the samples changes it little.
+        ``iterations`` is then the number of grid rows searched.
+    start_rows : sequence of int, optional
+        Grid indices to start the refinement from (the basins another sample set of the same sky
+        found) instead of searching every T; the first pass is then evaluated at those T only.
     """
     l = np.asarray(l, dtype=np.float64)
     grid = turbidity_grid(lo, hi, grid_size)
     tab = _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma)
-    if exhaustive and len(l) >= 2 * _MIN_SET:
-        best, it, required = _grid_hypotheses(tab, l)
-    else:
-        best, it, required = _ransac_hypotheses(tab, l, confidence, max_iterations, batch, seed)
     n = len(l)
-    inliers = best[1] if best is not None else np.ones(n, dtype=bool)
-    T_h = float(grid[best[0]]) if best is not None else float(grid[len(grid) // 2])
-    inliers, tolL, tolC, resid, cres = _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers, refinements)
-    fit = None
-    if inliers.sum() >= 5:
-        Mt = tab["Mt"]
-        fit = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], blocks=None if blocks is None else blocks[inliers])
-        fit = _with_split_sigma(fit, l[inliers], theta[inliers], gamma[inliers], lo, hi, grid, Mt[:, inliers])
-    return RansacResult(inliers, T_h, it, int(min(required, 10**9)), tolL, tolC, resid, cres, fit)
+    if start_rows is not None and n >= 2 * _MIN_SET:
+        rows = np.asarray(list(start_rows), dtype=np.intp)
+        starts, it, required = _first_pass(tab, l, theta, gamma, rows, peaks=False)
+    elif exhaustive and n >= 2 * _MIN_SET:
+        starts, it, required = _grid_hypotheses(tab, l, theta, gamma)
+    else:
+        best, it, required = _ransac_hypotheses(tab, l, theta, gamma, confidence, max_iterations, batch, seed)
+        starts = [best] if best is not None else []
+    if not starts:
+        starts = [(len(grid) // 2, np.ones(n, dtype=bool))]
+    refined = _refine_all(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, starts, refinements)
+    order = sorted(range(len(refined)), key=lambda k: (-refined[k][6], k))  # ties: the first pass's best
+    inliers, tolL, tolC, resid, cres, _, _ = refined[order[0]]
+    fit = _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks)
+    cands = [(int(starts[k][0]), float(refined[k][5]), int(refined[k][6])) for k in order]
+    return RansacResult(inliers, float(grid[starts[order[0]][0]]), it, int(min(required, 10**9)), tolL, tolC, resid,
+                        cres, fit, cands)
+
+
+def _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks):
+    """LM on the inliers with its uncertainty (Gauss-Newton, jackknife, split halves); None for < 5."""
+    if inliers.sum() < 5:
+        return None
+    idx = np.flatnonzero(inliers)
+    li, ti, gi = l[idx], theta[idx], gamma[idx]
+    fit = fit_lm(li, ti, gi, lo, hi, grid=grid, coarse=_masked_costs(tab, l, idx),
+                 blocks=None if blocks is None else blocks[idx])
+    return _with_split_sigma(fit, li, ti, gi, lo, hi, grid, costs=lambda m: _masked_costs(tab, l, idx[m]))
+
+
+def _refine_all(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, starts, refinements) -> list:
+    """:func:`_ransac_refine` of every start, with its support (:func:`_support`) appended; a start whose
+    first refinement gives an inlier set already refined is not refined again."""
+    out, seen = [], {}
+    for _, inl in starts:
+        r = _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inl.copy(), refinements, seen)
+        out.append(r + (_support(tab, r[3], r[4]),))
+    return out
+
+
+def _support(tab, resid, cres) -> int:
+    """Samples of a refined consensus within the first-pass thresholds of its own model and offsets:
+    one yardstick for consensus sets whose refined thresholds differ."""
+    ok = np.abs(resid) < LUMINANCE_TOLERANCE[1]
+    if tab["chroma_ok"]:
+        ok &= (np.abs(cres) < CHROMA_TOLERANCE[1]).all(axis=1) | ~tab["cvalid"]
+    return int(ok.sum())
 
 
 def _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma) -> dict:
-    """Model tables of every sample on the T grid (luminance; chromaticity on every 4th T)."""
-    tab = {"grid": grid, "Mt": log_luminance_model(grid[:, None], theta[None, :], gamma[None, :]),  # (G, n)
+    """Model tables of every sample on the coarse T grid (:func:`coarse_rows`): luminance (rows centred,
+    and squared, for :func:`_masked_costs`) and chromaticity."""
+    rows = coarse_rows(len(grid))
+    Mt = log_luminance_model(grid[rows][:, None], theta[None, :], gamma[None, :])  # (Gc, n)
+    Mc = Mt - Mt.mean(axis=1, keepdims=True)
+    tab = {"grid": grid, "rows": rows, "Mc": Mc, "Mc2": Mc * Mc, "l_ref": float(np.mean(l)),
            "chroma_ok": bool(use_chroma and xyz_to_rgb is not None)}
     if tab["chroma_ok"]:
-        cgrid_idx = np.arange(0, len(grid), 4)
-        if cgrid_idx[-1] != len(grid) - 1:
-            cgrid_idx = np.append(cgrid_idx, len(grid) - 1)
         tab["cvalid"] = np.isfinite(chroma).all(axis=1)
-        tab["Ct"] = chroma_model(grid[cgrid_idx][:, None], theta[None, :], gamma[None, :], sun_zenith, xyz_to_rgb)  # (Gc, n, 2)
+        tab["C0"], tab["C1"] = _chroma_model32(grid[rows], theta, gamma, sun_zenith, xyz_to_rgb)  # (Gc, n) each
         # nearest chroma-grid row for every luminance-grid row
-        tab["nearest"] = np.abs(np.log(grid)[:, None] - np.log(grid[cgrid_idx])[None, :]).argmin(axis=1)
+        tab["nearest"] = np.abs(np.log(grid)[:, None] - np.log(grid[rows])[None, :]).argmin(axis=1)
         tab["cobs"] = np.where(np.isfinite(chroma), chroma, 0.0)
+        for c in (0, 1):
+            tab[f"cobs{c}"] = tab["cobs"][:, c].astype(np.float32)
     return tab
 
 
-def _score_batch(tab, l, idx, tolL: float, tolC: float):
-    """Inliers and truncated (MSAC) cost of a batch of minimal sets ``idx`` (B, s)."""
-    Mt = tab["Mt"]
+def _score_batch(tab, Mt, l, idx, tolL: float, tolC: float):
+    """Inliers and truncated (MSAC) cost of a batch of minimal sets ``idx`` (B, s); ``Mt`` the model on the grid."""
     B = idx.shape[0]
     D = l[idx][None, :, :] - Mt[:, idx]  # (G, B, s)
     Dc = D - D.mean(axis=2, keepdims=True)
@@ -486,7 +623,8 @@ def _score_batch(tab, l, idx, tolL: float, tolC: float):
     score = np.sum(np.minimum(d * d, tolL * tolL), axis=1)
     if tab["chroma_ok"]:
         cobs = tab["cobs"]
-        Cg = tab["Ct"][tab["nearest"][g]]  # (B, n, 2)
+        near = tab["nearest"][g]
+        Cg = np.stack([tab["C0"][near], tab["C1"][near]], axis=-1).astype(np.float64)  # (B, n, 2)
         cm = np.take_along_axis(Cg, idx[:, :, None], axis=1)
         coff = np.nan_to_num((cobs[idx] - cm).mean(axis=1), nan=0.0)  # (B, 2)
         dc = cobs[None] - Cg - coff[:, None, :]
@@ -497,71 +635,180 @@ def _score_batch(tab, l, idx, tolL: float, tolC: float):
     return g, inl, score
 
 
-def _masked_median(a, mask):
-    """Median over axis 1 of ``a`` (G, n, k) where ``mask`` (G, n); 0 for a row without any."""
-    k = mask.sum(axis=1)  # (G,)
-    lo = np.clip((k - 1) // 2, 0, a.shape[1] - 1)
-    hi = np.clip(k // 2, 0, a.shape[1] - 1)
-    rows = np.arange(a.shape[0])
-    med = np.empty((a.shape[0], a.shape[2]))
-    for c in range(a.shape[2]):  # one contiguous (G, n) sort per channel: faster than a strided one
-        v = np.sort(np.where(mask, a[..., c], np.inf), axis=1)
-        med[:, c] = 0.5 * (v[rows, lo] + v[rows, hi])
-    return np.where((k > 0)[:, None] & np.isfinite(med), med, 0.0)
-
-
-def _grid_hypotheses(tab, l):
-    """The consensus over every (T, reference): for each grid T the densest luminance window
-    (width twice the tolerance) of ln Y - model, then the chromaticity test of its samples with
-    their median chromaticity offset; the most inliers win, the truncated cost breaks ties.
-
-    Returns (best (grid index, inliers), grid rows searched, grid rows searched)."""
-    Mt = tab["Mt"]
-    G, n = Mt.shape
-    tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
-    u = l[None, :] - Mt  # (G, n)
+def _window_offsets(u) -> np.ndarray:
+    """For each row of ``u`` (G, n): the mean of the members of its densest window of width twice the
+    first-pass luminance tolerance (the first of the densest windows starting at a member)."""
+    G, n = u.shape
     us = np.sort(u, axis=1)
+    ends = us + u.dtype.type(2 * LUMINANCE_TOLERANCE[1])
     end = np.empty((G, n), dtype=np.intp)
-    for r in range(G):  # the end of every sample's window, row by row (a sorted row: fast)
-        end[r] = np.searchsorted(us[r], us[r] + 2 * tolL, side="right")
-    count = end - np.arange(n)[None, :]
-    j = np.argmax(count, axis=1)
+    for r in range(G):  # the end of every member's window, row by row (a sorted row: fast)
+        end[r] = us[r].searchsorted(ends[r], side="right")
+    end -= np.arange(n)  # the window counts
+    j = np.argmax(end, axis=1)
     rows = np.arange(G)
-    # the window's centre: the mean of its members (a half-open running sum)
-    csum = np.concatenate([np.zeros((G, 1)), np.cumsum(us, axis=1)], axis=1)
-    off = (csum[rows, end[rows, j]] - csum[rows, j]) / np.maximum(count[rows, j], 1)
-    d = u - off[:, None]
-    inl = np.abs(d) < tolL
-    score = np.sum(np.minimum(d * d, tolL * tolL), axis=1)
+    c = end[rows, j]
+    # the window's mean: its members are contiguous in the sorted row
+    edges = np.stack([rows * n + j, rows * n + j + c], axis=1).ravel()
+    flat = np.append(us.ravel(), us.dtype.type(0)).astype(np.float64)
+    return (np.add.reduceat(flat, np.minimum(edges, G * n))[0::2] / np.maximum(c, 1)).astype(u.dtype)
+
+
+def _row_medians(v, mask) -> np.ndarray:
+    """Median of ``v`` (G, n) over ``mask`` in each row; 0 for a row without any (or a NaN median)."""
+    G, n = v.shape
+    k = mask.sum(axis=1)
+    lo = np.clip((k - 1) // 2, 0, n - 1)
+    hi = np.clip(k // 2, 0, n - 1)
+    rows = np.arange(G)
+    w = np.where(mask, v, np.inf)
+    w.sort(axis=1)
+    med = 0.5 * (w[rows, lo].astype(np.float64) + w[rows, hi])
+    return np.where((k > 0) & np.isfinite(med), med, 0.0)
+
+
+def _grid_hypotheses(tab, l, theta, gamma):
+    """The first pass (:func:`_first_pass`) at every T of the grid; the best of each basin of its count
+    (:func:`_basin_peaks`) start the refinement.
+
+    Returns ([(grid index, inliers)] best first, grid rows searched, grid rows searched)."""
+    return _first_pass(tab, l, theta, gamma, np.arange(len(tab["grid"])), peaks=True)
+
+
+def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
+    """For each grid T of ``rows`` the densest luminance window (width twice the tolerance) of ln Y -
+    model, then the chromaticity test of its samples with their median chromaticity offset; the most
+    inliers win, the truncated cost breaks ties. In float32 (counts are decided here, not the fit).
+
+    Returns ([(grid index, inliers)]: the basin peaks best first, or every row when not ``peaks``;
+    rows searched; rows searched)."""
+    f32 = np.float32
+    u = _log_model32(tab["grid"][rows], theta, gamma)
+    np.subtract(l.astype(f32)[None, :], u, out=u)  # (G, n): ln Y - model
+    G, n = u.shape
+    tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
+    d = u - _window_offsets(u)[:, None]
+    np.abs(d, out=d)
+    inl = d < tolL
+    np.minimum(d, f32(tolL), out=d)
+    d *= d
+    score = d.sum(axis=1, dtype=np.float64)
     if tab["chroma_ok"]:
-        Cg = tab["Ct"][tab["nearest"]]  # (G, n, 2)
-        dc = tab["cobs"][None] - Cg
-        valid = tab["cvalid"][None, :] & inl
-        coff = _masked_median(dc, valid)  # (G, 2)
-        # per channel, on contiguous (G, n) arrays (the same values as over axis 2)
-        d0 = dc[..., 0] - coff[:, 0:1]
-        d1 = dc[..., 1] - coff[:, 1:2]
-        cbad = ~((np.abs(d0) < tolC) & (np.abs(d1) < tolC)) & tab["cvalid"][None, :]
-        inl &= ~cbad
-        np.nan_to_num(d0, copy=False, nan=10.0 * tolC)
-        np.nan_to_num(d1, copy=False, nan=10.0 * tolC)
-        score = score + np.sum(np.minimum(d0 * d0 + d1 * d1, tolC * tolC), axis=1) * (tolL / tolC) ** 2
-    counts = inl.sum(axis=1)
-    g = int(np.argmax(counts - 0.5 * score / (score.max() + 1e-300)))
-    return (g, inl[g].copy()), G, G
+        cv = tab["cvalid"]
+        near = tab["nearest"][rows]
+        d0 = tab["cobs0"][None, :] - tab["C0"][near]  # (G, n): NaN where the model has no colour
+        d1 = tab["cobs1"][None, :] - tab["C1"][near]
+        valid = inl & cv[None, :]
+        for dd in (d0, d1):
+            dd -= _row_medians(dd, valid).astype(f32)[:, None]
+            np.abs(dd, out=dd)
+        bad = ~((d0 < tolC) & (d1 < tolC)) & cv[None, :]
+        inl &= ~bad
+        np.fmin(d0, f32(10 * tolC), out=d0)  # NaN -> 10 tol, then truncated
+        np.fmin(d1, f32(10 * tolC), out=d1)
+        d0 *= d0
+        d1 *= d1
+        d0 += d1
+        np.minimum(d0, f32(tolC * tolC), out=d0)
+        score = score + d0.sum(axis=1, dtype=np.float64) * (tolL / tolC) ** 2
+    if not peaks:
+        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G
+    key = inl.sum(axis=1) - 0.5 * score / (score.max() + 1e-300)
+    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G
 
 
-def _ransac_hypotheses(tab, l, confidence: float, max_iterations: int, batch: int, seed: int):
+def _perez32(coeffs, sec, g32, cg2) -> np.ndarray:
+    """The Perez function for coefficient vectors (5, G) at precomputed geometry (1, n), float32 (G, n)."""
+    f32 = np.float32
+    A, B, C, D, E = (np.asarray(v, dtype=f32)[:, None] for v in coeffs)
+    p = B * sec
+    np.exp(p, out=p)
+    p *= A
+    p += f32(1.0)
+    q = D * g32
+    np.exp(q, out=q)
+    q *= C
+    q += E * cg2
+    q += f32(1.0)
+    p *= q
+    return p
+
+
+def _geometry32(theta, gamma):
+    """(sec theta, gamma, cos^2 gamma) as float32 rows (1, n), theta clamped as the model clamps it."""
+    th = np.minimum(np.asarray(theta, dtype=np.float64), HORIZON_CLAMP)
+    ga = np.asarray(gamma, dtype=np.float64)
+    f32 = np.float32
+    return (1.0 / np.cos(th)).astype(f32)[None, :], ga.astype(f32)[None, :], (np.cos(ga) ** 2).astype(f32)[None, :]
+
+
+def _chroma_model32(T, theta, gamma, sun_zenith: float, xyz_to_rgb) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`chroma_model` for a vector of T (G,) at samples (n,): (ln R/G, ln B/G), each float32 (G, n),
+    NaN out of gamut (the first pass's chromaticity table)."""
+    T = np.asarray(T, dtype=np.float64)
+    coeffs = perez_coefficients(T)
+    cx, cy = coeffs["x"], coeffs["y"]
+    xz, yz = zenith_chromaticity(T, sun_zenith)
+    sec, g32, cg2 = _geometry32(theta, gamma)
+    norm = [perez_function(np.zeros_like(T), sun_zenith, c) for c in (cx, cy)]  # F(0, theta_s), per T
+    x = _perez32(cx, sec, g32, cg2)
+    x *= (xz / norm[0]).astype(np.float32)[:, None]
+    y = _perez32(cy, sec, g32, cg2)
+    y *= (yz / norm[1]).astype(np.float32)[:, None]
+    X = x / y
+    Z = (1.0 - x - y) / y
+    M = np.asarray(xyz_to_rgb, dtype=np.float32)
+    r = M[0, 0] * X + M[0, 1] + M[0, 2] * Z
+    g = M[1, 0] * X + M[1, 1] + M[1, 2] * Z
+    b = M[2, 0] * X + M[2, 1] + M[2, 2] * Z
+    bad = (r <= 0) | (g <= 0) | (b <= 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r /= g
+        b /= g
+        np.log(r, out=r)
+        np.log(b, out=b)
+    r[bad] = np.nan
+    b[bad] = np.nan
+    return r, b
+
+
+def _log_model32(T, theta, gamma) -> np.ndarray:
+    """:func:`log_luminance_model` for a vector of T (G,) at samples (n,), as float32 (G, n): the
+    first pass's table, in place where it can."""
+    f32 = np.float32
+    p = _perez32(perez_coefficients(np.asarray(T, dtype=np.float64))["Y"], *_geometry32(theta, gamma))
+    np.maximum(p, f32(1e-12), out=p)
+    return np.log(p, out=p)
+
+
+def _basin_peaks(key) -> list:
+    """Rows of the best of each basin of ``key`` (best first): each the largest within
+    :data:`BASIN_ROWS` of it, at least :data:`CANDIDATE_FRACTION` of the best, at most
+    :data:`CONSENSUS_CANDIDATES`."""
+    order = np.argsort(-key, kind="stable")
+    top = float(key[order[0]])
+    peaks: list = []
+    for g in (int(v) for v in order):
+        if len(peaks) >= CONSENSUS_CANDIDATES or key[g] < CANDIDATE_FRACTION * top:
+            break
+        near = key[max(g - BASIN_ROWS, 0) : g + BASIN_ROWS + 1]
+        if all(abs(g - p) > BASIN_ROWS for p in peaks) and key[g] >= near.max():
+            peaks.append(g)
+    return peaks or [int(order[0])]
+
+
+def _ransac_hypotheses(tab, l, theta, gamma, confidence: float, max_iterations: int, batch: int, seed: int):
     """Draw minimal sets in batches until the adaptive count or the cap: (best (g, inliers), iterations, required)."""
     rng = np.random.default_rng(seed)
     n = len(l)
+    Mt = log_luminance_model(tab["grid"][:, None], theta[None, :], gamma[None, :])
     tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
     best_score, best, it, need = -1.0, None, 0, max_iterations
     logp = np.log(1.0 - confidence)
     while it < min(need, max_iterations):
         B = min(batch, max_iterations - it)  # a small cap is a small first batch
         idx = _minimal_sets(rng, B, n)
-        g, inl, score = _score_batch(tab, l, idx, tolL, tolC)
+        g, inl, score = _score_batch(tab, Mt, l, idx, tolL, tolC)
         # most inliers wins; the truncated (MSAC) cost, scaled below 1, breaks ties
         counts = inl.sum(axis=1)
         j = int(np.argmax(counts - 0.5 * score / (score.max() + 1e-300)))
@@ -593,16 +840,23 @@ def _minimal_sets(rng, B: int, n: int) -> np.ndarray:
         idx[dup] = rng.integers(0, n, (int(dup.sum()), _MIN_SET))
 
 
-def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers, refinements: int):
-    """LM fit, thresholds from the inliers' robust spread, new inliers; repeated until stable."""
-    grid, Mt, chroma_ok = tab["grid"], tab["Mt"], tab["chroma_ok"]
+def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers, refinements: int, seen=None):
+    """LM fit, thresholds from the inliers' robust spread, new inliers; repeated until stable.
+
+    ``seen`` maps the first refined inlier set of earlier starts (as bytes) to their results: a start
+    that reaches one of them ends there. Returns (inliers, tolL, tolC, residuals, chroma residuals,
+    T of the last refit)."""
+    grid, chroma_ok = tab["grid"], tab["chroma_ok"]
     n = len(l)
     tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
     resid, cres = np.zeros(n), np.zeros((n, 2))
-    for _ in range(refinements):
+    T = float("nan")
+    first = None
+    for it in range(refinements):
         if inliers.sum() < 5:
             break
-        T = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, table=Mt[:, inliers], quick=True).turbidity
+        T = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, coarse=_masked_costs(tab, l, inliers),
+                   quick=True).turbidity
         u = l - log_luminance_model(T, theta, gamma)
         resid = u - u[inliers].mean()
         sL = 1.4826 * np.median(np.abs(resid[inliers] - np.median(resid[inliers])))
@@ -619,7 +873,14 @@ def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers
                 new &= ~(~(np.abs(cres) < tolC).all(axis=1) & cvalid)
             else:
                 new &= ~cvalid
+        if seen is not None and it == 0:
+            first = new.tobytes()
+            if first in seen:
+                return seen[first]
         if np.array_equal(new, inliers):
             break
         inliers = new
-    return inliers, tolL, tolC, resid, cres
+    out = (inliers, tolL, tolC, resid, cres, T)
+    if seen is not None and first is not None:
+        seen[first] = out
+    return out

@@ -14,7 +14,9 @@ Where on the sky dome the estimator measures, and what it reads there.
 - :class:`Samples`: the result.
 
 Only the pixels of the sample patches are touched, so the cost does not
-grow with the image size (a 2048 x 2048 photo reads a few 10^4 pixels).
+grow with the image size (a 2048 x 2048 photo reads a few 10^4 pixels; an
+8/16-bit photo's codes are linearised only there). A panorama's patches wrap
+around its left/right seam.
 
 References
 ----------
@@ -132,6 +134,14 @@ class Samples:
         return self.reason == ""
 
 
+def _read_pixels(image, ys, xs):
+    """(linear RGB, saturated, invalid) of the pixels (ys, xs): of a SkyImage's arrays, or what a
+    :class:`core.io.images.CodedPixels` linearises for them."""
+    if hasattr(image, "read"):
+        return image.read(ys, xs)
+    return image.rgb[ys, xs], image.saturated[ys, xs], image.invalid[ys, xs]
+
+
 def gather_samples(
     image,
     camera,
@@ -173,41 +183,48 @@ def gather_samples(
     from ..io.images import rgb_to_XYZ_matrix  # noqa: PLC0415
     from ..sky.preetham import angle_between  # noqa: PLC0415
 
-    rgb_img = image.rgb
-    H, W = rgb_img.shape[:2]
+    H, W = image.shape
     n = len(zenith)
     if patch is None:
         patch = patch_half_size(camera.radius, n)
+    wrap = getattr(camera, "projection", "") == "equirectangular"  # a panorama's columns close the circle
     x, y = camera.direction_to_pixel(zenith, azimuth)
-    reason = np.full(n, "", dtype=object)
     xi = np.rint(np.nan_to_num(x, nan=-1e9)).clip(-1e9, 1e9).astype(np.int64)
     yi = np.rint(np.nan_to_num(y, nan=-1e9)).clip(-1e9, 1e9).astype(np.int64)
+    if wrap:
+        xi %= W
     # the patch is centred on a pixel: measure the model where the photo is read
     x, y = xi.astype(np.float64), yi.astype(np.float64)
     zenith, azimuth, _ = camera.pixel_to_direction(x, y)
     gamma = angle_between(zenith, azimuth, sun_zenith, sun_azimuth)
     rho = camera.edge_rho(x, y)
     margin = (patch + 1.5) / camera.radius
-    outside = (xi - patch < 0) | (yi - patch < 0) | (xi + patch > W - 1) | (yi + patch > H - 1) | (rho > 1.0 - margin)
-    reason[zenith > max_zenith] = "horizon"
-    reason[(gamma < sun_exclusion) & (reason == "")] = "sun"
-    reason[outside] = "outside"
-    ok = reason == ""
+    outside = (yi - patch < 0) | (yi + patch > H - 1) | (rho > 1.0 - margin)
+    if not wrap:
+        outside |= (xi - patch < 0) | (xi + patch > W - 1)
+    # reason codes: 0 usable, k the k-th of EXCLUSION_REASONS (the later assignment wins, as listed)
+    code = np.zeros(n, dtype=np.int8)
+    code[zenith > max_zenith] = 2
+    code[(gamma < sun_exclusion) & (code == 0)] = 3
+    code[outside] = 1
+    ok = code == 0
     offs = np.arange(-patch, patch + 1)
     oy, ox = np.meshgrid(offs, offs, indexing="ij")
-    xs = np.clip(xi[:, None] + ox.ravel()[None, :], 0, W - 1)
+    xs = xi[:, None] + ox.ravel()[None, :]
+    xs = np.mod(xs, W) if wrap else np.clip(xs, 0, W - 1)
     ys = np.clip(yi[:, None] + oy.ravel()[None, :], 0, H - 1)
-    xs[~ok] = 0
-    ys[~ok] = 0
-    vals = rgb_img[ys, xs].astype(np.float64)  # (n, P, 3)
-    rgb = vals.mean(axis=1)
-    sat = image.saturated[ys, xs].any(axis=1)
-    inv = image.invalid[ys, xs].any(axis=1) | ~np.isfinite(rgb).all(axis=1)
-    reason[ok & sat] = "saturated"
-    reason[ok & ~sat & inv] = "invalid"
+    rgb = np.zeros((n, 3))
+    sat, inv = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    vals, s_px, i_px = _read_pixels(image, ys[ok], xs[ok])  # (m, P, 3), (m, P), (m, P): the samples still in
+    rgb[ok] = vals.astype(np.float64).mean(axis=1)
+    sat[ok] = s_px.any(axis=1)
+    inv[ok] = i_px.any(axis=1)
+    inv |= ~np.isfinite(rgb).all(axis=1)
+    code[ok & sat] = 4
+    code[ok & ~sat & inv] = 5
     w = rgb_to_XYZ_matrix(colourspace)[1]
     lum = rgb @ w
-    good = reason == ""
+    good = code == 0
     floor = 0.0
     if not image.is_hdr:
         # 2 % of the code range: sRGB code ~5 (8 bit); quantisation dominates below
@@ -216,11 +233,12 @@ def gather_samples(
         floor = float(srgb_to_linear(np.array(0.02)))
     if good.any():
         floor = max(floor, dark_fraction * float(np.median(lum[good])))
-    dark = good & ~(lum > floor)
-    reason[dark] = "dark"
+    code[good & ~(lum > floor)] = 6
     with np.errstate(divide="ignore", invalid="ignore"):
         chroma = np.stack([np.log(rgb[:, 0] / rgb[:, 1]), np.log(rgb[:, 2] / rgb[:, 1])], axis=1)
     chroma[~np.isfinite(chroma)] = np.nan
-    counts = {r: int(np.sum(reason == r)) for r in EXCLUSION_REASONS}
-    counts["usable"] = int(np.sum(reason == ""))
+    tally = np.bincount(code, minlength=len(EXCLUSION_REASONS) + 1)
+    counts = {r: int(tally[k + 1]) for k, r in enumerate(EXCLUSION_REASONS)}
+    counts["usable"] = int(tally[0])
+    reason = np.array(("",) + EXCLUSION_REASONS, dtype=object)[code]
     return Samples(x, y, zenith, azimuth, gamma, rgb, lum, chroma, reason, int(patch), counts)

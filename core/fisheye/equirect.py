@@ -27,6 +27,11 @@ Kasumi reports is the direction Blender's world lights the scene from.
   (azimuth = D - psi there): rolling the panorama's columns right by a
   quarter of its width is undone by ``north_offset_deg = -90``.
 - ``mirror``: azimuth = D - 2 pi (u - 0.25) (a panorama seen from outside).
+- A world's Mapping node turning the texture vector by ``R`` about Z
+  (Point or Vector type; positive R turns +X towards +Y) shows texture
+  azimuth ``a`` at world azimuth ``a + R``: ``north_offset_deg = R``; a
+  Texture-type mapping applies the inverse, ``-R`` (:func:`north_offset_of_mapping`,
+  checked with a bpy render in tests/blender/test_equirect_convention.py).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 
 from ..errors import KasumiInputError
 
-__all__ = ["EquirectCamera", "MIN_ASPECT"]
+__all__ = ["EquirectCamera", "MIN_ASPECT", "north_offset_of_mapping"]
 
 MIN_ASPECT = 2.0
 """Width / height of the full sphere; wider images are crops from the zenith down."""
@@ -150,3 +155,20 @@ class EquirectCamera:
         u = (np.arctan2(d[..., 1], d[..., 0]) - np.pi) / (-2 * np.pi)
         v = (np.arccos(np.clip(d[..., 2] / n, -1, 1)) - np.pi) / (-np.pi)
         return u, v
+
+
+def north_offset_of_mapping(rotation_z_rad: float, vector_type: str = "POINT") -> float:
+    """``north_offset_deg`` of a world HDRI seen through a Mapping node turning it by ``rotation_z_rad``.
+
+    The Mapping node gives the texture the vector R·d for a world direction d
+    (``POINT``, ``VECTOR``, ``NORMAL``: R; ``TEXTURE``: R⁻¹), so the texture's
+    direction t appears at d = R⁻¹·t: the texture's azimuths (from north
+    towards east) grow by the turn, which is the offset.
+
+    >>> north_offset_of_mapping(0.5235987755982988)
+    30.0
+    >>> north_offset_of_mapping(0.5235987755982988, "TEXTURE")
+    -30.0
+    """
+    sign = -1.0 if vector_type == "TEXTURE" else 1.0
+    return round(sign * float(np.degrees(rotation_z_rad)), 9) + 0.0

@@ -7,8 +7,9 @@ EXIF tags Kasumi uses: the exposure of each photo of a bracket and the camera
 and lens for a lensfun vignetting profile.
 
 - :func:`read_exif`: ``{"exposure_time": s, "f_number": N, "iso": S,
-  "focal_length_mm": f, "make": ..., "model": ..., "lens_model": ...}``
-  (only the tags present) from a JPEG (APP1 ``Exif``) or TIFF/DNG file.
+  "focal_length_mm": f, "make": ..., "model": ..., "lens_model": ...,
+  "datetime_original": "YYYY:MM:DD HH:MM:SS", ...}`` (only the tags present)
+  from a JPEG (APP1 ``Exif``) or TIFF/DNG file.
 - :func:`relative_exposure`: ``t * ISO / N**2`` of several photos, the
   factor their linear values are divided by when they are merged.
 
@@ -17,6 +18,7 @@ References
 - CIPA DC-008-2019 (Exif 2.32): the IFD layout and tag numbers
   (ExposureTime 0x829A, FNumber 0x829D, PhotographicSensitivity 0x8827,
   FocalLength 0x920A, LensModel 0xA434, Make 0x010F, Model 0x0110,
+  DateTimeOriginal 0x9003, OffsetTimeOriginal 0x9011, SubSecTimeOriginal 0x9291,
   ExifIFD pointer 0x8769).
 """
 
@@ -35,6 +37,9 @@ TAGS = {
     0x8827: "iso",
     0x920A: "focal_length_mm",
     0xA434: "lens_model",
+    0x9003: "datetime_original",  # "YYYY:MM:DD HH:MM:SS", the camera's local clock (sky sequences)
+    0x9011: "offset_time_original",  # "+09:00" (Exif 2.31), when the camera records it
+    0x9291: "subsec_time_original",  # fraction of a second of DateTimeOriginal, as digits
 }
 """EXIF tag number -> the key :func:`read_exif` returns it under."""
 

@@ -10,6 +10,10 @@ atomically.
 - Every read first checks the header against the pixel limit (``max_pixels``,
   ``--max-pixels``; :func:`core.io.headers.check_image_size`), so an image
   claiming a huge size is refused before any pixel buffer is allocated.
+- :func:`read_sky_pixels`: a sky photo for the estimator: its full-resolution pixels
+  (:class:`CodedPixels` for 8/16-bit photos: decoded once, linearised only where read) and a
+  copy reduced to :data:`WORK_SIDE` (:func:`reduce_image`, :func:`reduction_factor`);
+  ``read_image(..., work_side=)`` decodes a JPEG reduced by libjpeg's DCT scaling.
 - :func:`read_exr_channels`: all channels of a (multi-layer) OpenEXR file.
 - :func:`exr_layer_rgba`, :func:`exr_find_channel`: pick a layer/pass out of
   the channels Blender writes (``ViewLayer.Combined.R``, ``Depth.Z``, ...).
@@ -33,6 +37,7 @@ References
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import tempfile
@@ -64,6 +69,11 @@ __all__ = [
     "check_output_path",
     "make_output_folder",
     "check_image_size",
+    "reduction_factor",
+    "reduce_image",
+    "read_sky_pixels",
+    "CodedPixels",
+    "WORK_SIDE",
     "LDR_EXTENSIONS",
     "HDR_EXTENSIONS",
 ]
@@ -79,6 +89,12 @@ SATURATION_FRACTION = 0.98
 is treated as saturated (JPEG ringing keeps a clipped sun a few codes below
 the maximum)."""
 
+
+WORK_SIDE = 512
+"""The shorter side an estimate needs (``read_image(..., work_side=WORK_SIDE)``): the estimator
+box-averages a few thousand sample points over the sky, about one pixel of a 256-pixel-radius
+image each (:func:`core.estimation.sampling.patch_half_size`), so a 512-pixel sky measures as a
+2048-pixel one does (the bracket merge, :data:`core.io.hdr.WORK_SIDE`, decodes at the same size)."""
 
 @dataclass
 class SkyImage:
@@ -101,6 +117,10 @@ class SkyImage:
         8 or 16 for integer images, 16 or 32 for EXR/HDR.
     channels_in_file : int
         1 for grey-scale files (replicated to RGB here).
+    scale : int
+        The stored image is ``scale`` times larger in each direction (1: decoded at full size;
+        :func:`reduce_image`, ``read_image(..., work_side=)``). Pixel (x, y) here covers the
+        stored pixels around ``((x + 0.5) * scale - 0.5, (y + 0.5) * scale - 0.5)``.
     """
 
     rgb: np.ndarray
@@ -112,10 +132,18 @@ class SkyImage:
     bit_depth: int = 8
     channels_in_file: int = 3
     notes: list = field(default_factory=list)
+    scale: int = 1
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.rgb.shape[:2]
+
+    def window(self, y0: int, y1: int, cols) -> "SkyImage":
+        """Rows [y0, y1) and the columns ``cols`` (any indices, e.g. wrapped around a panorama)."""
+        cols = np.asarray(cols, dtype=np.intp)
+        sl = slice(int(y0), int(y1))
+        return SkyImage(np.ascontiguousarray(self.rgb[sl][:, cols]), self.saturated[sl][:, cols], self.invalid[sl][:, cols],
+                        None, self.path, self.is_hdr, self.bit_depth, self.channels_in_file)
 
 
 # --------------------------------------------------------------------------
@@ -408,6 +436,7 @@ def read_image(
     layer: str | None = None,
     max_pixels: int | None = None,
     response: np.ndarray | None = None,
+    work_side: int | None = None,
 ) -> SkyImage:
     """Read a photo or render into linear float32 RGB.
 
@@ -430,6 +459,11 @@ def read_image(
         A camera's inverse response (code -> linear, per R, G, B channel;
         :func:`core.io.hdr.load_response`, ``--response``) that decodes
         8-bit images instead of the sRGB curve.
+    work_side : int, optional
+        Decode reduced by 2, 4 or 8 while the shorter side stays at least this
+        many pixels (:func:`reduction_factor`): a JPEG by libjpeg's DCT scaling
+        (a fraction of the full decode's time), any other file decoded whole
+        and reduced by :func:`reduce_image`. ``SkyImage.scale`` says by how much.
 
     Returns
     -------
@@ -458,63 +492,13 @@ def read_image(
     ext = p.suffix.lower()
     notes: list[str] = []
     if ext == ".exr":
-        channels = read_exr_channels(p, max_pixels=max_pixels)
-        rgb, alpha, _ = exr_layer_rgba(channels, layer)
-        n_in = 1 if rgb.shape[-1] == 3 and len(channels) == 1 else 3
-        img = _finish_float(rgb, alpha, p, bit_depth=32, channels_in_file=n_in)
+        img = _read_exr_image(p, layer, max_pixels)
+        factor = reduction_factor(img.shape[1], img.shape[0], work_side)
     else:
-        import cv2  # noqa: PLC0415
-
-        check_image_size(p, max_pixels, decoded_in_memory=True)
-        try:
-            data = np.fromfile(str(p), dtype=np.uint8)
-        except OSError as exc:
-            raise KasumiInputError(f"{p}: cannot read the file ({exc.strerror or exc}); check its permissions") from None
-        _check_jpeg_complete(data, p)
-        arr = _imdecode(cv2, data, p, notes)
-        if arr is None:
-            raise KasumiInputError(
-                f"{p}: cannot decode the image (not an image, truncated or an unsupported format); "
-                "use EXR, HDR, PNG, JPEG or TIFF"
-            )
-        alpha = None
-        n_in = 1 if arr.ndim == 2 else arr.shape[2]
-        if arr.ndim == 2:
-            arr = arr[..., None]
-        if arr.shape[2] == 4:
-            alpha_raw = arr[..., 3]
-            arr = arr[..., :3]
-        else:
-            alpha_raw = None
-            if arr.shape[2] == 2:  # grey + alpha
-                alpha_raw = arr[..., 1]
-                arr = arr[..., :1]
-        if arr.shape[2] == 1:
-            arr = np.repeat(arr, 3, axis=2)
-        else:
-            arr = cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)  # contiguous, unlike arr[..., ::-1]
-        if arr.dtype.kind == "f":
-            img = _finish_float(np.ascontiguousarray(arr, dtype=np.float32), None, p, 32, n_in)
-        else:
-            bits = INTEGER_BITS.get(arr.dtype)
-            if bits is None:
-                raise KasumiInputError(f"{p}: unsupported pixel type {arr.dtype}; save as 8/16-bit or EXR")
-            full = 2**bits - 1
-            # per-channel maximum via two ufunc passes: much faster than arr.max(axis=2)
-            peak = np.maximum(np.maximum(arr[..., 0], arr[..., 1]), arr[..., 2])
-            saturated = peak >= SATURATION_FRACTION * full
-            transfer = "linear" if linear else ("gamma" if gamma is not None else "srgb")
-            if response is not None:
-                if bits != 8:
-                    raise KasumiInputError(f"{p}: a camera response (--response) decodes 8-bit photos; this one is {bits}-bit")
-                rgb = cv2.LUT(arr, np.ascontiguousarray(np.asarray(response, np.float32).reshape(1, 256, 3)))
-            else:
-                lut = _decode_lut(bits, transfer, gamma)
-                rgb = cv2.LUT(arr, lut) if bits == 8 else lut[arr]
-            if alpha_raw is not None:
-                alpha = alpha_raw.astype(np.float32) / full
-            invalid = np.zeros(saturated.shape, dtype=bool)
-            img = SkyImage(rgb, saturated, invalid, alpha, str(p), False, bits, n_in)
+        codes, alpha_raw, n_in, done, factor = _read_codes(p, max_pixels, notes, work_side)
+        img = _codes_image(codes, alpha_raw, n_in, p, gamma, linear, response, done)
+    if factor > 1:
+        img = reduce_image(img, factor)
     if min(img.shape) < 16:
         raise KasumiInputError(
             f"{p}: the image is only {img.shape[1]}x{img.shape[0]} pixels; "
@@ -522,6 +506,205 @@ def read_image(
         )
     img.notes.extend(notes)
     return img
+
+
+@dataclass
+class CodedPixels:
+    """A photo's integer codes as decoded, linearised only where they are read.
+
+    What the estimator samples at the photo's full resolution without converting
+    every pixel to float: :meth:`read` returns the linear RGB (the same values as
+    :func:`read_image`), clipping and validity of the pixels asked for.
+
+    Attributes
+    ----------
+    codes : ndarray (H, W, C) uint8/uint16
+        C = 3 (BGR, as OpenCV decodes) or 1 (grey).
+    lut : ndarray (2**bits,) float32
+        Code -> linear value.
+    clip : float
+        A pixel whose largest channel reaches this code is saturated (:data:`SATURATION_FRACTION`).
+    """
+
+    codes: np.ndarray
+    lut: np.ndarray
+    clip: float
+    path: str = ""
+    bit_depth: int = 8
+    channels_in_file: int = 3
+    is_hdr: bool = False
+    scale: int = 1
+    notes: list = field(default_factory=list)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.codes.shape[:2]
+
+    def window(self, y0: int, y1: int, cols) -> SkyImage:
+        """Rows [y0, y1) and the columns ``cols`` (any indices, e.g. wrapped around a panorama) as a SkyImage."""
+        import cv2  # noqa: PLC0415
+
+        cols = np.asarray(cols, dtype=np.intp)
+        c = self.codes[int(y0) : int(y1)]
+        contiguous = len(cols) and cols[-1] - cols[0] + 1 == len(cols) and (np.diff(cols) == 1).all()
+        c = np.ascontiguousarray(c[:, cols[0] : cols[-1] + 1] if contiguous else c[:, cols])
+        peak = c[..., 0] if c.shape[2] == 1 else np.maximum(np.maximum(c[..., 0], c[..., 1]), c[..., 2])
+        lin = cv2.LUT(c, self.lut) if self.bit_depth == 8 else self.lut[c]
+        lin = lin.reshape(c.shape)
+        rgb = np.ascontiguousarray(lin[..., ::-1]) if c.shape[2] == 3 else np.repeat(lin, 3, axis=2)
+        return SkyImage(rgb, peak >= self.clip, np.zeros(peak.shape, bool), None, self.path, False, self.bit_depth,
+                        self.channels_in_file)
+
+    def read(self, ys: np.ndarray, xs: np.ndarray):
+        """(linear RGB float32 (..., 3), saturated (...), invalid (...)) of the pixels (ys, xs)."""
+        c = self.codes[ys, xs]
+        sat = c.max(axis=-1) >= self.clip if c.shape[-1] > 1 else c[..., 0] >= self.clip
+        rgb = self.lut[c[..., ::-1]] if c.shape[-1] == 3 else np.repeat(self.lut[c], 3, axis=-1)
+        return rgb, sat, np.zeros(sat.shape, dtype=bool)
+
+
+def read_sky_pixels(path: str | os.PathLike, *, gamma: float | None = None, linear: bool = False,
+                    max_pixels: int | None = None, work_side: int | None = WORK_SIDE):
+    """A sky photo for the estimator: (the full-resolution pixels it samples, a reduced SkyImage).
+
+    The pixels are a :class:`CodedPixels` for an 8/16-bit photo (decoded once, linearised only
+    where sampled) and the SkyImage of :func:`read_image` otherwise; the reduced image
+    (:func:`reduction_factor`; the same object when no reduction is needed) serves whole-image
+    work such as finding the image circle and the sun. Raises as :func:`read_image`.
+    """
+    if gamma is not None and linear:
+        raise KasumiInputError("give either --gamma or --linear, not both")
+    if gamma is not None and not (0.1 <= float(gamma) <= 10.0):
+        raise KasumiInputError(f"--gamma {gamma}: expected a value between 0.1 and 10 (sRGB is about 2.2)")
+    p = _check_readable(path)
+    notes: list[str] = []
+    if p.suffix.lower() == ".exr":
+        img = _read_exr_image(p, None, max_pixels)
+    else:
+        codes, alpha_raw, n_in, _, _ = _read_codes(p, max_pixels, notes)
+        if codes.dtype.kind == "f" or min(codes.shape[:2]) < 16:
+            img = _codes_image(codes, alpha_raw, n_in, p, gamma, linear, None, 1)
+        else:
+            bits = _integer_bits(codes, p)
+            pixels = CodedPixels(codes, _decode_lut(bits, _transfer(gamma, linear), gamma),
+                                 SATURATION_FRACTION * (2**bits - 1), str(p), bits, n_in, notes=notes)
+            return pixels, _coded_work_image(pixels, work_side)
+    _check_min_size(img, p)
+    img.notes.extend(notes)
+    factor = reduction_factor(img.shape[1], img.shape[0], work_side)
+    return img, reduce_image(img, factor)
+
+
+def _check_min_size(img, p) -> None:
+    if min(img.shape) < 16:
+        raise KasumiInputError(
+            f"{p}: the image is only {img.shape[1]}x{img.shape[0]} pixels; "
+            "Kasumi needs at least 16x16 (a sky photo should be hundreds of pixels across)"
+        )
+
+
+def _coded_work_image(px: CodedPixels, work_side) -> SkyImage:
+    """The reduced SkyImage of coded pixels: exactly :func:`reduce_image` of the photo's
+    :func:`read_image` (linear block means, a block saturated when any of its pixels is)."""
+    import cv2  # noqa: PLC0415
+
+    _check_min_size(px, px.path)
+    H, W = px.shape
+    f = reduction_factor(W, H, work_side)
+    h, w = H // f, W // f
+    codes = np.ascontiguousarray(px.codes[: h * f, : w * f])
+    lin = cv2.LUT(codes, px.lut) if px.bit_depth == 8 else px.lut[codes]
+    lin = lin.reshape(h * f, w * f, -1)
+    if f > 1:
+        lin = cv2.resize(lin, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w, -1)
+        # codes >= clip, as 0/full (OpenCV's threshold keeps codes > thresh), then any per block and channel
+        _, hot = cv2.threshold(codes, math.ceil(px.clip) - 1, 2**px.bit_depth - 1, cv2.THRESH_BINARY)
+        hot = cv2.resize(hot, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w, -1) > 0
+    else:
+        hot = codes.reshape(h, w, -1) >= px.clip
+    sat = hot.any(axis=-1)
+    rgb = lin[..., ::-1] if lin.shape[2] == 3 else np.repeat(lin, 3, axis=2)
+    return SkyImage(np.ascontiguousarray(rgb, dtype=np.float32), sat, np.zeros((h, w), bool), None, px.path, False,
+                    px.bit_depth, px.channels_in_file, list(px.notes), f)
+
+
+def _read_exr_image(p: Path, layer, max_pixels) -> SkyImage:
+    channels = read_exr_channels(p, max_pixels=max_pixels)
+    rgb, alpha, _ = exr_layer_rgba(channels, layer)
+    n_in = 1 if rgb.shape[-1] == 3 and len(channels) == 1 else 3
+    return _finish_float(rgb, alpha, p, bit_depth=32, channels_in_file=n_in)
+
+
+def _read_codes(p: Path, max_pixels, notes: list, work_side=None):
+    """A non-EXR file's pixels as decoded: (codes (H, W, C) with C 1 (grey) or 3 (BGR), alpha codes or None,
+    channels in the file, the factor the decoder reduced by, the factor still to reduce by).
+
+    With ``work_side`` a JPEG is decoded reduced by libjpeg's DCT scaling (:func:`reduction_factor`)."""
+    import cv2  # noqa: PLC0415
+
+    head = check_image_size(p, max_pixels, decoded_in_memory=True)
+    try:
+        data = np.fromfile(str(p), dtype=np.uint8)
+    except OSError as exc:
+        raise KasumiInputError(f"{p}: cannot read the file ({exc.strerror or exc}); check its permissions") from None
+    _check_jpeg_complete(data, p)
+    factor = reduction_factor(head.width, head.height, work_side)
+    arr = _imdecode_reduced(cv2, data, p, notes, factor, head) if head.format == "jpeg" and factor > 1 else None
+    done = 1
+    if arr is not None:
+        done, factor = factor, 1
+    else:
+        arr = _imdecode(cv2, data, p, notes)
+    if arr is None:
+        raise KasumiInputError(
+            f"{p}: cannot decode the image (not an image, truncated or an unsupported format); "
+            "use EXR, HDR, PNG, JPEG or TIFF"
+        )
+    n_in = 1 if arr.ndim == 2 else arr.shape[2]
+    if arr.ndim == 2:
+        arr = arr[..., None]
+    alpha_raw = None
+    if arr.shape[2] == 4:
+        alpha_raw, arr = arr[..., 3], arr[..., :3]
+    elif arr.shape[2] == 2:  # grey + alpha
+        alpha_raw, arr = arr[..., 1], arr[..., :1]
+    return arr, alpha_raw, n_in, done, factor
+
+
+def _integer_bits(arr, p) -> int:
+    bits = INTEGER_BITS.get(arr.dtype)
+    if bits is None:
+        raise KasumiInputError(f"{p}: unsupported pixel type {arr.dtype}; save as 8/16-bit or EXR")
+    return bits
+
+
+def _codes_image(arr, alpha_raw, n_in, p: Path, gamma, linear, response, done: int) -> SkyImage:
+    """The SkyImage of decoded codes (:func:`_read_codes`): linear RGB through the transfer function."""
+    import cv2  # noqa: PLC0415
+
+    if arr.shape[2] == 1:
+        arr = np.repeat(arr, 3, axis=2)
+    else:
+        arr = cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_BGR2RGB)  # contiguous, unlike arr[..., ::-1]
+    if arr.dtype.kind == "f":
+        return _finish_float(np.ascontiguousarray(arr, dtype=np.float32), None, p, 32, n_in)
+    bits = _integer_bits(arr, p)
+    full = 2**bits - 1
+    saturated = _saturated_codes(cv2, arr, full, done)
+    if response is not None:
+        if bits != 8:
+            raise KasumiInputError(f"{p}: a camera response (--response) decodes 8-bit photos; this one is {bits}-bit")
+        rgb = cv2.LUT(arr, np.ascontiguousarray(np.asarray(response, np.float32).reshape(1, 256, 3)))
+    else:
+        lut = _decode_lut(bits, _transfer(gamma, linear), gamma)
+        rgb = cv2.LUT(arr, lut) if bits == 8 else lut[arr]
+    alpha = alpha_raw.astype(np.float32) / full if alpha_raw is not None else None
+    invalid = np.zeros(saturated.shape, dtype=bool)
+    return SkyImage(rgb, saturated, invalid, alpha, str(p), False, bits, n_in, scale=done)
+
+
+def _transfer(gamma, linear) -> str:
+    return "linear" if linear else ("gamma" if gamma is not None else "srgb")
 
 
 def _imdecode(cv2, data: np.ndarray, p: Path, notes: list):
@@ -537,6 +720,91 @@ def _imdecode(cv2, data: np.ndarray, p: Path, notes: list):
     return arr
 
 
+NEAR_CLIP_FRACTION = 0.94
+"""In a DCT-reduced JPEG a block partly clipped decodes a little below the clip level: a pixel at
+least this fraction of full scale that touches a clipped one counts as clipped (measured on the
+SKIPP'D and UCEEB photos decoded by 4 and 2: the blocks holding a clipped pixel are found but for
+3 % and 5 %, against 10 % and 12 % by the clip level alone)."""
+
+
+def reduction_factor(width: int, height: int, work_side: int | None = WORK_SIDE) -> int:
+    """The largest of 1, 2, 4, 8 that keeps the shorter side at least ``work_side`` pixels (1 for None).
+
+    Examples
+    --------
+    >>> reduction_factor(2048, 2048), reduction_factor(1536, 1536), reduction_factor(1024, 512), reduction_factor(4000, 3000, None)
+    (4, 2, 1, 1)
+    """
+    f = 1
+    if not work_side:
+        return f
+    while f < 8 and min(int(width), int(height)) // (2 * f) >= int(work_side):
+        f *= 2
+    return f
+
+
+def _block_any(cv2, mask: np.ndarray, factor: int) -> np.ndarray:
+    """Whether each ``factor`` x ``factor`` block of a (cropped) bool mask holds a set pixel."""
+    h, w = mask.shape[0] // factor, mask.shape[1] // factor
+    if not mask.any():
+        return np.zeros((h, w), bool)
+    m = np.ascontiguousarray(mask[: h * factor, : w * factor], dtype=np.uint8) * np.uint8(255)
+    return cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) > 0
+
+
+def reduce_image(img: SkyImage, factor: int) -> SkyImage:
+    """``img`` reduced by ``factor``: the mean linear RGB of each factor x factor block (what a
+    camera of 1/factor the resolution would record), a block saturated or invalid when any of its
+    pixels is. The last rows and columns that do not fill a block are left out, so pixel (x, y)
+    covers exactly the stored pixels [x * factor, (x + 1) * factor)."""
+    import cv2  # noqa: PLC0415
+
+    factor = int(factor)
+    if factor <= 1:
+        return img
+    H, W = img.rgb.shape[:2]
+    h, w = H // factor, W // factor
+    rgb = np.ascontiguousarray(img.rgb[: h * factor, : w * factor], dtype=np.float32)
+    small = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+    alpha = None
+    if img.alpha is not None:
+        a = np.ascontiguousarray(img.alpha[: h * factor, : w * factor], dtype=np.float32)
+        alpha = cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA)
+    return SkyImage(small, _block_any(cv2, img.saturated, factor), _block_any(cv2, img.invalid, factor), alpha,
+                    img.path, img.is_hdr, img.bit_depth, img.channels_in_file, list(img.notes), img.scale * factor)
+
+
+def _imdecode_reduced(cv2, data: np.ndarray, p: Path, notes: list, factor: int, head):
+    """A JPEG decoded reduced by ``factor`` (libjpeg's DCT scaling), in the stored orientation; None when
+    the decoder cannot (the caller decodes it whole)."""
+    grey = getattr(head, "channels", 3) == 1
+    flag = {(2, False): cv2.IMREAD_REDUCED_COLOR_2, (4, False): cv2.IMREAD_REDUCED_COLOR_4,
+            (8, False): cv2.IMREAD_REDUCED_COLOR_8, (2, True): cv2.IMREAD_REDUCED_GRAYSCALE_2,
+            (4, True): cv2.IMREAD_REDUCED_GRAYSCALE_4, (8, True): cv2.IMREAD_REDUCED_GRAYSCALE_8}[(factor, grey)]
+    try:
+        with _c_stderr_silenced() as decoder_messages:
+            arr = cv2.imdecode(data, flag | cv2.IMREAD_IGNORE_ORIENTATION)
+    except cv2.error:
+        return None
+    if arr is None or arr.dtype != np.uint8:
+        return None
+    notes += [f"decoder: {m}" for m in decoder_messages[:3]]
+    h, w = head.height // factor, head.width // factor
+    return np.ascontiguousarray(arr[:h, :w])  # whole blocks only, as reduce_image
+
+
+def _saturated_codes(cv2, arr: np.ndarray, full: int, reduced: int) -> np.ndarray:
+    """Clipped pixels of integer codes (the largest channel at :data:`SATURATION_FRACTION` of full
+    scale); in a DCT-reduced decode also the near-clipped pixels touching them (:data:`NEAR_CLIP_FRACTION`)."""
+    # per-channel maximum via two ufunc passes: much faster than arr.max(axis=2)
+    peak = np.maximum(np.maximum(arr[..., 0], arr[..., 1]), arr[..., 2])
+    saturated = peak >= SATURATION_FRACTION * full
+    if reduced > 1 and saturated.any():
+        grown = cv2.dilate(saturated.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+        saturated |= grown & (peak >= NEAR_CLIP_FRACTION * full)
+    return saturated
+
+
 def _check_jpeg_complete(data: np.ndarray, p: Path) -> None:
     """OpenCV decodes a truncated JPEG without complaint (the missing part
     comes out grey), so look for the end-of-image marker ourselves."""
@@ -548,10 +816,16 @@ def _check_jpeg_complete(data: np.ndarray, p: Path) -> None:
 
 
 def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
-    finite = np.isfinite(rgb).all(axis=-1)
-    invalid = ~finite | (np.where(finite[..., None], rgb, 0.0) < 0).any(axis=-1)
-    if invalid.any():
-        rgb = np.where(invalid[..., None], 0.0, rgb).astype(np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):
+        clean = bool(np.isfinite(rgb.sum())) and float(rgb.min()) >= 0.0  # two fast passes: nothing to flag
+    if clean:
+        invalid = np.zeros(rgb.shape[:2], dtype=bool)
+    else:
+        with np.errstate(invalid="ignore"):
+            bad = ~(rgb >= 0.0) | np.isinf(rgb)  # NaN, infinite or negative (~(NaN >= 0) is True)
+        invalid = bad[..., 0] | bad[..., 1] | bad[..., 2] if rgb.shape[-1] == 3 else bad.any(axis=-1)
+        if invalid.any():
+            rgb = np.where(invalid[..., None], 0.0, rgb).astype(np.float32)
     saturated = np.zeros(invalid.shape, dtype=bool)
     return SkyImage(rgb, saturated, invalid, alpha, str(p), True, bit_depth, channels_in_file)
 

@@ -2,7 +2,7 @@
 Sun detection in fisheye sky photos
 ===================================
 
-Finds the solar disc in an upward fisheye photo so the sun direction can be
+Finds the solar disc in an upward fisheye photo (or a panorama) so the sun direction can be
 taken from the image when no place/time is given.
 
 - :func:`detect_sun`: the sun's pixel and direction, or None when no
@@ -23,7 +23,17 @@ features that separate the sun from its impostors:
   around a hidden sun is not a sun);
 - the *glow* (mean luminance in a ring around the blob over the sky median)
   rewards the aureole that surrounds the real sun and not lens-flare ghosts;
-- area favours the sun over smaller ghosts.
+- area favours the sun over smaller ghosts;
+- the *aureole*: the sky must brighten towards the blob in most directions (three rings,
+  compared sector by sector, :data:`AUREOLE_MIN_FALLOFF`); a candidate with one is preferred
+  to any without (a clipped reflection near the horizon, a sunlit wall). When no clipped blob
+  has one, unclipped peaks away from the clipped pixels are candidates too (the sun of a short
+  exposure, unsaturated beside a clipped reflection). With an expected sun (place and time)
+  the candidate nearest it is taken (:data:`EXPECTED_MIN_SCORE`); the others are reported.
+
+A panorama is turned so that no candidate crosses its left/right seam (blobs wrap around).
+:func:`refine_detection` measures a detection made in a reduced copy again at full
+resolution in a window around it.
 
 The position is the centroid of the blob's *core*: for large clipped blobs
 (bloom) the pixels at least half the inscribed radius away from the blob's
@@ -38,7 +48,7 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -47,6 +57,7 @@ from ..errors import KasumiInputError
 __all__ = [
     "SunDetection",
     "detect_sun",
+    "refine_detection",
     "MAX_SUN_BLOB_RADIUS_DEG",
     "MIN_COMPACTNESS",
     "MIN_SOLIDITY",
@@ -120,6 +131,13 @@ class SunDetection:
         The blob's features (see module docstring).
     candidates : int
         Number of candidate blobs that passed the shape tests.
+    aureole : float
+        How much brighter the sky is just outside the blob than 5 degrees further out
+        (:data:`AUREOLE_MIN_FALLOFF`).
+    sunlike : bool
+        The sky falls off around it as around the sun.
+    alternatives : tuple of (x, y, method, sunlike)
+        The other candidates, best first.
     """
 
     x: float
@@ -135,6 +153,9 @@ class SunDetection:
     solidity: float
     glow: float
     candidates: int
+    aureole: float = 0.0
+    sunlike: bool = False
+    alternatives: tuple = ()
 
     @property
     def pixel(self) -> tuple[float, float]:
@@ -290,10 +311,10 @@ class _Luminance:
             self.full = _luminance(self.rgb)
         return self.full
 
-    def crop(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+    def crop(self, y0: int, y1: int, x0: int, x1: int, step: int = 1) -> np.ndarray:
         if self.full is not None:
-            return self.full[y0:y1, x0:x1]
-        return _luminance(self.rgb[y0:y1, x0:x1])
+            return self.full[y0:y1:step, x0:x1:step]
+        return _luminance(self.rgb[y0:y1:step, x0:x1:step])
 
 
 def _ring_mean(lum: _Luminance, allowed: np.ndarray, x: float, y: float, r0: float, r1: float) -> float:
@@ -315,10 +336,29 @@ EXPECTED_MIN_SCORE = 0.25
 candidate's score that lies nearer the expected direction is taken instead (a bright
 reflection or building outscoring the sun)."""
 
+AUREOLE_RINGS_DEG = (0.0, 2.5, 5.0)
+"""Inner edges (beyond the blob's glow ring radius, 1.5 equivalent radii + 1 pixel) of the three
+1-degree rings whose mean luminance traces the brightness around a candidate."""
+
+AUREOLE_MIN_FALLOFF = 0.08
+"""A candidate has a sun-like aureole when the sky around it brightens towards it: the innermost
+ring brighter than the middle one and at least this fraction brighter than the outermost (5
+degrees further; beyond, the horizon's own brightening may take over). Forward (Mie) scattering
+and the lens's glare put such a falloff around the sun (measured: 0.21 on the SKIPP'D photo, 0.39
+and 3.0 on the bpy sunset and sunrise, 0.18-0.65 on the rendered skies of
+tests/test_sun_detect_candidates.py); a clipped reflection or a sunlit wall without glare sits on
+the sky's own level (0.02-0.03 near the horizon there, where the sky's gradient is steepest). A
+flare ghost or a reflection with glare of its own has a falloff too: the shape, size and glow
+score decide then, or the expected sun."""
+
+UNSATURATED_MIN_DISTANCE_PX = 3
+"""Peaks closer than this to a clipped pixel belong to that blob's halo, not to an unsaturated sun."""
+
 
 def _pick_expected(results, camera, expected):
     """Index of the candidate nearest the expected (zenith, azimuth) among those scoring
-    at least :data:`EXPECTED_MIN_SCORE` of the best; 0 without a better one."""
+    at least :data:`EXPECTED_MIN_SCORE` of the best (sun-like ones first, :data:`AUREOLE_MIN_FALLOFF`);
+    0 without a better one."""
     if expected is None or len(results) < 2:
         return 0
     ez, ea = (float(v) for v in expected)
@@ -327,19 +367,71 @@ def _pick_expected(results, camera, expected):
     v = np.stack([np.sin(zen) * np.sin(az), np.sin(zen) * np.cos(az), np.cos(zen)], axis=-1)
     ang = np.arccos(np.clip(v @ e, -1, 1))
     ok = np.array([r["score"] >= EXPECTED_MIN_SCORE * results[0]["score"] for r in results])
-    ang = np.where(ok, ang, np.inf)
+    sunlike = np.array([r["sunlike"] for r in results]) & ok
+    ang = np.where(sunlike if sunlike.any() else ok, ang, np.inf)
     return int(np.argmin(ang))
 
 
+AUREOLE_SECTORS = 8
+"""The rings are compared direction by direction (sectors of 45 degrees, those with pixels in all
+three rings), and the median taken: the sky's own gradient (brighter towards the horizon) raises
+the rings on one side as much as it lowers them on the other; the sun's aureole lowers them all."""
+
+
+def _aureole(lum: "_Luminance", allowed: np.ndarray, x: float, y: float, r0: float, ppd: float):
+    """(relative falloff of the rings around a candidate (:data:`AUREOLE_RINGS_DEG`), the median over
+    :data:`AUREOLE_SECTORS`; whether the inner ring is brighter than the middle one; the innermost
+    ring's mean)."""
+    w = max(2.0, ppd)
+    edges = [r0 + d * ppd for d in AUREOLE_RINGS_DEG]
+    R = edges[-1] + w
+    H, W = lum.shape
+    x0, x1 = max(0, int(x - R - 1)), min(W, int(x + R + 2))
+    y0, y1 = max(0, int(y - R - 1)), min(H, int(y + R + 2))
+    if x1 <= x0 or y1 <= y0:
+        return 0.0, False, float("nan")
+    step = max(1, int((y1 - y0) // 96))  # a large aureole is traced on a grid of at most ~100 x 100 pixels
+    yy, xx = np.mgrid[y0:y1:step, x0:x1:step]
+    dx, dy = xx - x, yy - y
+    d = np.hypot(dx, dy)
+    ring = np.full(d.shape, -1, np.int64)
+    for k, e in enumerate(edges):
+        ring[(d >= e) & (d <= e + w)] = k
+    keep = (ring >= 0) & allowed[y0:y1:step, x0:x1:step]
+    if not keep.any():
+        return 0.0, False, float("nan")
+    sector = (np.floor((np.arctan2(dy, dx) + np.pi) / (2 * np.pi) * AUREOLE_SECTORS).astype(np.int64)) % AUREOLE_SECTORS
+    key = (sector * 3 + ring)[keep]
+    vals = lum.crop(y0, y1, x0, x1, step)[keep].astype(np.float64)
+    cnt = np.bincount(key, minlength=3 * AUREOLE_SECTORS).reshape(AUREOLE_SECTORS, 3)
+    tot = np.bincount(key, weights=vals, minlength=3 * AUREOLE_SECTORS).reshape(AUREOLE_SECTORS, 3)
+    inner = float(tot[:, 0].sum() / max(cnt[:, 0].sum(), 1)) if cnt[:, 0].sum() else float("nan")
+    ok = (cnt > 0).all(axis=1)
+    if ok.sum() < AUREOLE_SECTORS // 2:
+        return 0.0, False, inner
+    m = tot[ok] / cnt[ok]
+    if not (m[:, 2] > 0).all():
+        return 0.0, False, inner
+    falloff = float(np.median(m[:, 0] / m[:, 2] - 1.0))
+    first = float(np.median(m[:, 0] / np.maximum(m[:, 1], 1e-30) - 1.0))
+    return falloff, bool(first > 0), inner
+
+
+def _ordered(results) -> list:
+    """Candidates best first: a sun-like aureole first (:data:`AUREOLE_MIN_FALLOFF`), then the score."""
+    return sorted(results, key=lambda d: (not d["sunlike"], -d["score"]))
+
+
 def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=None):
-    """Find the solar disc in an upward fisheye photo.
+    """Find the solar disc in an upward fisheye photo (or a panorama).
 
     Parameters
     ----------
     image : core.io.images.SkyImage
         Linear RGB with ``saturated`` and ``invalid`` masks.
     camera : core.fisheye.FisheyeCamera
-        Image circle, projection and orientation.
+        Image circle, projection and orientation (or an EquirectCamera: blobs then wrap
+        around the left and right edges).
     valid_mask : ndarray of bool, optional
         (H, W), False where pixels must be ignored (obstacles, a mask the
         user painted). The area outside the image circle and below the
@@ -354,7 +446,11 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
     SunDetection or None
         None when no plausible sun is visible (sun behind clouds, a large
         diffuse bright region, only text or flare, an empty sky). Never
-        raises for image content.
+        raises for image content. Among several candidates one with a
+        sun-like aureole is preferred (:data:`AUREOLE_MIN_FALLOFF`): a clipped
+        reflection or a bright building beside the sun is not taken for it, and
+        an unsaturated sun (a short exposure) is found beside clipped blobs
+        that have none.
 
     Raises
     ------
@@ -374,8 +470,6 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
     >>> round(d.x, 2), round(d.y, 2)
     (70.0, 40.0)
     """
-    import cv2  # noqa: PLC0415
-
     rgb = np.asarray(image.rgb)
     if rgb.ndim != 3 or rgb.shape[0] < 4 or rgb.shape[1] < 4:
         return None
@@ -387,7 +481,67 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
         )
     if valid_mask is not None and np.shape(valid_mask) != (H, W):
         raise KasumiInputError(f"the valid-pixel mask has shape {np.shape(valid_mask)}, expected ({H}, {W})")
-    lum = _Luminance(rgb.astype(np.float32, copy=False))
+    shift = _seam_shift(image, camera)
+    if shift:
+        return _detect_rolled(image, camera, valid_mask, expected, shift)
+    ctx = _prepare(image, camera, valid_mask)
+    if ctx is None:
+        return None
+    results = _saturated_candidates(ctx) if ctx["n_sat"] >= _MIN_AREA_PX else []
+    if not any(r["sunlike"] for r in results):
+        results += _peak_candidates(ctx, beside_clipped=bool(results) or ctx["n_sat"] > 0)
+    if not results:
+        return None
+    results = _ordered(results)
+    pick = _pick_expected(results, camera, expected)
+    if pick:
+        results.insert(0, results.pop(pick))
+    return _detection(results, camera)
+
+
+def _is_panorama(camera) -> bool:
+    return hasattr(camera, "sky_mask") and getattr(camera, "projection", "") == "equirectangular"
+
+
+def _seam_shift(image, camera) -> int:
+    """For a panorama whose left and right edges hold bright pixels (a blob across the seam): the
+    column to turn to the left edge, one with none (0 when no turn is needed or none is free)."""
+    if not _is_panorama(camera):
+        return 0
+    sat = np.asarray(image.saturated, dtype=bool)
+    if sat.any():
+        cols = sat.any(axis=0)
+    else:
+        lum = _luminance(np.asarray(image.rgb))
+        cols = (lum >= 0.25 * float(lum.max())).any(axis=0) if lum.max() > 0 else np.zeros(lum.shape[1], bool)
+    if not (cols[0] or cols[-1]) or cols.all():
+        return 0
+    free = np.flatnonzero(~cols)
+    # the free column farthest from any bright one
+    dist = np.array([np.min(np.abs((np.flatnonzero(cols) - c + len(cols) // 2) % len(cols) - len(cols) // 2)) for c in free])
+    return int(free[int(np.argmax(dist))])
+
+
+def _detect_rolled(image, camera, valid_mask, expected, shift: int):
+    """:func:`detect_sun` on the panorama turned so that column ``shift`` is its left edge."""
+    from ..io.images import SkyImage  # noqa: PLC0415
+
+    W = np.asarray(image.rgb).shape[1]
+    cols = (np.arange(W) + shift) % W
+    rolled = SkyImage(np.ascontiguousarray(np.asarray(image.rgb)[:, cols]), np.asarray(image.saturated)[:, cols],
+                      np.asarray(image.invalid)[:, cols], None, getattr(image, "path", ""), getattr(image, "is_hdr", True))
+    cam = _WindowSkyMask(camera, 0, cols).sized(np.asarray(image.rgb).shape[0])
+    det = detect_sun(rolled, cam, None if valid_mask is None else np.asarray(valid_mask)[:, cols], expected)
+    if det is None:
+        return None
+    return replace(det, x=float(cam._x(det.x)))
+
+
+def _prepare(image, camera, valid_mask):
+    """The pixels the search looks at: luminance, the allowed (sky) mask, the sky's median and the
+    clipped pixels; None when there is no sky to search."""
+    lum = _Luminance(np.asarray(image.rgb).astype(np.float32, copy=False))
+    H, W = lum.shape
     disc, r_use = _sky_disc_mask(camera, (H, W))
     if r_use < 3:
         return None
@@ -399,24 +553,41 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
     sky_vals = _luminance(lum.rgb[::4, ::4])[allowed[::4, ::4]]
     if sky_vals.size == 0:
         sky_vals = lum.all()[allowed]
-    sky_median = float(np.median(sky_vals))
-
     sat = np.asarray(image.saturated, dtype=bool) & allowed
-    n_sat = int(sat.sum())
-    if n_sat >= _MIN_AREA_PX:  # clipped pixels (8/16-bit photos, clipped HDR merges)
-        method = "saturated"
-        cand_mask = sat
-        peak = float("nan")  # the clip level, per blob below
-    else:
-        method = "peak"
-        peak = float(np.max(lum.all(), where=allowed, initial=0.0))
-        if not (peak > 0 and peak >= HDR_MIN_PEAK_CONTRAST * max(sky_median, 1e-30)):
-            return None
-        cand_mask = allowed & (lum.all() >= 0.5 * peak)
+    return {"lum": lum, "allowed": allowed, "sky_median": float(np.median(sky_vals)), "sat": sat,
+            "n_sat": int(sat.sum()), "camera": camera, "shape": (H, W)}
+
+
+def _saturated_candidates(ctx) -> list:
+    """The clipped blobs that pass the shape tests, measured (:func:`_measure_blobs`)."""
+    return _measure_blobs(ctx, ctx["sat"], "saturated", float("nan"))
+
+
+def _peak_candidates(ctx, beside_clipped: bool) -> list:
+    """Blobs of pixels above half the peak of the unclipped sky (an HDR sun, or an unsaturated one in a
+    short exposure), when the peak stands :data:`HDR_MIN_PEAK_CONTRAST` above the sky's median; beside
+    clipped pixels only those at least :data:`UNSATURATED_MIN_DISTANCE_PX` from them."""
+    import cv2  # noqa: PLC0415
+
+    lum, allowed = ctx["lum"].all(), ctx["allowed"]
+    search = allowed & ~ctx["sat"]
+    if beside_clipped:
+        k = 2 * UNSATURATED_MIN_DISTANCE_PX + 1
+        near = cv2.dilate(np.asarray(ctx["sat"], np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+        search &= ~near
+    peak = float(np.max(lum, where=search, initial=0.0))
+    if not (peak > 0 and peak >= HDR_MIN_PEAK_CONTRAST * max(ctx["sky_median"], 1e-30)):
+        return []
+    return _measure_blobs(ctx, search & (lum >= 0.5 * peak), "peak", peak)
+
+
+def _measure_blobs(ctx, cand_mask, method: str, peak: float) -> list:
+    """Shape, size, glow and aureole of the connected blobs of ``cand_mask`` that pass the shape tests."""
+    import cv2  # noqa: PLC0415
 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(cand_mask.astype(np.uint8), connectivity=8)
     if n <= 1:
-        return None
+        return []
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     bw = stats[1:, cv2.CC_STAT_WIDTH].astype(np.float64)
     bh = stats[1:, cv2.CC_STAT_HEIGHT].astype(np.float64)
@@ -428,74 +599,77 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
     ok = (area >= min_area) & (boxy | (area >= _LARGE_BLOB_PX))
     idx = np.nonzero(ok)[0]
     if idx.size == 0:
-        return None
+        return []
     idx = idx[np.argsort(-area[idx])][:_MAX_CANDIDATES] + 1
-
-    ring_allowed = allowed & ~cand_mask
-    results = []
+    ring_allowed = ctx["allowed"] & ~cand_mask & ~ctx["sat"]
+    out = []
     for lab in idx:
-        x0, y0, w, h = (int(v) for v in stats[lab, :4])
-        m = max(3, int(0.5 * max(w, h)))
-        X0, Y0 = max(0, x0 - m), max(0, y0 - m)
-        X1, Y1 = min(W, x0 + w + m), min(H, y0 + h + m)
-        blob = labels[Y0:Y1, X0:X1] == lab
-        a0 = int(blob.sum())
-        blob = _fill_small_holes(blob, max(4, int(0.05 * a0)))
-        a = int(blob.sum())
-        compact, solidity, elong, r_in, (ccx, ccy) = _blob_features(blob)
-        r_eq = float(np.sqrt(a / np.pi))
-        cx_full, cy_full = X0 + ccx, Y0 + ccy
-        ppd = _pixels_per_degree(camera, cx_full, cy_full)
-        ang_r = r_eq / ppd
-        # below about 30 pixels (radius 3) the pixel grid dominates the shape
-        # measures; only elongation is meaningful there
-        if a >= 12 and elong > MAX_ELONGATION:
-            continue
-        if a >= _MIN_SHAPE_AREA_PX:
-            if method == "saturated" and (compact < MIN_COMPACTNESS or solidity < MIN_SOLIDITY):
-                continue
-            if method == "peak" and compact < 0.3:
-                continue
-        if ang_r > MAX_SUN_BLOB_RADIUS_DEG:
-            continue
-        # glow: the aureole around the true sun, measured over about one degree
-        ring_w = max(2.0, 1.0 * ppd)
-        r0 = 1.5 * r_eq + 1.0
-        ring = _ring_mean(lum, ring_allowed, cx_full, cy_full, r0, r0 + ring_w)
-        if not np.isfinite(ring):
-            ring = sky_median
-        glow = ring / max(sky_median, 1e-30)
-        if method == "peak" and ring > HDR_MAX_RING_FRACTION * peak:
-            continue
-        if r_in < 3.0 or method == "peak":
-            lum_crop = lum.crop(Y0, Y1, X0, X1)
-            if method == "peak":
-                level_lo, level_hi = min(ring, 0.5 * peak), peak
-            else:
-                level_lo, level_hi = ring, float(np.median(lum_crop[blob & sat[Y0:Y1, X0:X1]]))
-                level_lo = min(level_lo, 0.5 * level_hi)
-            ccx, ccy = _weighted_centroid(lum_crop, blob, level_lo, level_hi)
-            cx_full, cy_full = X0 + ccx, Y0 + ccy
-        sat_frac = float((sat[Y0:Y1, X0:X1] & blob).sum()) / max(a, 1)
-        score = compact * solidity**2 * np.log1p(a) * np.sqrt(max(glow, 1e-3))
-        results.append(
-            dict(x=cx_full, y=cy_full, r=r_eq, a=a, compact=compact, solidity=solidity, glow=glow, score=score,
-                 sat_frac=sat_frac)
-        )  # fmt: skip
+        d = _measure_blob(ctx, labels, stats, int(lab), method, peak, ring_allowed)
+        if d is not None:
+            out.append(d)
+    return out
 
-    if not results:
+
+def _measure_blob(ctx, labels, stats, lab: int, method: str, peak: float, ring_allowed):
+    """One blob's features, centroid and score; None when a shape or size test rejects it."""
+    lum, sat, camera, sky_median = ctx["lum"], ctx["sat"], ctx["camera"], ctx["sky_median"]
+    H, W = ctx["shape"]
+    x0, y0, w, h = (int(v) for v in stats[lab, :4])
+    m = max(3, int(0.5 * max(w, h)))
+    X0, Y0 = max(0, x0 - m), max(0, y0 - m)
+    X1, Y1 = min(W, x0 + w + m), min(H, y0 + h + m)
+    blob = labels[Y0:Y1, X0:X1] == lab
+    a0 = int(blob.sum())
+    blob = _fill_small_holes(blob, max(4, int(0.05 * a0)))
+    a = int(blob.sum())
+    compact, solidity, elong, r_in, (ccx, ccy) = _blob_features(blob)
+    r_eq = float(np.sqrt(a / np.pi))
+    cx_full, cy_full = X0 + ccx, Y0 + ccy
+    ppd = _pixels_per_degree(camera, cx_full, cy_full)
+    # below about 30 pixels (radius 3) the pixel grid dominates the shape
+    # measures; only elongation is meaningful there
+    if a >= 12 and elong > MAX_ELONGATION:
         return None
-    results.sort(key=lambda d: -d["score"])
-    pick = _pick_expected(results, camera, expected)
-    if pick:
-        results.insert(0, results.pop(pick))
+    if a >= _MIN_SHAPE_AREA_PX:
+        if method == "saturated" and (compact < MIN_COMPACTNESS or solidity < MIN_SOLIDITY):
+            return None
+        if method == "peak" and compact < 0.3:
+            return None
+    if r_eq / ppd > MAX_SUN_BLOB_RADIUS_DEG:
+        return None
+    # glow: the aureole around the true sun, measured over about one degree
+    r0 = 1.5 * r_eq + 1.0
+    falloff, monotone, ring = _aureole(lum, ring_allowed, cx_full, cy_full, r0, ppd)
+    if not np.isfinite(ring):
+        ring = sky_median
+    glow = ring / max(sky_median, 1e-30)
+    if method == "peak" and ring > HDR_MAX_RING_FRACTION * peak:
+        return None
+    if r_in < 3.0 or method == "peak":
+        lum_crop = lum.crop(Y0, Y1, X0, X1)
+        if method == "peak":
+            level_lo, level_hi = min(ring, 0.5 * peak), peak
+        else:
+            level_lo, level_hi = ring, float(np.median(lum_crop[blob & sat[Y0:Y1, X0:X1]]))
+            level_lo = min(level_lo, 0.5 * level_hi)
+        ccx, ccy = _weighted_centroid(lum_crop, blob, level_lo, level_hi)
+        cx_full, cy_full = X0 + ccx, Y0 + ccy
+    sat_frac = float((sat[Y0:Y1, X0:X1] & blob).sum()) / max(a, 1)
+    score = compact * solidity**2 * np.log1p(a) * np.sqrt(max(glow, 1e-3))
+    return dict(x=cx_full, y=cy_full, r=r_eq, a=a, compact=compact, solidity=solidity, glow=glow, score=score,
+                sat_frac=sat_frac, method=method, falloff=falloff, sunlike=bool(monotone and falloff >= AUREOLE_MIN_FALLOFF))
+
+
+def _detection(results, camera):
+    """The SunDetection of the first candidate (None when it maps outside the sky)."""
     best = results[0]
     zen, az, inside = camera.pixel_to_direction(np.array([best["x"]]), np.array([best["y"]]))
     zen_deg = float(np.degrees(np.asarray(zen).ravel()[0]))
     az_deg = float(np.degrees(np.asarray(az).ravel()[0]))
     if not (bool(np.asarray(inside).ravel()[0]) and np.isfinite(zen_deg) and zen_deg <= 90.0):
         return None
-    margin = 1.0 - (min(1.0, results[1]["score"] / best["score"]) if len(results) > 1 and best["score"] > 0 else 0.0)
+    rivals = [r for r in results[1:] if r["sunlike"] == best["sunlike"]]
+    margin = 1.0 - (min(1.0, rivals[0]["score"] / best["score"]) if rivals and best["score"] > 0 else 0.0)
     conf = float(np.clip(best["compact"] * best["solidity"] * (0.5 + 0.5 * margin), 0.0, 1.0))
     return SunDetection(
         x=float(best["x"]),
@@ -506,9 +680,105 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
         confidence=conf,
         area_px=int(best["a"]),
         saturated_fraction=float(best["sat_frac"]),
-        method=method,
+        method=best["method"],
         compactness=float(best["compact"]),
         solidity=float(best["solidity"]),
         glow=float(best["glow"]),
         candidates=len(results),
+        aureole=float(best["falloff"]),
+        sunlike=bool(best["sunlike"]),
+        alternatives=tuple((float(r["x"]), float(r["y"]), r["method"], bool(r["sunlike"])) for r in results[1:]),
     )
+
+
+class _WindowCamera:
+    """A camera for the window (rows [y0, y0 + height), columns ``cols``) of another camera's image:
+    pixel (x, y) of the window is pixel (cols[x], y0 + y) there (columns wrap around a panorama)."""
+
+    def __init__(self, base, y0: int, cols: np.ndarray):
+        self.base, self.y0, self.cols = base, int(y0), np.asarray(cols, dtype=np.intp)
+        self.x0 = int(self.cols[0])
+        self.width, self.height = len(self.cols), None
+        self.wrap = hasattr(base, "sky_mask") and getattr(base, "projection", "") == "equirectangular"
+
+    def sized(self, height: int) -> "_WindowCamera":
+        self.height = int(height)
+        return self
+
+    def __getattr__(self, name):  # projection, fov_deg, max_zenith, radius, pixel_scale, ...
+        return getattr(self.base, name)
+
+    @property
+    def cx(self) -> float:
+        return float(self.base.cx) - self.x0
+
+    @property
+    def cy(self) -> float:
+        return float(self.base.cy) - self.y0
+
+    def _x(self, x):
+        x = np.asarray(x, dtype=np.float64) + self.x0
+        return np.mod(x + 0.5, self.base.width) - 0.5 if self.wrap else x
+
+    def pixel_to_direction(self, x, y):
+        return self.base.pixel_to_direction(self._x(x), np.asarray(y, dtype=np.float64) + self.y0)
+
+    def direction_to_pixel(self, zenith, azimuth):
+        x, y = self.base.direction_to_pixel(zenith, azimuth)
+        x = np.asarray(x, dtype=np.float64) - self.x0
+        if self.wrap:
+            x = np.mod(x + 0.5, self.base.width) - 0.5
+        return x, np.asarray(y, dtype=np.float64) - self.y0
+
+    def edge_rho(self, x, y):
+        return self.base.edge_rho(self._x(x), np.asarray(y, dtype=np.float64) + self.y0)
+
+
+
+class _WindowSkyMask(_WindowCamera):
+    """:class:`_WindowCamera` of a camera with a ``sky_mask`` (a panorama, a perspective view)."""
+
+    def sky_mask(self, max_zenith: float) -> np.ndarray:
+        return self.base.sky_mask(max_zenith)[self.y0 : self.y0 + self.height][:, self.cols]
+
+
+def _window(image, camera, x: float, y: float, half: float):
+    """(the window of ``image`` around (x, y), ``half`` pixels each way, and its camera); columns wrap
+    around a panorama, the rows and a fisheye's columns are clipped to the image."""
+    H, W = image.shape[:2] if hasattr(image, "shape") else np.asarray(image.rgb).shape[:2]
+    y0, y1 = max(0, int(np.floor(y - half))), min(H, int(np.ceil(y + half)) + 1)
+    x0, x1 = int(np.floor(x - half)), int(np.ceil(x + half)) + 1
+    wrap = hasattr(camera, "sky_mask") and getattr(camera, "projection", "") == "equirectangular"
+    if wrap and x1 - x0 < W:
+        cols = np.arange(x0, x1) % W
+    else:
+        cols = np.arange(max(0, x0), min(W, x1))
+    win = image.window(y0, y1, cols)
+    cam = (_WindowSkyMask if hasattr(camera, "sky_mask") else _WindowCamera)(camera, y0, cols).sized(y1 - y0)
+    return win, cam, y0
+
+
+def refine_detection(image, camera, coarse: SunDetection, scale: int) -> SunDetection:
+    """A detection made in a copy of ``image`` reduced by ``scale`` (its pixels already those of
+    ``image``), measured again at full resolution in a window around it: the same blob, centroid and
+    size as :func:`detect_sun` on the whole image finds (its confidence and candidate count, which
+    compare it with blobs outside the window, stay the coarse ones). The coarse detection is kept when
+    the window holds no blob near it.
+
+    ``image`` needs a ``window(y0, y1, cols)`` method (:class:`core.io.images.SkyImage`,
+    :class:`core.io.images.CodedPixels`)."""
+    if scale <= 1 or not hasattr(image, "window"):
+        return coarse
+    ppd = _pixels_per_degree(camera, coarse.x, coarse.y)
+    half = 3.0 * coarse.radius_px + 2.0 * ppd + 4.0 * scale + 8.0  # the blob, its crop margin and its glow ring
+    win, cam, y0 = _window(image, camera, coarse.x, coarse.y, half)
+    fine = detect_sun(win, cam)
+    if fine is None:
+        return coarse
+    fx = float(cam._x(fine.x)) if cam.wrap else fine.x + cam.x0
+    fy = fine.y + y0
+    if np.hypot(fx - coarse.x, fy - coarse.y) > coarse.radius_px + 2.0 * scale:
+        return coarse  # another blob in the window: keep the one the whole image chose
+    return replace(coarse, x=fx, y=fy, zenith_deg=fine.zenith_deg, azimuth_deg=fine.azimuth_deg,
+                   radius_px=fine.radius_px, area_px=fine.area_px, saturated_fraction=fine.saturated_fraction,
+                   compactness=fine.compactness, solidity=fine.solidity)

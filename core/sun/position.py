@@ -439,7 +439,25 @@ def spa_julian(
     >>> round(float(p.zenith_deg), 4), round(float(p.azimuth_deg), 4)
     (50.1116, 194.3402)
     """
-    lat, lon, elev, p_hpa, temp, dt = _check_site(latitude_deg, longitude_deg, elevation_m, pressure_hpa, temperature_c, delta_t_s)
+    jd, lat, lon, elev, p_hpa, temp, dt = _spa_inputs(jd, latitude_deg, longitude_deg, elevation_m, pressure_hpa,
+                                                      temperature_c, delta_t_s)
+    q = _time_scales(jd, dt)                                # 3.1
+    q.update(_heliocentric(q["jme"]))                       # 3.2, 3.3
+    q.update(_nutation_obliquity(q["jce"], q["jme"]))       # 3.4, 3.5
+    q.update(_geocentric_sun(q))                            # 3.6-3.10
+    q.update(_topocentric_sun(q, lat, lon, elev))           # 3.11-3.13
+    q.update(_refracted_elevation(q, lat, p_hpa, temp))     # 3.14
+    q.update(_topocentric_azimuth(q, lat))                  # 3.15
+    q.update(_equation_of_time(q))                          # Appendix A.1
+    if details is not None:
+        details.update(q)
+    return _solar_position(q, dt)
+
+
+def _spa_inputs(jd, latitude_deg, longitude_deg, elevation_m, pressure_hpa, temperature_c, delta_t_s):
+    """Checked, broadcast float64 inputs of :func:`spa_julian` (Delta T from Espenak-Meeus when None)."""
+    lat, lon, elev, p_hpa, temp, dt = _check_site(latitude_deg, longitude_deg, elevation_m, pressure_hpa,
+                                                  temperature_c, delta_t_s)
     jd = np.asarray(jd, dtype=np.float64)
     if not np.all(np.isfinite(jd)):
         raise KasumiInputError("the Julian day must be finite")
@@ -448,110 +466,108 @@ def spa_julian(
         raise KasumiInputError(f"the date is outside the SPA's validity range (years {_YEAR_RANGE[0]}..{_YEAR_RANGE[1]})")
     if dt is None:
         dt = np.asarray(delta_t_espenak_meeus(year), dtype=np.float64)
-    jd, lat, lon, elev, p_hpa, temp, dt = np.broadcast_arrays(jd, lat, lon, elev, p_hpa, temp, dt)
+    return np.broadcast_arrays(jd, lat, lon, elev, p_hpa, temp, dt)
 
-    # 3.1 time scales
-    jc = (jd - _J2000) / 36525.0
+
+def _time_scales(jd, dt) -> dict:
+    """3.1: Julian century, ephemeris day/century/millennium."""
     jde = jd + dt / 86400.0
     jce = (jde - _J2000) / 36525.0
-    jme = jce / 10.0
+    return {"jd": jd, "jc": (jd - _J2000) / 36525.0, "jde": jde, "jce": jce, "jme": jce / 10.0}
 
-    # 3.2 Earth heliocentric longitude, latitude (degrees) and radius vector (AU)
+
+def _heliocentric(jme) -> dict:
+    """3.2-3.3: Earth heliocentric longitude, latitude (degrees), radius vector (AU); geocentric theta, beta."""
     L = _wrap360(np.degrees(_periodic(_L, jme)))
     B = np.degrees(_periodic(_B, jme))
-    R = _periodic(_R, jme)
+    return {"L": L, "B": B, "R": _periodic(_R, jme), "theta": _wrap360(L + 180.0), "beta": -B}
 
-    # 3.3 geocentric
-    theta = _wrap360(L + 180.0)
-    beta = -B
 
-    # 3.4 nutation, 3.5 true obliquity
+def _nutation_obliquity(jce, jme) -> dict:
+    """3.4-3.5: nutation in longitude and obliquity, and the true obliquity of the ecliptic (degrees)."""
     dpsi, deps = _nutation(jce)
-    u = jme / 10.0
-    eps0 = np.polyval([2.45, 5.79, 27.87, 7.12, -39.05, -249.67, -51.38, 1999.25, -1.55, -4680.93, 84381.448], u)
-    eps = eps0 / 3600.0 + deps
+    eps0 = np.polyval([2.45, 5.79, 27.87, 7.12, -39.05, -249.67, -51.38, 1999.25, -1.55, -4680.93, 84381.448],
+                      jme / 10.0)
+    return {"delta_psi": dpsi, "delta_epsilon": deps, "epsilon0": eps0, "epsilon": eps0 / 3600.0 + deps}
 
-    # 3.6 aberration, 3.7 apparent longitude
-    dtau = -20.4898 / (3600.0 * R)
-    lam = theta + dpsi + dtau
 
-    # 3.8 apparent sidereal time at Greenwich
+def _geocentric_sun(q) -> dict:
+    """3.6-3.10: aberration, apparent longitude, sidereal time at Greenwich, geocentric RA and declination."""
+    dtau = -20.4898 / (3600.0 * q["R"])
+    lam = q["theta"] + q["delta_psi"] + dtau
+    jd, jc = q["jd"], q["jc"]
     nu0 = _wrap360(280.46061837 + 360.98564736629 * (jd - _J2000) + jc**2 * (0.000387933 - jc / 38710000.0))
-    eps_r = np.radians(eps)
-    nu = nu0 + dpsi * np.cos(eps_r)
-
-    # 3.9 geocentric right ascension, 3.10 declination
-    lam_r = np.radians(lam)
-    beta_r = np.radians(beta)
-    alpha = _wrap360(np.degrees(np.arctan2(np.sin(lam_r) * np.cos(eps_r) - np.tan(beta_r) * np.sin(eps_r), np.cos(lam_r))))
+    eps_r = np.radians(q["epsilon"])
+    lam_r, beta_r = np.radians(lam), np.radians(q["beta"])
+    alpha = _wrap360(np.degrees(np.arctan2(np.sin(lam_r) * np.cos(eps_r) - np.tan(beta_r) * np.sin(eps_r),
+                                           np.cos(lam_r))))
     delta = np.degrees(np.arcsin(np.sin(beta_r) * np.cos(eps_r) + np.cos(beta_r) * np.sin(eps_r) * np.sin(lam_r)))
+    return {"delta_tau": dtau, "lambda_": lam, "nu0": nu0, "nu": nu0 + q["delta_psi"] * np.cos(eps_r),
+            "alpha": alpha, "delta": delta}
 
-    # 3.11 observer local hour angle
-    H = _wrap360(nu + lon - alpha)
 
-    # 3.12 topocentric right ascension and declination (parallax)
-    xi_r = np.radians(8.794 / (3600.0 * R))
+def _topocentric_sun(q, lat, lon, elev) -> dict:
+    """3.11-3.13: local hour angle, parallax, topocentric RA, declination and hour angle (degrees)."""
+    H = _wrap360(q["nu"] + lon - q["alpha"])
+    xi_r = np.radians(8.794 / (3600.0 * q["R"]))
     lat_r = np.radians(lat)
     uu = np.arctan(_EARTH_POLAR_RATIO * np.tan(lat_r))
     x = np.cos(uu) + elev / _EARTH_EQUATORIAL_RADIUS_M * np.cos(lat_r)
     y = _EARTH_POLAR_RATIO * np.sin(uu) + elev / _EARTH_EQUATORIAL_RADIUS_M * np.sin(lat_r)
-    H_r = np.radians(H)
-    delta_r = np.radians(delta)
+    H_r, delta_r = np.radians(H), np.radians(q["delta"])
     denom = np.cos(delta_r) - x * np.sin(xi_r) * np.cos(H_r)
-    dalpha_r = np.arctan2(-x * np.sin(xi_r) * np.sin(H_r), denom)
-    delta_p_r = np.arctan2((np.sin(delta_r) - y * np.sin(xi_r)) * np.cos(dalpha_r), denom)
-    alpha_p = alpha + np.degrees(dalpha_r)
+    dalpha = np.degrees(np.arctan2(-x * np.sin(xi_r) * np.sin(H_r), denom))
+    delta_p = np.degrees(np.arctan2((np.sin(delta_r) - y * np.sin(xi_r)) * np.cos(np.radians(dalpha)), denom))
+    return {"H": H, "xi": np.degrees(xi_r), "delta_alpha": dalpha, "alpha_prime": q["alpha"] + dalpha,
+            "delta_prime": delta_p, "H_prime": H - dalpha}
 
-    # 3.13 topocentric local hour angle
-    Hp = H - np.degrees(dalpha_r)
-    Hp_r = np.radians(Hp)
 
-    # 3.14 topocentric zenith angle with refraction
-    e0 = np.degrees(np.arcsin(np.sin(lat_r) * np.sin(delta_p_r) + np.cos(lat_r) * np.cos(delta_p_r) * np.cos(Hp_r)))
+def _refracted_elevation(q, lat, p_hpa, temp) -> dict:
+    """3.14: topocentric elevation without and with atmospheric refraction, and the zenith angle (degrees)."""
+    lat_r, dp_r, hp_r = np.radians(lat), np.radians(q["delta_prime"]), np.radians(q["H_prime"])
+    e0 = np.degrees(np.arcsin(np.sin(lat_r) * np.sin(dp_r) + np.cos(lat_r) * np.cos(dp_r) * np.cos(hp_r)))
     visible = e0 >= -(SUN_RADIUS_DEG + ATMOSPHERIC_REFRACTION_AT_SUNRISE_DEG)
     with np.errstate(divide="ignore", invalid="ignore"):
         de = (p_hpa / 1010.0) * (283.0 / (273.0 + temp)) * 1.02 / (60.0 * np.tan(np.radians(e0 + 10.3 / (e0 + 5.11))))
     de = np.where(visible, de, 0.0)
-    e = e0 + de
-    zenith = 90.0 - e
+    return {"e0": e0, "delta_e": de, "e": e0 + de, "zenith": 90.0 - (e0 + de)}
 
-    # 3.15 topocentric azimuth (astronomers' from south, then navigators' from north)
-    gamma = _wrap360(np.degrees(np.arctan2(np.sin(Hp_r), np.cos(Hp_r) * np.sin(lat_r) - np.tan(delta_p_r) * np.cos(lat_r))))
-    azimuth = _wrap360(gamma + 180.0)
 
-    # Appendix A.1 equation of time
-    M = _wrap360(np.polyval([-1.0 / 2000000.0, -1.0 / 15300.0, 1.0 / 49931.0, 0.03032028, 360007.6982779, 280.4664567], jme))
-    eot_deg = M - 0.0057183 - alpha + dpsi * np.cos(eps_r)
-    eot_min = 4.0 * ((eot_deg + 180.0) % 360.0 - 180.0)
+def _topocentric_azimuth(q, lat) -> dict:
+    """3.15: astronomers' azimuth (from south) gamma and navigators' (from north, towards east)."""
+    lat_r, dp_r, hp_r = np.radians(lat), np.radians(q["delta_prime"]), np.radians(q["H_prime"])
+    gamma = _wrap360(np.degrees(np.arctan2(np.sin(hp_r), np.cos(hp_r) * np.sin(lat_r) - np.tan(dp_r) * np.cos(lat_r))))
+    return {"gamma": gamma, "azimuth": _wrap360(gamma + 180.0)}
 
-    if details is not None:
-        details.update(
-            jd=jd, jc=jc, jde=jde, jce=jce, jme=jme, L=L, B=B, R=R, theta=theta, beta=beta,
-            delta_psi=dpsi, delta_epsilon=deps, epsilon0=eps0, epsilon=eps, delta_tau=dtau,
-            lambda_=lam, nu0=nu0, nu=nu, alpha=alpha, delta=delta, H=H, xi=np.degrees(xi_r),
-            delta_alpha=np.degrees(dalpha_r), alpha_prime=alpha_p, delta_prime=np.degrees(delta_p_r),
-            H_prime=Hp, e0=e0, delta_e=de, e=e, zenith=zenith, gamma=gamma, azimuth=azimuth, M=M,
-            eot=eot_min,
-        )  # fmt: skip
 
+def _equation_of_time(q) -> dict:
+    """Appendix A.1: the sun's mean longitude M (degrees) and the equation of time (minutes)."""
+    M = _wrap360(np.polyval([-1.0 / 2000000.0, -1.0 / 15300.0, 1.0 / 49931.0, 0.03032028, 360007.6982779,
+                             280.4664567], q["jme"]))
+    eot_deg = M - 0.0057183 - q["alpha"] + q["delta_psi"] * np.cos(np.radians(q["epsilon"]))
+    return {"M": M, "eot": 4.0 * ((eot_deg + 180.0) % 360.0 - 180.0)}
+
+
+def _solar_position(q, dt) -> "SolarPosition":
+    """The :class:`SolarPosition` of the stages' quantities (floats for scalar input)."""
     def out(a):
         a = np.asarray(a, dtype=np.float64)
         return float(a) if a.ndim == 0 else a
 
     return SolarPosition(
-        zenith_deg=out(zenith),
-        azimuth_deg=out(azimuth),
-        elevation_deg=out(e),
-        elevation_uncorrected_deg=out(e0),
-        refraction_deg=out(de),
-        declination_deg=out(np.degrees(delta_p_r)),
-        right_ascension_deg=out(_wrap360(alpha_p)),
-        geocentric_declination_deg=out(delta),
-        geocentric_right_ascension_deg=out(alpha),
-        hour_angle_deg=out(_wrap360(Hp)),
-        equation_of_time_min=out(eot_min),
-        earth_sun_distance_au=out(R),
-        julian_day=out(jd),
+        zenith_deg=out(q["zenith"]),
+        azimuth_deg=out(q["azimuth"]),
+        elevation_deg=out(q["e"]),
+        elevation_uncorrected_deg=out(q["e0"]),
+        refraction_deg=out(q["delta_e"]),
+        declination_deg=out(q["delta_prime"]),
+        right_ascension_deg=out(_wrap360(q["alpha_prime"])),
+        geocentric_declination_deg=out(q["delta"]),
+        geocentric_right_ascension_deg=out(q["alpha"]),
+        hour_angle_deg=out(_wrap360(q["H_prime"])),
+        equation_of_time_min=out(q["eot"]),
+        earth_sun_distance_au=out(q["R"]),
+        julian_day=out(q["jd"]),
         delta_t_s=out(dt),
     )
 

@@ -23,21 +23,18 @@ sys.path.insert(0, os.path.join(ROOT, "addon"))
 import bpy  # noqa: E402
 
 import devload  # noqa: E402
+from check_io import load_kasumi, result as _result  # noqa: E402
 from batch import _purge_session_tempdir  # noqa: E402  (os._exit leaves Blender's session temp folder)
 from bench_recomposite import build_test_scene  # noqa: E402  (one test scene for tests and benchmark)
 from group_checks import *  # noqa: E402,F403  (the node-group checks: test_node_group.py)
+from sidebar_checks import *  # noqa: E402,F403  (the sidebar's inputs and sky sources: test_sidebar.py)
+from lighting_checks import *  # noqa: E402,F403  (Match the Lighting: test_lighting.py)
+from sequence_checks import *  # noqa: E402,F403  (Estimate Sky Sequence: test_sequence.py)
 
 HEAVY = ("scipy", "colour", "cv2", "OpenEXR")
 
 
-def _result(**kw):
-    sys.stdout.write("RESULT " + json.dumps(kw) + "\n")
-    sys.stdout.flush()
-
-
-def _load():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    return devload.load(devload.stage())
+_load = load_kasumi
 
 
 # ---------------------------------------------------------------- register
@@ -184,12 +181,18 @@ def check_panels(args):
     st = sc.kasumi
     panels = [c for c in mod.addon._CLASSES if "_PT_" in getattr(c, "bl_idname", "")]
     variants = []
-    for sun in ("IMAGE", "GEO", "MANUAL", "PIXEL"):
-        for decode, circle, estimated, air, hcam in (("SRGB", True, False, "color", True),
-                                                      ("GAMMA", False, True, "background", False),
-                                                      ("LINEAR", True, True, "sky", True)):
+    world = bpy.data.worlds.new("W")  # a world with an HDRI node (no image): the World source's panel
+    world.use_nodes = True
+    env = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+    world.node_tree.links.new(env.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
+    for sun, source in (("IMAGE", "photo"), ("GEO", "world"), ("MANUAL", "background"), ("PIXEL", "photo"),
+                        ("IMAGE", "world")):
+        sc.world = world if sun == "GEO" else None  # WORLD with and without an HDRI
+        for decode, circle, estimated, air, hcam, proj in (("SRGB", True, False, "color", True, "equidistant"),
+                                                           ("GAMMA", False, True, "background", False, "perspective"),
+                                                           ("LINEAR", True, True, "sky", True, "equirectangular")):
             st.sun_mode, st.decode, st.auto_circle, st.estimated = sun, decode, circle, estimated
-            st.airlight_from, st.height_from_camera = air, hcam
+            st.airlight_from, st.height_from_camera, st.sky_source, st.projection = air, hcam, source, proj
             st.status = "T = 3.000" if estimated else ""
             variants.append(sun + decode)
             for cls in panels:

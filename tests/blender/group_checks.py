@@ -13,12 +13,11 @@ import json
 import math
 import os
 import shutil
-import sys
 from importlib import import_module
 
 import bpy
 
-import devload
+from check_io import load_kasumi, result as _result
 from bench_recomposite import build_test_scene
 
 __all__ = [
@@ -38,14 +37,8 @@ __all__ = [
 ]
 
 
-def _result(**kw):
-    sys.stdout.write("RESULT " + json.dumps(kw) + "\n")
-    sys.stdout.flush()
-
-
 def _load():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    name, mod = devload.load(devload.stage())
+    name, mod = load_kasumi()
     return name, mod, import_module(name + ".addon.pipeline")
 
 

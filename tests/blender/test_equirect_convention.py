@@ -30,7 +30,7 @@ SPOT_ZENITH_DEG, SPOT_AZIMUTH_DEG = 50.0, 60.0
 SCRIPT = textwrap.dedent("""
     import json, sys
     import bpy
-    pano, out = sys.argv[-2], sys.argv[-1]
+    pano, out, turn = sys.argv[-3], sys.argv[-2], float(sys.argv[-1])
     bpy.ops.wm.read_factory_settings(use_empty=True)
     sc = bpy.context.scene
     sc.render.engine = "CYCLES"
@@ -47,6 +47,11 @@ SCRIPT = textwrap.dedent("""
     env.image = bpy.data.images.load(pano)
     env.interpolation = "Closest"
     nt.links.new(env.outputs["Color"], nt.nodes["Background"].inputs["Color"])
+    if turn:  # the world turned by a Mapping node, as artists rotate an HDRI
+        coord, mapping = nt.nodes.new("ShaderNodeTexCoord"), nt.nodes.new("ShaderNodeMapping")
+        mapping.inputs["Rotation"].default_value[2] = turn
+        nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+        nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
     bpy.ops.mesh.primitive_uv_sphere_add(segments=96, ring_count=48, radius=1.0)
     bpy.ops.object.shade_smooth()
     mat = bpy.data.materials.new("M")
@@ -81,10 +86,15 @@ def _panorama(w=512, h=256):
 
 
 @pytest.mark.skipif(not _has_bpy(sys.executable), reason="bpy is not installed in this interpreter")
-def test_world_lights_from_the_direction_kasumi_reports(tmp_path):
-    rgb, cam = _panorama()
+@pytest.mark.parametrize("turn_deg", [0.0, 40.0], ids=["plain", "mapping-turned"])
+def test_world_lights_from_the_direction_kasumi_reports(tmp_path, turn_deg):
+    """With a Mapping node turning the HDRI by R about Z, Kasumi reads it with north_offset_of_mapping(R)."""
+    from core.fisheye.equirect import north_offset_of_mapping
+
+    rgb, _ = _panorama()
     pano = tmp_path / "pano.exr"
     write_exr(pano, rgb)
+    cam = EquirectCamera(rgb.shape[1], rgb.shape[0], north_offset_deg=north_offset_of_mapping(math.radians(turn_deg)))
     # Kasumi's reading of the panorama
     det = detect_sun(SkyImage(rgb, np.zeros(rgb.shape[:2], bool), np.zeros(rgb.shape[:2], bool)), cam)
     assert det is not None
@@ -93,7 +103,8 @@ def test_world_lights_from_the_direction_kasumi_reports(tmp_path):
     script = tmp_path / "render.py"
     script.write_text(SCRIPT)
     out = tmp_path / "sphere.exr"
-    p = subprocess.run([sys.executable, str(script), str(pano), str(out)], capture_output=True, text=True,
+    p = subprocess.run([sys.executable, str(script), str(pano), str(out), str(math.radians(turn_deg))],
+                       capture_output=True, text=True,
                        timeout=BPY_TIMEOUT_S)
     assert p.returncode == 0 and out.exists(), p.stderr[-2000:]
     img = read_image(out).rgb.mean(axis=2)
@@ -110,4 +121,5 @@ def test_world_lights_from_the_direction_kasumi_reports(tmp_path):
     angle = math.degrees(math.acos(float(np.clip(np.dot(b, k), -1, 1))))
     print("blender", b.round(3).tolist(), "kasumi", k.round(3).tolist(), "angle", round(angle, 2))
     assert angle < 6.0, (b.tolist(), k.tolist(), json.dumps({"zenith": det.zenith_deg, "azimuth": det.azimuth_deg}))
-    assert abs(det.zenith_deg - SPOT_ZENITH_DEG) < 1.0 and abs(det.azimuth_deg - SPOT_AZIMUTH_DEG) < 1.0
+    assert abs(det.zenith_deg - SPOT_ZENITH_DEG) < 1.0
+    assert abs((det.azimuth_deg - SPOT_AZIMUTH_DEG - turn_deg + 180) % 360 - 180) < 1.0

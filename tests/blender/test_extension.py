@@ -35,17 +35,17 @@ def test_every_panel_draws(python):
     r = run_check(python, "panels")
     assert r["spaces"] == ["NODE_EDITOR", "VIEW_3D"]
     assert r["categories"] == ["Kasumi"]
-    assert len(r["panels"]) == 12 and r["registered"] == r["panels"]
+    assert len(r["panels"]) == 14 and r["registered"] == r["panels"]
     for space in ("view3d", "compositor"):
         order = [p for p in r["panels"] if p.endswith(space)]
         assert order == [f"KASUMI_PT_{k}_{space}" for k in ("main", "sky", "sun", "atmosphere", "estimation",
-                                                            "compositing")], "the order of the work"
+                                                            "compositing", "lighting")], "the order of the work"
         assert r["parents"][f"KASUMI_PT_main_{space}"] == ""
         assert r["parents"][f"KASUMI_PT_estimation_{space}"] == f"KASUMI_PT_atmosphere_{space}"
         assert all(r["parents"][f"KASUMI_PT_{k}_{space}"] == f"KASUMI_PT_main_{space}"
-                   for k in ("sky", "sun", "atmosphere", "compositing"))
-        assert f"KASUMI_PT_estimation_{space}" in r["closed"]
-    assert r["variants"] == 12
+                   for k in ("sky", "sun", "atmosphere", "compositing", "lighting"))
+        assert f"KASUMI_PT_estimation_{space}" in r["closed"] and f"KASUMI_PT_lighting_{space}" in r["closed"]
+    assert r["variants"] == 15  # 5 sun modes x sky sources, 3 decodes x projections
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)

@@ -280,7 +280,7 @@ def test_visibility_sets_turbidity_and_presets_round_trip(python, tmp_path):
 
 
 STATE = ("turbidity_sigma", "inlier_fraction", "sun_source", "estimated", "diagnostics_path", "status",
-         "visibility_km")
+         "visibility_km", "estimated_sun_zenith_deg", "estimated_sun_azimuth_deg", "lighting_status")
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)

@@ -1,0 +1,158 @@
+"""
+Long estimates in a worker thread, with progress and Esc
+========================================================
+
+The core is pure numpy and touches no Blender data, so an operator can run
+it in a worker thread and stay responsive:
+
+- :class:`Job`: ``work(progress, cancelled)`` in a thread. :meth:`Job.cancel`
+  (Esc) makes the next ``progress`` call raise :class:`Cancelled`, so the
+  work stops between the core's stages (``cancelled()`` is there for work that
+  polls, such as a sequence between photos). Nothing the work returns is
+  applied to the scene by the job: the operator applies it once the job is
+  done, and not at all after Esc, so a cancelled job leaves everything as it
+  was.
+- :class:`ModalJobOperator`: the modal half every such operator shares
+  (timer, progress bar, status text, Esc), calling the operator's
+  ``job_finished(context, result)`` with the result.
+
+- :func:`run_in_foreground`: the same work synchronously (background runs:
+  batch, tests), with the progress bar and the same one-line reports.
+
+Public: :class:`Job`, :class:`Cancelled`, :class:`ModalJobOperator`,
+:func:`one_line`, :func:`status_text`, :func:`run_in_foreground`.
+"""
+
+from __future__ import annotations
+
+import threading
+
+__all__ = ["Job", "Cancelled", "ModalJobOperator", "one_line", "status_text", "run_in_foreground"]
+
+
+class Cancelled(Exception):
+    """Raised inside the worker (by ``progress``) once Esc was pressed."""
+
+
+def one_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none)."""
+    s = str(exc)
+    return s.splitlines()[0] if s else type(exc).__name__
+
+
+def status_text(context, text) -> None:
+    """Show (or with None clear) a line in the window's status bar, where there is one."""
+    ws = getattr(context, "workspace", None)
+    if ws is not None:
+        try:
+            ws.status_text_set(text)
+        except (AttributeError, RuntimeError, TypeError):
+            pass
+
+
+def run_in_foreground(op, context, work, failure: str):
+    """``work(progress)`` now, with the progress bar: ``(True, result)``, or ``(False, {'CANCELLED'})`` after an
+    error report (a KasumiError's own line; anything else as ``failure: ...``, never a traceback)."""
+    from ..core.errors import KasumiError  # noqa: PLC0415
+
+    wm = context.window_manager
+    wm.progress_begin(0, 100)
+    try:
+        return True, work(lambda fraction, message="": wm.progress_update(int(100 * min(max(float(fraction), 0.0),
+                                                                                       1.0))))
+    except KasumiError as exc:
+        op.report({"ERROR"}, one_line(exc))
+    except Exception as exc:  # noqa: BLE001  (a report, never a traceback)
+        op.report({"ERROR"}, f"{failure}: {one_line(exc)}")
+    finally:
+        wm.progress_end()
+    return False, {"CANCELLED"}
+
+
+class Job:
+    """``work(progress, cancelled)`` in a daemon thread; its result or its one-line error afterwards."""
+
+    def __init__(self, work, failure: str = "estimation failed"):
+        self.work, self.failure = work, failure
+        self.fraction, self.message = 0.0, "starting"
+        self.result = self.error = None
+        self.cancel_requested = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def progress(self, fraction, message="") -> None:
+        if self.cancel_requested.is_set():
+            raise Cancelled
+        self.fraction, self.message = float(fraction), str(message)
+
+    def cancelled(self) -> bool:
+        return self.cancel_requested.is_set()
+
+    def _run(self) -> None:
+        from ..core.errors import KasumiError, KasumiInputError  # noqa: PLC0415
+
+        try:
+            self.progress(0.0, "starting")
+            self.result = self.work(self.progress, self.cancelled)
+        except Cancelled:
+            self.result = None
+        except KasumiError as exc:
+            self.error = exc
+        except Exception as exc:  # noqa: BLE001  (report, never a traceback)
+            self.error = KasumiInputError(f"{self.failure}: {one_line(exc)}")
+
+    def start(self) -> "Job":
+        self.thread.start()
+        return self
+
+    def cancel(self) -> None:
+        self.cancel_requested.set()
+
+    def done(self) -> bool:
+        return not self.thread.is_alive()
+
+
+class ModalJobOperator:
+    """Mixin of the operators that run a :class:`Job`: ``start_job`` in ``invoke``, then ``modal`` until done.
+
+    The operator defines ``job_finished(context, result) -> set`` (apply the
+    result and report) and ``job_title`` (the status bar's words).
+    """
+
+    job_title = "working"
+    cancelled_report = "cancelled; nothing changed"
+    _job = None
+    _timer = None
+
+    def start_job(self, context, job: Job) -> set:
+        self._job = job.start()
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        status_text(context, f"Kasumi: {self.job_title}… (Esc cancels)")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()
+        elif event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        context.window_manager.progress_update(int(100 * min(max(job.fraction, 0.0), 1.0)))
+        status_text(context, f"Kasumi: {job.message} ({100 * job.fraction:.0f}%; Esc cancels)")
+        if not job.done():
+            return {"RUNNING_MODAL"}
+        return self.end_job(context, job)
+
+    def end_job(self, context, job: Job) -> set:
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        status_text(context, None)
+        if job.cancelled():  # Esc: nothing applied, even when the worker had just finished
+            self.report({"WARNING"}, self.cancelled_report)
+            return {"CANCELLED"}
+        if job.error is not None:
+            self.report({"ERROR"}, one_line(job.error))
+            return {"CANCELLED"}
+        return self.job_finished(context, job.result)

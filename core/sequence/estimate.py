@@ -1,0 +1,363 @@
+"""
+Turbidity over a sky sequence (time-lapse)
+==========================================
+
+- :class:`SequenceOptions`: how photos map to frames and how T is smoothed
+  (the ``kasumi estimate-sequence`` options of the schema's "sky sequence" group).
+- :func:`estimate_sequence`: a folder or a ``sky_####.jpg`` pattern -> T per
+  photo by :func:`core.estimation.estimate_turbidity` (the sun of each photo
+  from ``--lat``/``--lon`` and the photo's own time when given, else found in
+  each image), a photo the estimator refuses recorded as refused (not fatal),
+  then the robust sigma-weighted smoothing of :mod:`core.sequence.smooth`;
+  returns a frozen :class:`SequenceResult`.
+- :class:`SequenceFrame`: one photo's record (file, render frame, raw T and
+  sigma, smoothed T and sigma, ``status`` ok | outlier | refused | skipped,
+  reason). Refused and outlier frames are *bridged*: their smoothed T is the
+  curve through the other frames.
+- :class:`SequenceCancelled`: raised when ``cancel()`` turns true between photos.
+- :func:`plan_sequence`: the photos, their frames and times, checked before any
+  photo is estimated (the batch script checks a run with it before rendering).
+
+Public: the names above.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time as _time
+from typing import Callable
+
+from ..errors import KasumiEstimationError, KasumiInputError
+from . import frames as _frames
+from .smooth import DEFAULT_OUTLIER_SIGMA, DEFAULT_SPAN, SIGMA_MODEL, smooth_sequence
+
+__all__ = ["SequenceOptions", "SequenceFrame", "SequenceResult", "SequenceCancelled", "estimate_sequence",
+           "plan_sequence", "STATUSES", "FILTER_NAME"]
+
+STATUSES = ("ok", "outlier", "refused", "skipped")
+"""``ok``: estimated and in the fit; ``outlier``: estimated, failed the outlier test, bridged; ``refused``:
+the estimator refused it (exit-3 class), bridged; ``skipped``: no render frame of its own, not keyed."""
+
+FILTER_NAME = ("robust cubic smoothing spline: sigma-weighted penalised least squares on the second divided "
+               "difference, leave-one-out outlier test |z| > k with backward elimination")
+"""What :mod:`core.sequence.smooth` does, in one line (the JSON's ``filter.name``)."""
+
+
+class SequenceCancelled(Exception):
+    """The caller's ``cancel()`` asked to stop (between photos); nothing was returned."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceOptions:
+    """How a sequence maps to render frames and is smoothed (the schema's "sky sequence" options).
+
+    Attributes
+    ----------
+    map_by : str
+        ``order`` or ``time`` (``--map-by``).
+    start_frame : int
+        Render frame of the first photo, or of ``start_time`` (``--start-frame``).
+    fps : float
+        Frame rate for ``map_by="time"`` (``--fps``; Blender: the scene's).
+    start_time : str or None
+        ISO 8601 time at ``start_frame`` (``--start-time``; default the first photo's).
+    utc_offset_h : float or None
+        Offset of the clock that stamped the photos (``--utc-offset``).
+    smoothing, outlier_sigma : float
+        ``span`` and ``k`` of :func:`core.sequence.smooth.smooth_sequence`.
+    """
+
+    map_by: str = "order"
+    start_frame: int = 1
+    fps: float = 24.0
+    start_time: str | None = None
+    utc_offset_h: float | None = None
+    smoothing: float = DEFAULT_SPAN
+    outlier_sigma: float = DEFAULT_OUTLIER_SIGMA
+
+    def check(self) -> None:
+        """Raise KasumiInputError for a value the option schema refuses (the CLI's messages)."""
+        from .. import options as O  # noqa: PLC0415
+
+        for f in dataclasses.fields(self):
+            O.check_value(O.option(f.name), getattr(self, f.name))
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> "SequenceOptions":
+        """From a dict or argparse ``vars()``: the fields given (not None), the schema's defaults for the rest."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in values.items() if k in names and v is not None})
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceFrame:
+    """One photo of a sequence and what became of it (T values in the model's units, sigma 1-sigma)."""
+
+    path: str
+    index: int
+    frame: int | None
+    time: str | None
+    time_source: str
+    status: str
+    reason: str = ""
+    turbidity: float | None = None
+    sigma: float | None = None
+    smoothed: float | None = None
+    smoothed_sigma: float | None = None
+    z: float | None = None
+    sun_zenith_deg: float | None = None
+    sun_azimuth_deg: float | None = None
+    sun_source: str | None = None
+    inlier_fraction: float | None = None
+    seconds: float = 0.0
+
+    @property
+    def bridged(self) -> bool:
+        """True when the key at this frame comes from the other frames only (refused or outlier)."""
+        return self.status in ("outlier", "refused")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["file"] = os.path.basename(d.pop("path"))
+        d["path"] = self.path
+        d["bridged"] = self.bridged
+        return d
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceResult:
+    """The sequence's photos in their order, the settings used and the filter's numbers."""
+
+    source: str
+    frames: tuple
+    options: SequenceOptions
+    filter: dict
+    seconds: float
+    warnings: tuple = ()
+    diagnostics: str | None = None
+
+    def keyed(self) -> tuple:
+        """The frames with a render frame (every status but ``skipped``), by render frame."""
+        return tuple(sorted((f for f in self.frames if f.frame is not None), key=lambda f: f.frame))
+
+    def counts(self) -> dict:
+        return {s: sum(1 for f in self.frames if f.status == s) for s in STATUSES}
+
+    def at(self, frame: int):
+        """``(T, sigma, record)`` at a render frame: a keyed frame's own smoothed values (``record`` its
+        :class:`SequenceFrame`), between two keyed frames their linear interpolation (``record`` None, as
+        Blender's LINEAR keys give), outside the keyed frames None."""
+        keys = self.keyed()
+        for a, b in zip(keys, keys[1:] + (None,)):
+            if a.frame == frame:
+                return a.smoothed, a.smoothed_sigma, a
+            if b is not None and a.frame < frame < b.frame:
+                w = (frame - a.frame) / (b.frame - a.frame)
+                return (a.smoothed + w * (b.smoothed - a.smoothed),
+                        a.smoothed_sigma + w * (b.smoothed_sigma - a.smoothed_sigma), None)
+        return None
+
+    def to_dict(self) -> dict:
+        keys = self.keyed()
+        return {"source": self.source, "frames": [f.to_dict() for f in self.frames], "counts": self.counts(),
+                "frame_range": [keys[0].frame, keys[-1].frame] if keys else None,
+                **dataclasses.asdict(self.options), "filter": dict(self.filter), "seconds": self.seconds,
+                "warnings": list(self.warnings), "diagnostics": self.diagnostics}
+
+
+# ------------------------------------------------------------------ planning
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    photos: tuple
+    slots: tuple
+    times: tuple  # aware (or naive) datetimes or None, per photo
+
+
+def _start_time(seq: SequenceOptions):
+    if seq.start_time is None:
+        return None
+    from ..options import parse_iso_time  # noqa: PLC0415
+
+    return parse_iso_time(seq.start_time, flag="--start-time")
+
+
+def _check_geo(options, plan: _Plan) -> None:
+    """With --lat/--lon, every keyed photo needs its own time with a UTC offset."""
+    if options.time is not None:
+        raise KasumiInputError("--time is one photo's; a sequence takes each photo's time from its EXIF or name "
+                               "(give --utc-offset for their clock, --start-time for the start frame)")
+    if options.latitude is None and options.longitude is None:
+        options.check()
+        return
+    if options.latitude is None or options.longitude is None:
+        raise KasumiInputError("the sun from place and time needs both --lat and --lon (each photo's time is its own)")
+    first = None
+    for p, s, t in zip(plan.photos, plan.slots, plan.times):
+        if s.frame is None:
+            continue
+        if t is None:
+            raise KasumiInputError(f"{p.path}: no time for the sun from --lat/--lon (no EXIF DateTimeOriginal, no "
+                                   "time like 20240503_103000 in its name)")
+        if t.tzinfo is None:
+            raise KasumiInputError(f"{p.path}: its time {t.isoformat()} has no UTC offset; give --utc-offset H "
+                                   "(the camera clock's time zone) for the sun from --lat/--lon")
+        first = first or t
+    dataclasses.replace(options, time=first.isoformat()).check()  # every other option, before any photo is read
+
+
+def plan_sequence(source, options, seq: SequenceOptions) -> _Plan:
+    """The photos, their render frames and times, checked before any photo is estimated."""
+    seq.check()
+    photos = _frames.expand_sequence(source)
+    start = _start_time(seq)
+    times = _frames.aware_times(photos, seq.utc_offset_h, start.tzinfo if start is not None else None)
+    slots = _frames.map_frames(photos, map_by=seq.map_by, start_frame=seq.start_frame, fps=seq.fps,
+                               start_time=start, times=times)
+    plan = _Plan(tuple(photos), tuple(slots), tuple(times))
+    if all(s.frame is None for s in slots):
+        raise KasumiInputError(f"{source}: no photo of the sequence has a render frame ({slots[0].reason})")
+    _check_geo(options, plan)
+    return plan
+
+
+# ---------------------------------------------------------------- estimating
+def _estimate_photo(path: str, when, options, progress) -> dict:
+    """One photo's estimate as a record dict; a refusal (exit-3 class) is a record too, not an exception."""
+    from ..estimation import estimate_turbidity  # noqa: PLC0415
+
+    opts = dataclasses.replace(options, diagnostics=None,
+                               time=when.isoformat() if options.latitude is not None else None)
+    t0 = _time.perf_counter()
+    try:
+        r = estimate_turbidity(path, opts, progress=progress)
+    except KasumiEstimationError as exc:
+        return {"status": "refused", "reason": str(exc).splitlines()[0] if str(exc) else "refused",
+                "seconds": _time.perf_counter() - t0}
+    except KasumiInputError as exc:  # fatal (exit 2), but say which photo of the sequence
+        msg = str(exc).splitlines()[0] if str(exc) else "bad input"
+        if path not in msg and os.path.basename(path) not in msg:
+            raise KasumiInputError(f"{path}: {msg}") from None
+        raise
+    T, s = r.get("turbidity"), r.get("turbidity_sigma")
+    if not (isinstance(T, (int, float)) and math.isfinite(T) and isinstance(s, (int, float)) and math.isfinite(s)):
+        return {"status": "refused", "reason": f"the estimator returned no usable turbidity ({T!r} +- {s!r})",
+                "seconds": _time.perf_counter() - t0}
+    return {"status": "ok", "turbidity": float(T), "sigma": float(s), "sun_zenith_deg": r.get("sun_zenith_deg"),
+            "sun_azimuth_deg": r.get("sun_azimuth_deg"), "sun_source": r.get("sun_source"),
+            "inlier_fraction": r.get("inlier_fraction"), "seconds": _time.perf_counter() - t0}
+
+
+def _estimate_all(plan: _Plan, options, progress, cancel) -> list:
+    todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
+    raw: list = [None] * len(plan.photos)
+    for n, i in enumerate(todo):
+        if cancel is not None and cancel():
+            raise SequenceCancelled()
+        path = plan.photos[i].path
+
+        def sub(fraction, message="", _n=n, _name=os.path.basename(path)):
+            if progress is not None:
+                progress((_n + min(max(float(fraction), 0.0), 1.0)) / len(todo),
+                         f"photo {_n + 1}/{len(todo)} {_name}: {message}")
+
+        raw[i] = _estimate_photo(path, plan.times[i], options, sub)
+    if progress is not None:
+        progress(1.0, "smoothing")
+    return raw
+
+
+# ----------------------------------------------------------------- assembling
+def _smooth(plan: _Plan, raw: list, seq: SequenceOptions):
+    import numpy as np  # noqa: PLC0415
+
+    keyed = sorted((i for i, s in enumerate(plan.slots) if s.frame is not None), key=lambda i: plan.slots[i].frame)
+    ok = [i for i in keyed if raw[i]["status"] == "ok"]
+    if not ok:
+        first = keyed[0]
+        raise KasumiEstimationError(f"the estimator refused every photo of the sequence ({len(keyed)}); the first, "
+                                    f"{os.path.basename(plan.photos[first].path)}: {raw[first]['reason']}")
+    t = np.array([plan.slots[i].frame for i in keyed], np.float64)
+    T = np.array([raw[i]["turbidity"] if raw[i]["status"] == "ok" else np.nan for i in keyed])
+    s = np.array([raw[i]["sigma"] if raw[i]["status"] == "ok" else np.nan for i in keyed])
+    sm = smooth_sequence(t, T, s, span=float(seq.smoothing), k=float(seq.outlier_sigma))
+    return keyed, sm
+
+
+def _record(i: int, plan: _Plan, raw, at: dict) -> SequenceFrame:
+    p, slot, when = plan.photos[i], plan.slots[i], plan.times[i]
+    base = {"path": p.path, "index": i, "frame": slot.frame, "time": when.isoformat() if when else None,
+            "time_source": p.time_source}
+    if slot.frame is None:
+        return SequenceFrame(**base, status="skipped", reason=slot.reason)
+    r, (x, s, z, outlier) = raw[i], at[i]
+    fields = {k: r.get(k) for k in ("turbidity", "sigma", "sun_zenith_deg", "sun_azimuth_deg", "sun_source",
+                                     "inlier_fraction")}
+    status, reason = r["status"], r.get("reason", "")
+    if outlier:
+        status = "outlier"
+        reason = f"T {r['turbidity']:.3f} +- {r['sigma']:.3f} is {abs(z):.1f} sigma from the other frames' {x:.3f}"
+    return SequenceFrame(**base, **fields, status=status, reason=reason, smoothed=x, smoothed_sigma=s,
+                         z=None if z is None or not math.isfinite(z) else z, seconds=r["seconds"])
+
+
+def _warning(f: SequenceFrame) -> str | None:
+    name = os.path.basename(f.path)
+    if f.status == "skipped":
+        return f"{name}: not keyed: {f.reason}"
+    if f.bridged:
+        return f"{name} (frame {f.frame}): {f.status}: {f.reason}; bridged at T {f.smoothed:.3f} by the other frames"
+    return None
+
+
+def estimate_sequence(source, options=None, seq: SequenceOptions | None = None, *, diagnostics=None,
+                      progress: Callable | None = None, cancel: Callable | None = None) -> SequenceResult:
+    """T for every photo of a sky sequence, smoothed with each photo's sigma (see :mod:`core.sequence.smooth`).
+
+    Parameters
+    ----------
+    source : str or Path
+        A folder or a ``#`` pattern (:func:`core.sequence.frames.expand_sequence`).
+    options : EstimateOptions, optional
+        The estimate's options for every photo (``time`` must be None: each photo's own time is used
+        with ``latitude``/``longitude``; ``diagnostics`` is ignored).
+    seq : SequenceOptions, optional
+    diagnostics : str, optional
+        PNG of T and sigma over the frames (:func:`core.sequence.plot.write_sequence_diagnostics`).
+    progress : callable(fraction, message), optional
+    cancel : callable() -> bool, optional
+        Checked before each photo; True raises :class:`SequenceCancelled`.
+
+    Raises
+    ------
+    KasumiInputError
+        A bad option, no photos, a photo that cannot be read, a missing time (exit 2).
+    KasumiEstimationError
+        The estimator refused every photo (exit 3).
+    """
+    from ..estimation import EstimateOptions  # noqa: PLC0415
+
+    t0 = _time.perf_counter()
+    options = options or EstimateOptions()
+    seq = seq or SequenceOptions()
+    plan = plan_sequence(source, options, seq)
+    if diagnostics:
+        from ..io.images import check_output_path  # noqa: PLC0415
+
+        check_output_path(diagnostics, [p.path for p in plan.photos])
+    raw = _estimate_all(plan, options, progress, cancel)
+    keyed, sm = _smooth(plan, raw, seq)
+    at = {i: (float(sm.value[j]), float(sm.sigma[j]), float(sm.z[j]), bool(sm.outlier[j]))
+          for j, i in enumerate(keyed)}
+    records = tuple(_record(i, plan, raw, at) for i in range(len(plan.photos)))
+    filt = {"name": FILTER_NAME, "smoothing": float(seq.smoothing), "outlier_sigma": float(seq.outlier_sigma),
+            "sigma_model": SIGMA_MODEL, "lambda": sm.lam, "variance_ref": sm.variance_ref,
+            "iterations": sm.iterations}
+    result = SequenceResult(os.fspath(source), records, seq, filt, 0.0,
+                            tuple(w for w in map(_warning, records) if w))
+    if diagnostics:
+        from .plot import write_sequence_diagnostics  # noqa: PLC0415
+
+        result = dataclasses.replace(result, diagnostics=str(write_sequence_diagnostics(diagnostics, result)))
+    return dataclasses.replace(result, seconds=_time.perf_counter() - t0)
