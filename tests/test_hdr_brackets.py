@@ -372,5 +372,7 @@ def test_sun_and_circle_detected_on_the_reduced_merge(skies, tmp_path, capsys):
           f"T {r['turbidity']:.4f} vs {ref:.4f}")
     assert r["sun_source"] == "image"
     assert r["sun_pixel"] == pytest.approx([sx, sy], abs=2.0)
+    # the detection's own record is in the photos' pixels too (it was the merge's, 4x smaller)
+    assert r["sun_detected"]["pixel"] == pytest.approx([sx, sy], abs=2.0)
     assert r["circle"]["radius"] == pytest.approx(cam.radius, rel=0.01)
     assert abs(r["turbidity"] - ref) <= 0.02

@@ -58,6 +58,11 @@ def unscale_result(r: dict, scale: float) -> dict:
 
     if r.get("sun_pixel") is not None:
         r["sun_pixel"] = [pt(v) for v in r["sun_pixel"]]
+    det = r.get("sun_detected")
+    if isinstance(det, dict):  # the disc found and the other candidates, on the merge
+        for rec in [det, *(det.get("alternatives") or [])]:
+            if rec.get("pixel") is not None:
+                rec["pixel"] = [pt(v) for v in rec["pixel"]]
     c = r.get("circle")
     if isinstance(c, dict):
         for k in ("cx", "cy"):
