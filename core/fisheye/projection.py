@@ -323,54 +323,82 @@ def detect_image_circle(image, *, return_details: bool = False):
         When no disc with a dark surround can be found (give --center and
         --radius).
     """
-    import cv2  # noqa: PLC0415
-
-    rgb = getattr(image, "rgb", image)
-    arr = np.asarray(rgb, dtype=np.float32)
+    arr = np.asarray(getattr(image, "rgb", image), dtype=np.float32)
     H, W = arr.shape[:2]
     scale = max(1, int(np.ceil(max(H, W) / 512)))
+    fx, fy, cropped, levels = _disc_outline(arr, scale)
+    cx, cy, r, keep = _robust_circle(fx, fy, tol=1.5 * scale)
+    if not (np.isfinite(r) and r > 0.05 * min(H, W)):
+        raise _circle_failure()
+    res = np.abs(np.hypot(fx - cx, fy - cy) - r)[keep]
+    rms, pts_out = float(np.sqrt(np.mean(res**2))), np.stack([fx, fy], axis=1)
+    ex, ey = _radial_edges(arr, cx, cy, r, scale, levels)
+    if len(ex) >= 40:
+        cx2, cy2, r2, keep2 = _robust_circle(ex, ey, tol=1.0)
+        if np.isfinite(r2) and abs(r2 - r) < 3 * scale + 3:
+            cx, cy, r = cx2, cy2, r2
+            res = np.abs(np.hypot(ex - cx, ey - cy) - r)[keep2]
+            rms, pts_out = float(np.sqrt(np.mean(res**2))), np.stack([ex, ey], axis=1)
+        else:
+            rms = float("nan")
+    result = (float(cx), float(cy), float(r))
+    if return_details:
+        return result, {"edge_points": pts_out, "rms_px": rms, "cropped": cropped, "downsample": scale}
+    return result
 
-    def luminance(a):
-        y = a if a.ndim == 2 else a[..., 0] * 0.2126 + a[..., 1] * 0.7152 + a[..., 2] * 0.0722
-        return np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
 
-    # a strided grid: the full image is never filtered (speed); the opening
-    # below removes the isolated noisy pixels this lets through
-    small = luminance(arr[scale // 2 :: scale, scale // 2 :: scale]) if scale > 1 else luminance(arr)
+def _circle_failure() -> KasumiInputError:
+    return KasumiInputError(
+        "cannot find the fisheye image circle (no dark border around a bright disc); give --center X Y and --radius R"
+    )
+
+
+def _luminance(a) -> np.ndarray:
+    y = a if a.ndim == 2 else a[..., 0] * 0.2126 + a[..., 1] * 0.7152 + a[..., 2] * 0.0722
+    return np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+def _disc_outline(arr, scale: int):
+    """Full-resolution points of the exposed disc's outline (off the frame edge), whether the frame crops it, and
+    the (dark, bright) levels; on a strided grid (the full image is never filtered; the opening removes the
+    isolated noisy pixels this lets through, burned-in text too)."""
+    import cv2  # noqa: PLC0415
+
+    small = _luminance(arr[scale // 2 :: scale, scale // 2 :: scale]) if scale > 1 else _luminance(arr)
     small = np.ascontiguousarray(small, dtype=np.float32)
     sh, sw = small.shape
     dark, bright = np.percentile(small, [1, 60])
-    fail = KasumiInputError(
-        "cannot find the fisheye image circle (no dark border around a bright disc); give --center X Y and --radius R"
-    )
     if not bright > dark * 1.5 + 1e-12:
-        raise fail
-    thr = dark + 0.1 * (bright - dark)
-    mask = (small > thr).astype(np.uint8)
+        raise _circle_failure()
+    mask = (small > dark + 0.1 * (bright - dark)).astype(np.uint8)
     k = max(3, (min(sh, sw) // 60) | 1)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n < 2:
-        raise fail
+        raise _circle_failure()
     big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    comp = (labels == big).astype(np.uint8)
-    contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contours, _ = cv2.findContours((labels == big).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
     on_frame = (pts[:, 0] <= 1) | (pts[:, 1] <= 1) | (pts[:, 0] >= sw - 2) | (pts[:, 1] >= sh - 2)
     cropped = bool(on_frame.mean() > 0.02)
     pts = pts[~on_frame]
     if len(pts) < 20 or stats[big, cv2.CC_STAT_AREA] < 0.05 * sh * sw:
-        raise fail
+        raise _circle_failure()
     # a point of the small grid covers scale x scale full-resolution pixels
-    fx = pts[:, 0] * scale + scale // 2
-    fy = pts[:, 1] * scale + scale // 2
+    fx, fy = pts[:, 0] * scale + scale // 2, pts[:, 1] * scale + scale // 2
     if len(fx) > 600:  # the RANSAC cost grows with the outline length
         sel = np.linspace(0, len(fx) - 1, 600).astype(int)
         fx, fy = fx[sel], fy[sel]
-    cx, cy, r, keep = _robust_circle(fx, fy, tol=1.5 * scale)
-    if not (np.isfinite(r) and r > 0.05 * min(H, W)):
-        raise fail
-    # sub-pixel refinement along radial rays on the full image
+    return fx, fy, cropped, (float(dark), float(bright))
+
+
+def _radial_edges(arr, cx, cy, r, scale: int, levels):
+    """Sub-pixel edge points along 720 radial rays on the full image: where the luminance crosses half-way
+    between the inside and the outside levels (rays that leave the image or show no edge are skipped)."""
+    import cv2  # noqa: PLC0415
+
+    H, W = arr.shape[:2]
+    dark, bright = levels
     angles = np.linspace(0, 2 * np.pi, 720, endpoint=False)
     span = 4.0 * scale + 3.0
     steps = np.arange(-span, span + 1e-9, 0.25)
@@ -378,42 +406,20 @@ def detect_image_circle(image, *, return_details: bool = False):
     px = cx + np.cos(angles)[:, None] * rr[None, :]
     py = cy + np.sin(angles)[:, None] * rr[None, :]
     valid_ray = (px.min(axis=1) >= 0) & (py.min(axis=1) >= 0) & (px.max(axis=1) <= W - 1) & (py.max(axis=1) <= H - 1)
-    ex, ey = [], []
-    if valid_ray.any():
-        xs = px[valid_ray].astype(np.float32)
-        ys = py[valid_ray].astype(np.float32)
-        src = arr if arr.ndim == 2 or arr.shape[2] in (1, 3, 4) else arr[..., :3]
-        prof = luminance(cv2.remap(np.ascontiguousarray(src), xs, ys, cv2.INTER_LINEAR))
-        m = len(steps)
-        inner = np.median(prof[:, : m // 5], axis=1)
-        outer = np.median(prof[:, -m // 5 :], axis=1)
-        half = 0.5 * (inner + outer)
-        good = inner > outer + 0.25 * (bright - dark)
-        above = prof > half[:, None]
-        # last sample above the half level, walking outwards
-        idx = m - 1 - np.argmax(above[:, ::-1], axis=1)
-        ok = good & (idx < m - 1) & above.any(axis=1)
-        i0 = np.clip(idx, 0, m - 2)
-        rows = np.arange(len(prof))
-        p0, p1 = prof[rows, i0], prof[rows, i0 + 1]
-        frac = np.clip((p0 - half) / np.where(p0 != p1, p0 - p1, 1.0), 0.0, 1.0)
-        redge = rr[i0] + frac * 0.25
-        ang = angles[valid_ray]
-        ex = (cx + np.cos(ang) * redge)[ok]
-        ey = (cy + np.sin(ang) * redge)[ok]
-    if len(ex) >= 40:
-        cx2, cy2, r2, keep2 = _robust_circle(np.asarray(ex), np.asarray(ey), tol=1.0)
-        if np.isfinite(r2) and abs(r2 - r) < 3 * scale + 3:
-            cx, cy, r = cx2, cy2, r2
-            res = np.abs(np.hypot(np.asarray(ex) - cx, np.asarray(ey) - cy) - r)[keep2]
-            rms = float(np.sqrt(np.mean(res**2)))
-            pts_out = np.stack([ex, ey], axis=1)
-        else:
-            rms, pts_out = float("nan"), np.stack([fx, fy], axis=1)
-    else:
-        res = np.abs(np.hypot(fx - cx, fy - cy) - r)[keep]
-        rms, pts_out = float(np.sqrt(np.mean(res**2))), np.stack([fx, fy], axis=1)
-    result = (float(cx), float(cy), float(r))
-    if return_details:
-        return result, {"edge_points": pts_out, "rms_px": rms, "cropped": cropped, "downsample": scale}
-    return result
+    if not valid_ray.any():
+        return np.zeros(0), np.zeros(0)
+    src = arr if arr.ndim == 2 or arr.shape[2] in (1, 3, 4) else arr[..., :3]
+    prof = _luminance(cv2.remap(np.ascontiguousarray(src), px[valid_ray].astype(np.float32),
+                                py[valid_ray].astype(np.float32), cv2.INTER_LINEAR))
+    m = len(steps)
+    inner, outer = np.median(prof[:, : m // 5], axis=1), np.median(prof[:, -m // 5 :], axis=1)
+    half = 0.5 * (inner + outer)
+    above = prof > half[:, None]
+    idx = m - 1 - np.argmax(above[:, ::-1], axis=1)  # last sample above the half level, walking outwards
+    ok = (inner > outer + 0.25 * (bright - dark)) & (idx < m - 1) & above.any(axis=1)
+    i0 = np.clip(idx, 0, m - 2)
+    rows = np.arange(len(prof))
+    p0, p1 = prof[rows, i0], prof[rows, i0 + 1]
+    redge = rr[i0] + np.clip((p0 - half) / np.where(p0 != p1, p0 - p1, 1.0), 0.0, 1.0) * 0.25
+    ang = angles[valid_ray]
+    return (cx + np.cos(ang) * redge)[ok], (cy + np.sin(ang) * redge)[ok]
