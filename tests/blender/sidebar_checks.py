@@ -30,6 +30,7 @@ __all__ = [
     "check_estimate_world",
     "check_estimate_plate",
     "check_save_world_scene",
+    "check_world_hdri_turns",
 ]
 
 
@@ -276,3 +277,20 @@ def check_save_world_scene(args):
     _world(sc, args["pano"], args["turn_deg"])
     bpy.ops.wm.save_as_mainfile(filepath=args["blend"])
     _result(saved=args["blend"], objects=[o.name for o in sc.objects])
+
+
+def check_world_hdri_turns(args):
+    """A real HDRI as the world, turned by a Mapping node: the same T, the sun turned with it."""
+    _load()
+    sc = bpy.context.scene
+    st = sc.kasumi
+    st.cache_dir = os.path.join(args["cache"], "")
+    st.sky_source = "world"
+    runs = []
+    for turn in args["turns_deg"]:
+        _world(sc, args["pano"], turn)
+        err = _error(bpy.ops.kasumi.estimate_turbidity)
+        runs.append({"turn": turn, "error": err, "T": st.turbidity, "sigma": st.turbidity_sigma,
+                     "sun_azimuth": st.estimated_sun_azimuth_deg, "sun_zenith": st.estimated_sun_zenith_deg,
+                     "source": st.sun_source})
+    _result(runs=runs)

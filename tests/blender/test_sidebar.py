@@ -177,3 +177,28 @@ def test_estimate_from_the_background_photo(python, skies, tmp_path):
     assert r["error"] is None, r
     assert abs(r["T"] - T_TRUE) <= max(0.05, r["sigma"]), r
     assert "lens shift" in r["shifted"]
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_world_hdri_from_bpy_turned_by_a_mapping_node(python, tmp_path):
+    """A real capture (bpy's CC0 `sunrise` studio light, linear HDR) as the world: Estimate from the World gives
+    the CLI's T for the file, the same T turned by 90 degrees, and a sun that turns with the Mapping node."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.hdri import hdri_path
+
+    pano = hdri_path("sunrise")
+    cli = subprocess.run([sys.executable, "-m", "core", "estimate", str(pano), "--projection", "equirectangular",
+                          "--json"], capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    ref = json.loads(cli.stdout)
+    r = run_check(python, "world_hdri_turns", {"pano": str(pano), "cache": str(tmp_path), "turns_deg": [0.0, 90.0]})
+    plain, turned = r["runs"]
+    for run in (plain, turned):
+        assert run["error"] is None and run["source"] == "image", run
+        assert abs(run["T"] - ref["turbidity"]) <= max(ref["turbidity_sigma"], 0.01), (run, ref["turbidity"])
+    assert plain["sun_azimuth"] == pytest.approx(ref["sun_azimuth_deg"] % 360.0, abs=0.05)
+    assert (turned["sun_azimuth"] - plain["sun_azimuth"] - 90.0 + 180.0) % 360.0 - 180.0 == pytest.approx(0, abs=0.3)
+    assert turned["sun_zenith"] == pytest.approx(plain["sun_zenith"], abs=0.3)
