@@ -165,7 +165,7 @@ def draw_main(layout, context) -> None:
     if st.status:
         layout.prop(st, "status", text="", icon="INFO", emboss=False)
     else:
-        layout.label(text="1 Sky photo and sun · 2 Estimate T · 3 Set up aerial perspective")
+        layout.label(text="1 Sky · 2 Sun · 3 Estimate T · 4 Aerial perspective · 5 Lighting")
 
 
 def draw_compositing(layout, context) -> None:
