@@ -144,8 +144,9 @@ def draw_atmosphere(layout, context) -> None:
     if st.height_from_camera:
         col.label(text=f"h0 = {compat.observer_height(scene):.1f} m (camera)")
     layout.prop(st, "camera")
-    if not (st.camera_file or "").strip() and compat.camera_source(st) != st.camera:
-        layout.label(text=f"Preferences default: {compat.camera_source(st)}", icon="PREFERENCES")
+    camera = compat.camera_source(st)
+    if not (st.camera_file or "").strip() and camera != st.camera:
+        layout.label(text=f"Preferences default: {camera}", icon="PREFERENCES")
     layout.prop(st, "camera_file")
 
 
@@ -174,8 +175,9 @@ def draw_compositing(layout, context) -> None:
     layout.use_property_split = True
     layout.use_property_decorate = False
     layout.prop(st, "background_path")
-    if not (st.background_path or "").strip() and compat.background_photo(scene):
-        layout.label(text=f"From the camera: {bpy.path.basename(compat.background_photo(scene))}",
+    plate = compat.background_photo(scene)
+    if not (st.background_path or "").strip() and plate:
+        layout.label(text=f"From the camera: {bpy.path.basename(plate)}",
                      icon="CAMERA_DATA")
     layout.prop(st, "airlight_from")
     if st.airlight_from == "color":
