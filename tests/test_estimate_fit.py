@@ -185,3 +185,46 @@ def test_property_any_image_gives_answer_or_kasumi_error(kind, seed, sun_zen, sc
         assert math.isfinite(r[k]), (k, r[k])
     lo, hi = r["turbidity_range"]
     assert lo <= r["turbidity"] <= hi
+
+
+def test_ransac_without_uncertainty_then_completed_is_the_full_fit():
+    """An ensemble member is fitted without its jackknife and split-half sigma
+    (``uncertainty=False``); completing it (:func:`complete_uncertainty`) gives exactly the fit the
+    full search gives, and the skipped search already has the same T and inliers."""
+    from core.estimation.fit import complete_uncertainty
+
+    rng = np.random.default_rng(11)
+    sz = math.radians(40)
+    z, a, g = geometry(800, sz)
+    l = log_luminance_model(3.1, z, g) + 0.01 * rng.standard_normal(len(z))
+    c = chroma_model(3.1, z, g, sz, XYZ_TO_RGB)
+    bad = rng.random(len(z)) < 0.3
+    l[bad] += np.log(rng.uniform(1.5, 3.0, bad.sum()))
+    blocks = (np.degrees(a) // 45).astype(int) + 8 * (z > 0.7)
+    full = ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB, blocks=blocks)
+    quick = ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB, blocks=blocks, uncertainty=False)
+    assert quick.fit.turbidity == full.fit.turbidity and np.array_equal(quick.inliers, full.inliers)
+    assert np.isnan(quick.fit.sigma_jackknife) and np.isnan(quick.fit.sigma_split)
+    assert full.fit.sigma_jackknife > 0 and full.fit.sigma_split > 0
+    done = complete_uncertainty(quick, l, z, g, 1.65, 20.0, blocks=blocks).fit
+    for k in ("turbidity", "sigma", "sigma_gauss_newton", "sigma_jackknife", "sigma_split"):
+        assert getattr(done, k) == getattr(full.fit, k), k
+
+
+def test_rival_basin_reported_by_the_consensus():
+    """``RansacResult.rival``: a sky of one T has no second basin worth the name (the ensemble is
+    skipped below 0.5); clouds fitting another T nearly as well as the clear sky give a rival near 1."""
+    rng = np.random.default_rng(3)
+    sz = math.radians(50)
+    z, a, g = geometry(1000, sz)
+    l = log_luminance_model(2.5, z, g) + 0.01 * rng.standard_normal(len(z))
+    c = chroma_model(2.5, z, g, sz, XYZ_TO_RGB)
+    one = ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB)
+    assert 0.0 <= one.rival < 0.5
+    half = rng.random(len(z)) < 0.48  # another sky, as large, at T 6 (and its colour)
+    l2, c2 = l.copy(), c.copy()
+    l2[half] = log_luminance_model(6.0, z[half], g[half]) + 0.01 * rng.standard_normal(half.sum())
+    c2[half] = chroma_model(6.0, z[half], g[half], sz, XYZ_TO_RGB)
+    two = ransac(l2, c2, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB)
+    assert two.rival >= 0.7
+    assert np.isnan(ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB, exhaustive=False).rival)

@@ -74,7 +74,9 @@ def test_cli_equirectangular_json_keys(capsys):
     assert rc == 0
     r = json.loads(out)
     assert r["projection"] == "equirectangular" and r["circle"]["source"] == "equirectangular"
-    assert len(r["ensemble_turbidities"]) >= 3 and r["sigma_perturbation"] >= 0
+    # sunrise's consensus has one basin of T: the perturbed members are not needed (ENSEMBLE_RIVAL)
+    assert 0 <= r["ensemble_rival"] < 0.5
+    assert r["ensemble_turbidities"] == [r["turbidity"]] and r["sigma_perturbation"] is None
 
 
 def test_perspective_view_of_sunrise():
@@ -149,3 +151,25 @@ def test_sun_on_the_panorama_seam(name):
         assert r["sun_azimuth_deg"] == pytest.approx(base["sun_azimuth_deg"], abs=0.02)
         assert ((r["sun_pixel"][0] - sx - k + 0.5 * W) % W) - 0.5 * W == pytest.approx(0.0, abs=0.02)
         assert r["samples_excluded"]["outside"] == base["samples_excluded"]["outside"]
+
+
+@pytest.mark.parametrize("name", ["sunrise", "sunset"])
+def test_ensemble_skipped_only_where_it_changes_nothing(name, monkeypatch):
+    """A view whose consensus has one basin of T keeps member 0 alone; forced to run all five members,
+    its T moves by under a quarter of its sigma and its sigma by under 10 %. The equirectangular
+    sunset, with two near-equal basins, runs all five."""
+    import core.estimation.estimate as E
+
+    for view, (img, o) in views(name).items():
+        auto = estimate_turbidity(img, o)
+        if auto["ensemble_rival"] >= E.ENSEMBLE_RIVAL:
+            assert len(auto["ensemble_turbidities"]) == E.ENSEMBLE_SIZE, view
+            continue
+        assert not (name == "sunset" and view == "equirectangular")
+        assert auto["ensemble_turbidities"] == [auto["turbidity"]], view
+        with monkeypatch.context() as m:
+            m.setattr(E, "ENSEMBLE_RIVAL", 0.0)
+            full = estimate_turbidity(img, o)
+        assert len(full["ensemble_turbidities"]) == E.ENSEMBLE_SIZE
+        assert abs(full["turbidity"] - auto["turbidity"]) <= 0.25 * auto["turbidity_sigma"], view
+        assert auto["turbidity_sigma"] <= full["turbidity_sigma"] <= 1.1 * auto["turbidity_sigma"], view

@@ -15,7 +15,8 @@ to ~1e-8 relative, and both stop on ftol = 1e-12, i.e. within
 1500 random skies, a fifth with the sun at the zenith, where the cost is
 flattest): |T_numpy - T_scipy| / T at most 3e-10 noise-free; 5e-9 / 3e-8 /
 2e-7 at 0.1 / 1 / 5 % noise (99th percentile 2e-9 / 9e-9 / 6e-8), never
-more than 3.2e-6 of the fit's 1-sigma; the same mean nfev (8.3). The
+more than 3.2e-6 of the fit's 1-sigma (hypothesis later found 1.25e-5 at T 6.94, the sun
+at the zenith, 5 % noise: within the sqrt(ftol * n) = 2e-5 both stop at); the same mean nfev (8.3). The
 bounded minimiser returns scipy's x and nfev bit for bit.
 """
 
@@ -70,15 +71,15 @@ def coarse_start(l, z, g, lo, hi):
 
 def assert_same_optimum(fun, x, ref, n_params=1):
     """x and scipy's ref are the same least-squares optimum: within 1e-9 relative, or
-    1e-5 of the fit's own 1-sigma where the cost is flat (with ftol = 1e-12 both stop
-    within ~sqrt(ftol * n) sigma of the optimum, and the forward-difference Jacobian
-    they share has noise ~1e-8 relative)."""
+    sqrt(ftol * n) of the fit's own 1-sigma where the cost is flat (with ftol = 1e-12 both
+    stop within that of the optimum: 2e-5 sigma for 400 samples; the forward-difference
+    Jacobian they share has noise ~1e-8 relative)."""
     r = fun(ref)
     h = 1e-6 * max(abs(ref), 1e-3)
     J = (fun(ref + h) - fun(ref - h)) / (2 * h)
     jj = float(J @ J)
     sigma = math.sqrt(float(r @ r) / max(len(r) - n_params - 1, 1) / jj) if jj > 0 else math.inf
-    assert abs(x - ref) <= 1e-9 * abs(ref) + 1e-5 * sigma, (x, ref, sigma)
+    assert abs(x - ref) <= 1e-9 * abs(ref) + math.sqrt(LM_TOL["ftol"] * len(r)) * sigma, (x, ref, sigma)
 
 
 # --------------------------------------------------------------------------

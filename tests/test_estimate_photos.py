@@ -89,7 +89,9 @@ def test_stanford_geo_time_reports_disagreement(tmp_path):
     except KasumiEstimationError:
         return
     assert r["sun_source"] == "geo"
-    assert r["sun_disagreement_deg"] == pytest.approx(extras["sun_disagreement_deg"])
+    # the estimator's reduced copy averages an 8-bit photo's linear values in 16 bits (1/65535 of
+    # read_image's float mean): the disc it finds moves by 1e-5 deg
+    assert r["sun_disagreement_deg"] == pytest.approx(extras["sun_disagreement_deg"], abs=1e-3)
 
 
 def test_uceeb_partly_cloudy(tmp_path):

@@ -273,3 +273,29 @@ def test_unreadable_permissions_are_one_line_input_errors(tmp_path, monkeypatch)
     monkeypatch.setattr(io.np, "fromfile", denied)
     with pytest.raises(KasumiInputError, match="cannot read the file .Permission denied"):
         io.read_image(p)
+
+
+@pytest.mark.parametrize("kind", ["8-bit colour", "8-bit grey", "16-bit colour"])
+def test_estimator_reduced_copy_is_the_reduced_photo(tmp_path, kind):
+    """The estimator's reduced copy of a photo (read_sky_pixels, made strip by strip from the codes)
+    is reduce_image of read_image: the same saturated blocks, and linear block means within 1/65535
+    of full scale for 8 bits (averaged as 16-bit fractions), to float rounding for 16 bits. The size
+    leaves a partial last strip and rows and columns that fill no block."""
+    rng = np.random.default_rng(4)
+    H, W = 1103, 1501  # reduced by 2: 551 rows, 17 strips of 32 and 7 rows
+    deep = kind.startswith("16")
+    full = 65535 if deep else 255
+    img = rng.integers(0, int(0.9 * full), (H, W, 3)).astype(np.uint16 if deep else np.uint8)
+    img[200:260, 300:420] = full  # clipped blocks, some partly
+    img[501, 777, 2] = full  # one clipped channel in one pixel
+    if kind.endswith("grey"):
+        img = img[..., 1]
+    p = tmp_path / "photo.png"
+    cv2.imwrite(str(p), img)
+    _, work = io.read_sky_pixels(p)
+    ref = io.reduce_image(io.read_image(p), work.scale)
+    assert work.scale == 2 and work.shape == ref.shape == (H // 2, W // 2)
+    np.testing.assert_array_equal(work.saturated, ref.saturated)
+    assert work.saturated[115, 180] and work.saturated[501 // 2, 777 // 2] != kind.endswith("grey")
+    assert work.saturated.sum() == 30 * 60 + (not kind.endswith("grey"))
+    np.testing.assert_allclose(work.rgb, ref.rgb, rtol=1e-6 if deep else 0, atol=1e-7 if deep else 1.0 / 65535)

@@ -171,3 +171,42 @@ def test_real_photo_skippd_with_a_clipped_building_larger_than_the_sun():
     d = detect_sun(SkyImage(rgb, sat, img.invalid), cam)
     assert math.hypot(d.x - base.x, d.y - base.y) < 2.0
     assert any(abs(a[0] - 1549.5) < 3 and abs(a[1] - 1449.5) < 3 and not a[3] for a in d.alternatives)
+
+
+def test_refined_at_full_resolution_measures_only_the_blob_it_refines(monkeypatch):
+    """The estimator finds the sun in a copy reduced by 2 and measures it again at full resolution
+    in a window around it (core.sun.detect.refine_detection): clipped specks in that window (sensor
+    hot pixels, glints) are not measured, and the refined disc is the one a search of the whole
+    full-resolution image finds."""
+    import core.estimation.estimate as E
+    import core.sun.detect as D
+    from core.io.images import reduce_image
+
+    big = 2 * SIZE
+    cam = FisheyeCamera.centered(big, big)
+    rgb = cv2_resize(sky(), big)
+    x, y = pixel(*SUN, cam)
+    d = np.hypot(*np.mgrid[:big, :big][::-1].astype(np.float64) - np.array([x, y])[:, None, None])
+    rgb = rgb + 0.25 * (np.exp(-d / 12.0) + 0.3 * np.exp(-d / 50.0))[..., None]
+    rgb[d <= 6.0] = 50.0
+    rng = np.random.default_rng(2)
+    for ang, rad in zip(rng.uniform(0, 2 * np.pi, 25), rng.uniform(16, 34, 25)):  # 2x2 specks around it
+        sx, sy = int(x + rad * np.cos(ang)), int(y + rad * np.sin(ang))
+        rgb[sy : sy + 2, sx : sx + 2] = 50.0
+    img = photo(rgb, LONG)
+    whole = detect_sun(img, cam)
+    work = reduce_image(img, 2)
+    coarse = E._scale_detection(detect_sun(work, E._work_camera(cam, work.shape, 2)), cam, 2)
+    calls = []
+    measure = D._measure_blob
+    monkeypatch.setattr(D, "_measure_blob", lambda *a, **k: calls.append(a[3]) or measure(*a, **k))
+    refined = D.refine_detection(img, cam, coarse, 2)
+    assert_sun(refined, x, y, tol=0.5)
+    assert math.hypot(refined.x - whole.x, refined.y - whole.y) < 0.05 and refined.area_px == whole.area_px
+    assert len(calls) == 1  # the sun's blob; none of the 25 specks in its window
+
+
+def cv2_resize(rgb, side):
+    import cv2
+
+    return cv2.resize(np.ascontiguousarray(rgb, dtype=np.float32), (side, side), interpolation=cv2.INTER_LINEAR)

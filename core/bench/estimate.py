@@ -103,7 +103,28 @@ def _run(args):
     with tempfile.TemporaryDirectory() as d:
         rendered = rendered_photos(d, size=args.size, turbidity=args.turbidities[0], cover=args.cover)
         r["single_estimates"] = single_estimates(photos + rendered, repeats=args.repeats)
+    r["single_csv"] = str(_write_single_csv(r["single_estimates"], Path(r["csv"]).parent / "bench_single.csv"))
     return r
+
+
+STAGES = ("load", "camera", "sun", "ensemble", "accept", "report")
+"""The estimator's stages, as its ``stage_seconds`` names them."""
+
+
+def _write_single_csv(rows, path: Path) -> Path:
+    """``bench_single.csv``: per file, the estimate and imread times, their ratio, the answer and the
+    time of each stage (ms)."""
+    from ..io.images import write_bytes_atomic  # noqa: PLC0415
+
+    head = ["file", "estimate_ms", "imread_ms", "ratio", "turbidity", "sigma", "members"] + [f"{s}_ms" for s in STAGES]
+    lines = [",".join(head)]
+    for row in rows:
+        st = row.get("stages", {})
+        vals = [Path(row["path"]).name, 1000 * row["estimate_s"], 1000 * row["imread_s"], row["ratio"],
+                row.get("turbidity", float("nan")), row.get("sigma", float("nan")), row.get("members", 0)]
+        vals += [1000 * st.get(s, float("nan")) for s in STAGES]
+        lines.append(",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in vals))
+    return write_bytes_atomic(path, ("\n".join(lines) + "\n").encode())
 
 
 def rendered_photos(folder, *, size: int = 2048, turbidity: float = 2.0, cover: float = 0.3) -> list:
@@ -132,9 +153,16 @@ def rendered_photos(folder, *, size: int = 2048, turbidity: float = 2.0, cover: 
     return out
 
 
+HIDDEN_SUN_PIXELS = {"uceeb_20180321085500_11.jpg": (415.0, 1235.0)}
+"""Photos whose sun is not visible as a disc: the pixel their metadata describes in words (UCEEB:
+"a large saturated cloud region ... at about (415, 1235) ... probably around the sun"), as the tests
+give it; without it that photo is refused (no sun), which times nothing."""
+
+
 def shipped_photos() -> list:
     """(path, EstimateOptions keywords) of the real captures: the sky photos that ship (with the
-    sun pixel their metadata gives, else detected) and bpy's sunrise/sunset HDRIs when installed."""
+    sun pixel their metadata gives, else :data:`HIDDEN_SUN_PIXELS`, else detected) and bpy's
+    sunrise/sunset HDRIs when installed."""
     import json  # noqa: PLC0415
 
     root = Path(__file__).resolve().parents[2]
@@ -142,7 +170,8 @@ def shipped_photos() -> list:
     meta = root / "sample_scenes" / "sky_photos" / "metadata.json"
     if meta.exists():
         for m in json.loads(meta.read_text()).get("images", []):
-            kw = {"sun_pixel": tuple(m["sun_pixel"])} if m.get("sun_pixel") else {}
+            px = m.get("sun_pixel") or HIDDEN_SUN_PIXELS.get(m["file"])
+            kw = {"sun_pixel": tuple(px)} if px else {}
             out.append((meta.parent / m["file"], kw))
     try:
         import bpy  # noqa: F401,PLC0415 - only to find its data files
@@ -189,9 +218,12 @@ def single_estimates(photos, repeats: int = 3) -> list:
             t_cv = min(t_cv, a)
             try:
                 b, r = _time(lambda: estimate_turbidity(path, EstimateOptions(**kw)), 1)
-                t_est = min(t_est, b)
+                if b >= t_est:
+                    continue
+                t_est = b
                 res = {"turbidity": r["turbidity"], "sigma": r["turbidity_sigma"], "inlier_fraction": r["inlier_fraction"],
-                       "ransac_iterations": r["ransac_iterations"], "decode_s": r["decode_seconds"]}
+                       "ransac_iterations": r["ransac_iterations"], "decode_s": r["decode_seconds"],
+                       "members": len(r["ensemble_turbidities"]), "stages": r["stage_seconds"]}
             except KasumiEstimationError as exc:
                 t_est, res = float("nan"), {"refused": str(exc)}
         rows.append({"path": path, "estimate_s": t_est, "imread_s": t_cv if img is not None else float("nan"),
@@ -388,7 +420,12 @@ def _summary(r: dict) -> str:
     if r.get("single_estimates"):
         lines.append("one estimate, decode included, against cv2.imread of the same file (same run, fastest of the repeats):")
         for row in r["single_estimates"]:
-            what = (f"T {row['turbidity']:.2f} +- {row['sigma']:.2f}" if "turbidity" in row else "refused")
+            what = (f"T {row['turbidity']:.2f} +- {row['sigma']:.2f}, {row['members']} member"
+                    f"{'s' if row['members'] > 1 else ''}" if "turbidity" in row else "refused")
             lines.append(f"  {Path(row['path']).name:<40} estimate {1000 * row['estimate_s']:7.1f} ms  imread "
                          f"{1000 * row['imread_s']:6.1f} ms  x{row['ratio']:5.1f}  {what}")
+            if row.get("stages"):
+                lines.append("      ms: " + "  ".join(f"{k} {1000 * v:.1f}" for k, v in row["stages"].items()))
+        if r.get("single_csv"):
+            lines.append(f"csv: {r['single_csv']}")
     return "\n".join(lines)

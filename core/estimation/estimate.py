@@ -652,6 +652,7 @@ class _Run:
     member: int = 0  # which perturbed copy of the sampling and consensus (0: as given)
     ensemble: tuple = ()  # T of every member that gave an estimate
     used_arrays: tuple | None = None  # the usable samples' arrays (_used_arrays), once the samples are final
+    stage_times: tuple = ()  # (stage name, seconds) of the stages run so far (_timed)
 
     def report(self, fraction: float, message: str) -> None:
         if self.progress is not None and self.member == 0:
@@ -845,6 +846,7 @@ def _stage_consensus(run: _Run) -> _Run:
         max_iterations=int(run.opts.ransac_max_iterations),
         seed=int(run.opts.seed) * ENSEMBLE_SIZE + run.member,
         blocks=_blocks(th, az, run.sun_azimuth),
+        uncertainty=run.member == 0,  # a member's sigma is completed if it reports (_stage_ensemble)
     )
     return replace(run, consensus=R)
 
@@ -856,7 +858,8 @@ or detected) moved one pixel (up, right, down, left). The reported T is the medi
 ``turbidity_sigma`` includes their spread (``sigma_perturbation``): with
 few clear samples the consensus set, and T with it, jumps between such
 near-equal choices (measured on the SKIPP'D photo: 2.01-2.65 for the sun
-one pixel away or another seed), so no single run's sigma covers it."""
+one pixel away or another seed), so no single run's sigma covers it. Where the consensus has one
+basin of T the other members are skipped (:data:`ENSEMBLE_RIVAL`)."""
 
 
 def _member_sun(run: _Run) -> tuple:
@@ -880,18 +883,47 @@ def _run_member(run: _Run, member: int) -> _Run:
     return m
 
 
+ENSEMBLE_RIVAL = 0.5
+"""The other members run when member 0's consensus search found a second basin of T holding at
+least this fraction of the best one's first-pass count (``RansacResult.rival``, reported as
+``ensemble_rival``), or did not search the T grid exhaustively. With one basin there is nothing for
+a perturbed sample set to flip to: its members differ only by the continuous change the fit's own
+sigma covers. Measured: bpy's sunrise has rival 0.27-0.38 in every member and view, and all five
+members move T by at most 0.0042 (0.17 sigma) and sigma by at most 3.2 %; the SKIPP'D photo
+(0.84-0.96), UCEEB (0.73) and the equirectangular sunset (0.92-1.0) run all five. Skipping them makes
+an estimate of a sky with one answer five times cheaper in its consensus."""
+
+
+def _needs_ensemble(m0: _Run) -> bool:
+    """Whether the perturbed members must run (:data:`ENSEMBLE_RIVAL`)."""
+    rival = m0.consensus.rival
+    return not rival < ENSEMBLE_RIVAL or len(m0.consensus.candidates) > 1
+
+
 def _stage_ensemble(run: _Run) -> _Run:
     """Member 0 (the photo as given) decides refusals; the median of the members that
-    give an estimate goes on, with all their T (see :data:`ENSEMBLE_SIZE`)."""
+    give an estimate goes on, with all their T (see :data:`ENSEMBLE_SIZE`); a sky whose
+    consensus has one basin keeps member 0 alone (:data:`ENSEMBLE_RIVAL`)."""
     members = [_run_member(run, 0)]
-    for k in range(1, ENSEMBLE_SIZE):
+    for k in range(1, ENSEMBLE_SIZE if _needs_ensemble(members[0]) else 1):
         try:
             members.append(_run_member(run, k))
         except KasumiEstimationError:
             pass
     Ts = np.array([m.consensus.fit.turbidity for m in members])
     chosen = members[int(np.argsort(Ts, kind="stable")[(len(Ts) - 1) // 2])]  # the median member reports
-    return replace(chosen, member=0, warnings=run.warnings, ensemble=tuple(float(t) for t in Ts))
+    return replace(_with_uncertainty(chosen), member=0, warnings=run.warnings, ensemble=tuple(float(t) for t in Ts))
+
+
+def _with_uncertainty(m: _Run) -> _Run:
+    """An ensemble member with its final fit's full sigma (members other than 0 are fitted without it)."""
+    if m.member == 0:
+        return m
+    from .fit import complete_uncertainty  # noqa: PLC0415
+
+    l, th, ga, az, _ = m.used()
+    R = complete_uncertainty(m.consensus, l, th, ga, *m.t_range, blocks=_blocks(th, az, m.sun_azimuth))
+    return replace(m, consensus=R)
 
 
 def _check_clear_fraction(run: _Run) -> None:
@@ -1106,6 +1138,7 @@ def _result(run: _Run) -> dict:
         "sun_exclusion_deg": math.degrees(run.exclusion),
         "sigma_perturbation": _perturbation_sigma(run.ensemble) if len(run.ensemble) >= 2 else None,
         "ensemble_turbidities": list(run.ensemble),
+        "ensemble_rival": None if math.isnan(run.consensus.rival) else float(run.consensus.rival),
         "model": "Preetham 1999 (paper Appendix A.2 coefficients)",
         "warnings": run.warnings,
     }
@@ -1133,6 +1166,7 @@ def _refusal_diagnostics(run: _Run) -> None:
 
 def _stage_report(run: _Run) -> dict:
     """The result dict, the optional diagnostics image and the timings."""
+    t_report = _time.perf_counter()
     result = _result(run)
     S = run.samples
     if run.opts.details:
@@ -1153,6 +1187,7 @@ def _stage_report(run: _Run) -> dict:
     result["decode_seconds"] = run.decode_s
     result["estimate_seconds"] = t_end - run.t_decoded
     result["seconds"] = t_end - run.t_start
+    result["stage_seconds"] = {**dict(run.stage_times), "report": t_end - t_report}
     run.report(1.0, f"T = {run.fit.turbidity:.2f} +- {run.fit.sigma:.2f}")
     return result
 
@@ -1174,7 +1209,8 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
     dict
         The keys of :data:`RESULT_KEYS` plus ``turbidity_range``,
         ``sigma_gauss_newton``, ``sigma_jackknife``, ``reference``,
-        ``circle``, ``decode_seconds``, ``estimate_seconds``,
+        ``circle``, ``decode_seconds``, ``estimate_seconds``, ``stage_seconds`` (load, camera, sun,
+        ensemble, accept, report: where the time went), ``ensemble_turbidities``, ``ensemble_rival``,
         ``ransac_iterations``, ``samples_candidates``, ``samples_inliers``,
         ``samples_excluded``, ``thresholds``, ``warnings``, ``model``,
         ``projection``, ``sun_exclusion_deg``,
@@ -1193,9 +1229,16 @@ def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, pr
     opts.check()
     run = _Run(opts=opts, source_ref=image_or_path, progress=progress, t_start=_time.perf_counter())
     _check_diagnostics_path(run)
-    run = _stage_load(run)
-    run = _stage_camera(run)
-    run = _stage_sun(run)
-    run = _stage_ensemble(run)  # samples -> colour -> consensus, perturbed
-    run = _stage_accept(run)
+    run = _timed(_stage_load, run)
+    run = _timed(_stage_camera, run)
+    run = _timed(_stage_sun, run)
+    run = _timed(_stage_ensemble, run)  # samples -> colour -> consensus, perturbed
+    run = _timed(_stage_accept, run)
     return _stage_report(run)
+
+
+def _timed(stage: Callable, run: _Run) -> _Run:
+    """``stage(run)`` with its wall time added to ``stage_times`` (``stage_seconds`` in the result)."""
+    t0 = _time.perf_counter()
+    out = stage(run)
+    return replace(out, stage_times=run.stage_times + ((stage.__name__.removeprefix("_stage_"), _time.perf_counter() - t0),))

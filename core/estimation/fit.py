@@ -19,6 +19,7 @@ model's valid part of [1, 20].
   jackknife).
 - :func:`ransac`: clear-sky (inlier) / cloud (outlier) separation with an
   adaptive number of iterations, using luminance and chromaticity.
+- :func:`complete_uncertainty`: the sigma of a consensus searched without it.
 - :class:`FitResult`, :class:`RansacResult`.
 
 The reference
@@ -48,7 +49,7 @@ References
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -70,6 +71,7 @@ __all__ = [
     "fit_lm",
     "RansacResult",
     "ransac",
+    "complete_uncertainty",
     "LUMINANCE_TOLERANCE",
     "CHROMA_TOLERANCE",
 ]
@@ -450,6 +452,11 @@ class RansacResult:
     candidates : list of (int, float, int)
         Every consensus the search refined (:data:`CONSENSUS_CANDIDATES`), the chosen one first:
         the grid index it started from, its refined T and its samples within the first-pass thresholds.
+    rival : float
+        The exhaustive first pass's count of the strongest other basin over the best's (0: one basin;
+        NaN: the T grid was not searched exhaustively), whatever :data:`CANDIDATE_FRACTION` keeps.
+    tables : dict
+        The model tables of the search (:func:`complete_uncertainty` reuses them).
     """
 
     inliers: np.ndarray
@@ -462,6 +469,8 @@ class RansacResult:
     chroma_residual: np.ndarray = field(repr=False, default=None)
     fit: FitResult | None = None
     candidates: list = field(default_factory=list)
+    rival: float = float("nan")
+    tables: dict | None = field(repr=False, default=None)
 
 
 CONSENSUS_CANDIDATES = 4
@@ -503,6 +512,7 @@ def ransac(
     grid_size: int = 121,
     exhaustive: bool = True,
     start_rows=None,
+    uncertainty: bool = True,
 ) -> RansacResult:
     """Separate clear-sky samples (inliers) from clouds and obstacles.
 
@@ -538,6 +548,9 @@ def ransac(
     start_rows : sequence of int, optional
         Grid indices to start the refinement from (the basins another sample set of the same sky
         found) instead of searching every T; the first pass is then evaluated at those T only.
+    uncertainty : bool
+        Give the final fit its jackknife and split-half sigma; without, only its T and Gauss-Newton
+        sigma (an ensemble member whose sigma may not be reported: :func:`complete_uncertainty`).
     """
     l = np.asarray(l, dtype=np.float64)
     grid = turbidity_grid(lo, hi, grid_size)
@@ -545,10 +558,11 @@ def ransac(
     n = len(l)
     if start_rows is not None and n >= 2 * _MIN_SET:
         rows = np.asarray(list(start_rows), dtype=np.intp)
-        starts, it, required = _first_pass(tab, l, theta, gamma, rows, peaks=False)
+        starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows, peaks=False)
     elif exhaustive and n >= 2 * _MIN_SET:
-        starts, it, required = _grid_hypotheses(tab, l, theta, gamma)
+        starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma)
     else:
+        rival = float("nan")
         best, it, required = _ransac_hypotheses(tab, l, theta, gamma, confidence, max_iterations, batch, seed)
         starts = [best] if best is not None else []
     if not starts:
@@ -556,20 +570,32 @@ def ransac(
     refined = _refine_all(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, starts, refinements)
     order = sorted(range(len(refined)), key=lambda k: (-refined[k][6], k))  # ties: the first pass's best
     inliers, tolL, tolC, resid, cres, _, _ = refined[order[0]]
-    fit = _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks)
+    fit = _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks if uncertainty else None, uncertainty)
     cands = [(int(starts[k][0]), float(refined[k][5]), int(refined[k][6])) for k in order]
     return RansacResult(inliers, float(grid[starts[order[0]][0]]), it, int(min(required, 10**9)), tolL, tolC, resid,
-                        cres, fit, cands)
+                        cres, fit, cands, rival, tab)
 
 
-def _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks):
-    """LM on the inliers with its uncertainty (Gauss-Newton, jackknife, split halves); None for < 5."""
+def complete_uncertainty(R: RansacResult, l, theta, gamma, lo: float, hi: float, blocks=None) -> RansacResult:
+    """``R`` of :func:`ransac` with ``uncertainty=False``, its final fit given the jackknife and split-half
+    sigma (the same fit as ``uncertainty=True`` gives)."""
+    if R.fit is None or R.tables is None:
+        return R
+    fit = _final_fit(R.tables, np.asarray(l, dtype=np.float64), theta, gamma, lo, hi, R.tables["grid"], R.inliers, blocks)
+    return replace(R, fit=fit)
+
+
+def _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks, uncertainty: bool = True):
+    """LM on the inliers with its uncertainty (Gauss-Newton, jackknife, split halves; only the first
+    without ``uncertainty``); None for < 5."""
     if inliers.sum() < 5:
         return None
     idx = np.flatnonzero(inliers)
     li, ti, gi = l[idx], theta[idx], gamma[idx]
     fit = fit_lm(li, ti, gi, lo, hi, grid=grid, coarse=_masked_costs(tab, l, idx),
                  blocks=None if blocks is None else blocks[idx])
+    if not uncertainty:
+        return fit
     return _with_split_sigma(fit, li, ti, gi, lo, hi, grid, costs=lambda m: _masked_costs(tab, l, idx[m]))
 
 
@@ -671,7 +697,8 @@ def _grid_hypotheses(tab, l, theta, gamma):
     """The first pass (:func:`_first_pass`) at every T of the grid; the best of each basin of its count
     (:func:`_basin_peaks`) start the refinement.
 
-    Returns ([(grid index, inliers)] best first, grid rows searched, grid rows searched)."""
+    Returns ([(grid index, inliers)] best first, grid rows searched, grid rows searched, the rival basin's
+    count over the best's (:func:`_rival`))."""
     return _first_pass(tab, l, theta, gamma, np.arange(len(tab["grid"])), peaks=True)
 
 
@@ -681,7 +708,7 @@ def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
     inliers win, the truncated cost breaks ties. In float32 (counts are decided here, not the fit).
 
     Returns ([(grid index, inliers)]: the basin peaks best first, or every row when not ``peaks``;
-    rows searched; rows searched)."""
+    rows searched; rows searched; :func:`_rival` of the count, NaN when not ``peaks``)."""
     f32 = np.float32
     u = _log_model32(tab["grid"][rows], theta, gamma)
     np.subtract(l.astype(f32)[None, :], u, out=u)  # (G, n): ln Y - model
@@ -712,9 +739,9 @@ def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
         np.minimum(d0, f32(tolC * tolC), out=d0)
         score = score + d0.sum(axis=1, dtype=np.float64) * (tolL / tolC) ** 2
     if not peaks:
-        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G
+        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
     key = inl.sum(axis=1) - 0.5 * score / (score.max() + 1e-300)
-    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G
+    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G, _rival(key)
 
 
 def _perez32(coeffs, sec, g32, cg2) -> np.ndarray:
@@ -781,20 +808,35 @@ def _log_model32(T, theta, gamma) -> np.ndarray:
     return np.log(p, out=p)
 
 
-def _basin_peaks(key) -> list:
+def _basin_peaks(key, fraction: float = CANDIDATE_FRACTION, limit: int = CONSENSUS_CANDIDATES) -> list:
     """Rows of the best of each basin of ``key`` (best first): each the largest within
-    :data:`BASIN_ROWS` of it, at least :data:`CANDIDATE_FRACTION` of the best, at most
-    :data:`CONSENSUS_CANDIDATES`."""
+    :data:`BASIN_ROWS` of it, at least ``fraction`` of the best, at most ``limit``."""
     order = np.argsort(-key, kind="stable")
     top = float(key[order[0]])
     peaks: list = []
     for g in (int(v) for v in order):
-        if len(peaks) >= CONSENSUS_CANDIDATES or key[g] < CANDIDATE_FRACTION * top:
+        if len(peaks) >= limit or key[g] < fraction * top:
             break
         near = key[max(g - BASIN_ROWS, 0) : g + BASIN_ROWS + 1]
         if all(abs(g - p) > BASIN_ROWS for p in peaks) and key[g] >= near.max():
             peaks.append(g)
     return peaks or [int(order[0])]
+
+
+def _rival(key) -> float:
+    """The first-pass count of the strongest basin after the best, over the best's (0 for one basin;
+    1 when the best holds nothing): how near the consensus came to another answer.
+
+    Examples
+    --------
+    >>> _rival(np.array([1.0, 5, 9, 5, 1, 1, 1, 1, 6, 2])), _rival(np.array([1.0, 4, 9, 4, 1]))
+    (0.6666666666666666, 0.0)
+    """
+    top = float(np.max(key))
+    if not top > 0:
+        return 1.0
+    peaks = _basin_peaks(np.asarray(key, dtype=np.float64), fraction=-np.inf, limit=2)
+    return float(key[peaks[1]]) / top if len(peaks) > 1 else 0.0
 
 
 def _ransac_hypotheses(tab, l, theta, gamma, confidence: float, max_iterations: int, batch: int, seed: int):

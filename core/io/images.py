@@ -558,7 +558,7 @@ class CodedPixels:
     def read(self, ys: np.ndarray, xs: np.ndarray):
         """(linear RGB float32 (..., 3), saturated (...), invalid (...)) of the pixels (ys, xs)."""
         c = self.codes[ys, xs]
-        sat = c.max(axis=-1) >= self.clip if c.shape[-1] > 1 else c[..., 0] >= self.clip
+        sat = _max_channel(c) >= self.clip
         rgb = self.lut[c[..., ::-1]] if c.shape[-1] == 3 else np.repeat(self.lut[c], 3, axis=-1)
         return rgb, sat, np.zeros(sat.shape, dtype=bool)
 
@@ -604,8 +604,8 @@ def _check_min_size(img, p) -> None:
 
 
 def _coded_work_image(px: CodedPixels, work_side) -> SkyImage:
-    """The reduced SkyImage of coded pixels: exactly :func:`reduce_image` of the photo's
-    :func:`read_image` (linear block means, a block saturated when any of its pixels is)."""
+    """The reduced SkyImage of coded pixels: :func:`reduce_image` of the photo's :func:`read_image`
+    (linear block means, a block saturated when any of its pixels is; :func:`_reduce_codes`)."""
     import cv2  # noqa: PLC0415
 
     _check_min_size(px, px.path)
@@ -613,19 +613,61 @@ def _coded_work_image(px: CodedPixels, work_side) -> SkyImage:
     f = reduction_factor(W, H, work_side)
     h, w = H // f, W // f
     codes = np.ascontiguousarray(px.codes[: h * f, : w * f])
-    lin = cv2.LUT(codes, px.lut) if px.bit_depth == 8 else px.lut[codes]
-    lin = lin.reshape(h * f, w * f, -1)
-    if f > 1:
-        lin = cv2.resize(lin, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w, -1)
-        # codes >= clip, as 0/full (OpenCV's threshold keeps codes > thresh), then any per block and channel
-        _, hot = cv2.threshold(codes, math.ceil(px.clip) - 1, 2**px.bit_depth - 1, cv2.THRESH_BINARY)
-        hot = cv2.resize(hot, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w, -1) > 0
-    else:
+    if f == 1:
+        lin = (cv2.LUT(codes, px.lut) if px.bit_depth == 8 else px.lut[codes]).reshape(h, w, -1)
         hot = codes.reshape(h, w, -1) >= px.clip
-    sat = hot.any(axis=-1)
+    else:
+        lin, hot = _reduce_codes(cv2, px, codes, f)
+    sat = _any_channel(hot)
     rgb = lin[..., ::-1] if lin.shape[2] == 3 else np.repeat(lin, 3, axis=2)
     return SkyImage(np.ascontiguousarray(rgb, dtype=np.float32), sat, np.zeros((h, w), bool), None, px.path, False,
                     px.bit_depth, px.channels_in_file, list(px.notes), f)
+
+
+REDUCE_STRIP_ROWS = 32
+"""Rows of the reduced image :func:`_reduce_codes` makes at a time: each strip's full-resolution
+temporaries are small and reused, where whole-image ones (25 MB for a 2048 px photo) are fresh memory
+on every photo (measured in a running estimate: 13 ms against 19 ms for a 2048 px JPEG)."""
+
+
+def _reduce_codes(cv2, px: CodedPixels, codes, f: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the linear mean of each f x f block, float32 (h, w, C); whether a block holds a code at the clip
+    level, per channel) of ``codes``, strip by strip (:data:`REDUCE_STRIP_ROWS`). An 8-bit photo's
+    linear values are averaged as 16-bit fractions of its LUT's largest (within 1/65535 of the float
+    mean, in a quarter of its time: the circle and the sun are searched here, not measured)."""
+    h, w, C = codes.shape[0] // f, codes.shape[1] // f, codes.shape[2]
+    lut, scale = px.lut, np.float32(1.0)
+    if px.bit_depth == 8:
+        top = max(float(px.lut.max()), 1e-30)
+        lut, scale = np.rint(np.clip(px.lut / top, 0.0, 1.0) * 65535.0).astype(np.uint16), np.float32(top / 65535.0)
+    lin, hot = np.empty((h, w, C), lut.dtype), np.empty((h, w, C), bool)
+    thresh, full = math.ceil(px.clip) - 1, 2**px.bit_depth - 1
+    for r in range(0, h, REDUCE_STRIP_ROWS):
+        n = min(REDUCE_STRIP_ROWS, h - r)
+        strip = codes[r * f : (r + n) * f]
+        vals = cv2.LUT(strip, lut) if px.bit_depth == 8 else lut[strip]
+        lin[r : r + n] = cv2.resize(vals, (w, n), interpolation=cv2.INTER_AREA).reshape(n, w, C)
+        # codes >= clip as 0/full (OpenCV's threshold keeps codes > thresh), then any per block and channel
+        _, clipped = cv2.threshold(strip, thresh, full, cv2.THRESH_BINARY)
+        hot[r : r + n] = cv2.resize(clipped, (w, n), interpolation=cv2.INTER_AREA).reshape(n, w, C) > 0
+    return lin.astype(np.float32) * scale, hot
+
+
+def _any_channel(a) -> np.ndarray:
+    """``a.any(axis=-1)`` of a (..., C) bool array, channel by channel (numpy's reduction over a short
+    last axis is ten times slower)."""
+    out = a[..., 0].copy()
+    for c in range(1, a.shape[-1]):
+        out |= a[..., c]
+    return out
+
+
+def _max_channel(a) -> np.ndarray:
+    """``a.max(axis=-1)`` of a (..., C) array, channel by channel (see :func:`_any_channel`)."""
+    out = a[..., 0].copy()
+    for c in range(1, a.shape[-1]):
+        np.maximum(out, a[..., c], out=out)
+    return out
 
 
 def _read_exr_image(p: Path, layer, max_pixels) -> SkyImage:
@@ -817,15 +859,17 @@ def _check_jpeg_complete(data: np.ndarray, p: Path) -> None:
 
 def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
     with np.errstate(over="ignore", invalid="ignore"):
-        clean = bool(np.isfinite(rgb.sum())) and float(rgb.min()) >= 0.0  # two fast passes: nothing to flag
+        finite = bool(np.isfinite(rgb.sum()))  # no NaN or infinity (a fast pass)
+        clean = finite and float(rgb.min()) >= 0.0  # nothing to flag
     if clean:
         invalid = np.zeros(rgb.shape[:2], dtype=bool)
     else:
         with np.errstate(invalid="ignore"):
-            bad = ~(rgb >= 0.0) | np.isinf(rgb)  # NaN, infinite or negative (~(NaN >= 0) is True)
+            bad = rgb < 0.0 if finite else ~(rgb >= 0.0) | np.isinf(rgb)  # negative, NaN or infinite
         invalid = bad[..., 0] | bad[..., 1] | bad[..., 2] if rgb.shape[-1] == 3 else bad.any(axis=-1)
         if invalid.any():
-            rgb = np.where(invalid[..., None], 0.0, rgb).astype(np.float32)
+            rgb = np.array(rgb, dtype=np.float32, copy=True)
+            rgb[invalid] = 0.0
     saturated = np.zeros(invalid.shape, dtype=bool)
     return SkyImage(rgb, saturated, invalid, alpha, str(p), True, bit_depth, channels_in_file)
 

@@ -422,7 +422,7 @@ def _ordered(results) -> list:
     return sorted(results, key=lambda d: (not d["sunlike"], -d["score"]))
 
 
-def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=None):
+def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=None, near=None):
     """Find the solar disc in an upward fisheye photo (or a panorama).
 
     Parameters
@@ -440,6 +440,10 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
         Where the sun should be (place and time): picks between candidates
         (:data:`EXPECTED_MIN_SCORE`); the estimator reports the remaining
         disagreement (``sun_disagreement_deg``).
+    near : (x, y, radius) in pixels, optional
+        Measure only the blobs whose bounding box comes this close to (x, y) (a disc found in a
+        reduced copy, measured again: :func:`refine_detection`); the sky around them is measured
+        as without it.
 
     Returns
     -------
@@ -483,10 +487,11 @@ def detect_sun(image, camera, valid_mask: np.ndarray | None = None, expected=Non
         raise KasumiInputError(f"the valid-pixel mask has shape {np.shape(valid_mask)}, expected ({H}, {W})")
     shift = _seam_shift(image, camera)
     if shift:
-        return _detect_rolled(image, camera, valid_mask, expected, shift)
+        return _detect_rolled(image, camera, valid_mask, expected, shift, near)
     ctx = _prepare(image, camera, valid_mask)
     if ctx is None:
         return None
+    ctx["near"] = near
     results = _saturated_candidates(ctx) if ctx["n_sat"] >= _MIN_AREA_PX else []
     if not any(r["sunlike"] for r in results):
         results += _peak_candidates(ctx, beside_clipped=bool(results) or ctx["n_sat"] > 0)
@@ -522,7 +527,7 @@ def _seam_shift(image, camera) -> int:
     return int(free[int(np.argmax(dist))])
 
 
-def _detect_rolled(image, camera, valid_mask, expected, shift: int):
+def _detect_rolled(image, camera, valid_mask, expected, shift: int, near=None):
     """:func:`detect_sun` on the panorama turned so that column ``shift`` is its left edge."""
     from ..io.images import SkyImage  # noqa: PLC0415
 
@@ -531,7 +536,9 @@ def _detect_rolled(image, camera, valid_mask, expected, shift: int):
     rolled = SkyImage(np.ascontiguousarray(np.asarray(image.rgb)[:, cols]), np.asarray(image.saturated)[:, cols],
                       np.asarray(image.invalid)[:, cols], None, getattr(image, "path", ""), getattr(image, "is_hdr", True))
     cam = _WindowSkyMask(camera, 0, cols).sized(np.asarray(image.rgb).shape[0])
-    det = detect_sun(rolled, cam, None if valid_mask is None else np.asarray(valid_mask)[:, cols], expected)
+    if near is not None:
+        near = ((near[0] - shift) % W,) + tuple(near[1:])
+    det = detect_sun(rolled, cam, None if valid_mask is None else np.asarray(valid_mask)[:, cols], expected, near)
     if det is None:
         return None
     return replace(det, x=float(cam._x(det.x)))
@@ -597,6 +604,8 @@ def _measure_blobs(ctx, cand_mask, method: str, peak: float) -> list:
     min_area = 1 if method == "peak" else _MIN_AREA_PX  # an HDR disc may cover one or two pixels
     boxy = (area / (bw * bh) >= 0.3) & (np.maximum(bw, bh) <= 3.0 * np.minimum(bw, bh))
     ok = (area >= min_area) & (boxy | (area >= _LARGE_BLOB_PX))
+    if ctx.get("near") is not None:
+        ok &= _bbox_near(stats[1:], ctx["near"])
     idx = np.nonzero(ok)[0]
     if idx.size == 0:
         return []
@@ -608,6 +617,15 @@ def _measure_blobs(ctx, cand_mask, method: str, peak: float) -> list:
         if d is not None:
             out.append(d)
     return out
+
+
+def _bbox_near(stats, near) -> np.ndarray:
+    """Whether each blob's bounding box (OpenCV's stats rows) comes within ``near[2]`` of (``near[0]``, ``near[1]``)."""
+    x, y, r = (float(v) for v in near)
+    x0, y0 = stats[:, 0].astype(np.float64), stats[:, 1].astype(np.float64)
+    dx = np.maximum(np.maximum(x0 - x, x - (x0 + stats[:, 2] - 1)), 0.0)
+    dy = np.maximum(np.maximum(y0 - y, y - (y0 + stats[:, 3] - 1)), 0.0)
+    return np.hypot(dx, dy) <= r
 
 
 def _measure_blob(ctx, labels, stats, lab: int, method: str, peak: float, ring_allowed):
@@ -743,8 +761,9 @@ class _WindowSkyMask(_WindowCamera):
 
 
 def _window(image, camera, x: float, y: float, half: float):
-    """(the window of ``image`` around (x, y), ``half`` pixels each way, and its camera); columns wrap
-    around a panorama, the rows and a fisheye's columns are clipped to the image."""
+    """(the window of ``image`` around (x, y), ``half`` pixels each way, its camera, and the image row and
+    column of its first pixel (before wrapping)); columns wrap around a panorama, the rows and a
+    fisheye's columns are clipped to the image."""
     H, W = image.shape[:2] if hasattr(image, "shape") else np.asarray(image.rgb).shape[:2]
     y0, y1 = max(0, int(np.floor(y - half))), min(H, int(np.ceil(y + half)) + 1)
     x0, x1 = int(np.floor(x - half)), int(np.ceil(x + half)) + 1
@@ -752,10 +771,11 @@ def _window(image, camera, x: float, y: float, half: float):
     if wrap and x1 - x0 < W:
         cols = np.arange(x0, x1) % W
     else:
-        cols = np.arange(max(0, x0), min(W, x1))
+        x0 = max(0, x0)
+        cols = np.arange(x0, min(W, x1))
     win = image.window(y0, y1, cols)
     cam = (_WindowSkyMask if hasattr(camera, "sky_mask") else _WindowCamera)(camera, y0, cols).sized(y1 - y0)
-    return win, cam, y0
+    return win, cam, y0, x0
 
 
 def refine_detection(image, camera, coarse: SunDetection, scale: int) -> SunDetection:
@@ -771,8 +791,8 @@ def refine_detection(image, camera, coarse: SunDetection, scale: int) -> SunDete
         return coarse
     ppd = _pixels_per_degree(camera, coarse.x, coarse.y)
     half = 3.0 * coarse.radius_px + 2.0 * ppd + 4.0 * scale + 8.0  # the blob, its crop margin and its glow ring
-    win, cam, y0 = _window(image, camera, coarse.x, coarse.y, half)
-    fine = detect_sun(win, cam)
+    win, cam, y0, x0 = _window(image, camera, coarse.x, coarse.y, half)
+    fine = detect_sun(win, cam, near=(coarse.x - x0, coarse.y - y0, coarse.radius_px + 2.0 * scale))
     if fine is None:
         return coarse
     fx = float(cam._x(fine.x)) if cam.wrap else fine.x + cam.x0

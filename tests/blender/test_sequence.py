@@ -42,9 +42,15 @@ def sequence(tmp_path_factory):
     make_sequence(d / "grey", n=3, size=96, refused=(0, 1, 2), wrong=())
     core = estimate_sequence(d / "sky" / "sky_####.jpg", EstimateOptions(latitude=LAT, longitude=LON),
                              SequenceOptions(utc_offset_h=UTC_OFFSET_H))
+    # the operator passes what the sidebar stores: Blender float properties are float32 (35.68 is
+    # 35.6800003...), and the T of these photos moves by up to 3e-5 with that place (the batch
+    # script takes the command line's values, as the core above)
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    sidebar = estimate_sequence(d / "sky" / "sky_####.jpg", EstimateOptions(latitude=f32(LAT), longitude=f32(LON)),
+                                SequenceOptions(utc_offset_h=f32(UTC_OFFSET_H)))
     return {"pattern": str(d / "sky" / "sky_####.jpg"), "grey": str(d / "grey"), "truth": truth,
             "one_photo": str(d / "sky" / "sky_0005.jpg"), "lat": LAT, "lon": LON, "utc_offset_h": UTC_OFFSET_H,
-            "core": {f.frame: f for f in core.frames}}
+            "core": {f.frame: f for f in core.frames}, "sidebar": {f.frame: f for f in sidebar.frames}}
 
 
 def _args(seq, tmp_path):
@@ -54,7 +60,7 @@ def _args(seq, tmp_path):
 def _check_keys(keys, seq):
     by_frame = {int(round(k["frame"])): k for k in keys}
     for i, t in enumerate(seq["truth"]):
-        k, core = by_frame[i + 1], seq["core"][i + 1]
+        k, core = by_frame[i + 1], seq["sidebar"][i + 1]
         assert abs(k["value"] - t["turbidity"]) <= ACCURACY, (i + 1, k["value"], t["turbidity"])
         assert k["value"] == pytest.approx(core.smoothed, abs=1e-5), "the key is the core's smoothed T"
         assert k["type"] == ("BREAKDOWN" if i in (3, 6) else "KEYFRAME"), (i + 1, k["type"])
