@@ -867,9 +867,9 @@ def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
         with np.errstate(invalid="ignore"):
             bad = rgb < 0.0 if finite else ~(rgb >= 0.0) | np.isinf(rgb)  # negative, NaN or infinite
         invalid = bad[..., 0] | bad[..., 1] | bad[..., 2] if rgb.shape[-1] == 3 else bad.any(axis=-1)
-        if invalid.any():
-            rgb = np.array(rgb, dtype=np.float32, copy=True)
-            rgb[invalid] = 0.0
+        if invalid.any():  # the decoder's own array: zeroed in place
+            rgb = rgb if rgb.flags.writeable and rgb.dtype == np.float32 else np.array(rgb, dtype=np.float32)
+            rgb[np.nonzero(invalid)] = 0.0  # a few pixels: indexed, not a masked pass over the image
     saturated = np.zeros(invalid.shape, dtype=bool)
     return SkyImage(rgb, saturated, invalid, alpha, str(p), True, bit_depth, channels_in_file)
 

@@ -521,9 +521,9 @@ def _seam_shift(image, camera) -> int:
         cols = (lum >= 0.25 * float(lum.max())).any(axis=0) if lum.max() > 0 else np.zeros(lum.shape[1], bool)
     if not (cols[0] or cols[-1]) or cols.all():
         return 0
-    free = np.flatnonzero(~cols)
-    # the free column farthest from any bright one
-    dist = np.array([np.min(np.abs((np.flatnonzero(cols) - c + len(cols) // 2) % len(cols) - len(cols) // 2)) for c in free])
+    free, bright, W = np.flatnonzero(~cols), np.flatnonzero(cols), len(cols)
+    # the free column farthest (around the panorama) from any bright one
+    dist = np.abs((bright[None, :] - free[:, None] + W // 2) % W - W // 2).min(axis=1)
     return int(free[int(np.argmax(dist))])
 
 
