@@ -228,3 +228,27 @@ def test_rival_basin_reported_by_the_consensus():
     two = ransac(l2, c2, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB)
     assert two.rival >= 0.7
     assert np.isnan(ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB, exhaustive=False).rival)
+
+
+@settings(max_examples=40, deadline=None)
+@given(T=st.floats(1.7, 20.0), sun_zen=st.floats(0.0, 85.0), seed=st.integers(0, 10**6))
+def test_property_cached_geometry_is_the_model(T, sun_zen, seed):
+    """The fits evaluate the model through core.estimation.fit._Points (the samples' sec theta and
+    cos^2 gamma once): the same values as the public model functions, to rounding, including view
+    angles past the horizon clamp."""
+    from core.estimation.fit import _chroma_of, _Points, coarse_scan, turbidity_grid
+    from core.sky import perez_coefficients, perez_function
+
+    rng = np.random.default_rng(seed)
+    th, ga = rng.uniform(0.0, np.pi / 2 + 0.2, 300), rng.uniform(0.0, np.pi, 300)
+    sz = math.radians(sun_zen)
+    l = log_luminance_model(T, th, ga) + 0.02 * rng.standard_normal(300)
+    pts = _Points.of(th, ga)
+    np.testing.assert_allclose(pts.log_luminance(T), log_luminance_model(T, th, ga), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(pts.residual(T, l), projected_residual(T, l, th, ga), rtol=1e-9, atol=1e-12)
+    grid = turbidity_grid(1.7, 20.0, 13)
+    np.testing.assert_allclose(pts.cost(grid, l), coarse_scan(grid, l, th, ga), rtol=1e-9)
+    c = perez_coefficients(T)["x"]
+    np.testing.assert_allclose(pts.perez(c), perez_function(th, ga, c), rtol=1e-12)
+    np.testing.assert_allclose(_chroma_of(T, pts.perez, sz, XYZ_TO_RGB), chroma_model(T, th, ga, sz, XYZ_TO_RGB),
+                               rtol=1e-9, atol=1e-12, equal_nan=True)

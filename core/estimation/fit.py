@@ -111,13 +111,19 @@ def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> 
     the caller). Where the model's RGB has a non-positive channel (its
     chromaticity leaves the gamut at very high T) the result is NaN.
     """
+    return _chroma_of(T, lambda c: perez_function(theta, gamma, c), sun_zenith, xyz_to_rgb)
+
+
+def _chroma_of(T, perez, sun_zenith: float, xyz_to_rgb: np.ndarray) -> np.ndarray:
+    """:func:`chroma_model` with the Perez function at the samples given as ``perez(coefficients)``
+    (:meth:`_Points.perez` reuses the samples' geometry)."""
     T = np.asarray(T, dtype=np.float64)
     coeffs = perez_coefficients(T)
     cx, cy = coeffs["x"], coeffs["y"]
     xz, yz = zenith_chromaticity(T, sun_zenith)
     zero = np.zeros_like(T)
-    x = xz * perez_function(theta, gamma, cx) / perez_function(zero, sun_zenith, cx)
-    y = yz * perez_function(theta, gamma, cy) / perez_function(zero, sun_zenith, cy)
+    x = xz * perez(cx) / perez_function(zero, sun_zenith, cx)
+    y = yz * perez(cy) / perez_function(zero, sun_zenith, cy)
     X = x / y
     Z = (1.0 - x - y) / y
     M = xyz_to_rgb
@@ -145,6 +151,42 @@ def projected_residual(T, l, theta, gamma) -> np.ndarray:
     """
     u = l - log_luminance_model(T, theta, gamma)
     return u - u.mean(axis=-1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class _Points:
+    """Sample geometry for repeated model evaluations: sec theta (clamped as the model clamps it),
+    gamma and cos^2 gamma, computed once (a fit evaluates the model 10-20 times on the same samples;
+    :func:`log_luminance_model` recomputes both cosines every time)."""
+
+    sec: np.ndarray
+    gamma: np.ndarray
+    cg2: np.ndarray
+
+    @classmethod
+    def of(cls, theta, gamma) -> "_Points":
+        ga = np.asarray(gamma, dtype=np.float64)
+        cg = np.cos(ga)
+        return cls(1.0 / np.cos(np.minimum(np.asarray(theta, dtype=np.float64), HORIZON_CLAMP)), ga, cg * cg)
+
+    def perez(self, coeffs) -> np.ndarray:
+        """:func:`core.sky.perez_function` at these samples for one channel's coefficients (5, ...)."""
+        A, B, C, D, E = coeffs
+        return (1.0 + A * np.exp(B * self.sec)) * (1.0 + C * np.exp(D * self.gamma) + E * self.cg2)
+
+    def log_luminance(self, T) -> np.ndarray:
+        """:func:`log_luminance_model` at these samples (T a scalar or a column (k, 1))."""
+        return np.log(np.maximum(self.perez(perez_coefficients(np.asarray(T, dtype=np.float64))["Y"]), 1e-12))
+
+    def residual(self, T, l) -> np.ndarray:
+        """:func:`projected_residual` at these samples."""
+        u = l - self.log_luminance(T)
+        return u - u.mean(axis=-1, keepdims=True)
+
+    def cost(self, grid, l) -> np.ndarray:
+        """:func:`coarse_scan` at these samples."""
+        r = self.residual(np.asarray(grid, dtype=np.float64)[:, None], l)
+        return np.sum(r * r, axis=1)
 
 
 def turbidity_grid(lo: float, hi: float, n: int = 121) -> np.ndarray:
@@ -203,13 +245,13 @@ class FitResult:
     sigma_split: float = float("nan")
 
 
-def _jackknife_sigma(T, l, theta, gamma, blocks, h=1e-4) -> float:
+def _jackknife_sigma(T, l, pts: _Points, blocks, h=1e-4) -> float:
     """Delete-one-block jackknife standard error, one Gauss-Newton step per block.
 
     Each block's sums are the totals less that block's (one ``bincount`` each), so the cost does
     not grow with the number of blocks."""
-    u = l - log_luminance_model(T, theta, gamma)
-    du = -(log_luminance_model(T + h, theta, gamma) - log_luminance_model(T - h, theta, gamma)) / (2 * h)
+    u = l - pts.log_luminance(T)
+    du = -(pts.log_luminance(T + h) - pts.log_luminance(T - h)) / (2 * h)
     ids, inv = np.unique(blocks, return_inverse=True)
     if len(ids) < 4:
         return float("nan")
@@ -266,7 +308,7 @@ def _secondary_minimum(grid, cost, T: float, sigma: float, best: float, s2: floa
     return None
 
 
-def _scan(l, theta, gamma, grid, table, cost, coarse):
+def _scan(l, pts: _Points, grid, table, cost, coarse):
     """The coarse-scan minimum of Eq. 1's cost: (its index in ``grid``, the T values and costs the
     parabola through it uses with its index there, the T values and costs searched for a secondary
     minimum). With ``coarse`` = (rows, costs there) the grid is scanned only between the neighbours of
@@ -276,13 +318,13 @@ def _scan(l, theta, gamma, grid, table, cost, coarse):
         c = int(np.argmin(ccost))
         a = max(int(rows[max(c - 1, 0)]) - 1, 0)
         b = min(int(rows[min(c + 1, len(rows) - 1)]) + 1, len(grid) - 1)
-        local = coarse_scan(grid[a : b + 1], l, theta, gamma)
+        local = pts.cost(grid[a : b + 1], l)
         j = int(np.argmin(local))
         return a + j, grid[a : b + 1], local, j, grid[rows], np.asarray(ccost, dtype=np.float64)
     if cost is not None:
         cost = np.asarray(cost, dtype=np.float64)
     elif table is None:
-        cost = coarse_scan(grid, l, theta, gamma)
+        cost = pts.cost(grid, l)
     else:
         u = l[None, :] - table
         u = u - u.mean(axis=1, keepdims=True)
@@ -335,11 +377,12 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
     n = len(l)
     if grid is None:
         grid = turbidity_grid(lo, hi)
-    i0, vgrid, vcost, vj, sgrid, scost = _scan(l, theta, gamma, grid, table, cost, coarse)
+    pts = _Points.of(theta, gamma)
+    i0, vgrid, vcost, vj, sgrid, scost = _scan(l, pts, grid, table, cost, coarse)
     T0 = float(grid[i0])
 
     def fun(t):
-        return projected_residual(t, l, theta, gamma)
+        return pts.residual(t, l)
 
     if quick:
         T = _parabolic_vertex(vgrid, vcost, vj)
@@ -354,12 +397,12 @@ def fit_lm(l, theta, gamma, lo: float, hi: float, *, blocks=None, grid=None, tab
         T, at_bound = hi, "upper"
     r = fun(T)
     h = 1e-5 * max(T, 1.0)
-    J = (projected_residual(T + h, l, theta, gamma) - projected_residual(T - h, l, theta, gamma)) / (2 * h)
+    J = (pts.residual(T + h, l) - pts.residual(T - h, l)) / (2 * h)
     dof = max(n - 2, 1)
     s2 = float(r @ r) / dof
     jj = float(J @ J)
     sig_gn = float(np.sqrt(s2 / jj)) if jj > 0 else float("inf")
-    sig_jk = _jackknife_sigma(T, l, theta, gamma, blocks) if blocks is not None else float("nan")
+    sig_jk = _jackknife_sigma(T, l, pts, blocks) if blocks is not None else float("nan")
     sigma = float(np.nanmax([sig_gn, sig_jk]))
     second = _secondary_minimum(sgrid, scost, T, sigma, float(np.sum(r * r)), s2)
     return FitResult(T, sigma, sig_gn, sig_jk, float(np.sqrt(np.mean(r * r))), at_bound, second, nfev, T0)
@@ -894,19 +937,20 @@ def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers
     resid, cres = np.zeros(n), np.zeros((n, 2))
     T = float("nan")
     first = None
+    pts = _Points.of(theta, gamma)
     for it in range(refinements):
         if inliers.sum() < 5:
             break
         T = fit_lm(l[inliers], theta[inliers], gamma[inliers], lo, hi, grid=grid, coarse=_masked_costs(tab, l, inliers),
                    quick=True).turbidity
-        u = l - log_luminance_model(T, theta, gamma)
+        u = l - pts.log_luminance(T)
         resid = u - u[inliers].mean()
         sL = 1.4826 * np.median(np.abs(resid[inliers] - np.median(resid[inliers])))
         tolL = float(np.clip(3.5 * sL, LUMINANCE_TOLERANCE[0], LUMINANCE_TOLERANCE[2]))
         new = np.abs(resid) < tolL
         if chroma_ok:
             cvalid = tab["cvalid"]
-            cu = tab["cobs"] - chroma_model(T, theta, gamma, sun_zenith, xyz_to_rgb)
+            cu = tab["cobs"] - _chroma_of(T, pts.perez, sun_zenith, xyz_to_rgb)
             sel = inliers & cvalid & np.isfinite(cu).all(axis=1)
             if sel.sum() >= 5:
                 cres = cu - np.median(cu[sel], axis=0)
