@@ -114,16 +114,21 @@ STAGES = ("load", "camera", "sun", "ensemble", "accept", "report")
 def _write_single_csv(rows, path: Path) -> Path:
     """``bench_single.csv``: per file, the estimate and imread times, their ratio, the answer and the
     time of each stage (ms)."""
-    from ..io.images import write_bytes_atomic  # noqa: PLC0415
-
     head = ["file", "estimate_ms", "imread_ms", "ratio", "turbidity", "sigma", "members"] + [f"{s}_ms" for s in STAGES]
-    lines = [",".join(head)]
+    table = []
     for row in rows:
         st = row.get("stages", {})
-        vals = [Path(row["path"]).name, 1000 * row["estimate_s"], 1000 * row["imread_s"], row["ratio"],
-                row.get("turbidity", float("nan")), row.get("sigma", float("nan")), row.get("members", 0)]
-        vals += [1000 * st.get(s, float("nan")) for s in STAGES]
-        lines.append(",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in vals))
+        table.append([Path(row["path"]).name, 1000 * row["estimate_s"], 1000 * row["imread_s"], row["ratio"],
+                      row.get("turbidity", float("nan")), row.get("sigma", float("nan")), row.get("members", 0)]
+                     + [1000 * st.get(s, float("nan")) for s in STAGES])
+    return _write_csv(path, head, table)
+
+
+def _write_csv(path: Path, head: list, table: list) -> Path:
+    """A CSV of ``table``'s rows under ``head``, floats to 6 significant digits, written atomically."""
+    from ..io.images import write_bytes_atomic  # noqa: PLC0415
+
+    lines = [",".join(head)] + [",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in vals) for vals in table]
     return write_bytes_atomic(path, ("\n".join(lines) + "\n").encode())
 
 
@@ -329,12 +334,7 @@ def run_benchmark(
                     "baseline": int(n) == 2000 and int(eff) == 1000,
                 }
             )
-    csv = outdir / "bench_estimate.csv"
-    keys = list(rows[0].keys())
-    lines = [",".join(keys)] + [",".join(f"{r[k]:.6g}" if isinstance(r[k], float) else str(r[k]) for k in keys) for r in rows]
-    from ..io.images import write_bytes_atomic  # noqa: PLC0415
-
-    write_bytes_atomic(csv, ("\n".join(lines) + "\n").encode())
+    csv = _write_csv(outdir / "bench_estimate.csv", list(rows[0].keys()), [list(r.values()) for r in rows])
     png = _plot(rows, outdir / "bench_estimate.png", size, decode)
     return {
         "size": size,

@@ -886,7 +886,8 @@ def _run_member(run: _Run, member: int) -> _Run:
 ENSEMBLE_RIVAL = 0.5
 """The other members run when member 0's consensus search found a second basin of T holding at
 least this fraction of the best one's first-pass count (``RansacResult.rival``, reported as
-``ensemble_rival``), or did not search the T grid exhaustively. With one basin there is nothing for
+``ensemble_rival``; below :data:`core.estimation.fit.CANDIDATE_FRACTION`, so whenever a second basin
+is refined), or did not search the T grid exhaustively. With one basin there is nothing for
 a perturbed sample set to flip to: its members differ only by the continuous change the fit's own
 sigma covers. Measured: bpy's sunrise has rival 0.27-0.38 in every member and view, and all five
 members move T by at most 0.0042 (0.17 sigma) and sigma by at most 3.2 %; the SKIPP'D photo
@@ -895,9 +896,9 @@ an estimate of a sky with one answer five times cheaper in its consensus."""
 
 
 def _needs_ensemble(m0: _Run) -> bool:
-    """Whether the perturbed members must run (:data:`ENSEMBLE_RIVAL`)."""
-    rival = m0.consensus.rival
-    return not rival < ENSEMBLE_RIVAL or len(m0.consensus.candidates) > 1
+    """Whether the perturbed members must run (:data:`ENSEMBLE_RIVAL`; NaN, a search that was not
+    exhaustive, runs them; a second refined basin has a rival of at least ``fit.CANDIDATE_FRACTION``)."""
+    return not m0.consensus.rival < ENSEMBLE_RIVAL
 
 
 def _stage_ensemble(run: _Run) -> _Run:

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import KasumiInputError
-from .images import INTEGER_BITS, SATURATION_FRACTION
+from .images import INTEGER_BITS, SATURATION_FRACTION, _max_channel
 
 __all__ = [
     "Bracket",
@@ -476,7 +476,7 @@ def merge_bracket(br: Bracket, times: list, curve: np.ndarray, *, mark: bool = T
     saturated = None
     if mark:
         cs = br.codes[short]
-        peak = np.maximum(np.maximum(cs[..., 0], cs[..., 1]), cs[..., 2])
+        peak = _max_channel(cs)
         saturated = peak >= HIGH_CODE * br.full
     return rgb, saturated
 

@@ -548,7 +548,7 @@ class CodedPixels:
         c = self.codes[int(y0) : int(y1)]
         contiguous = len(cols) and cols[-1] - cols[0] + 1 == len(cols) and (np.diff(cols) == 1).all()
         c = np.ascontiguousarray(c[:, cols[0] : cols[-1] + 1] if contiguous else c[:, cols])
-        peak = c[..., 0] if c.shape[2] == 1 else np.maximum(np.maximum(c[..., 0], c[..., 1]), c[..., 2])
+        peak = _max_channel(c)
         lin = cv2.LUT(c, self.lut) if self.bit_depth == 8 else self.lut[c]
         lin = lin.reshape(c.shape)
         rgb = np.ascontiguousarray(lin[..., ::-1]) if c.shape[2] == 3 else np.repeat(lin, 3, axis=2)
@@ -838,8 +838,7 @@ def _imdecode_reduced(cv2, data: np.ndarray, p: Path, notes: list, factor: int, 
 def _saturated_codes(cv2, arr: np.ndarray, full: int, reduced: int) -> np.ndarray:
     """Clipped pixels of integer codes (the largest channel at :data:`SATURATION_FRACTION` of full
     scale); in a DCT-reduced decode also the near-clipped pixels touching them (:data:`NEAR_CLIP_FRACTION`)."""
-    # per-channel maximum via two ufunc passes: much faster than arr.max(axis=2)
-    peak = np.maximum(np.maximum(arr[..., 0], arr[..., 1]), arr[..., 2])
+    peak = _max_channel(arr)
     saturated = peak >= SATURATION_FRACTION * full
     if reduced > 1 and saturated.any():
         grown = cv2.dilate(saturated.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
@@ -866,7 +865,7 @@ def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
     else:
         with np.errstate(invalid="ignore"):
             bad = rgb < 0.0 if finite else ~(rgb >= 0.0) | np.isinf(rgb)  # negative, NaN or infinite
-        invalid = bad[..., 0] | bad[..., 1] | bad[..., 2] if rgb.shape[-1] == 3 else bad.any(axis=-1)
+        invalid = _any_channel(bad)
         if invalid.any():  # the decoder's own array: zeroed in place
             rgb = rgb if rgb.flags.writeable and rgb.dtype == np.float32 else np.array(rgb, dtype=np.float32)
             rgb[np.nonzero(invalid)] = 0.0  # a few pixels: indexed, not a masked pass over the image

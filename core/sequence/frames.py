@@ -33,6 +33,7 @@ import re
 from pathlib import Path
 
 from ..errors import KasumiInputError
+from ..options import MAX_FRAME
 
 __all__ = [
     "SkyPhoto",
@@ -51,10 +52,6 @@ __all__ = [
 
 IMAGE_EXTENSIONS = (".exr", ".hdr", ".pic", ".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
 """Files a folder sequence takes (what :func:`core.io.images.read_image` decodes; camera RAW is left out)."""
-
-MAX_FRAME = 1048574
-"""Blender's largest frame number (MAXFRAME); frames run from -MAX_FRAME to MAX_FRAME."""
-
 
 @dataclasses.dataclass(frozen=True)
 class SkyPhoto:
