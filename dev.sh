@@ -194,7 +194,9 @@ run_tests() {
   fi
   if [ "$both" = 1 ]; then
     echo "== core suite on Python 3.13 / numpy 2 (.venv-bpy53): ${core[*]:-tests core}" >&2
-    pytest_in .venv-bpy53 --ignore=tests/blender "${opts[@]}" "${core[@]}" || rc1=$?
+    # single_line: tests whose subject does not change with the Python/numpy line (the skip policy's throw-away
+    # suites, the farm bundle's templates): the 3.11 run below has them
+    pytest_in .venv-bpy53 --ignore=tests/blender -m "not single_line" "${opts[@]}" "${core[@]}" || rc1=$?
   fi
   echo "== Python 3.11 / numpy 1.26 (.venv, bpy 4.5; Blender 4.2, 5.0, 5.3 and clean rooms as subprocesses):" \
        "${core[*]:-} ${blender[*]:-}" >&2

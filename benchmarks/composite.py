@@ -104,6 +104,8 @@ def _accuracy(quick: bool):
             [np.linspace(0, 1e5, 20001), np.geomspace(1e-3, 1e5, 3000), np.random.default_rng(1).uniform(0, 1e5, 20000)]
         )
     )
+    if quick:
+        s = s[::8]  # the smoke run: every 8th distance still spans 0-100 km, near and far
     n = s.size
     rows = []
     for t, h in cases:

@@ -253,6 +253,9 @@ def _render_job(job_path: str) -> None:  # pragma: no cover - runs inside bpy
     world = bpy.data.worlds.new("sky")
     scene.world = world
     world.use_nodes = True
+    # No importance map of the world: nothing but the camera sees the sky (no objects, no bounces), so the map
+    # changes no pixel (measured: bit-identical EXRs) and building it was 80 % of every render's time.
+    world.cycles.sampling_method = "NONE"
     nt = world.node_tree
     bg = nt.nodes.get("Background") or nt.nodes.new("ShaderNodeBackground")
     sky = nt.nodes.new("ShaderNodeTexSky")

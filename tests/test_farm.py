@@ -153,6 +153,7 @@ def test_ctrl_c_exits_130_and_the_rerun_resumes(tmp_path):
 
 
 # ------------------------------------------------------------------ the bundle
+@pytest.mark.single_line
 def test_yaml_text_reads_back_with_pyyaml():
     yaml = pytest.importorskip("yaml")
     from core.farm.bundle import job_template
@@ -210,6 +211,7 @@ def _run_job(bundle, *extra, timeout=900):
                    f"file://{b / 'openjd_params.yaml'}", *extra, timeout=timeout)  # fmt: skip
 
 
+@pytest.mark.single_line
 def test_bad_options_are_refused_before_anything_is_written(tmp_path, scene):
     pattern = _sequence(tmp_path / "sky", 3)
     out = str(tmp_path / "out" / "shot_####.png")
@@ -231,6 +233,7 @@ def test_bad_options_are_refused_before_anything_is_written(tmp_path, scene):
         assert "Traceback" not in p.stderr and not (tmp_path / "b").exists() and not (tmp_path / "out").exists()
 
 
+@pytest.mark.single_line
 def test_every_template_passes_openjd_check(tmp_path, scene):
     if not OPENJD.exists():
         pytest.skip("openjd-cli is not installed (pip install 'kasumi[farm]'; ./dev.sh setup installs it)")
@@ -284,6 +287,7 @@ def test_every_template_passes_openjd_check(tmp_path, scene):
     assert template["steps"][-1]["name"] == "Render" and template["specificationVersion"] == "jobtemplate-2023-09"
 
 
+@pytest.mark.single_line
 def test_farm_needs_no_openjd_but_check_says_what_to_install(tmp_path):
     block = "import sys; sys.modules['openjd'] = None; sys.modules['yaml'] = None; from core.cli.main import main; "
     h = subprocess.run([PY, "-c", block + "sys.exit(main(['farm', '--help']))"], capture_output=True, text=True,
@@ -376,6 +380,7 @@ def test_the_whole_job_runs_and_equals_the_batch(tmp_path, scene, extension_zip)
 
 
 @pytest.mark.bpy
+@pytest.mark.single_line
 def test_a_corrupt_sky_photo_fails_only_its_task(tmp_path, scene, extension_zip):
     if not OPENJD.exists():
         pytest.skip("openjd-cli is not installed (pip install 'kasumi[farm]'; ./dev.sh setup installs it)")
@@ -439,6 +444,7 @@ os._exit(0)
 
 
 @pytest.mark.bpy
+@pytest.mark.single_line
 def test_export_farm_job_writes_the_same_bundle_from_blender(tmp_path, scene):
     yaml = pytest.importorskip("yaml")
     pattern = _sequence(tmp_path / "sky", 3)
@@ -473,6 +479,7 @@ def test_export_farm_job_writes_the_same_bundle_from_blender(tmp_path, scene):
 
 
 @pytest.mark.bpy
+@pytest.mark.single_line
 def test_path_mapping_rules_map_the_path_parameters(tmp_path, scene, extension_zip):
     """The bundle made on the artist's machine (/studio/...) runs where the files lie elsewhere."""
     if not OPENJD.exists():

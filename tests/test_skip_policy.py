@@ -14,6 +14,8 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 
+pytestmark = pytest.mark.single_line  # the policy is conftest.py's, the same on both Python lines
+
 SUITE = """
 import pytest
 

@@ -68,6 +68,7 @@ scene.camera = cam
 world = bpy.data.worlds.new('w')
 scene.world = world
 world.use_nodes = True
+world.cycles.sampling_method = 'NONE'  # only camera rays see the sky: the importance map changes no pixel
 nt = world.node_tree
 sky = nt.nodes.new('ShaderNodeTexSky')
 # Blender 5.x renamed the Nishita model 'SINGLE_SCATTERING' (and added 'MULTIPLE_SCATTERING')

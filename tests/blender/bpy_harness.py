@@ -78,6 +78,13 @@ def _interpreters():
 
 INTERPRETERS = _interpreters()
 
+LINES = [p for p in INTERPRETERS if p.id in ("bpy45", "bpy53")]
+"""One Blender per Python line, 4.5 LTS (3.11, numpy 1.26) and 5.3 (3.13, numpy 2), for the tests of Kasumi's own
+logic that runs through Blender: the batch's exit codes, signals and view-layer choice, the saved file per airlight
+source. 4.2 and 5.0 run the same batch, core and file code on the same Python as their line; what differs between
+versions (the node group, the compositor wiring, the sky texture, panels, registration, the saved file's drivers and
+packed maps) is tested on all of :data:`INTERPRETERS` (docs/testing.md, "Which Blender runs what")."""
+
 
 def run_check(
     python: str, check: str, args: dict | None = None, *, env: dict | None = None, timeout: float = BPY_TIMEOUT_S

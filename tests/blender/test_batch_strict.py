@@ -28,7 +28,7 @@ import threading
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, ROOT, run_check
+from .bpy_harness import INTERPRETERS, LINES, ROOT, run_check
 
 pytestmark = pytest.mark.bpy
 
@@ -593,7 +593,7 @@ def test_ctrl_c_stops_at_the_end_of_the_render(scenes, tmp_path):
     assert ended, "the render in progress ran to its end"
 
 
-@pytest.mark.parametrize("param", INTERPRETERS)
+@pytest.mark.parametrize("param", LINES)
 def test_second_ctrl_c_exits_at_once(param, scenes, tmp_path):
     """Every Blender: Cycles releases the GIL while it samples, so the watcher thread acts at once."""
     (tmp_path / "tmp").mkdir()

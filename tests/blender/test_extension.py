@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, ROOT, run_check
+from .bpy_harness import INTERPRETERS, LINES, ROOT, run_check
 
 pytestmark = pytest.mark.bpy
 
@@ -274,7 +274,7 @@ def _batch(python, *args, timeout=300, env=None):
 _batch_env = _batch
 
 
-@pytest.mark.parametrize("python", INTERPRETERS)
+@pytest.mark.parametrize("python", LINES)
 def test_batch_renders_frames_with_json_lines(python, test_blends, synthetic_sky, tmp_path):
     import json
 
@@ -332,7 +332,7 @@ def test_turbidity_names_stay_distinct():
         name_digits([3.0, 3.0])
 
 
-@pytest.mark.parametrize("python", INTERPRETERS)
+@pytest.mark.parametrize("python", LINES)
 def test_batch_uses_the_active_view_layer(python, test_blends, tmp_path):
     """A .blend with a second (empty, alphabetically first) view layer composites like the one-layer scene."""
     from core.io.images import write_exr
@@ -366,7 +366,7 @@ def test_batch_uses_the_active_view_layer(python, test_blends, tmp_path):
     assert np.abs(outs[0] - outs[1]).max() < 1e-4, "the extra view layer changed the composite"
 
 
-@pytest.mark.parametrize("python", INTERPRETERS)
+@pytest.mark.parametrize("python", LINES)
 def test_batch_exit_codes(python, test_blends, tmp_path):
     from core.io.images import write_exr
 

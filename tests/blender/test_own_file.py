@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, run_check
+from .bpy_harness import INTERPRETERS, LINES, run_check
 
 SOURCES = ("background", "sky", "color")
 
@@ -44,8 +44,16 @@ def _args(tmp_path, plate, sky, source, **kw):
     return {"dir": str(tmp_path), "background": str(plate), "sky": sky["path"], "airlight_from": source, **kw}
 
 
-@pytest.mark.parametrize("source", SOURCES)
-@pytest.mark.parametrize("python", INTERPRETERS)
+def _saved_file_cases():
+    """Every source on both lines (:data:`LINES`); "background" (the maps of all three kinds: View, Plate and Sky
+    Reference) on every Blender too, for the drivers and packed maps that differ between versions."""
+    lines = {p.id for p in LINES}
+    for p in INTERPRETERS:
+        for source in SOURCES if p.id in lines else ("background",):
+            yield pytest.param(p.values[0], source, id=f"{p.id}-{source}", marks=p.marks)
+
+
+@pytest.mark.parametrize("python, source", _saved_file_cases())
 def test_saved_file_renders_the_same_reopened_and_without_kasumi(python, source, plate, synthetic_sky, tmp_path):
     r = run_check(python, "own_file_save", _args(tmp_path, plate, synthetic_sky, source))
     assert r["errors"] == [None, None], r["errors"]
