@@ -32,6 +32,7 @@ from own_file_checks import *  # noqa: F403  (the artist's own file: test_own_fi
 from sequence_checks import *  # noqa: F403  (Estimate Sky Sequence: test_sequence.py)
 from sidebar_checks import *  # noqa: F403  (the sidebar's inputs and sky sources: test_sidebar.py)
 from small_scene import build_test_scene
+from words_checks import *  # noqa: F403  (the sidebar's words: test_words.py)
 
 HEAVY = ("scipy", "colour", "cv2", "OpenEXR")
 

@@ -16,6 +16,7 @@ collect_ignore = [
     "sequence_checks.py",
     "own_file_checks.py",
     "artist_tree_checks.py",
+    "words_checks.py",
     "fixtures",
 ]
 """bpy_checks.py (and group_checks.py, which it imports) import bpy: they only ever run in a
