@@ -12,11 +12,14 @@ model's:
 - a world whose sky is an Environment Texture (an HDRI) is kept; only the lamp
   is set, against the HDRI's own irradiance on a horizontal plane (its pixels
   near the sun count as sun, so a clipped HDRI sun is topped up, not doubled);
-- otherwise a separate world "Kasumi Sky" (a PREETHAM Sky Texture at T, with
-  the sun's direction) becomes the scene's world; the artist's world is kept
-  (with a fake user, so saving does not drop it). Blender's Preetham sky has no
-  sun disc: the sun is the lamp. Above T = 10, which the Sky Texture refuses,
-  the sky is T = 10 at the model's E_sky(T).
+- otherwise a separate world "Kasumi Sky" becomes the scene's world; the artist's world is kept (with a
+  fake user, so saving does not drop it). Its Sky Texture is the preferences' Sky Texture
+  (:func:`sky_texture_choice`): by default this Blender's physical sky, MULTIPLE_SCATTERING on 5.x and
+  NISHITA on 4.x, with the aerosol (dust) and air densities whose sky fits the Preetham sky of the measured T
+  best (:func:`core.sky.blender_sky.densities_for_turbidity`, from a table of Blender's own renders; the
+  residual is reported); or PREETHAM at T (above T = 10, which it refuses, T = 10 at the model's E_sky(T)),
+  or HOSEK_WILKIE at the T whose Preetham-equivalent is T. The sun disc is off: the sun is the lamp. The
+  Background strength gives the model's sky illuminance on a horizontal plane, so the sun/sky ratio holds.
 
 The sun comes from the last estimate, else from the Sun panel (Manual, or
 Place and Time), else from the Sun Position add-on's place and time; the Sun
@@ -30,7 +33,7 @@ Imports point down (``compat``, ``wiring``, ``sky_sources``, the core);
 only ``__init__`` and the batch script import this module.
 
 Public: :data:`CLASSES`, :data:`LAMP_NAME`, :data:`WORLD_NAME`,
-:func:`match_lighting`, :func:`resolve_sun`, :func:`sun_position_settings`.
+:func:`match_lighting`, :func:`resolve_sun`, :func:`sky_texture_choice`, :func:`sun_position_settings`.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ __all__ = [
     "match_lighting",
     "plate_exposure",
     "resolve_sun",
+    "sky_texture_choice",
     "sun_position_settings",
 ]
 
@@ -58,7 +62,7 @@ LAMP_NAME = "Kasumi Sun"
 """The Sun lamp object (and its light data) Match the Lighting creates or updates."""
 
 WORLD_NAME = "Kasumi Sky"
-"""The world Match the Lighting creates for a Preetham sky; the artist's world is never edited."""
+"""The world Match the Lighting creates for its sky; the artist's world is never edited."""
 
 HDRI_SUN_CONE_DEG = 3.0
 """Pixels of an HDRI world within this of the sun count as its sun, not its sky."""
@@ -181,9 +185,75 @@ def _lamp(scene, direction, strength: float, colour709, angle: float) -> list:
 
 
 # ----------------------------------------------------------------- world
-def _sky_world(scene, b) -> list:
-    """Create or update the "Kasumi Sky" world (PREETHAM Sky Texture -> Background -> output); make it the
-    scene's world, keeping the artist's world with a fake user. Returns what changed."""
+SKY_LABELS = {
+    "MULTIPLE_SCATTERING": "Multiple Scattering",
+    "NISHITA": "Nishita",
+    "PREETHAM": "Preetham",
+    "HOSEK_WILKIE": "Hosek / Wilkie",
+}
+
+
+def sky_texture_choice() -> str:
+    """The sky type Match the Lighting builds: the preferences' Sky Texture, Automatic (the default, also
+    without preferences) being this Blender's physical sky (MULTIPLE_SCATTERING on 5.x, NISHITA on 4.x)."""
+    choice = getattr(compat.preferences(), "sky_texture", "AUTO") or "AUTO"
+    if choice == "AUTO":
+        return "MULTIPLE_SCATTERING" if compat.IS50 else "NISHITA"
+    return choice
+
+
+def _physical_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
+    """A MULTIPLE_SCATTERING / NISHITA texture with the densities whose sky fits the measured one; returns
+    (Background strength, words) -- the strength gives the model's sky illuminance on a horizontal plane."""
+    from ...core.sky import blender_sky as bs
+    from ...core.sky.sunlight import BLENDER_RENDER_UNITS_PER_LUX
+
+    fit = bs.densities_for_turbidity(sky.sky_type, T, sun["zenith"])
+    elevation = math.pi / 2 - sun["zenith"]
+    sky.sun_disc = False  # the lamp is the sun
+    sky.sun_elevation, sky.sun_rotation = elevation, sun["world_az"]
+    sky.altitude, sky.air_density, sky.ozone_density = bs.SKY_ALTITUDE_M[sky.sky_type], fit.air_density, 1.0
+    setattr(sky, fit.density_property, fit.aerosol_density)
+    e_sky = bs.sky_irradiance(sky.sky_type, math.degrees(elevation), fit.aerosol_density, fit.air_density)
+    strength = scale * b.sky_illuminance_lux * BLENDER_RENDER_UNITS_PER_LUX / e_sky
+    words = (
+        f"sky: {SKY_LABELS[sky.sky_type]} Sky Texture, {fit.density_property.replace('_', ' ')} "
+        f"{fit.aerosol_density:.3f}, air density {fit.air_density:.3f}, fitted to the Preetham sky of T = {T:.3f} "
+        f"over {fit.samples} directions: luminance ratios {100 * fit.luminance_rms:.1f} % RMS (worst "
+        f"{100 * fit.luminance_max:.1f} %), xy {fit.xy_rms:.4f} RMS (worst {fit.xy_max:.4f})"
+        + (" (a density stopped at the table's range)" if fit.at_bound else "")
+        + f"; Background strength {strength:.3g}"
+    )
+    return strength, words, f"sky fit {100 * fit.luminance_rms:.1f} % / xy {fit.xy_rms:.4f}"
+
+
+def _legacy_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
+    """A PREETHAM texture at T, or a HOSEK_WILKIE one at the T with T's Preetham look; (strength, words)."""
+    sky.sun_direction = b.sun_direction
+    if sky.sky_type == "PREETHAM":
+        sky.turbidity = float(b.sky_turbidity)
+        words = f"sky: Preetham Sky Texture at T = {b.sky_turbidity:.3f}, Background strength {b.sky_strength:.3g}"
+        return float(b.sky_strength), words, f"Preetham T {b.sky_turbidity:.2f}"
+    from ...core.sky import blender_sky as bs
+    from ...core.sky.sunlight import BLENDER_RENDER_UNITS_PER_LUX
+
+    t_hw, clamped = bs.hosek_wilkie_turbidity(T, sun["zenith"])
+    sky.turbidity, sky.ground_albedo = t_hw, 0.3
+    strength = (
+        scale * b.sky_illuminance_lux * BLENDER_RENDER_UNITS_PER_LUX / bs.hosek_wilkie_irradiance(t_hw, sun["zenith"])
+    )
+    words = (
+        f"sky: Hosek / Wilkie Sky Texture at T = {t_hw:.3f} (the look of Preetham's T = {T:.3f}"
+        + (", clamped to its 1-10" if clamped else "")
+        + f"), Background strength {strength:.3g}"
+    )
+    return strength, words, f"Hosek / Wilkie T {t_hw:.2f}"
+
+
+def _sky_world(scene, b, T: float, sun: dict, scale: float) -> tuple:
+    """Create or update the "Kasumi Sky" world (Sky Texture -> Background -> output) with the preferences'
+    sky (:func:`sky_texture_choice`); make it the scene's world, keeping the artist's world with a fake user.
+    Returns (what changed, a few words for the status line)."""
     changes = []
     world = bpy.data.worlds.get(WORLD_NAME)
     if world is None:
@@ -197,14 +267,14 @@ def _sky_world(scene, b) -> list:
     sky = compat.node(nt, "ShaderNodeTexSky", _SKY, (-400.0, 0.0))
     bg = compat.node(nt, "ShaderNodeBackground", _BACKGROUND, (-150.0, 0.0))
     out = compat.node(nt, "ShaderNodeOutputWorld", _OUTPUT, (100.0, 0.0))
-    sky.sky_type = "PREETHAM"
-    sky.turbidity = float(b.sky_turbidity)
-    sky.sun_direction = b.sun_direction
-    bg.inputs["Strength"].default_value = float(b.sky_strength)
+    sky.sky_type = sky_texture_choice()
+    build = _legacy_sky if sky.sky_type in ("PREETHAM", "HOSEK_WILKIE") else _physical_sky
+    strength, words, status = build(sky, b, T, sun, scale)
+    bg.inputs["Strength"].default_value = float(strength)
     compat.link(nt, sky.outputs["Color"], bg.inputs["Color"])
     compat.link(nt, bg.outputs["Background"], out.inputs["Surface"])
     out.is_active_output = True
-    changes.append(f"sky: Preetham Sky Texture at T = {b.sky_turbidity:.3f}, Background strength {b.sky_strength:.3g}")
+    changes.append(words)
     previous = scene.world
     if previous is not world:
         if previous is not None:
@@ -213,7 +283,7 @@ def _sky_world(scene, b) -> list:
         else:
             changes.append(f"scene world set to {WORLD_NAME!r}")
         scene.world = world
-    return changes
+    return changes, status
 
 
 def _luminance_image(image, max_width: int = 1024):
@@ -355,6 +425,7 @@ def match_lighting(scene) -> dict:
             else ""
         )
     ]
+    sky_status = ""
     if found is not None:
         strength, hdri_notes = _match_hdri(scene, found[0], found[1], sun, b)
         notes += hdri_notes
@@ -365,8 +436,9 @@ def match_lighting(scene) -> dict:
         notes.append(exposure_note)
         if scale is not None:
             b = dataclasses.replace(b, lamp_strength=b.lamp_strength * scale, sky_strength=b.sky_strength * scale)
-        strength, world_changes = b.lamp_strength, _sky_world(scene, b)
-        if b.sky_turbidity != T:
+        world_changes, sky_status = _sky_world(scene, b, T, sun, 1.0 if scale is None else scale)
+        strength = b.lamp_strength
+        if b.sky_turbidity != T and sky_texture_choice() == "PREETHAM":
             notes.append(
                 f"Blender's Sky Texture stops at T = {b.sky_turbidity:g}: the sky is T = "
                 f"{b.sky_turbidity:g} at the model's brightness for T = {T:.3f}"
@@ -377,6 +449,7 @@ def match_lighting(scene) -> dict:
         f"Sun {strength:.3g} W/m² at {math.degrees(sun['zenith']):.1f}°/"
         f"{math.degrees(sun['azimuth']) % 360:.1f}°, "
         f"{'HDRI world kept' if found is not None else WORLD_NAME}; sun/sky {b.ratio:.2f}"
+        + (f"; {sky_status}" if found is None else "")
     )
     scene.kasumi.lighting_status = summary
     return {"changes": changes, "notes": notes, "summary": summary, "strength": strength, "lighting": b}
@@ -384,8 +457,9 @@ def match_lighting(scene) -> dict:
 
 class KASUMI_OT_match_lighting(bpy.types.Operator):
     """Light the scene with the sun and sky Kasumi measured: a Sun lamp along the estimated sun with the
-    strength and color the atmosphere at T transmits, and a Preetham sky at T (or your HDRI world kept), so
-    that the sun/sky ratio on a horizontal white plane is the sky model's; reports what it changed"""
+    strength and color the atmosphere at T transmits, and a sky matched to T (Blender's physical sky, or the
+    Sky Texture of the preferences; or your HDRI world kept), so that the sun/sky ratio on a horizontal white
+    plane is the sky model's; reports what it changed"""
 
     bl_idname = "kasumi.match_lighting"
     bl_label = "Match the Lighting"

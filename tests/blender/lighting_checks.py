@@ -4,8 +4,10 @@ Blender halves of tests/blender/test_lighting.py (imported by bpy_checks.py)
 
 Match the Lighting: the Sun lamp's aim, a Cycles render of a white plane lit
 by the lamp alone and by the world alone (their ratio against the model's),
-an HDRI world kept, the undo step, the Sun Position add-on's place and time,
-and the refusals. Each ``check_*`` prints one ``RESULT`` line.
+the sky texture of each preference, an HDRI world kept, the undo step, the
+Sun Position add-on's place and time, and the refusals; Blender's physical
+sky at off-grid densities against the densities Kasumi fits to it
+(:func:`check_sky_density_fit`). Each ``check_*`` prints one ``RESULT`` line.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ __all__ = [
     "check_match_lighting_refusals",
     "check_match_lighting_sun_position",
     "check_match_lighting_undo",
+    "check_sky_density_fit",
 ]
 
 LUMA = (0.2126, 0.7152, 0.0722)
@@ -179,6 +182,8 @@ def check_match_lighting(args):
     scene.world = user_world
     _white_plane_scene(scene, int(args.get("samples", 16)))
     _estimated(name, scene, args["turbidity"], args["sun_zenith_deg"], args["sun_azimuth_deg"])
+    if args.get("sky_texture"):  # the add-on's preferences (Edit > Preferences > Add-ons > Kasumi)
+        bpy.context.preferences.addons[name].preferences.sky_texture = args["sky_texture"]
     ret, printed = _run_operator()
     ret2, _ = _run_operator()  # again: the same lamp and world, updated
     lamp = bpy.data.objects["Kasumi Sun"]
@@ -196,9 +201,7 @@ def check_match_lighting(args):
         worlds=sorted(w.name for w in bpy.data.worlds),
         world=world.name,
         artist_world_kept=user_world.name in bpy.data.worlds and user_world.use_fake_user,
-        sky_type=sky.sky_type,
-        sky_turbidity=sky.turbidity,
-        sky_sun=list(sky.sun_direction),
+        sky=_sky_properties(sky),
         sky_strength=_background_node(world).inputs["Strength"].default_value,
         energy=lamp.data.energy,
         colour=list(lamp.data.color),
@@ -208,6 +211,70 @@ def check_match_lighting(args):
         version=list(bpy.app.version),
         **rendered,
     )
+
+
+def _sky_properties(sky) -> dict:
+    """The Sky Texture's settings that Match the Lighting sets (those this Blender has)."""
+    names = ("sky_type", "turbidity", "ground_albedo", "sun_disc", "sun_elevation", "sun_rotation", "altitude")
+    names += ("air_density", "aerosol_density", "dust_density", "ozone_density")
+    out = {k: getattr(sky, k) for k in names if hasattr(sky, k)}
+    out["sun_direction"] = list(sky.sun_direction)
+    return out
+
+
+def _upper_hemisphere(n_zenith: int = 18, n_azimuth: int = 36):
+    """(zenith, azimuth from the sun) in degrees: the upper hemisphere to 85 deg zenith, every 5 x 10 deg."""
+    import numpy as np
+
+    z = np.linspace(0.0, 85.0, n_zenith)
+    a = np.arange(n_azimuth) * 360.0 / n_azimuth
+    zz, aa = np.meshgrid(z, a, indexing="ij")
+    return np.stack([zz.ravel(), aa.ravel()], axis=1)
+
+
+def _reproduction(measure, probe, truth, fitted, directions, vec):
+    """Largest luminance-ratio error (exposure eliminated, as a fraction) and xy distance between two skies."""
+    import numpy as np
+
+    ln_t, x_t, y_t = measure(probe.rgb(truth, vec))
+    ln_f, x_f, y_f = measure(probe.rgb(fitted, vec))
+    r = ln_f - ln_t
+    r -= r.mean()
+    return float(np.abs(np.expm1(r)).max()), float(np.hypot(x_f - x_t, y_f - y_t).max())
+
+
+def check_sky_density_fit(args):
+    """Blender's physical sky at off-grid densities and sun -> its samples -> the densities Kasumi fits ->
+    that sky rendered over the upper hemisphere against the first (tools/sky_density_table.py's probe)."""
+    import numpy as np
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    sys.path[:0] = [os.path.join(root, "tools"), root]
+    import sky_density_table as tool
+
+    from core.sky import blender_sky
+
+    sky_type = tool.sky_type_of_this_blender()
+    hemi = _upper_hemisphere()
+    probe = tool.SkyProbe(max(len(hemi), 150))
+    out = []
+    for elevation, aerosol, air, rotation in args["cases"]:
+        truth = tool.settings_for(sky_type, elevation, aerosol, air, rotation)
+        # the "photo": Blender's sky read at the table's directions, as core.sky.blender_sky.resample reads one
+        ln_y, x, y = tool.measure(probe.rgb(truth, blender_sky.direction_vectors(blender_sky.DIRECTIONS, rotation)))
+        fit = blender_sky.fit_densities(sky_type, elevation, np.exp(ln_y), x, y)
+        fitted = tool.settings_for(sky_type, elevation, fit.aerosol_density, fit.air_density, rotation)
+        lum, xy = _reproduction(tool.measure, probe, truth, fitted, hemi, blender_sky.direction_vectors(hemi, rotation))
+        out.append(
+            {
+                "case": [elevation, aerosol, air, rotation],
+                "fitted": [fit.aerosol_density, fit.air_density],
+                "residual": [fit.luminance_rms, fit.xy_rms],
+                "luminance_max": lum,
+                "xy_max": xy,
+            }
+        )
+    _result(sky_type=sky_type, version=list(bpy.app.version), cases=out)
 
 
 def _hdri_world(scene, radiance, sun=None, turn_deg=30.0):
@@ -343,7 +410,7 @@ def check_match_lighting_sun_position(args):
 
     towards_sun = list(-(lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, -1.0))).normalized())
     sky = next(n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky")
-    _result(ret=ret, printed=printed, towards_sun=towards_sun, sky_sun=list(sky.sun_direction))
+    _result(ret=ret, printed=printed, towards_sun=towards_sun, sky=_sky_properties(sky))
 
 
 def check_match_lighting_refusals(args):

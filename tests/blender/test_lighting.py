@@ -3,7 +3,10 @@
 - the Sun lamp points within 0.1 deg of the estimated sun;
 - a Cycles render of a white plane, once lit by the lamp alone and once by the world alone, gives a
   sun/sky ratio within 10 % of the Preetham model's (core.sky.sunlight, computed here independently
-  of the add-on's numbers);
+  of the add-on's numbers), for the default sky (5.x: MULTIPLE_SCATTERING, 4.x: NISHITA, its densities
+  fitted) and for the Preetham and Hosek / Wilkie textures of the preferences;
+- Blender's physical sky at densities and suns off the table's grid: the densities Kasumi fits to its samples
+  give a sky whose luminance ratios are within 3 % and whose xy is within 0.005 over the upper hemisphere;
 - it leaves an undo step (ed.undo returns to the state just before it, ed.redo brings it back);
 - it reports what it changed, keeps the artist's world, and refuses in one line before changing anything.
 """
@@ -26,37 +29,60 @@ def _towards(zenith_deg, azimuth_deg, north_deg=0.0):
     return np.array([math.sin(z) * math.sin(a), math.sin(z) * math.cos(a), math.cos(z)])
 
 
-@pytest.mark.parametrize("case", CASES, ids=["T3", "T7-low-sun", "T14-clamped-sky"])
-@pytest.mark.parametrize("python", INTERPRETERS)
-def test_match_lighting_ratio_and_aim(python, case, tmp_path):
+PHYSICAL = {5: "MULTIPLE_SCATTERING", 4: "NISHITA"}
+"""The default sky per Blender major version."""
+
+
+def _sky_towards(sky):
+    """The sun direction of a MULTIPLE_SCATTERING / NISHITA texture (blender_notes.md section 6)."""
+    el, rot = sky["sun_elevation"], sky["sun_rotation"]
+    return np.array([math.sin(rot) * math.cos(el), math.cos(rot) * math.cos(el), math.sin(el)])
+
+
+def _run_match(python, tmp_path, T, zen, az, sky_texture=None):
     from core.sky.sunlight import sun_sky_ratio
 
-    T, zen, az = case
-    r = run_check(
-        python,
-        "match_lighting",
-        {"turbidity": T, "sun_zenith_deg": zen, "sun_azimuth_deg": az, "dir": str(tmp_path), "samples": 16},
-    )
+    args = {"turbidity": T, "sun_zenith_deg": zen, "sun_azimuth_deg": az, "dir": str(tmp_path), "samples": 16}
+    if sky_texture:
+        args["sky_texture"] = sky_texture
+    r = run_check(python, "match_lighting", args)
     model = sun_sky_ratio(T, math.radians(zen))
     print(
-        f"Blender {'.'.join(map(str, r['version']))} T={T} zenith {zen}: lamp aim error {r['angle_deg']:.2e} deg, "
-        f"rendered sun/sky {r['ratio']:.4f}, model {model:.4f} ({100 * (r['ratio'] / model - 1):+.2f} %)"
+        f"Blender {'.'.join(map(str, r['version']))} {r['sky']['sky_type']} T={T} zenith {zen}: lamp aim error "
+        f"{r['angle_deg']:.2e} deg, rendered sun/sky {r['ratio']:.4f}, model {model:.4f} "
+        f"({100 * (r['ratio'] / model - 1):+.2f} %)"
     )
     assert r["ret"] == ["FINISHED"] and r["ret2"] == ["FINISHED"]
     assert r["angle_deg"] < 0.1
     assert r["ratio"] == pytest.approx(model, rel=0.10)
-    # the world: a Preetham sky at T (at most 10) with the sun's direction; the artist's world kept
-    assert r["world"] == "Kasumi Sky" and r["sky_type"] == "PREETHAM"
-    assert r["sky_turbidity"] == pytest.approx(min(T, 10.0), abs=1e-5)
-    np.testing.assert_allclose(r["sky_sun"], _towards(zen, az), atol=1e-6)
-    assert (r["sky_strength"] > 1.0) == (T > 10.0)
+    assert r["world"] == "Kasumi Sky"
     assert r["artist_world_kept"] and r["worlds"] == ["Artist World", "Kasumi Sky"]
     assert r["lamps"] == ["Kasumi Sun"], "a second run updates the lamp, it does not add one"
+    return r
+
+
+@pytest.mark.parametrize("case", CASES, ids=["T3", "T7-low-sun", "T14-clamped-sky"])
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_match_lighting_ratio_and_aim(python, case, tmp_path):
+    """The default sky: this Blender's physical sky, sun along the estimate, densities from the table."""
+    from core.sky.blender_sky import DENSITY_PROPERTY, SKY_ALTITUDE_M, densities_for_turbidity
+
+    T, zen, az = case
+    r = _run_match(python, tmp_path, T, zen, az)
+    sky = r["sky"]
+    kind = PHYSICAL[r["version"][0]]
+    assert sky["sky_type"] == kind and sky["sun_disc"] is False
+    np.testing.assert_allclose(_sky_towards(sky), _towards(zen, az), atol=1e-6)
+    fit = densities_for_turbidity(kind, T, math.radians(zen))
+    assert sky[DENSITY_PROPERTY[kind]] == pytest.approx(fit.aerosol_density, abs=1e-5)
+    assert sky["air_density"] == pytest.approx(fit.air_density, abs=1e-5)
+    assert sky["ozone_density"] == 1.0 and sky["altitude"] == SKY_ALTITUDE_M[kind]
     assert max(r["colour"]) == pytest.approx(1.0, abs=1e-3) and r["colour"][2] < r["colour"][0]
     assert r["lamp_angle"] == pytest.approx(math.radians(0.533), rel=0.01)
     # undoable, with a tooltip, and a report of what it changed
     assert r["bl_options"] == ["REGISTER", "UNDO"] and "sun/sky ratio" in r["description"]
     report = r["printed"]
+    label = {"MULTIPLE_SCATTERING": "Multiple Scattering", "NISHITA": "Nishita"}[kind]
     for words in (
         "Sun lamp 'Kasumi Sun' created",
         "world 'Kasumi Sky' created",
@@ -64,9 +90,54 @@ def test_match_lighting_ratio_and_aim(python, case, tmp_path):
         f"T = {T:.3f}",
         "exposure left alone",
         "sun/sky illuminance",
+        f"sky: {label} Sky Texture",
+        f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS",
     ):
         assert words in report, (words, report)
-    assert r["status"].startswith("Sun ") and "Kasumi Sky" in r["status"]
+    assert r["status"].startswith("Sun ") and "Kasumi Sky" in r["status"] and "sky fit" in r["status"]
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_match_lighting_legacy_skies_of_the_preferences(python, tmp_path):
+    """Preferences > Sky Texture: Preetham at T (T = 10 at the model's brightness above it), Hosek / Wilkie at
+    the T whose Preetham-equivalent is T; both with the model's sun/sky ratio."""
+    from core.sky.models import preetham_equivalent_turbidity
+
+    for T, zen, az in ((3.0, 30.0, 135.0), (14.0, 45.0, 10.0)):
+        r = _run_match(python, tmp_path, T, zen, az, sky_texture="PREETHAM")
+        sky = r["sky"]
+        assert sky["sky_type"] == "PREETHAM" and sky["turbidity"] == pytest.approx(min(T, 10.0), abs=1e-5)
+        np.testing.assert_allclose(sky["sun_direction"], _towards(zen, az), atol=1e-6)
+        assert (r["sky_strength"] > 1.0) == (T > 10.0)
+        assert "sky: Preetham Sky Texture" in r["printed"]
+    T, zen, az = 2.2, 40.0, 300.0
+    r = _run_match(python, tmp_path, T, zen, az, sky_texture="HOSEK_WILKIE")
+    sky = r["sky"]
+    assert sky["sky_type"] == "HOSEK_WILKIE" and sky["ground_albedo"] == pytest.approx(0.3)
+    assert preetham_equivalent_turbidity(sky["turbidity"], math.radians(zen)) == pytest.approx(T, abs=0.01)
+    np.testing.assert_allclose(sky["sun_direction"], _towards(zen, az), atol=1e-6)
+    assert "sky: Hosek / Wilkie Sky Texture" in r["printed"]
+
+
+OFF_GRID = [(8.0, 0.8, 1.15, 30.0), (25.0, 2.0, 0.85, 200.0), (42.0, 3.2, 1.2, 110.0), (65.0, 5.0, 0.9, 300.0)]
+"""(sun elevation, aerosol/dust density, air density, sun rotation), none on the table's grid."""
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_sky_densities_reproduce_off_grid_skies(python):
+    """The issue's number: Blender's own sky, its samples fitted, the fitted sky against it over the upper
+    hemisphere (to 85 deg zenith, the sun's surroundings included): luminance ratios within 3 %, xy within 0.005."""
+    r = run_check(python, "sky_density_fit", {"cases": OFF_GRID})
+    assert r["sky_type"] == PHYSICAL[r["version"][0]]
+    for c in r["cases"]:
+        print(
+            f"Blender {'.'.join(map(str, r['version']))} {r['sky_type']} sun {c['case'][0]}°, density "
+            f"{c['case'][1]}, air {c['case'][2]} -> fitted {c['fitted'][0]:.3f}, {c['fitted'][1]:.3f} "
+            f"(fit residual {100 * c['residual'][0]:.2f} % / xy {c['residual'][1]:.4f}): over the hemisphere "
+            f"luminance ratios within {100 * c['luminance_max']:.2f} %, xy within {c['xy_max']:.4f}"
+        )
+    assert all(c["luminance_max"] < 0.03 for c in r["cases"]), r["cases"]
+    assert all(c["xy_max"] < 0.005 for c in r["cases"]), r["cases"]
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
@@ -137,7 +208,7 @@ def test_match_lighting_reads_the_sun_position_add_on(python):
     expected = _towards(float(pos.zenith_deg), float(pos.azimuth_deg), 20.0)
     angle = math.degrees(math.acos(min(1.0, float(np.dot(r["towards_sun"], expected)))))
     assert angle < 0.1
-    np.testing.assert_allclose(r["sky_sun"], expected, atol=1e-5)
+    np.testing.assert_allclose(_sky_towards(r["sky"]), expected, atol=1e-5)
     assert "the Sun Position add-on's place and time" in r["printed"]
     assert "North Offset (20.0°)" in r["printed"]
 
