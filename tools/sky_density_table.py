@@ -8,7 +8,7 @@ Run with a Python that has bpy; each run replaces its own sky type's section of 
 the table stores, over the fixed directions of :data:`core.sky.blender_sky.DIRECTIONS` (zenith angle x azimuth
 from the sun), the sky's ln luminance ratio to the zenith, over its subset ``CHROMA_DIRECTIONS`` the CIE xy
 chromaticity, and the ln of the zenith luminance and of the horizontal illuminance (a quadrature,
-:data:`QUADRATURE`).
+:data:`QUADRATURE`); per density, the aerosol's optical depth at the zenith (:func:`zenith_optical_depths`).
 
 How the sky is evaluated (:class:`SkyProbe`): not a camera looking at the world, whose pixels average the sky
 over their footprint, but the Sky Texture node itself evaluated at exact directions. A plane seen by an
@@ -19,8 +19,8 @@ pixel, so each pixel is the texture at its direction. Checked against Blender's 
 The sun disc is off (the photo's samples keep away from the sun); colours are the render's linear Rec.709
 (factory settings' working space), converted to XYZ with the Rec.709 matrix.
 
-``--mapping``: no bpy needed; print the Markdown table of docs/sky_models.md (T -> densities per sun elevation,
-:func:`core.sky.blender_sky.densities_for_turbidity`, with the fit's residual).
+``--mapping``: no bpy needed; print the Markdown table of docs/sky_models.md (T -> density,
+:func:`core.sky.blender_sky.densities_for_turbidity`, and how far that sky is from the Preetham sky of T).
 ``--check``: no table; print the evaluation of a few directions (a smoke test). The Blender-side test imports
 :class:`SkyProbe` from here to render its own off-grid skies.
 """
@@ -43,16 +43,17 @@ GRIDS = {
     # sky type: (sun elevations in degrees, aerosol (5.x) / dust (4.x) densities, air densities)
     "MULTIPLE_SCATTERING": (
         (1.0, 3.0, 6.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 75.0, 90.0),
-        (0.0, 0.5, 1.0, 1.5, 2.5, 4.0, 6.0, 9.0),
+        (0.0, 1.0, 2.5, 5.0, 8.0, 12.0, 18.0, 26.0, 37.0, 52.0, 72.0),
         (0.7, 1.0, 1.4),
     ),
     "NISHITA": (
         (1.0, 3.0, 6.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 75.0, 90.0),
-        (0.0, 0.5, 1.0, 1.5, 2.5, 4.0, 6.0, 9.0),
+        (0.0, 0.5, 1.0, 1.5, 2.5, 4.0, 5.5, 7.5, 10.0),
         (0.7, 1.0, 1.4),
     ),
 }
-"""The grid each sky type is rendered over (Blender 4.x's dust_density stops at 10)."""
+"""The grid each sky type is rendered over: Blender 4.x's dust_density stops at 10; 5.x's aerosol_density 72 is an
+aerosol optical depth of about 1 (Preetham's T = 11 by the sun's transmittance, core.sky.blender_sky)."""
 
 QUADRATURE = (24, 40)
 """Gauss-Legendre nodes in cos(zenith) over [0, 1] x midpoint azimuths over [0, 180] deg from the sun (the sky
@@ -159,6 +160,49 @@ class SkyProbe:
         return buf.reshape(-1, 4)[:n, :3].astype(np.float64)
 
 
+def zenith_optical_depths(sky_type: str, aerosols) -> list:
+    """The aerosol's optical depth for luminance at the zenith, per density: ln of the sun disc's luminance at
+    density 0 over that at the density (air 1, sun at the zenith), the disc read by a 0.05 deg camera aimed at
+    it (a world render: the material probe has no sun disc)."""
+    import bpy
+    import numpy as np
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    sc.render.engine, sc.cycles.samples, sc.cycles.use_denoising = "CYCLES", 1, False
+    sc.render.resolution_x = sc.render.resolution_y = 4
+    sc.render.resolution_percentage = 100
+    ims = sc.render.image_settings
+    if hasattr(ims, "media_type"):
+        ims.media_type = "IMAGE"
+    ims.file_format, ims.color_depth = "OPEN_EXR", "32"
+    world = bpy.data.worlds.new("disc")
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True
+    sc.world = world
+    bg = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeBackground")
+    sky = world.node_tree.nodes.new("ShaderNodeTexSky")
+    world.node_tree.links.new(sky.outputs["Color"], bg.inputs["Color"])
+    cam = bpy.data.objects.new("disc", bpy.data.cameras.new("disc"))
+    cam.data.angle, cam.rotation_euler = math.radians(0.05), (math.pi, 0.0, 0.0)  # looking up
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    path = os.path.join(tempfile.mkdtemp(prefix="kasumi_disc_"), "disc.exr")
+    lum = []
+    for a in aerosols:
+        for key, value in settings_for(sky_type, 90.0, a, 1.0).items():
+            setattr(sky, key, value)
+        sky.sun_disc = True
+        sc.render.filepath = path
+        bpy.ops.render.render(write_still=True)
+        img = bpy.data.images.load(path)
+        buf = np.empty(len(img.pixels), np.float32)
+        img.pixels.foreach_get(buf)
+        bpy.data.images.remove(img)
+        lum.append(float(np.exp(measure(buf.reshape(-1, 4)[:, :3].astype(np.float64))[0]).mean()))
+    return [math.log(lum[0] / v) for v in lum]
+
+
 def settings_for(sky_type: str, elevation_deg: float, aerosol: float, air: float, rotation_deg: float = 0.0) -> dict:
     """The Sky Texture properties of one grid point (ozone 1, Blender's default altitude of the sky type)."""
     from core.sky.blender_sky import SKY_ALTITUDE_M
@@ -197,7 +241,7 @@ def quadrature():
     return np.stack([zz.ravel(), aa.ravel()], axis=1), weights.ravel()
 
 
-def build(sky_type: str, probe: SkyProbe, log=print) -> dict:
+def build(sky_type: str, probe: SkyProbe, depths: list, log=print) -> dict:
     """The table's section of ``sky_type``: every grid point rendered over the table's directions and the
     quadrature of its horizontal illuminance."""
     import bpy
@@ -233,28 +277,28 @@ def build(sky_type: str, probe: SkyProbe, log=print) -> dict:
         "aerosol_density": list(aerosols),
         "air_density": list(airs),
         "quadrature": list(QUADRATURE),
+        "aerosol_optical_depth": [round(v, 5) for v in depths],
         **out,
     }
 
 
 def mapping_table() -> str:
-    """Markdown: per sky type, sun elevation and T, the densities the T mapping picks and its residual."""
-    from core.sky.blender_sky import SKY_TYPES, densities_for_turbidity, load_table
+    """Markdown: per sky type and T, the density of the T mapping and how far its sky is from Preetham's."""
+    from core.sky.blender_sky import SKY_TYPES, aerosol_optical_depth, densities_for_turbidity, load_table
 
-    rows = [
-        "| sky (bpy) | sun elevation | T | aerosol / dust | air | luminance ratios RMS (worst) | xy RMS (worst) |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    suns = (10.0, 30.0, 60.0)
+    head = " | ".join(f"vs Preetham, sun {e:g}°: lum. RMS, xy RMS" for e in suns)
+    rows = [f"| sky (bpy) | T | aerosol optical depth | density | {head} |", "|---" * (4 + len(suns)) + "|"]
     for sky_type in SKY_TYPES:
         version = load_table(sky_type).bpy_version
-        for elevation in (10.0, 30.0, 60.0):
-            for T in (2.0, 3.0, 4.0, 6.0, 8.0):
-                f = densities_for_turbidity(sky_type, T, math.radians(90.0 - elevation))
-                rows.append(
-                    f"| {sky_type} ({version}) | {elevation:g}° | {T:g} | {f.aerosol_density:.2f}"
-                    f"{' (bound)' if f.at_bound else ''} | {f.air_density:.2f} | {100 * f.luminance_rms:.1f} % "
-                    f"({100 * f.luminance_max:.1f} %) | {f.xy_rms:.4f} ({f.xy_max:.4f}) |"
-                )
+        for T in (2.0, 3.0, 4.0, 6.0, 8.0, 10.0):
+            fits = [densities_for_turbidity(sky_type, T, math.radians(90.0 - e)) for e in suns]
+            cells = " | ".join(f"{100 * f.luminance_rms:.0f} %, {f.xy_rms:.3f}" for f in fits)
+            bound = " (the table's last: Blender stops short)" if fits[0].at_bound else ""
+            rows.append(
+                f"| {sky_type} ({version}) | {T:g} | {aerosol_optical_depth(T):.3f} | "
+                f"{fits[0].aerosol_density:.2f}{bound} | {cells} |"
+            )
     return "\n".join(rows)
 
 
@@ -270,12 +314,13 @@ def main(argv=None) -> int:
     from core.sky.blender_sky import DIRECTIONS, direction_vectors, write_table
 
     sky_type = sky_type_of_this_blender()
+    depths = [] if a.check else zenith_optical_depths(sky_type, GRIDS[sky_type][1])
     probe = SkyProbe(len(DIRECTIONS) + len(quadrature()[1]))
     if a.check:
         rgb = probe.rgb(settings_for(sky_type, 30.0, 1.0, 1.0), direction_vectors(DIRECTIONS[:5], 0.0))
         print(sky_type, rgb.tolist())
         return 0
-    write_table(a.out, build(sky_type, probe, log=lambda s: print(s, file=sys.stderr)))
+    write_table(a.out, build(sky_type, probe, depths, log=lambda s: print(s, file=sys.stderr)))
     print(f"wrote the {sky_type} section of {a.out}")
     return 0
 

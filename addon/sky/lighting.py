@@ -15,11 +15,12 @@ model's:
 - otherwise a separate world "Kasumi Sky" becomes the scene's world; the artist's world is kept (with a
   fake user, so saving does not drop it). Its Sky Texture is the preferences' Sky Texture
   (:func:`sky_texture_choice`): by default this Blender's physical sky, MULTIPLE_SCATTERING on 5.x and
-  NISHITA on 4.x, with the aerosol (dust) and air densities whose sky fits the Preetham sky of the measured T
-  best (:func:`core.sky.blender_sky.densities_for_turbidity`, from a table of Blender's own renders; the
-  residual is reported); or PREETHAM at T (above T = 10, which it refuses, T = 10 at the model's E_sky(T)),
-  or HOSEK_WILKIE at the T whose Preetham-equivalent is T. The sun disc is off: the sun is the lamp. The
-  Background strength gives the model's sky illuminance on a horizontal plane, so the sun/sky ratio holds.
+  NISHITA on 4.x, with the aerosol (dust) density whose optical depth is the measured T's
+  (:func:`core.sky.blender_sky.densities_for_turbidity`, from a table of Blender's own renders; how far that
+  sky is from the Preetham sky of T is reported); or PREETHAM at T (above T = 10, which it refuses,
+  T = 10 at the model's E_sky(T)), or HOSEK_WILKIE at the T whose Preetham-equivalent is T. The sun disc
+  is off: the sun is the lamp. The Background strength gives the model's sky illuminance on a horizontal
+  plane, so the sun/sky ratio holds.
 
 The sun comes from the last estimate, else from the Sun panel (Manual, or
 Place and Time), else from the Sun Position add-on's place and time; the Sun
@@ -203,8 +204,9 @@ def sky_texture_choice() -> str:
 
 
 def _physical_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
-    """A MULTIPLE_SCATTERING / NISHITA texture with the densities whose sky fits the measured one; returns
-    (Background strength, words) -- the strength gives the model's sky illuminance on a horizontal plane."""
+    """A MULTIPLE_SCATTERING / NISHITA texture with the densities of the measured T (the T mapping of
+    :func:`core.sky.blender_sky.densities_for_turbidity`); returns (Background strength, words, status words) --
+    the strength gives the model's sky illuminance on a horizontal plane."""
     from ...core.sky import blender_sky as bs
     from ...core.sky.sunlight import BLENDER_RENDER_UNITS_PER_LUX
 
@@ -218,13 +220,13 @@ def _physical_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
     strength = scale * b.sky_illuminance_lux * BLENDER_RENDER_UNITS_PER_LUX / e_sky
     words = (
         f"sky: {SKY_LABELS[sky.sky_type]} Sky Texture, {fit.density_property.replace('_', ' ')} "
-        f"{fit.aerosol_density:.3f}, air density {fit.air_density:.3f}, fitted to the Preetham sky of T = {T:.3f} "
-        f"over {fit.samples} directions: luminance ratios {100 * fit.luminance_rms:.1f} % RMS (worst "
-        f"{100 * fit.luminance_max:.1f} %), xy {fit.xy_rms:.4f} RMS (worst {fit.xy_max:.4f})"
-        + (" (a density stopped at the table's range)" if fit.at_bound else "")
-        + f"; Background strength {strength:.3g}"
+        f"{fit.aerosol_density:.3f} (the aerosol optical depth {bs.aerosol_optical_depth(T):.3f} of T = {T:.3f}"
+        + (", the table's densest: Blender's sky stops short of it" if fit.at_bound else "")
+        + f"), air density {fit.air_density:.3f}; against the Preetham sky of T over {fit.samples} directions: "
+        f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS (worst {100 * fit.luminance_max:.1f} %), "
+        f"xy {fit.xy_rms:.4f} RMS (worst {fit.xy_max:.4f}); Background strength {strength:.3g}"
     )
-    return strength, words, f"sky fit {100 * fit.luminance_rms:.1f} % / xy {fit.xy_rms:.4f}"
+    return strength, words, f"sky vs Preetham {100 * fit.luminance_rms:.1f} % / xy {fit.xy_rms:.4f}"
 
 
 def _legacy_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:

@@ -10,7 +10,8 @@ renders it with bpy; see there how the texture is evaluated at exact directions)
 The table, per sky type and per grid point (sun elevation x aerosol density x air density): over the fixed
 directions :data:`DIRECTIONS` (zenith angle x azimuth from the sun), the ln luminance ratio to the zenith, and
 over :data:`CHROMA_DIRECTIONS` (a subset) the CIE 1931 xy chromaticity; and ln of the zenith luminance and of
-the sky's illuminance on a horizontal plane (sun disc off), in Blender's render units, for the world's strength.
+the sky's illuminance on a horizontal plane (sun disc off), in Blender's render units, for the world's strength;
+per aerosol density, the aerosol's optical depth at the zenith (from the sun disc's luminance).
 The directions are fixed so that a fit never depends on a photo's pixel layout: a photo is read at them
 (:func:`resample`), and the table is never interpolated between directions.
 
@@ -19,11 +20,13 @@ The directions are fixed so that a fit never depends on a photo's pixel layout: 
 - :func:`fit_densities`: the densities whose sky best fits a sky measured at :data:`DIRECTIONS`: least squares
   of the ln luminance ratios (the exposure eliminated, as the estimator's Eq. 1) over
   :data:`LUMINANCE_TOLERANCE` plus the xy differences over :data:`CHROMATICITY_TOLERANCE`, on a grid over the
-  densities then a finer one around the best; directions within :data:`MIN_SUN_DISTANCE_DEG` of the sun, or
+  densities then finer ones around the best; directions within :data:`MIN_SUN_DISTANCE_DEG` of the sun, or
   not measured (NaN), are not used. Returns :class:`SkyDensities` with the residual (RMS and worst).
 - :func:`resample`: a photo's sky samples (any directions) read at :data:`DIRECTIONS` (the mean within a cone).
-- :func:`densities_for_turbidity`: where only T is known, the same fit to the Preetham sky of T
-  (:func:`core.sky.preetham.sky_xyY`) at the table's directions.
+- :func:`densities_for_turbidity`: where only T is known, the T mapping: the aerosol density whose optical
+  depth at the zenith (measured on Blender's sun disc, in the table) is that of Kasumi's sun model at T
+  (:func:`aerosol_optical_depth`, Angstrom beta(T)), air density 1; with the residual against the Preetham
+  sky of T.
 - :func:`sky_irradiance`: the horizontal illuminance (render units) of Blender's sky at given densities.
 - :func:`hosek_wilkie_turbidity`, :func:`hosek_wilkie_irradiance`: Blender's HOSEK_WILKIE texture at the
   look of a Preetham T, and its illuminance.
@@ -44,12 +47,17 @@ import os
 import re
 import tempfile
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import KasumiEstimationError, KasumiInputError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "CHROMATICITY_TOLERANCE",
@@ -65,6 +73,7 @@ __all__ = [
     "TABLE_PATH",
     "ZENITHS_DEG",
     "SkyDensities",
+    "aerosol_optical_depth",
     "densities_for_turbidity",
     "direction_vectors",
     "encode",
@@ -117,7 +126,7 @@ _ARRAYS = {"ln_luminance_ratio": (1e-3, 0.0), "x": (1e-4, 0.0), "y": (1e-4, 0.0)
 _SCALARS = ("ln_zenith_luminance", "ln_horizontal_illuminance")
 
 
-def direction_vectors(directions, sun_azimuth_deg: float) -> np.ndarray:
+def direction_vectors(directions: ArrayLike, sun_azimuth_deg: float) -> np.ndarray:
     """(N, 3) unit vectors (+X east, +Y north, +Z up) of (zenith, azimuth from the sun) pairs in degrees."""
     d = np.radians(np.asarray(directions, dtype=np.float64).reshape(-1, 2))
     z, a = d[:, 0], d[:, 1] + math.radians(sun_azimuth_deg)
@@ -137,13 +146,13 @@ def encode(values: np.ndarray, step: float, offset: float) -> str:
     return base64.b64encode(zlib.compress(d.astype("<i2").tobytes(), 9)).decode("ascii")
 
 
-def _decode(text: str, step: float, offset: float, shape) -> np.ndarray:
+def _decode(text: str, step: float, offset: float, shape: Sequence[int]) -> np.ndarray:
     d = np.frombuffer(zlib.decompress(base64.b64decode(text)), dtype="<i2").astype(np.float64).reshape(shape)
     q = np.cumsum(d, axis=1) if d.ndim > 1 else d
     return q * step + offset
 
 
-def write_table(path, section: dict) -> None:
+def write_table(path: str | os.PathLike, section: dict) -> None:
     """Replace ``section['sky_type']``'s section of the table at ``path`` (others kept); atomic."""
     path = Path(path)
     doc = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
@@ -181,6 +190,7 @@ class _Table:
     ln_ratio: np.ndarray  # (E, A, R, D): ln luminance ratio to the zenith over DIRECTIONS
     xy: np.ndarray  # (E, A, R, C, 2): x, y over CHROMA_DIRECTIONS
     scalars: np.ndarray  # (E, A, R, 2): ln zenith luminance, ln horizontal illuminance
+    depths: np.ndarray  # (A,): the aerosol's optical depth at the zenith (luminance, air 1), per density
 
 
 @functools.cache
@@ -211,6 +221,7 @@ def load_table(sky_type: str, path: str | None = None) -> _Table:
             get["ln_luminance_ratio"],
             np.stack([get["x"], get["y"]], axis=-1),
             np.stack([get[k] for k in _SCALARS], axis=-1),
+            np.asarray(sec["aerosol_optical_depth"], dtype=np.float64),
         )
     except (OSError, KeyError, ValueError, zlib.error) as exc:
         raise KasumiInputError(
@@ -237,17 +248,20 @@ def _lagrange(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     return w
 
 
-def _weights(t: _Table, elevation_deg: float, aerosol, air) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _weights(
+    t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lagrange weights over the table's elevations (one), aerosol densities and air densities (arrays)."""
     lo, hi = t.elevations[0], t.elevations[-1]
     if not (lo - 1e-9 <= elevation_deg <= hi + 1e-9):
         raise KasumiInputError(
             f"sun elevation {elevation_deg:.2f}° is outside the {t.sky_type} table's {lo:g}°–{hi:g}°"
         )
-    return _lagrange(t.elevations, elevation_deg)[0], _lagrange(t.aerosols, aerosol), _lagrange(t.airs, air)
+    we = _lagrange(t.elevations, np.asarray([elevation_deg], dtype=np.float64))[0]
+    return we, _lagrange(t.aerosols, np.asarray(aerosol)), _lagrange(t.airs, np.asarray(air))
 
 
-def _interpolate(t: _Table, elevation_deg: float, aerosol, air) -> tuple[np.ndarray, np.ndarray]:
+def _interpolate(t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """(ln ratios (Na, Nr, D), xy (Na, Nr, C, 2)) on the outer grid of ``aerosol`` x ``air`` (1-D arrays)."""
     we, wa, wr = _weights(t, elevation_deg, aerosol, air)
     ln_ratio = np.einsum("ia,jr,ard->ijd", wa, wr, np.tensordot(we, t.ln_ratio, axes=1), optimize=True)
@@ -255,7 +269,9 @@ def _interpolate(t: _Table, elevation_deg: float, aerosol, air) -> tuple[np.ndar
     return ln_ratio, xy
 
 
-def predict(sky_type: str, sun_elevation_deg: float, aerosol: float, air: float):
+def predict(
+    sky_type: str, sun_elevation_deg: float, aerosol: float, air: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(ln luminance ratio to the zenith over :data:`DIRECTIONS`, x and y over :data:`CHROMA_DIRECTIONS`) of
     Blender's ``sky_type`` sky."""
     ln_ratio, xy = _interpolate(load_table(sky_type), sun_elevation_deg, [aerosol], [air])
@@ -269,7 +285,14 @@ def sky_irradiance(sky_type: str, sun_elevation_deg: float, aerosol: float, air:
     return float(np.exp(np.einsum("e,a,r,ear->", we, wa[0], wr[0], t.scalars[..., 1])))
 
 
-def resample(zenith_deg, rel_azimuth_deg, luminance, x, y, radius_deg: float = 4.0):
+def resample(
+    zenith_deg: ArrayLike,
+    rel_azimuth_deg: ArrayLike,
+    luminance: ArrayLike,
+    x: ArrayLike,
+    y: ArrayLike,
+    radius_deg: float = 4.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A photo's sky samples read at :data:`DIRECTIONS`: (luminance, x, y) arrays over them, each the mean of
     the samples within ``radius_deg`` of the direction (luminance: the geometric mean), NaN where none is."""
     z, a = np.radians(np.asarray(zenith_deg, dtype=np.float64)), np.radians(np.asarray(rel_azimuth_deg, float))
@@ -318,7 +341,9 @@ class SkyDensities:
     at_bound: bool
 
 
-def _cost(t: _Table, elevation_deg: float, aerosol, air, obs: dict, w_xy: float):
+def _cost(
+    t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike, obs: dict, w_xy: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(cost (Na, Nr), ln residuals (Na, Nr, n), xy distances (Na, Nr, m)) of the grid's skies, exposure
     eliminated (the mean ln residual removed)."""
     ln_model, xy_model = _interpolate(t, elevation_deg, aerosol, air)
@@ -332,10 +357,11 @@ def _cost(t: _Table, elevation_deg: float, aerosol, air, obs: dict, w_xy: float)
 
 
 def _search(t: _Table, elevation_deg: float, obs: dict, w_xy: float) -> tuple[float, float]:
-    """The (aerosol, air) of least cost: a 49 x 25 grid over the table's box, then 21 x 21 around its best."""
+    """The (aerosol, air) of least cost: a 49 x 25 grid over the table's box, then three 21 x 21 grids, each
+    around the best of the one before (+- two of its steps)."""
     lo_a, hi_a, lo_r, hi_r = t.aerosols[0], t.aerosols[-1], t.airs[0], t.airs[-1]
     best = (lo_a, lo_r)
-    for n_a, n_r in ((49, 25), (21, 21)):
+    for n_a, n_r in ((49, 25), (21, 21), (21, 21), (21, 21)):
         ga, gr = np.linspace(lo_a, hi_a, n_a), np.linspace(lo_r, hi_r, n_r)
         cost = _cost(t, elevation_deg, ga, gr, obs, w_xy)[0]
         i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
@@ -346,7 +372,7 @@ def _search(t: _Table, elevation_deg: float, obs: dict, w_xy: float) -> tuple[fl
     return best
 
 
-def _observed(sun_elevation_deg: float, luminance, x, y) -> dict:
+def _observed(sun_elevation_deg: float, luminance: ArrayLike, x: ArrayLike, y: ArrayLike) -> dict:
     """The usable measurements: ln luminance and xy at the directions measured (finite, positive) and at least
     :data:`MIN_SUN_DISTANCE_DEG` from the sun."""
     n = len(DIRECTIONS)
@@ -372,7 +398,13 @@ def _observed(sun_elevation_deg: float, luminance, x, y) -> dict:
 
 
 def fit_densities(
-    sky_type: str, sun_elevation_deg: float, luminance, x, y, *, use_chromaticity: bool = True
+    sky_type: str,
+    sun_elevation_deg: float,
+    luminance: ArrayLike,
+    x: ArrayLike,
+    y: ArrayLike,
+    *,
+    use_chromaticity: bool = True,
 ) -> SkyDensities:
     """The densities whose Blender sky best fits a sky measured at :data:`DIRECTIONS`.
 
@@ -391,27 +423,58 @@ def fit_densities(
     t = load_table(sky_type)
     w_xy = 1.0 if use_chromaticity else 0.0
     best = _search(t, sun_elevation_deg, obs, w_xy)
-    _, r, dxy = _cost(t, sun_elevation_deg, [best[0]], [best[1]], obs, w_xy)
-    r, dxy = r[0, 0], dxy[0, 0]
     bound = any(np.isclose(v, g[[0, -1]]).any() for v, g in zip(best, (t.aerosols, t.airs), strict=True))
+    return _densities(t, sun_elevation_deg, best, obs, w_xy, at_bound=bool(bound))
+
+
+def _densities(
+    t: _Table, elevation_deg: float, densities: Sequence[float], obs: dict, w_xy: float, at_bound: bool
+) -> SkyDensities:
+    """:class:`SkyDensities` of ``densities`` (aerosol, air) with their residual against ``obs``."""
+    _, r, dxy = _cost(t, elevation_deg, [densities[0]], [densities[1]], obs, w_xy)
+    r, dxy = r[0, 0], dxy[0, 0]
     return SkyDensities(
-        sky_type,
-        DENSITY_PROPERTY[sky_type],
-        best[0],
-        best[1],
-        float(sun_elevation_deg),
+        t.sky_type,
+        DENSITY_PROPERTY[t.sky_type],
+        float(densities[0]),
+        float(densities[1]),
+        float(elevation_deg),
         float(np.sqrt((r**2).mean())),
         float(np.abs(r).max()),
         float(np.sqrt((dxy**2).mean())) if dxy.size else 0.0,
         float(dxy.max()) if dxy.size else 0.0,
         len(obs["lum"]),
-        bool(bound),
+        at_bound,
     )
 
 
+def aerosol_optical_depth(turbidity: float) -> float:
+    """The aerosol's optical depth for luminance at air mass 1 in Kasumi's sun model
+    (:mod:`core.sky.sunlight`: Angstrom beta(T) = 0.04608 T - 0.04586, alpha 1.3): -ln of the aerosol's
+    luminous transmittance of the sun at the zenith, ln(Y without the aerosol / Y with it).
+
+    >>> round(aerosol_optical_depth(3.0), 3)
+    0.198
+    """
+    from .sunlight import (
+        WAVELENGTHS_NM,
+        aerosol_transmittance,
+        relative_air_mass,
+        spectrum_to_XYZ,
+        sun_spectral_radiance,
+    )
+
+    T = float(turbidity)
+    sun = sun_spectral_radiance(T, 0.0)
+    clear = sun / aerosol_transmittance(WAVELENGTHS_NM, T, relative_air_mass(0.0))
+    return float(math.log(spectrum_to_XYZ(clear)[1] / spectrum_to_XYZ(sun)[1]))
+
+
 def densities_for_turbidity(sky_type: str, turbidity: float, sun_zenith: float) -> SkyDensities:
-    """The densities whose Blender sky best fits the Preetham sky of T (:func:`core.sky.preetham.sky_xyY`) at
-    the table's directions (luminance ratios and chromaticity): the mapping where no photo samples are at hand.
+    """The densities of the T mapping, where no photo samples are at hand: the aerosol (dust) density whose
+    optical depth at the zenith (the table's ``aerosol_optical_depth``, measured on Blender's sun disc) is Kasumi's
+    sun model's for T (:func:`aerosol_optical_depth`), air density 1; the residual says how far that sky is from
+    the Preetham sky of T (:func:`core.sky.preetham.sky_xyY`) over the table's directions.
 
     Raises
     ------
@@ -422,13 +485,18 @@ def densities_for_turbidity(sky_type: str, turbidity: float, sun_zenith: float) 
     """
     from .preetham import sky_xyY
 
+    t = load_table(sky_type)
+    tau = aerosol_optical_depth(turbidity)
+    density = float(np.interp(tau, t.depths, t.aerosols))
     d = np.radians(np.asarray(DIRECTIONS, dtype=np.float64))
     xyY = np.asarray(sky_xyY(float(turbidity), d[:, 0], d[:, 1], float(sun_zenith), 0.0))
     if not np.all(np.isfinite(xyY)) or not np.all(xyY[:, 2] > 0):
         raise KasumiEstimationError(
             f"the Preetham sky of T = {turbidity:.3f} has non-positive luminance for this sun: no Blender sky to match"
         )
-    return fit_densities(sky_type, 90.0 - math.degrees(sun_zenith), xyY[:, 2], xyY[:, 0], xyY[:, 1])
+    elevation = 90.0 - math.degrees(sun_zenith)
+    obs = _observed(elevation, xyY[:, 2], xyY[:, 0], xyY[:, 1])
+    return _densities(t, elevation, (density, 1.0), obs, 1.0, at_bound=bool(tau >= t.depths[-1]))
 
 
 # ------------------------------------------------------------------ Blender's Hosek / Wilkie texture
@@ -454,7 +522,7 @@ def hosek_wilkie_irradiance(turbidity: float, sun_zenith: float) -> float:
     from . import hosek_wilkie as hw
     from .sunlight import hemisphere_illuminance
 
-    def radiance(theta, phi):
+    def radiance(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
         th, ph = np.broadcast_arrays(theta, phi)
         y = hw.sky_XYZ(float(turbidity), th.ravel(), ph.ravel(), float(sun_zenith), 0.0)[:, 1]
         return y.reshape(th.shape) * hw.BLENDER_RGB_SCALE

@@ -258,7 +258,7 @@ def check_sky_density_fit(args):
     hemi = _upper_hemisphere()
     probe = tool.SkyProbe(max(len(hemi), 150))
     out = []
-    for elevation, aerosol, air, rotation in args["cases"]:
+    for elevation, aerosol, air, rotation in args["cases"][sky_type]:
         truth = tool.settings_for(sky_type, elevation, aerosol, air, rotation)
         # the "photo": Blender's sky read at the table's directions, as core.sky.blender_sky.resample reads one
         ln_y, x, y = tool.measure(probe.rgb(truth, blender_sky.direction_vectors(blender_sky.DIRECTIONS, rotation)))

@@ -3,8 +3,8 @@
 - the Sun lamp points within 0.1 deg of the estimated sun;
 - a Cycles render of a white plane, once lit by the lamp alone and once by the world alone, gives a
   sun/sky ratio within 10 % of the Preetham model's (core.sky.sunlight, computed here independently
-  of the add-on's numbers), for the default sky (5.x: MULTIPLE_SCATTERING, 4.x: NISHITA, its densities
-  fitted) and for the Preetham and Hosek / Wilkie textures of the preferences;
+  of the add-on's numbers), for the default sky (5.x: MULTIPLE_SCATTERING, 4.x: NISHITA, at T's aerosol
+  optical depth) and for the Preetham and Hosek / Wilkie textures of the preferences;
 - Blender's physical sky at densities and suns off the table's grid: the densities Kasumi fits to its samples
   give a sky whose luminance ratios are within 3 % and whose xy is within 0.005 over the upper hemisphere;
 - it leaves an undo step (ed.undo returns to the state just before it, ed.redo brings it back);
@@ -94,7 +94,7 @@ def test_match_lighting_ratio_and_aim(python, case, tmp_path):
         f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS",
     ):
         assert words in report, (words, report)
-    assert r["status"].startswith("Sun ") and "Kasumi Sky" in r["status"] and "sky fit" in r["status"]
+    assert r["status"].startswith("Sun ") and "Kasumi Sky" in r["status"] and "sky vs Preetham" in r["status"]
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
@@ -119,8 +119,17 @@ def test_match_lighting_legacy_skies_of_the_preferences(python, tmp_path):
     assert "sky: Hosek / Wilkie Sky Texture" in r["printed"]
 
 
-OFF_GRID = [(8.0, 0.8, 1.15, 30.0), (25.0, 2.0, 0.85, 200.0), (42.0, 3.2, 1.2, 110.0), (65.0, 5.0, 0.9, 300.0)]
-"""(sun elevation, aerosol/dust density, air density, sun rotation), none on the table's grid."""
+OFF_GRID = {
+    "NISHITA": [(8.0, 0.8, 1.15, 30.0), (25.0, 2.0, 0.85, 200.0), (42.0, 3.2, 1.2, 110.0), (65.0, 5.0, 0.9, 300.0)],
+    "MULTIPLE_SCATTERING": [
+        (8.0, 3.5, 1.15, 30.0),
+        (25.0, 10.0, 0.85, 200.0),
+        (42.0, 22.0, 1.2, 110.0),
+        (65.0, 45.0, 0.9, 300.0),
+    ],
+}
+"""(sun elevation, aerosol/dust density, air density, sun rotation), none on the table's grid (T about 1.5-4 by the
+optical depth: 5.x's aerosol is thinner per unit)."""
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
