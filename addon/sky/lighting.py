@@ -221,7 +221,7 @@ def _physical_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
     words = (
         f"sky: {SKY_LABELS[sky.sky_type]} Sky Texture, {fit.density_property.replace('_', ' ')} "
         f"{fit.aerosol_density:.3f} (the aerosol optical depth {bs.aerosol_optical_depth(T):.3f} of T = {T:.3f}"
-        + (", the table's densest: Blender's sky stops short of it" if fit.at_bound else "")
+        + (", beyond the table's densest, which is used" if fit.at_bound else "")
         + f"), air density {fit.air_density:.3f}; against the Preetham sky of T over {fit.samples} directions: "
         f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS (worst {100 * fit.luminance_max:.1f} %), "
         f"xy {fit.xy_rms:.4f} RMS (worst {fit.xy_max:.4f}); Background strength {strength:.3g}"

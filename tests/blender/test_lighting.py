@@ -289,8 +289,9 @@ def test_match_lighting_matches_the_plates_exposure(python, tmp_path):
     k = plate_light_scale(1 / 250, 8.0, 100)
     assert k == pytest.approx(0.8681, abs=1e-4)
     assert r["exif"]["energy"] == pytest.approx(b.lamp_strength * k, rel=1e-5)
-    assert r["exif"]["sky_strength"] == pytest.approx(b.sky_strength * k, rel=1e-5)
+    # the sky (the default: this Blender's physical sky, whose strength the ratio tests check) scales with the lamp
+    assert r["exif"]["sky_strength"] == pytest.approx(r["plain"]["sky_strength"] * k, rel=1e-5)
     assert "exposure matched to the background photo (1/250 s, f/8, ISO 100)" in r["exif"]["printed"]
     assert r["plain"]["energy"] == pytest.approx(b.lamp_strength, rel=1e-5)
-    assert r["plain"]["sky_strength"] == pytest.approx(b.sky_strength, rel=1e-5)
+    assert r["plain"]["sky_strength"] > 0
     assert "EXIF lacks exposure time, f-number, ISO" in r["plain"]["printed"]
