@@ -13,7 +13,8 @@ extension zip or the wheel, and ``core/`` never imports from here.
 - :mod:`.composite`: attenuation accuracy and Eq. 2 compositing throughput.
 - :mod:`.recomposite`: the Blender side (``blender_recomposite.py`` under bpy).
 - :mod:`.sequence`: ``estimate-sequence --workers 2`` against ``--workers 1`` (frames per second).
+- :mod:`.cold`: a cold ``kasumi estimate`` process against the numpy + OpenCV import-and-decode floor.
 """
 
-BENCHMARKS = ("estimate", "composite", "recomposite", "sequence")
+BENCHMARKS = ("estimate", "composite", "recomposite", "sequence", "cold")
 """Modules of this package that register a benchmark each."""
