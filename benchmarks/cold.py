@@ -14,7 +14,9 @@ Each is compared with its **floor**: ``python -c 'import numpy, cv2; cv2.imread(
 same file, which no Kasumi can beat (the interpreter's start, numpy's and OpenCV's import, the decode). The
 floors and the commands run interleaved, round by round (the order rotated each round), after one warm-up
 round, so every figure sees the same load; the 1-minute load average is recorded around each round. The
-target of issue 22 is a cold command at <= 3x its floor in the same run.
+processes may write and read Python's bytecode caches (``PYTHONDONTWRITEBYTECODE`` is dropped for them), as
+an installed package has them (pip compiles at install; the extension's first run writes them), and the
+warm-up round writes Kasumi's. The target of issue 22 is a cold command at <= 3x its floor in the same run.
 
 Prints, and writes ``cold.csv`` (one row per process run) and ``cold_summary.csv`` (per command: min and
 median wall seconds, the floor's, and the ratios) under ``--out`` (default ``out/bench/cold``).
@@ -102,7 +104,8 @@ def _wall(cmd: list[str], env: dict[str, str], check_json: bool) -> float:
 
 def _rounds(cmds: list[tuple[str, list[str], list[str]]], rounds: int) -> list[dict[str, Any]]:
     """One warm-up round (not counted), then ``rounds`` rounds of every floor and command, order rotated."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENCV_IO_ENABLE_OPENEXR": "1"}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # cached bytecode, as installed
+    env.update(PYTHONPATH=str(ROOT), OPENCV_IO_ENABLE_OPENEXR="1")
     jobs = [(name, kind, cmd) for name, c, f in cmds for kind, cmd in (("floor", f), ("cold", c))]
     rows: list[dict[str, Any]] = []
     for r in range(rounds + 1):
@@ -179,6 +182,7 @@ def summary(result: dict[str, Any]) -> str:
     lines += [f"  {s['file']}: {s['command']}" for s in result["summary"]]
     lines.append(
         f"seconds of wall time per process, {result['summary'][0]['rounds']} interleaved rounds, Python "
-        f"{result['python']}, {os.cpu_count()} CPUs; target (issue 22): ratio <= 3x; wrote {', '.join(result['outputs'])}"
+        f"{result['python']}, {os.cpu_count()} CPUs; target (issue 22): ratio <= 3x; "
+        f"wrote {', '.join(result['outputs'])}"
     )
     return "\n".join(lines)

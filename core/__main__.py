@@ -1,7 +1,7 @@
-"""``python -m core``: the Kasumi command line."""
+"""``python -m core``: the Kasumi command line (:func:`core.cli.main.console`, as the ``kasumi`` script)."""
 
 import sys
 
-from .cli.main import main
+from .cli.main import console
 
-sys.exit(main())
+sys.exit(console())

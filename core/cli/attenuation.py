@@ -16,7 +16,7 @@ import math
 from typing import Any
 
 from ..options import add_arguments
-from .main import number
+from .main import SUBCOMMANDS, number
 
 __all__ = ["add_parser", "run", "summary"]
 
@@ -24,7 +24,7 @@ __all__ = ["add_parser", "run", "summary"]
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "attenuation",
-        help="spectral attenuation Gamma (r, g, b) for a turbidity and a distance",
+        help=SUBCOMMANDS["attenuation"][1],
         description=(
             "Evaluate Eq. 3 of the paper (1 nm trapezoid integral over 380-780 nm of exp(-beta(lambda) s) "
             "against the camera's sensitivities) and report the Rayleigh/Mie coefficients at 550 nm and "

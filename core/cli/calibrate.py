@@ -20,6 +20,7 @@ import argparse
 from typing import Any
 
 from ..options import add_arguments
+from .main import SUBCOMMANDS
 
 __all__ = ["add_parser", "run", "summary"]
 
@@ -27,7 +28,7 @@ __all__ = ["add_parser", "run", "summary"]
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "calibrate-response",
-        help="recover a camera's response curve from an exposure bracket (JSON for --response)",
+        help=SUBCOMMANDS["calibrate-response"][1],
         description=(
             "Recover the inverse response curve of an 8-bit camera from three or more photos of one static "
             "scene at different exposures (times from --exposures or EXIF), and write it as JSON for "

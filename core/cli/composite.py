@@ -22,6 +22,7 @@ import json
 from typing import Any
 
 from ..options import add_arguments
+from .main import SUBCOMMANDS
 
 __all__ = ["add_parser", "run", "summary"]
 
@@ -29,7 +30,7 @@ __all__ = ["add_parser", "run", "summary"]
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "composite",
-        help="apply spectral aerial perspective to a Blender render and composite it over a photo",
+        help=SUBCOMMANDS["composite"][1],
         description=(
             "Eq. 2-4 of the paper on a Blender render: RENDER.exr is Blender's multilayer EXR "
             "(Combined RGBA + Depth and/or Mist) or a plain RGBA EXR with --depth. Pass --view CAMERA.json "

@@ -28,6 +28,7 @@ import argparse
 from typing import TYPE_CHECKING, Any
 
 from ..options import add_arguments
+from .main import SUBCOMMANDS
 
 if TYPE_CHECKING:
     from ..estimation import EstimateOptions
@@ -38,7 +39,7 @@ __all__ = ["add_parser", "options_from_args", "run", "summary"]
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "estimate",
-        help="estimate the atmospheric turbidity T from an upward fisheye sky photo",
+        help=SUBCOMMANDS["estimate"][1],
         description=(
             "Fit the Preetham sky model's luminance ratios to a fisheye sky photo (Levenberg-Marquardt "
             "after a coarse scan, RANSAC against clouds). Sun: --sun-pixel, else --sun-zenith/--sun-azimuth, "

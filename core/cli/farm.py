@@ -32,6 +32,7 @@ import subprocess
 import sys
 
 from ..errors import KasumiInputError, one_line
+from .main import SUBCOMMANDS
 
 __all__ = ["add_parser", "find_extension_zip", "probe_blender", "run_bundle", "run_check"]
 
@@ -44,7 +45,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     p = subparsers.add_parser(
         "farm",
-        help="write and check an Open Job Description job bundle (Deadline Cloud, openjd run)",
+        help=SUBCOMMANDS["farm"][1],
         description="Kasumi on a render farm: a job bundle of Estimate sky -> Smooth -> Render (docs/farm.md).",
     )
     sub = p.add_subparsers(dest="farm_command", metavar="FARM_COMMAND", parser_class=type(p))

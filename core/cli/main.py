@@ -16,11 +16,19 @@ reason on stderr plus an exit code:
 
 A result's ``warnings`` (kept in the JSON too) are written to stderr, one
 ``kasumi COMMAND: warning: ...`` line each, whatever the output format.
+
+A cold start pays only for the sub-command it runs: :func:`build_parser` given the
+command line registers that sub-command from its module and every other one from
+:data:`SUBCOMMANDS` alone (its name and one-line help), so ``kasumi --help`` and an
+unknown command's error list them all without importing them. :func:`console` (the
+``kasumi`` script and ``python -m core``) leaves the interpreter's exit without its
+garbage collections over numpy's and OpenCV's objects (see its docstring).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import json
 import math
@@ -39,9 +47,26 @@ Set before numpy is first imported, which the sub-commands do lazily."""
 for _name in BLAS_THREAD_VARIABLES:
     os.environ.setdefault(_name, "1")
 
-__all__ = ["SUBCOMMAND_MODULES", "Parser", "build_parser", "dumps", "main", "number"]
+__all__ = ["SUBCOMMANDS", "SUBCOMMAND_MODULES", "Parser", "build_parser", "console", "dumps", "main", "number"]
 
-SUBCOMMAND_MODULES = ("estimate", "sequence", "attenuation", "composite", "calibrate", "farm")
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "estimate": ("estimate", "estimate the atmospheric turbidity T from an upward fisheye sky photo"),
+    "estimate-sequence": (
+        "sequence",
+        "estimate T for every photo of a sky sequence (a folder or sky_####.jpg), smoothed with each sigma",
+    ),
+    "attenuation": ("attenuation", "spectral attenuation Gamma (r, g, b) for a turbidity and a distance"),
+    "composite": ("composite", "apply spectral aerial perspective to a Blender render and composite it over a photo"),
+    "calibrate-response": (
+        "calibrate",
+        "recover a camera's response curve from an exposure bracket (JSON for --response)",
+    ),
+    "farm": ("farm", "write and check an Open Job Description job bundle (Deadline Cloud, openjd run)"),
+}
+"""Sub-command name -> (the module of :mod:`core.cli` that registers it, its one-line help), in
+``--help``'s order. Each module's ``add_parser`` takes its help from here."""
+
+SUBCOMMAND_MODULES = tuple(dict.fromkeys(module for module, _help in SUBCOMMANDS.values()))
 """Modules of :mod:`core.cli` that register a sub-command each (all of them ship; the benchmarks
 live outside the package, in the repository's ``benchmarks/``)."""
 
@@ -64,7 +89,10 @@ class Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``kasumi`` parser: every sub-command registered by its module, or, given the command line
+    ``argv``, only the one it names (the others by their name and help, which is all ``--help`` and
+    argparse's errors show of them, so a cold start imports no other sub-command's module)."""
     from .. import __version__
 
     parser = Parser(
@@ -74,8 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"kasumi {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
-    for name in SUBCOMMAND_MODULES:
-        importlib.import_module(f".{name}", __package__).add_parser(sub)
+    wanted = None if argv is None else next((a for a in argv if not a.startswith("-")), "")
+    for name, (module, help_line) in SUBCOMMANDS.items():
+        if wanted is None or name == wanted:
+            importlib.import_module(f".{module}", __package__).add_parser(sub)
+        else:
+            sub.add_parser(name, help=help_line)
     return parser
 
 
@@ -111,7 +143,8 @@ def dumps(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the ``kasumi`` command line; returns the exit code."""
     warnings.filterwarnings("ignore", message=".*Matplotlib.*")
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) or a bad option (2, one line already written)
@@ -151,3 +184,18 @@ def main(argv: list[str] | None = None) -> int:
         summary = getattr(args, "summary", None)
         sys.stdout.write((summary(result) if summary else dumps(result)) + "\n")
     return 0
+
+
+def console() -> int:
+    """The ``kasumi`` console script and ``python -m core``: :func:`main` on ``sys.argv``, its exit code.
+
+    Then the objects still alive are moved out of the garbage collector's reach (:func:`gc.freeze`),
+    because the interpreter's exit runs full collections over all of them (numpy's and OpenCV's tens of
+    thousands) only to free memory the process gives back anyway: 50-100 ms of a cold command's wall time
+    on a busy machine. Everything else about the exit stays as it was: the output is flushed, ``atexit``
+    handlers and temporary-file clean-ups run, modules are cleared and threads joined. In-process callers
+    of :func:`main` (tests, scripts) keep their collector untouched.
+    """
+    code = main()
+    gc.freeze()
+    return code

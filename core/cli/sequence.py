@@ -37,6 +37,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from ..options import add_arguments
+from .main import SUBCOMMANDS
 
 if TYPE_CHECKING:
     from ..estimation import EstimateOptions
@@ -48,7 +49,7 @@ __all__ = ["add_parser", "run", "summary"]
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "estimate-sequence",
-        help="estimate T for every photo of a sky sequence (a folder or sky_####.jpg), smoothed with each sigma",
+        help=SUBCOMMANDS["estimate-sequence"][1],
         description=(
             "Estimate T of every photo of an all-sky camera's sequence, map the photos to render frames (in order "
             "or by their times) and smooth T with each photo's 1-sigma (a robust cubic smoothing spline; photos "
