@@ -57,6 +57,7 @@ __all__ = [
     "MAX_PIXELS_MIN",
     "OPTIONS",
     "TIME_HELP",
+    "TOOLTIP_MAX",
     "TURBIDITY_MAX",
     "TURBIDITY_MIN",
     "Option",
@@ -74,6 +75,7 @@ __all__ = [
     "parse_iso_time",
     "parse_value",
     "read_iso_time",
+    "sidebar_tooltip",
 ]
 
 COMMANDS = frozenset(
@@ -157,6 +159,10 @@ class Option:
     projections : tuple of str
         The ``--projection`` words it applies to (empty: every one); given with
         another projection it is refused (:func:`check_projection`), never ignored.
+    tooltip : str
+        The sidebar's tooltip where ``help`` names command-line flags or runs over
+        :data:`TOOLTIP_MAX` characters (empty: ``help`` serves both); one sentence
+        in the sidebar's words (:func:`sidebar_tooltip`).
     """
 
     key: str
@@ -176,6 +182,7 @@ class Option:
     metavar: object = None
     group: str = ""
     projections: tuple[str, ...] = ()
+    tooltip: str = ""
 
     @property
     def flag(self) -> str:
@@ -201,6 +208,8 @@ OPTIONS: tuple[Option, ...] = (
         commands=frozenset({"batch", "sidebar"}),
         prop="sky_source",
         label="Sky From",
+        tooltip="Where T is estimated from: the sky photo, the world's Environment Texture (north from its Mapping "
+        "rotation) or the background photo through the scene camera",
     ),
     _o(
         "projection",
@@ -213,6 +222,8 @@ OPTIONS: tuple[Option, ...] = (
         "it looks towards)",
         default="equidistant",
         choices=("equidistant", "equisolid", "orthographic", "stereographic", "equirectangular", "perspective"),
+        tooltip="How the sky photo maps directions to pixels: a fisheye's radial mapping, a 2:1 or 4:1 "
+        "equirectangular panorama, or an ordinary perspective photo",
     ),
     _o(
         "fov_deg",
@@ -286,6 +297,7 @@ OPTIONS: tuple[Option, ...] = (
         label="Sensor Width",
         why="phone sensors to large-format backs",
         projections=("perspective",),
+        tooltip="Sensor width of a perspective photo in millimeters (36 mm is full frame)",
     ),
     _o(
         "tilt_deg",
@@ -298,6 +310,7 @@ OPTIONS: tuple[Option, ...] = (
         label="Tilt",
         why="straight down to straight up",
         projections=("perspective",),
+        tooltip="Angle of a perspective photo's optical axis above the horizon, in degrees",
     ),
     _o(
         "roll_deg",
@@ -312,6 +325,8 @@ OPTIONS: tuple[Option, ...] = (
         label="Roll",
         why="half a turn either way covers every roll",
         projections=("perspective",),
+        tooltip="Roll of a perspective photo in degrees: the camera turned clockwise about its optical axis as "
+        "the photographer sees it",
     ),
     # --- sun ---------------------------------------------------------------
     _o(
@@ -541,6 +556,8 @@ OPTIONS: tuple[Option, ...] = (
         default="preetham",
         choices=("preetham", "hosek-wilkie", "auto"),
         label="Sky Model",
+        tooltip="Sky model T is fitted to: Preetham 1999 (the paper's), Hosek-Wilkie 2012 (Blender's Hosek/Wilkie "
+        "sky, T 1-10), or both, keeping the better fit",
     ),
     _o(
         "ground_albedo",
@@ -612,6 +629,7 @@ OPTIONS: tuple[Option, ...] = (
         commands=COMPOSITE,
         label="Airlight Color",
         why="non-negative linear radiance, far below float32's limit so Eq. 2 cannot overflow",
+        tooltip="Constant linear RGB airlight, used when Airlight is Color",
     ),
     _o(
         "match_lighting",
@@ -649,6 +667,8 @@ OPTIONS: tuple[Option, ...] = (
         commands=SEQUENCE,
         prop="sequence_map_by",
         label="Map Photos By",
+        tooltip="How the photos map to frames: in order from the start frame, or by each photo's time (EXIF, else "
+        "its file name) at the scene's frame rate",
     ),
     _o(
         "start_frame",
@@ -663,6 +683,7 @@ OPTIONS: tuple[Option, ...] = (
         prop="sequence_start_frame",
         label="Start Frame",
         why="Blender's frames (its MAXFRAME is 1048574)",
+        tooltip="Render frame of the sequence's first photo (By Time: the frame of the start time)",
     ),
     _o(
         "fps",
@@ -1152,6 +1173,19 @@ def add_arguments(
 _SUBTYPES = {"rgb": "COLOR"}
 
 
+TOOLTIP_MAX = 160
+"""The longest sidebar tooltip (characters): one sentence that fits a tooltip without wrapping twice."""
+
+
+def sidebar_tooltip(opt: Option) -> str:
+    """The sidebar's tooltip of ``opt``: its ``tooltip``, else its ``help``.
+
+    >>> "--" in sidebar_tooltip(option("projection")), "--" in option("projection").help
+    (False, True)
+    """
+    return opt.tooltip or opt.help
+
+
 def blender_property_kwargs(key: str) -> dict[str, Any]:
     """Keyword arguments for a ``bpy.props`` property of ``key``: name, tooltip, default, limits.
 
@@ -1161,7 +1195,7 @@ def blender_property_kwargs(key: str) -> dict[str, Any]:
     360.0
     """
     opt = option(key)
-    kw: dict[str, Any] = {"name": opt.label or opt.key.replace("_", " ").title(), "description": opt.help}
+    kw: dict[str, Any] = {"name": opt.label or opt.key.replace("_", " ").title(), "description": sidebar_tooltip(opt)}
     if opt.default is not None and opt.kind not in ("pair", "rgb", "str", "choice", "time"):
         kw["default"] = opt.default
     if opt.kind in ("float", "int", "pair", "rgb", "frames") and opt.lo is not None and opt.hi is not None:

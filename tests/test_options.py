@@ -204,7 +204,7 @@ def test_colourspace_keeps_both_spellings():
 def test_blender_kwargs_follow_the_schema():
     for opt in O.options_for("sidebar"):
         kw = O.blender_property_kwargs(opt.key)
-        assert kw["description"] == opt.help
+        assert kw["description"] == (opt.tooltip or opt.help)
         if opt.kind in ("float", "int") and opt.lo is not None:
             assert (kw["min"], kw["max"]) == (opt.lo, opt.hi)
 
@@ -222,3 +222,18 @@ def test_readme_option_table_is_the_schemas():
     assert table in (root / "docs" / "cli.md").read_text(encoding="utf-8"), (
         "docs/cli.md's option table is stale: paste the output of python tools/options_table.py"
     )
+
+
+def test_sidebar_tooltips_speak_the_sidebars_words():
+    """Issue 18: the schema's sidebar tooltips are one line of at most TOOLTIP_MAX characters and name no
+    command-line flag (the registered properties are checked in Blender by tests/blender/test_words.py)."""
+    import re
+
+    from core.options import TOOLTIP_MAX, options_for, sidebar_tooltip
+
+    bad = {}
+    for opt in options_for("sidebar"):
+        text = sidebar_tooltip(opt)
+        if len(text) > TOOLTIP_MAX or "\n" in text or re.search(r"(?<![\w-])--[a-z]", text) or not text.strip():
+            bad[opt.key] = text
+    assert not bad, bad

@@ -465,6 +465,10 @@ class KASUMI_OT_match_lighting(bpy.types.Operator):
 
     bl_idname = "kasumi.match_lighting"
     bl_label = "Match the Lighting"
+    bl_description = (
+        "Light the scene with the measured sun and sky: a Sun lamp along the estimated sun and a sky"
+        " matched to T (an HDRI world is kept)"
+    )
     bl_options = {"REGISTER", "UNDO"}
 
     @classmethod

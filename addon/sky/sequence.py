@@ -295,6 +295,10 @@ class KASUMI_OT_estimate_sequence(ModalJobOperator, bpy.types.Operator):
 
     bl_idname = "kasumi.estimate_sequence"
     bl_label = "Estimate Sky Sequence"
+    bl_description = (
+        "Estimate T for every photo of the sky sequence, smooth it by each photo's uncertainty and key"
+        " Turbidity per frame (Esc cancels)"
+    )
     bl_options = {"REGISTER", "UNDO"}
 
     job_title = "estimating the sky sequence"

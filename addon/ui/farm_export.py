@@ -90,6 +90,10 @@ class KASUMI_OT_export_farm_job(bpy.types.Operator):
 
     bl_idname = "kasumi.export_farm_job"
     bl_label = "Export Farm Job..."
+    bl_description = (
+        "Write an Open Job Description bundle that estimates the sky and renders this file on a farm"
+        " (the file is saved first)"
+    )
     bl_options = {"REGISTER"}
 
     directory: StringProperty(name="Bundle Folder", subtype="DIR_PATH", description="Where the bundle is written")

@@ -40,6 +40,9 @@ class KASUMI_OT_estimate_turbidity(ModalJobOperator, bpy.types.Operator):
 
     bl_idname = "kasumi.estimate_turbidity"
     bl_label = "Estimate Turbidity"
+    bl_description = (
+        "Estimate the atmospheric turbidity T from the sky chosen in Sky From (Esc cancels and changes nothing)"
+    )
     bl_options = {"REGISTER", "UNDO"}
 
     job_title = "estimating turbidity"
@@ -105,6 +108,10 @@ class KASUMI_OT_setup_compositor(bpy.types.Operator):
 
     bl_idname = "kasumi.setup_compositor"
     bl_label = "Set Up Aerial Perspective"
+    bl_description = (
+        "Insert the Kasumi Aerial Perspective group between Render Layers and your compositing, so"
+        " every render hazes the CG by T"
+    )
     bl_options = {"REGISTER", "UNDO"}
 
     @classmethod

@@ -85,6 +85,7 @@ class KasumiPreferences(bpy.types.AddonPreferences):
         name="Sky Texture",
         items=SKY_TEXTURE_ITEMS,
         default="AUTO",
+        options=set(),
         description="The sky Match the Lighting builds in its world",
     )
 

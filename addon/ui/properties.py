@@ -111,17 +111,26 @@ def _choices(key: str, labels: dict) -> list:
     return [(w, *labels.get(w, (w.title(), opt.help))) for w in opt.choices]
 
 
-def _schema(key: str, default: bool = True) -> dict:
+ANIMATED = frozenset({"turbidity", "height_m", "airlight_color"})
+"""The settings that may vary over a shot, so keep Blender's keyframe dot: the ones the group's drivers read.
+Every other setting (the photo's geometry, the sun, the estimate's options) describes one photo or one run."""
+
+
+def _schema(key: str, default: bool = True, unit: str = "") -> dict:
     """Name, tooltip, default and limits of a property from the core's option schema.
 
     Enum and string options keep their default in the schema: it is passed as
-    the property default too. :mod:`core.options` imports only the standard
-    library, so register() stays cheap.
+    the property default too. Only :data:`ANIMATED` settings can be keyframed.
+    ``unit``: shown after the name ("Latitude (°)") where no unit view shows it.
+    :mod:`core.options` imports only the standard library, so register() stays cheap.
     """
     kw = _options.blender_property_kwargs(key)
     opt = _options.option(key)
     if default and opt.kind in ("choice", "str") and opt.default is not None:
         kw["default"] = opt.default
+    kw["options"] = {"ANIMATABLE"} if key in ANIMATED else set()
+    if unit:
+        kw["name"] = f"{kw['name']} ({unit})"
     return kw
 
 
@@ -280,7 +289,7 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     projection: EnumProperty(items=_choices("projection", PROJECTION_HELP), **_schema("projection"))
     fov_deg: FloatProperty(**_schema("fov_deg"))
     auto_circle: BoolProperty(
-        name="Detect Image Circle", default=True, description="Find the image circle automatically"
+        name="Detect Image Circle", default=True, options=set(), description="Find the image circle automatically"
     )
     center: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("center"))
     radius: FloatProperty(default=512.0, **_schema("radius"))
@@ -294,6 +303,7 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
             ("LINEAR", "Linear", "The pixel values are already linear"),
         ],
         default="SRGB",
+        options=set(),
         description="How 8/16-bit photos are turned into linear light",
     )
     gamma: FloatProperty(default=2.2, **_schema("gamma"))
@@ -309,13 +319,14 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
             ("PIXEL", "Pixel", "The sun's pixel in the photo"),
         ],
         default="IMAGE",
+        options=set(),
         description="Where the sun position comes from",
     )
     sun_zenith_deg: FloatProperty(default=45.0, **_schema("sun_zenith_deg"))
     sun_azimuth_deg: FloatProperty(default=180.0, **_schema("sun_azimuth_deg"))
     sun_pixel: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("sun_pixel"))
-    latitude: FloatProperty(default=34.47, **_schema("latitude"))
-    longitude: FloatProperty(default=135.82, **_schema("longitude"))
+    latitude: FloatProperty(default=34.47, **_schema("latitude", unit="°"))
+    longitude: FloatProperty(default=135.82, **_schema("longitude", unit="°"))
     # validated on entry: a malformed or impossible value (2026-02-30, 25:00) is refused and the field keeps
     # its last good value (the status says why), so an estimate never meets a bad date
     date: StringProperty(
@@ -331,10 +342,11 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         description="Local time of the sky photo, HH:MM or HH:MM:SS, 24-hour (a malformed time is refused)",
     )
     utc_offset_h: FloatProperty(
-        name="UTC Offset",
+        name="UTC Offset (h)",
         default=9.0,
         min=-14.0,
         max=14.0,
+        options=set(),
         description="Time zone of the time above, hours east of UTC",
     )
     site_elevation_m: FloatProperty(**_schema("elevation_m"))
@@ -343,13 +355,14 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     samples: IntProperty(**_schema("samples"))
     seed: IntProperty(**_schema("seed"))
     write_diagnostics: BoolProperty(
-        name="Diagnostics Image", default=True, description="Write the diagnostics PNG when estimating"
+        name="Diagnostics Image", default=True, options=set(), description="Write the diagnostics PNG when estimating"
     )
 
     # --- observer / camera -------------------------------------------------
     height_from_camera: BoolProperty(
         name="Height from Camera",
         default=True,
+        options=set(),
         description="Use the scene camera's world height as h0",
         update=_on_setup_input_changed,
     )
@@ -383,16 +396,15 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         subtype="DIR_PATH",
         default="",
         options=PATH_OPTIONS,
-        description="Folder for this scene's cached render passes, maps and diagnostics "
-        "(empty: the Cache Folder of the add-on preferences, by default "
-        "//kasumi_cache/ next to the .blend)",
+        description="Folder for this scene's cached passes, maps and diagnostics (empty: the add-on's Cache "
+        "Folder, by default //kasumi_cache/)",
     )
 
     # --- turbidity and the last estimate -----------------------------------
     turbidity: FloatProperty(precision=3, **_schema("turbidity"))
     # one get/set property, not a second stored value: always T's visibility at the current h0
     visibility_km: FloatProperty(
-        name="Visibility",
+        name="Visibility (km)",
         get=_get_visibility,
         set=_set_visibility,
         min=0.01,
@@ -400,8 +412,8 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         soft_max=300.0,
         precision=2,
         options=set(),
-        description="Koschmieder visibility at 550 nm (km) of this T at the observer height h0; setting it sets "
-        "T (visibility grows with altitude: what a value means depends on h0)",
+        description="Koschmieder visibility at 550 nm of this T at the observer height; setting it sets T (the "
+        "same T sees farther higher up)",
     )
     # the last estimate's results and the sidebar's status: state, not settings (never animated)
     turbidity_sigma: FloatProperty(
@@ -432,23 +444,23 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     )
     # the last estimate's sun (Match the Lighting aims the Sun lamp along it); -1: none stored yet
     estimated_sun_zenith_deg: FloatProperty(
-        name="Estimated Sun Zenith",
+        name="Estimated Sun Zenith (°)",
         default=-1.0,
         min=-1.0,
         max=180.0,
         precision=3,
         options=set(),
-        description="Sun zenith angle (degrees) of the last estimate, which Match the Lighting aims the Sun "
-        "lamp along; -1 until an estimate has stored one",
+        description="Sun zenith angle of the last estimate, which Match the Lighting aims the Sun lamp along "
+        "(-1 until an estimate has stored one)",
     )
     estimated_sun_azimuth_deg: FloatProperty(
-        name="Estimated Sun Azimuth",
+        name="Estimated Sun Azimuth (°)",
         default=0.0,
         min=0.0,
         max=360.0,
         precision=3,
         options=set(),
-        description="Sun azimuth (degrees from north towards east) of the last estimate",
+        description="Sun azimuth of the last estimate, from north towards east",
     )
     lighting_status: StringProperty(
         name="Lighting",
@@ -470,7 +482,7 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
 
 def _generated_property(opt):
     """A property for a schema option the class above does not define by hand (same limits and tooltip)."""
-    kw = _schema(opt.key)
+    kw = _schema(opt.key, unit="mm" if opt.unit == "mm" else "")  # degrees and metres have unit views
     if opt.kind in ("float", "int") and "default" not in kw:
         kw["default"] = min(max(0, opt.lo), opt.hi)
     makers = {
@@ -479,7 +491,7 @@ def _generated_property(opt):
         "bool": lambda: BoolProperty(**kw),
         "choice": lambda: EnumProperty(items=_choices(opt.key, {}), **kw),
         "str": lambda: StringProperty(**kw),
-        "path": lambda: StringProperty(subtype="FILE_PATH", options=PATH_OPTIONS, **kw),
+        "path": lambda: StringProperty(subtype="FILE_PATH", **{**kw, "options": PATH_OPTIONS}),
         "pair": lambda: FloatVectorProperty(size=2, **kw),
         "rgb": lambda: FloatVectorProperty(size=3, **kw),
         "floats": lambda: FloatVectorProperty(size=3, **kw),

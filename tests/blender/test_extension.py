@@ -447,8 +447,8 @@ def test_sidebar_properties_are_the_schemas(python):
     assert sorted(props) == sorted(o.key for o in O.options_for("sidebar"))
     for key, p in props.items():
         opt, kw = O.option(key), O.blender_property_kwargs(key)
-        assert p["description"] == opt.help, key
-        assert p["name"] == kw["name"], key
+        assert p["description"] == O.sidebar_tooltip(opt), key
+        assert p["name"] == kw["name"] or p["name"].startswith(kw["name"] + " ("), key  # "Latitude (°)"
         if opt.kind in ("float", "int", "pair", "rgb") and opt.lo is not None:
             assert (p["hard_min"], p["hard_max"]) == pytest.approx((opt.lo, opt.hi), rel=1e-6), key
             if opt.soft:

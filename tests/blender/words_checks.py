@@ -52,6 +52,8 @@ def check_words(args):
         operators[f"kasumi.{ident}"] = {"label": rna.name, "description": rna.description}
         groups[f"operator kasumi.{ident}"] = _props(rna, bpy.types.OperatorProperties)
     panels = {
-        ident: getattr(bpy.types, ident).bl_rna.description for ident in dir(bpy.types) if ident.startswith("KASUMI_PT_")
+        ident: getattr(bpy.types, ident).bl_rna.description
+        for ident in dir(bpy.types)
+        if ident.startswith("KASUMI_PT_")
     }
     result(groups=groups, operators=operators, panels=panels)
