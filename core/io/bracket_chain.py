@@ -22,10 +22,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiInputError
+
+if TYPE_CHECKING:
+    from .hdr import Bracket
 
 __all__ = ["USEFUL_FRACTION", "place_by_overlap"]
 
@@ -34,7 +39,7 @@ USEFUL_FRACTION = 0.005
 little to place: left out as nearly black or clipped."""
 
 
-def _classify(br, lo: int, hi: int, reasons: dict) -> list:
+def _classify(br: Bracket, lo: int, hi: int, reasons: dict[int, str]) -> list[int]:
     """Indices of the photos kept by rule 1 (the others get their reason)."""
     keep = []
     for i, c in enumerate(br.codes):
@@ -49,7 +54,7 @@ def _classify(br, lo: int, hi: int, reasons: dict) -> list:
     return keep
 
 
-def _overlap_counts(br, idx: list, lo: int, hi: int) -> np.ndarray:
+def _overlap_counts(br: Bracket, idx: list[int], lo: int, hi: int) -> NDArray[np.int64]:
     ok = [(br.codes[i] >= lo) & (br.codes[i] <= hi) for i in idx]
     n = np.zeros((len(idx), len(idx)), dtype=np.int64)
     for a in range(len(idx)):
@@ -58,11 +63,13 @@ def _overlap_counts(br, idx: list, lo: int, hi: int) -> np.ndarray:
     return n
 
 
-def _components(n: np.ndarray, need: int) -> list:
+def _components(n: NDArray[np.int64], need: int) -> list[list[int]]:
     """Connected sets of photos (positions in ``n``) linked by overlaps of at least ``need``."""
-    left, comps = set(range(len(n))), []
+    left = set(range(len(n)))
+    comps: list[list[int]] = []
     while left:
-        stack, comp = [left.pop()], set()
+        stack = [left.pop()]
+        comp: set[int] = set()
         while stack:
             a = stack.pop()
             comp.add(a)
@@ -74,7 +81,16 @@ def _components(n: np.ndarray, need: int) -> list:
     return comps
 
 
-def _spanning_times(br, idx: list, comp: list, n: np.ndarray, curve, lo: int, hi: int, means) -> dict:
+def _spanning_times(
+    br: Bracket,
+    idx: list[int],
+    comp: list[int],
+    n: NDArray[np.int64],
+    curve: NDArray[np.float32],
+    lo: int,
+    hi: int,
+    means: list[float],
+) -> dict[int, float]:
     """Times of the photos ``comp`` along the maximum spanning tree of their overlaps, darkest = 1."""
     from .hdr import _linearize
 
@@ -88,7 +104,7 @@ def _spanning_times(br, idx: list, comp: list, n: np.ndarray, curve, lo: int, hi
     return t
 
 
-def place_by_overlap(br, curve, reasons: dict | None = None) -> list:
+def place_by_overlap(br: Bracket, curve: NDArray[np.float32], reasons: dict[int, str] | None = None) -> list[float]:
     """Relative exposure of each photo (NaN: left out, with its reason in ``reasons``); see the module notes."""
     from .hdr import MIN_OVERLAP, OVERLAP_RANGE
 

@@ -25,13 +25,21 @@ a wrong time is :func:`core.io.hdr.exposure_times`' to refuse).
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiEstimationError
 
 __all__ = ["MAX_DISAGREEING", "MIN_SHARED", "RATIO_TOLERANCE", "consistent_photos", "pair_disagreement"]
+
+Codes = NDArray[np.unsignedinteger[Any]]
+"""A photo's integer codes (h, w, 3), as :class:`core.io.hdr.Bracket` holds them."""
+Linearize = Callable[[Codes], NDArray[np.float32]]
 
 RATIO_TOLERANCE = 1.5
 """A shared pixel value agrees when its ratio is within this factor of the pair's exposure ratio."""
@@ -47,7 +55,9 @@ _TRUSTED = (16 / 255, 0.92)
 """Codes (fractions of full scale) compared: clear of the noise floor and of the clipping shoulder."""
 
 
-def pair_disagreement(lin_a, lin_b, ok) -> float | None:
+def pair_disagreement(
+    lin_a: NDArray[np.floating[Any]], lin_b: NDArray[np.floating[Any]], ok: NDArray[np.bool_]
+) -> float | None:
     """Share of the values ``ok`` in both whose ratio ``b / a`` is beyond :data:`RATIO_TOLERANCE` of the pair's
     exposure ratio (their median ratio); None when they share fewer than :data:`MIN_SHARED`.
 
@@ -71,14 +81,14 @@ def pair_disagreement(lin_a, lin_b, ok) -> float | None:
     return float(np.count_nonzero(bad)) / float(r.size)
 
 
-def _disagreements(codes, full: int, linearize) -> dict:
+def _disagreements(codes: Sequence[Codes], full: int, linearize: Linearize) -> dict[tuple[int, int], float]:
     """``{(i, j): share}`` for every pair of photos that shares enough trusted values."""
     lo, hi = (int(math.ceil(x * full)) for x in _TRUSTED)
     step = max(1, min(codes[0].shape[:2]) // 96)  # about 100 x 100 pixels: thousands of values, a few ms
     small = [c[::step, ::step] for c in codes]
     lin = [linearize(c) for c in small]
     trusted = [(c >= lo) & (c <= hi) for c in small]
-    out = {}
+    out: dict[tuple[int, int], float] = {}
     for i in range(len(codes)):
         for j in range(i + 1, len(codes)):
             share = pair_disagreement(lin[i], lin[j], trusted[i] & trusted[j])
@@ -87,7 +97,9 @@ def _disagreements(codes, full: int, linearize) -> dict:
     return out
 
 
-def consistent_photos(codes, paths, full: int, linearize) -> tuple:
+def consistent_photos(
+    codes: Sequence[Codes], paths: Sequence[str | os.PathLike[str]], full: int, linearize: Linearize
+) -> tuple[list[int], list[str]]:
     """``(indices kept, notes)``: the photos that agree with each other; KasumiEstimationError when none agree.
 
     ``codes``: each photo's integer codes; ``linearize(codes)`` their linear values.
@@ -114,7 +126,7 @@ def consistent_photos(codes, paths, full: int, linearize) -> tuple:
     )
 
 
-def _is_odd_one(k: int, pairs: dict, bad: dict) -> bool:
+def _is_odd_one(k: int, pairs: dict[tuple[int, int], float], bad: dict[tuple[int, int], float]) -> bool:
     """Photo ``k`` disagrees with every photo it is compared with, and the other photos agree among themselves."""
     mine = [p for p in pairs if k in p]
     others = [p for p in pairs if k not in p]

@@ -16,7 +16,10 @@ References
 
 from __future__ import annotations
 
+from typing import Any, TypeVar
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..colour_tables import lookup, tables
 from ..errors import KasumiInputError
@@ -37,10 +40,12 @@ INTEGER_BITS = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}
 """Bit depth of the integer pixel types OpenCV decodes (other types are refused)."""
 
 
-_LUT_CACHE: dict = {}
+_Pixel = TypeVar("_Pixel", bound=np.generic)
+
+_LUT_CACHE: dict[tuple[int, str, float | None], NDArray[np.float32]] = {}
 
 
-def srgb_to_linear(values: np.ndarray) -> np.ndarray:
+def srgb_to_linear(values: ArrayLike) -> NDArray[np.float64]:
     """Decode sRGB-encoded values to linear light (IEC 61966-2-1).
 
     The closed form, v / 12.92 up to 0.04045, ((v + 0.055) / 1.055) ** 2.4
@@ -58,13 +63,13 @@ def srgb_to_linear(values: np.ndarray) -> np.ndarray:
         return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
 
 
-def gamma_to_linear(values: np.ndarray, gamma: float) -> np.ndarray:
+def gamma_to_linear(values: ArrayLike, gamma: float) -> NDArray[np.float64]:
     """Decode a pure power-law encoding: ``linear = value ** gamma``."""
     v = np.clip(np.asarray(values, dtype=np.float64), 0.0, None)
     return v**gamma
 
 
-def decode_lut(bits: int, transfer: str, gamma: float | None) -> np.ndarray:
+def decode_lut(bits: int, transfer: str, gamma: float | None) -> NDArray[np.float32]:
     """Code -> linear float32 table of ``bits``-bit codes (``transfer``: ``"srgb"``, ``"gamma"`` with
     ``gamma``, or ``"linear"``), cached."""
     key = (bits, transfer, gamma)
@@ -72,18 +77,18 @@ def decode_lut(bits: int, transfer: str, gamma: float | None) -> np.ndarray:
     if lut is None:
         codes = np.arange(2**bits, dtype=np.float64) / (2**bits - 1)
         if transfer == "linear":
-            lut = codes
+            linear = codes
         elif transfer == "gamma":
             assert gamma is not None  # every caller names "gamma" only with a gamma given
-            lut = gamma_to_linear(codes, float(gamma))
+            linear = gamma_to_linear(codes, float(gamma))
         else:
-            lut = srgb_to_linear(codes)
-        lut = lut.astype(np.float32)
+            linear = srgb_to_linear(codes)
+        lut = linear.astype(np.float32)
         _LUT_CACHE[key] = lut
     return lut
 
 
-def rgb_to_XYZ_matrix(colourspace: str = "sRGB") -> np.ndarray:
+def rgb_to_XYZ_matrix(colourspace: str = "sRGB") -> NDArray[np.float64]:
     """The 3x3 linear RGB -> CIE XYZ matrix of a colour-science colourspace.
 
     Read from :func:`core.colour_tables.tables` (colour-science's values,
@@ -118,7 +123,7 @@ def rgb_to_XYZ_matrix(colourspace: str = "sRGB") -> np.ndarray:
     return np.array(m, dtype=np.float64)
 
 
-def rgb_luminance(rgb: np.ndarray, colourspace: str = "sRGB") -> np.ndarray:
+def rgb_luminance(rgb: NDArray[np.floating[Any]], colourspace: str = "sRGB") -> NDArray[np.floating[Any]]:
     """CIE Y of linear RGB pixels (float32 for float32 input).
 
     Examples
@@ -129,10 +134,11 @@ def rgb_luminance(rgb: np.ndarray, colourspace: str = "sRGB") -> np.ndarray:
     """
     w = rgb_to_XYZ_matrix(colourspace)[1].astype(np.float32)
     rgb = np.asarray(rgb)
-    return rgb[..., 0] * w[0] + rgb[..., 1] * w[1] + rgb[..., 2] * w[2]
+    y: NDArray[np.floating[Any]] = rgb[..., 0] * w[0] + rgb[..., 1] * w[1] + rgb[..., 2] * w[2]
+    return y
 
 
-def max_channel(a) -> np.ndarray:
+def max_channel(a: NDArray[_Pixel]) -> NDArray[_Pixel]:
     """``a.max(axis=-1)`` of a (..., C) array, channel by channel (see :func:`any_channel`)."""
     out = a[..., 0].copy()
     for c in range(1, a.shape[-1]):
@@ -140,7 +146,7 @@ def max_channel(a) -> np.ndarray:
     return out
 
 
-def any_channel(a) -> np.ndarray:
+def any_channel(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """``a.any(axis=-1)`` of a (..., C) bool array, channel by channel (numpy's reduction over a short
     last axis is ten times slower)."""
     out = a[..., 0].copy()

@@ -27,7 +27,12 @@ from __future__ import annotations
 import os
 import struct
 
-__all__ = ["TAGS", "read_exif", "relative_exposure"]
+__all__ = ["TAGS", "ExifTags", "read_exif", "relative_exposure"]
+
+ExifValue = str | int | float
+"""A tag's value: text (make, dates), an integer (orientation, ISO) or a rational read as a float."""
+ExifTags = dict[str, ExifValue]
+"""What :func:`read_exif` returns: :data:`TAGS` key -> value."""
 
 TAGS = {
     0x010F: "make",
@@ -49,7 +54,7 @@ _TYPE_SIZES = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 7: 1, 9: 4, 10: 8, 11: 4, 12: 8, 16
 _MAX_HEAD = 1 << 20  # EXIF lives in the first 64 KiB of a JPEG; TIFF IFDs near the start
 
 
-def _value(tiff: bytes, endian: str, typ: int, count: int, raw: bytes):
+def _value(tiff: bytes, endian: str, typ: int, count: int, raw: bytes) -> ExifValue | None:
     size = _TYPE_SIZES.get(typ, 1) * count
     data = raw if size <= 4 else None
     if data is None:
@@ -66,15 +71,15 @@ def _value(tiff: bytes, endian: str, typ: int, count: int, raw: bytes):
         vals = [n / d if d else None for n, d in zip(nums[::2], nums[1::2], strict=False)]
         return vals[0]
     if typ == 3:
-        return struct.unpack(f"{endian}{count}H", data)[0]
+        return int(struct.unpack(f"{endian}{count}H", data)[0])
     if typ in (4, 9):
-        return struct.unpack(endian + ("%dI" if typ == 4 else "%di") % count, data)[0]
+        return int(struct.unpack(endian + ("%dI" if typ == 4 else "%di") % count, data)[0])
     if typ in (11, 12):
-        return struct.unpack(endian + ("%df" if typ == 11 else "%dd") % count, data)[0]
+        return float(struct.unpack(endian + ("%df" if typ == 11 else "%dd") % count, data)[0])
     return None
 
 
-def _ifd(tiff: bytes, endian: str, offset: int, out: dict, depth: int = 0) -> None:
+def _ifd(tiff: bytes, endian: str, offset: int, out: ExifTags, depth: int = 0) -> None:
     if depth > 2 or offset <= 0 or offset + 2 > len(tiff):
         return
     (n,) = struct.unpack(endian + "H", tiff[offset : offset + 2])
@@ -116,7 +121,7 @@ def _tiff_block(head: bytes) -> bytes | None:
     return None
 
 
-def read_exif(path: str | os.PathLike) -> dict:
+def read_exif(path: str | os.PathLike[str]) -> ExifTags:
     """The EXIF tags of :data:`TAGS` found in a JPEG, TIFF or DNG file ({} when there are none).
 
     Never raises for a malformed or missing EXIF block (the photo may still be
@@ -133,7 +138,7 @@ def read_exif(path: str | os.PathLike) -> dict:
     endian = "<" if tiff[:2] == b"II" else ">" if tiff[:2] == b"MM" else None
     if endian is None:
         return {}
-    out: dict = {}
+    out: ExifTags = {}
     try:
         _ifd(tiff, endian, struct.unpack(endian + "I", tiff[4:8])[0], out)
     except struct.error:
@@ -145,7 +150,7 @@ def read_exif(path: str | os.PathLike) -> dict:
     return out
 
 
-def relative_exposure(tags: list[dict]) -> list[float] | None:
+def relative_exposure(tags: list[ExifTags]) -> list[float] | None:
     """``t * ISO / N**2`` of each photo (only factors that every photo has), or None without ExposureTime.
 
     >>> relative_exposure([{"exposure_time": 0.01}, {"exposure_time": 0.04}])

@@ -19,6 +19,7 @@ import os
 from collections.abc import Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiInputError, one_line
 from .files import c_stderr_silenced, check_readable
@@ -27,7 +28,7 @@ from .headers import check_image_size
 __all__ = ["exr_find_channel", "exr_layer_rgba", "read_exr_channels"]
 
 
-def read_exr_channels(path: str | os.PathLike, *, max_pixels: int | None = None) -> dict[str, np.ndarray]:
+def read_exr_channels(path: str | os.PathLike[str], *, max_pixels: int | None = None) -> dict[str, NDArray[np.float32]]:
     """Read every channel of an OpenEXR file as float32 2-D arrays.
 
     Handles half and float channels, single- and multi-layer files and the
@@ -52,7 +53,7 @@ def read_exr_channels(path: str | os.PathLike, *, max_pixels: int | None = None)
 
         with c_stderr_silenced():
             f = OpenEXR.File(str(p), separate_channels=True)
-        channels: dict[str, np.ndarray] = {}
+        channels: dict[str, NDArray[np.generic]] = {}  # half, float or uint, as stored
         # Blender 5.0 writes multilayer EXRs as multi-part files (one part
         # per pass); parts of another size (e.g. a preview) are skipped
         size = None
@@ -70,7 +71,7 @@ def read_exr_channels(path: str | os.PathLike, *, max_pixels: int | None = None)
         raise KasumiInputError(
             f"{p}: cannot read as OpenEXR ({one_line(exc)}); the file may be truncated or not an EXR"
         ) from None
-    out = {}
+    out: dict[str, NDArray[np.float32]] = {}
     for name, px in channels.items():
         if px.ndim == 2:  # UINT channels (object index etc.) become float too
             out[name] = px.astype(np.float32, copy=False)
@@ -79,7 +80,7 @@ def read_exr_channels(path: str | os.PathLike, *, max_pixels: int | None = None)
     return out
 
 
-def exr_find_channel(channels: Mapping[str, np.ndarray], *names: str) -> str | None:
+def exr_find_channel(channels: Mapping[str, NDArray[np.float32]], *names: str) -> str | None:
     """Name of the first channel whose full name or dotted suffix matches.
 
     ``exr_find_channel(ch, "Depth.Z", "Z")`` finds ``ViewLayer.Depth.Z`` in a
@@ -95,8 +96,8 @@ def exr_find_channel(channels: Mapping[str, np.ndarray], *names: str) -> str | N
 
 
 def exr_layer_rgba(
-    channels: Mapping[str, np.ndarray], layer: str | None = None
-) -> tuple[np.ndarray, np.ndarray | None, str]:
+    channels: Mapping[str, NDArray[np.float32]], layer: str | None = None
+) -> tuple[NDArray[np.float32], NDArray[np.float32] | None, str]:
     """Assemble an (H, W, 3) RGB image and optional alpha from EXR channels.
 
     Looks for, in order: the named ``layer`` (e.g. ``"Combined"``), Blender's

@@ -13,6 +13,7 @@ import contextlib
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from ..errors import KasumiInputError
 __all__ = ["c_stderr_silenced", "check_readable"]
 
 
-def check_readable(path: str | os.PathLike) -> Path:
+def check_readable(path: str | os.PathLike[str]) -> Path:
     """``path`` as a Path when it is a non-empty regular file, else KasumiInputError saying what is wrong."""
     p = Path(path)
     if not p.exists():
@@ -36,7 +37,7 @@ def check_readable(path: str | os.PathLike) -> Path:
 
 
 @contextmanager
-def c_stderr_silenced():
+def c_stderr_silenced() -> Iterator[list[str]]:
     """Capture what C code writes to file descriptor 2 inside the block.
 
     The OpenEXR library and libjpeg print their own diagnostic lines (e.g.

@@ -35,15 +35,27 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import KasumiInputError
 from .colour import INTEGER_BITS, max_channel
-from .images import SATURATION_FRACTION
+from .images import SATURATION_FRACTION, Decoded
+
+if TYPE_CHECKING:
+    from .exif import ExifTags
+    from .images import SkyImage
+
+PathArg = str | os.PathLike[str]
+F32 = NDArray[np.float32]
+Codes = NDArray[np.unsignedinteger[Any]]
+"""A photo's integer codes (h, w, 3) uint8/uint16, RGB."""
 
 __all__ = [
     "RESPONSE_FORMAT",
@@ -106,16 +118,16 @@ class Bracket:
     exif : list of dict
     """
 
-    codes: list
-    paths: list
+    codes: list[Codes]
+    paths: list[str]
     bits: int
-    full_size: tuple
+    full_size: tuple[int, int]
     scale: float = 1.0
-    exif: list = field(default_factory=list)
+    exif: list[ExifTags] = field(default_factory=list)
 
     @property
     def full(self) -> int:
-        return 2**self.bits - 1
+        return int(2**self.bits) - 1
 
 
 def _reduction(width: int, height: int, work_side: int | None) -> int:
@@ -127,7 +139,9 @@ def _reduction(width: int, height: int, work_side: int | None) -> int:
     return f
 
 
-def read_bracket(paths, *, work_side: int | None = WORK_SIDE, max_pixels: int | None = None) -> Bracket:
+def read_bracket(
+    paths: Iterable[PathArg], *, work_side: int | None = WORK_SIDE, max_pixels: int | None = None
+) -> Bracket:
     """Decode the photos of a bracket (same size, 8 or 16 bit) as RGB codes.
 
     ``work_side`` None decodes at full size (for ``--save-hdr``).
@@ -145,12 +159,15 @@ def read_bracket(paths, *, work_side: int | None = WORK_SIDE, max_pixels: int | 
     from .images import HDR_EXTENSIONS, check_jpeg_complete, imdecode
     from .orientation import orient, orientation_of, swaps_axes
 
-    paths = [str(p) for p in paths]
-    if len(paths) < 2:
+    names = [str(p) for p in paths]
+    if len(names) < 2:
         raise KasumiInputError("a bracket needs at least two photos of the same sky")
-    codes, sizes, bits_seen, exif = [], set(), set(), []
+    codes: list[Codes] = []
+    sizes: set[tuple[int, int]] = set()
+    bits_seen: set[int] = set()
+    exif: list[ExifTags] = []
     factor = None
-    for path in paths:
+    for path in names:
         p = check_readable(path)
         if p.suffix.lower() in HDR_EXTENSIONS:
             raise KasumiInputError(
@@ -168,11 +185,11 @@ def read_bracket(paths, *, work_side: int | None = WORK_SIDE, max_pixels: int | 
             factor = _reduction(head.width, head.height, work_side)
         data = np.fromfile(str(p), dtype=np.uint8)
         check_jpeg_complete(data, p)
-        notes: list = []
+        notes: list[str] = []
         if head.format == "jpeg" and factor > 1:
             flag = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}[factor]
             # the stored orientation (IMREAD_COLOR would rotate); turned below as read_image turns it
-            arr = cv2.imdecode(data, flag | cv2.IMREAD_IGNORE_ORIENTATION)
+            arr: Decoded | None = cv2.imdecode(data, flag | cv2.IMREAD_IGNORE_ORIENTATION)
         else:
             arr = imdecode(cv2, data, p, notes)
         if arr is None:
@@ -193,14 +210,14 @@ def read_bracket(paths, *, work_side: int | None = WORK_SIDE, max_pixels: int | 
         want = (-(-head.width // factor), -(-head.height // factor))
         if (arr.shape[1], arr.shape[0]) != want and factor > 1:
             arr = cv2.resize(arr, want, interpolation=cv2.INTER_AREA)
-        codes.append(orient(arr, turn))
+        codes.append(cast(Codes, orient(arr, turn)))  # uint8/uint16: INTEGER_BITS checked it
         exif.append(read_exif(p))
     ((W, H),) = sizes
-    return Bracket(codes, paths, bits_seen.pop(), (W, H), W / codes[0].shape[1], exif)
+    return Bracket(codes, names, bits_seen.pop(), (W, H), W / codes[0].shape[1], exif)
 
 
 # ------------------------------------------------------------------ curves
-def decode_curve(bits: int, *, gamma: float | None = None, linear: bool = False) -> np.ndarray:
+def decode_curve(bits: int, *, gamma: float | None = None, linear: bool = False) -> NDArray[np.float32]:
     """The code -> linear table (2**bits, 3) of a standard decoding: sRGB, ``code**gamma`` or linear."""
     from .colour import decode_lut
 
@@ -209,40 +226,41 @@ def decode_curve(bits: int, *, gamma: float | None = None, linear: bool = False)
     return np.repeat(lut[:, None], 3, axis=1).astype(np.float32)
 
 
-def _linearize(codes: np.ndarray, curve: np.ndarray) -> np.ndarray:
+def _linearize(codes: Codes, curve: NDArray[np.float32]) -> NDArray[np.float32]:
     import cv2
 
     if codes.dtype == np.uint8:
-        return cv2.LUT(codes, np.ascontiguousarray(curve.reshape(1, 256, 3), dtype=np.float32))
+        return cast(F32, cv2.LUT(codes, np.ascontiguousarray(curve.reshape(1, 256, 3), dtype=np.float32)))
     out = np.empty(codes.shape, np.float32)
     for c in range(3):
         out[..., c] = curve[:, c][codes[..., c]]
     return out
 
 
-def _weight_table(bits: int) -> np.ndarray:
+def _weight_table(bits: int) -> NDArray[np.float32]:
     v = np.arange(2**bits, dtype=np.float64) / (2**bits - 1)
     w = np.minimum(v - LOW_CODE, HIGH_CODE - v)
     w[(v <= LOW_CODE) | (v >= HIGH_CODE)] = 0.0
-    return np.clip(w, 0.0, None).astype(np.float32)
+    table: F32 = np.clip(w, 0.0, None).astype(np.float32)
+    return table
 
 
-def _weights(codes: np.ndarray, table: np.ndarray) -> np.ndarray:
+def _weights(codes: Codes, table: NDArray[np.float32]) -> NDArray[np.float32]:
     import cv2
 
     if codes.dtype == np.uint8:
-        return cv2.LUT(codes, table)
+        return cast(F32, cv2.LUT(codes, table))  # a float32 table
     return table[codes]
 
 
 # ----------------------------------------------------------------- exposures
-def _order(br: Bracket) -> list:
+def _order(br: Bracket) -> list[int]:
     """Photos from darkest to brightest (mean code)."""
     means = [float(c[::4, ::4].mean()) for c in br.codes]
     return sorted(range(len(br.codes)), key=lambda i: means[i])
 
 
-def estimate_times(br: Bracket, curve: np.ndarray, reasons: dict | None = None) -> list:
+def estimate_times(br: Bracket, curve: NDArray[np.float32], reasons: dict[int, str] | None = None) -> list[float]:
     """Relative exposures from the overlap of unclipped pixels (darkest usable photo = 1).
 
     A photo with fewer than :data:`MIN_OVERLAP` usable codes (all clipped or black) carries nothing
@@ -283,7 +301,7 @@ def estimate_times(br: Bracket, curve: np.ndarray, reasons: dict | None = None) 
     return [times[i] for i in range(len(br.codes))]
 
 
-def _check_order(br: Bracket, times: list, what: str) -> None:
+def _check_order(br: Bracket, times: Sequence[float], what: str) -> None:
     """Refuse times that contradict the photos' brightness (a longer exposure must not be darker)."""
     full = br.full
     means = [float(c[::4, ::4].mean()) / full for c in br.codes]
@@ -297,20 +315,23 @@ def _check_order(br: Bracket, times: list, what: str) -> None:
 
 
 def exposure_times(
-    br: Bracket, given=None, curve: np.ndarray | None = None, reasons: dict | None = None
-) -> tuple[list, str]:
+    br: Bracket,
+    given: Iterable[float | str] | None = None,
+    curve: NDArray[np.float32] | None = None,
+    reasons: dict[int, str] | None = None,
+) -> tuple[list[float], str]:
     """The exposure of each photo and where it came from: ``"given"``, ``"exif"`` or ``"overlap"``
     (``reasons``: see :func:`estimate_times`)."""
     from .exif import relative_exposure
 
     if given:
-        given = [float(t) for t in given]
-        if len(given) != len(br.codes):
+        times = [float(t) for t in given]
+        if len(times) != len(br.codes):
             raise KasumiInputError(
-                f"--exposures gives {len(given)} times for {len(br.codes)} photos; give one per photo"
+                f"--exposures gives {len(times)} times for {len(br.codes)} photos; give one per photo"
             )
-        _check_order(br, given, "--exposures")
-        return given, "given"
+        _check_order(br, times, "--exposures")
+        return times, "given"
     t = relative_exposure(br.exif)
     if t is not None and len(set(t)) == len(t):
         _check_order(br, t, "the EXIF exposure times")
@@ -319,7 +340,7 @@ def exposure_times(
 
 
 # ---------------------------------------------------------------- response
-def _calibration_pixels(br: Bracket, times: list, n: int) -> np.ndarray:
+def _calibration_pixels(br: Bracket, times: list[float], n: int) -> NDArray[np.intp]:
     """Flat indices of ``n`` pixels spread evenly over the bracket's log radiance (a first sRGB merge)."""
     rough = merge_bracket(br, times, decode_curve(br.bits), mark=False)[0]
     y = rough.sum(axis=2).ravel()
@@ -335,10 +356,11 @@ def _calibration_pixels(br: Bracket, times: list, n: int) -> np.ndarray:
     order = np.argsort(logy, kind="stable")
     targets = np.linspace(logy[order[0]], logy[order[-1]], n)
     pick = np.clip(np.searchsorted(logy[order], targets), 0, idx.size - 1)
-    return idx[order[pick]]
+    picked: NDArray[np.intp] = idx[order[pick]]
+    return picked
 
 
-def _polynomial_response(br: Bracket, times: list, degree: int) -> np.ndarray:
+def _polynomial_response(br: Bracket, times: list[float], degree: int) -> NDArray[np.float64]:
     """Inverse response (256, 3) as a polynomial ``P(z) = sum c_n z^n`` (n = 1..degree, P(1) = 1).
 
     Mitsunaga and Nayar's model (CVPR 1999) with the exposure ratios known: every channel value
@@ -388,8 +410,8 @@ def _polynomial_response(br: Bracket, times: list, degree: int) -> np.ndarray:
 
 
 def calibrate_response(
-    br: Bracket, times: list, *, method: str = "polynomial", degree: int = 5, smoothness: float = 10.0
-) -> np.ndarray:
+    br: Bracket, times: list[float], *, method: str = "polynomial", degree: int = 5, smoothness: float = 10.0
+) -> NDArray[np.float32]:
     """The inverse response (256, 3) of an 8-bit camera: code -> linear, code 255 -> 1 per channel.
 
     ``method`` ``"polynomial"`` (default, :func:`_polynomial_response`, every pixel) or
@@ -418,11 +440,19 @@ def calibrate_response(
     resp = np.maximum.accumulate(np.clip(np.nan_to_num(resp, nan=0.0), 0.0, None), axis=0)
     top = resp[-1].copy()
     top[top <= 0] = 1.0
-    return (resp / top).astype(np.float32)
+    curve: F32 = (resp / top).astype(np.float32)
+    return curve
 
 
 def save_response(
-    path, curve: np.ndarray, *, photos=(), times=(), times_source: str = "", method: str = "polynomial", inputs=()
+    path: PathArg,
+    curve: ArrayLike,
+    *,
+    photos: Iterable[PathArg] = (),
+    times: Iterable[float] = (),
+    times_source: str = "",
+    method: str = "polynomial",
+    inputs: Iterable[PathArg | None] = (),
 ) -> Path:
     """Write a response JSON atomically (``kasumi calibrate-response --out``)."""
     from .outputs import check_output_path, write_bytes_atomic
@@ -443,7 +473,7 @@ def save_response(
     return write_bytes_atomic(p, (json.dumps(doc, indent=1) + "\n").encode("utf-8"))
 
 
-def load_response(path) -> np.ndarray:
+def load_response(path: PathArg) -> NDArray[np.float32]:
     """Read a response JSON: (256, 3) float32, non-decreasing, finite, not all zero.
 
     Raises
@@ -480,7 +510,9 @@ def load_response(path) -> np.ndarray:
 
 
 # -------------------------------------------------------------------- merge
-def merge_bracket(br: Bracket, times: list, curve: np.ndarray, *, mark: bool = True):
+def merge_bracket(
+    br: Bracket, times: list[float], curve: NDArray[np.float32], *, mark: bool = True
+) -> tuple[NDArray[np.float32], NDArray[np.bool_] | None]:
     """Linear radiance (h, w, 3) float32 of a bracket, scaled to its median exposure, and the saturated mask.
 
     Each channel is the weighted mean of ``curve[z] / t`` over the photos (hat weight in the code,
@@ -519,7 +551,9 @@ def merge_bracket(br: Bracket, times: list, curve: np.ndarray, *, mark: bool = T
     return rgb, saturated
 
 
-def _leave_out_untimed(br: Bracket, times: list, reasons: dict) -> tuple[Bracket, list, list, dict]:
+def _leave_out_untimed(
+    br: Bracket, times: list[float], reasons: dict[int, str]
+) -> tuple[Bracket, list[float], list[str], dict[str, str]]:
     """The bracket and times without the photos that got no exposure (NaN), those photos' paths, and
     {name: why each was left out} (``reasons`` by photo index, else all clipped or black)."""
     dropped = [i for i, t in enumerate(times) if not math.isfinite(t)]
@@ -539,16 +573,16 @@ def _leave_out_untimed(br: Bracket, times: list, reasons: dict) -> tuple[Bracket
 
 
 def load_bracket(
-    paths,
+    paths: Iterable[PathArg],
     *,
-    exposures=None,
-    response: np.ndarray | None = None,
+    exposures: Iterable[float | str] | None = None,
+    response: ArrayLike | None = None,
     gamma: float | None = None,
     linear: bool = False,
     work_side: int | None = WORK_SIDE,
     max_pixels: int | None = None,
     calibrate: bool = True,
-):
+) -> tuple[SkyImage, dict[str, Any]]:
     """Decode, time, (calibrate) and merge a bracket into a SkyImage.
 
     The response: ``response`` (``--response``), else ``gamma``/``linear`` when given, else
@@ -576,7 +610,7 @@ def load_bracket(
     else:
         curve = decode_curve(br.bits, gamma=gamma, linear=linear)
         source = "linear" if linear else ("gamma" if gamma is not None else "sRGB")
-    reasons: dict = {}
+    reasons: dict[int, str] = {}
     times, t_source = exposure_times(br, exposures, curve, reasons)
     all_times = [float(t) for t in times]
     br, times, dropped, why = _leave_out_untimed(br, times, reasons)
@@ -592,6 +626,7 @@ def load_bracket(
         curve, source = calibrate_response(br, times), "calibrated"
     br, times, curve, odd = _consistent(br, times, curve, source)  # one sky from one place, or refused (exit 3)
     rgb, saturated = merge_bracket(br, times, curve)
+    assert saturated is not None  # mark=True
     invalid = ~np.isfinite(rgb).all(axis=2)
     img = SkyImage(rgb, saturated, invalid, None, br.paths[0], True, 32, 3)
     img.notes.append(f"merged from {len(br.codes)} photos ({t_source} exposures, {source} response)")
@@ -618,7 +653,9 @@ def load_bracket(
     return img, info
 
 
-def _consistent(br: Bracket, times: list, curve: np.ndarray, source: str):
+def _consistent(
+    br: Bracket, times: list[float], curve: NDArray[np.float32], source: str
+) -> tuple[Bracket, list[float], NDArray[np.float32], list[tuple[str, str]]]:
     """``(bracket, times, curve, [(path, note)])`` without a photo of another sky or place
     (:func:`core.io.bracket_check.consistent_photos`; the response recalibrated without it)."""
     from .bracket_check import consistent_photos
@@ -636,7 +673,7 @@ def _consistent(br: Bracket, times: list, curve: np.ndarray, source: str):
     return br, times, curve, odd
 
 
-def check_output_path_for_hdr(path, inputs=()) -> Path:
+def check_output_path_for_hdr(path: PathArg, inputs: Iterable[PathArg | None] = ()) -> Path:
     """Check ``--save-hdr`` before any work: an .exr that is none of the inputs."""
     from .outputs import check_output_path
 
@@ -646,7 +683,7 @@ def check_output_path_for_hdr(path, inputs=()) -> Path:
     return p
 
 
-def save_hdr(path, img, inputs=()) -> Path:
+def save_hdr(path: PathArg, img: SkyImage, inputs: Iterable[PathArg | None] = ()) -> Path:
     """Write a merged sky as a float OpenEXR atomically (``--save-hdr``)."""
     from .outputs import check_output_path, write_exr
 

@@ -64,9 +64,10 @@ from __future__ import annotations
 import os
 import re
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from ..errors import KasumiInputError
 
@@ -152,7 +153,7 @@ class _Unsupported(Exception):
 class _Reader:
     """Bounded reads from an open binary file; EOF is a corrupt header."""
 
-    def __init__(self, fh, size: int):
+    def __init__(self, fh: BinaryIO, size: int) -> None:
         self.fh, self.size = fh, size
 
     def at(self, offset: int, n: int) -> bytes:
@@ -169,7 +170,15 @@ class _Reader:
         return self.fh.read(min(n, self.size))
 
 
-def _header(fmt, w, h, channels, values=None, buffer_pixels=None, parts=1) -> ImageHeader:
+def _header(
+    fmt: str,
+    w: int,
+    h: int,
+    channels: int,
+    values: int | None = None,
+    buffer_pixels: int | None = None,
+    parts: int = 1,
+) -> ImageHeader:
     if w <= 0 or h <= 0:
         raise _Corrupt(f"image size {w}x{h}")
     values = w * h * channels if values is None else values
@@ -295,7 +304,7 @@ def _webp(r: _Reader) -> ImageHeader:
 _HDR_RES = re.compile(rb"^([-+])([XY])\s+(\d+)\s+([-+])([XY])\s+(\d+)\s*$")
 
 
-def _text_lines(r: _Reader):
+def _text_lines(r: _Reader) -> list[bytes]:
     """Lines of the file's start (a text header), up to :data:`_MAX_HEADER_BYTES`."""
     data = r.head(_MAX_HEADER_BYTES)
     return data.split(b"\n")
@@ -363,7 +372,7 @@ def _exr_channels(value: bytes) -> int:
     return n
 
 
-def _exr_part(r: _Reader, pos: int, budget: list) -> tuple[dict, int]:
+def _exr_part(r: _Reader, pos: int, budget: list[int]) -> tuple[dict[str, Any], int]:
     """The attributes of one header (dataWindow, channels, type) and the position after its NUL.
 
     ``budget`` is a one-element list: the attributes still allowed in the whole file."""
@@ -435,7 +444,7 @@ _SIGNATURES = (
 ) + tuple((b"P" + bytes([c]), _pnm, "PNM") for c in b"1234567")
 
 
-def _parser(head: bytes):
+def _parser(head: bytes) -> tuple[Callable[[_Reader], ImageHeader], str] | tuple[None, None]:
     if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
         return _webp, "WebP"
     for sig, fn, name in _SIGNATURES:
@@ -444,7 +453,7 @@ def _parser(head: bytes):
     return None, None
 
 
-def read_header(path: str | os.PathLike) -> ImageHeader:
+def read_header(path: str | os.PathLike[str]) -> ImageHeader:
     """The size of the image in ``path`` from its header alone (no pixel is decoded).
 
     Raises
@@ -477,7 +486,7 @@ def read_header(path: str | os.PathLike) -> ImageHeader:
         raise KasumiInputError(f"{p}: cannot read the file ({exc.strerror or exc}); check its permissions") from None
 
 
-def check_max_pixels(max_pixels) -> int:
+def check_max_pixels(max_pixels: float | str | None) -> int:
     """The pixel limit: :data:`core.options.MAX_PIXELS_DEFAULT` for None, else checked against the schema.
 
     >>> check_max_pixels(None)
@@ -501,7 +510,7 @@ def _mpx(n: int) -> str:
 
 
 def check_image_size(
-    path: str | os.PathLike, max_pixels: int | None = None, *, decoded_in_memory: bool = False
+    path: str | os.PathLike[str], max_pixels: int | None = None, *, decoded_in_memory: bool = False
 ) -> ImageHeader:
     """The header of ``path``, or KasumiInputError when the image is over the limit.
 

@@ -25,8 +25,11 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import KasumiInputError
 from .colour import (
@@ -41,7 +44,7 @@ from .colour import (
 )
 from .exr import exr_find_channel, exr_layer_rgba, read_exr_channels
 from .files import c_stderr_silenced, check_readable
-from .headers import check_image_size
+from .headers import ImageHeader, check_image_size
 from .outputs import check_output_path, make_output_folder, write_bytes_atomic, write_exr, write_image, write_png
 
 __all__ = [
@@ -87,6 +90,10 @@ is treated as saturated (JPEG ringing keeps a clipped sun a few codes below
 the maximum)."""
 
 
+Decoded = NDArray[np.integer[Any] | np.floating[Any]]
+"""Pixels as OpenCV decodes them: uint8/uint16 codes, float32 for a Radiance HDR or a float TIFF."""
+
+
 WORK_SIDE = 512
 """The shorter side an estimate needs (``read_image(..., work_side=WORK_SIDE)``): the estimator
 box-averages a few thousand sample points over the sky, about one pixel of a 256-pixel-radius
@@ -121,22 +128,22 @@ class SkyImage:
         stored pixels around ``((x + 0.5) * scale - 0.5, (y + 0.5) * scale - 0.5)``.
     """
 
-    rgb: np.ndarray
-    saturated: np.ndarray
-    invalid: np.ndarray
-    alpha: np.ndarray | None = None
+    rgb: NDArray[np.float32]
+    saturated: NDArray[np.bool_]
+    invalid: NDArray[np.bool_]
+    alpha: NDArray[np.float32] | None = None
     path: str = ""
     is_hdr: bool = False
     bit_depth: int = 8
     channels_in_file: int = 3
-    notes: list = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
     scale: int = 1
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.rgb.shape[0], self.rgb.shape[1]
 
-    def window(self, y0: int, y1: int, cols) -> SkyImage:
+    def window(self, y0: int, y1: int, cols: ArrayLike) -> SkyImage:
         """Rows [y0, y1) and the columns ``cols`` (any indices, e.g. wrapped around a panorama)."""
         cols = np.asarray(cols, dtype=np.intp)
         sl = slice(int(y0), int(y1))
@@ -153,13 +160,13 @@ class SkyImage:
 
 
 def read_image(
-    path: str | os.PathLike,
+    path: str | os.PathLike[str],
     *,
     gamma: float | None = None,
     linear: bool = False,
     layer: str | None = None,
     max_pixels: int | None = None,
-    response: np.ndarray | None = None,
+    response: ArrayLike | None = None,
     work_side: int | None = None,
 ) -> SkyImage:
     """Read a photo or render into linear float32 RGB.
@@ -250,21 +257,21 @@ class CodedPixels:
         A pixel whose largest channel reaches this code is saturated (:data:`SATURATION_FRACTION`).
     """
 
-    codes: np.ndarray
-    lut: np.ndarray
+    codes: NDArray[np.unsignedinteger[Any]]
+    lut: NDArray[np.float32]
     clip: float
     path: str = ""
     bit_depth: int = 8
     channels_in_file: int = 3
     is_hdr: bool = False
     scale: int = 1
-    notes: list = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.codes.shape[0], self.codes.shape[1]
 
-    def window(self, y0: int, y1: int, cols) -> SkyImage:
+    def window(self, y0: int, y1: int, cols: ArrayLike) -> SkyImage:
         """Rows [y0, y1) and the columns ``cols`` (any indices, e.g. wrapped around a panorama) as a SkyImage."""
         import cv2
 
@@ -287,7 +294,9 @@ class CodedPixels:
             self.channels_in_file,
         )
 
-    def read(self, ys: np.ndarray, xs: np.ndarray):
+    def read(
+        self, ys: NDArray[np.intp], xs: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
         """(linear RGB float32 (..., 3), saturated (...), invalid (...)) of the pixels (ys, xs)."""
         c = self.codes[ys, xs]
         sat = max_channel(c) >= self.clip
@@ -296,13 +305,13 @@ class CodedPixels:
 
 
 def read_sky_pixels(
-    path: str | os.PathLike,
+    path: str | os.PathLike[str],
     *,
     gamma: float | None = None,
     linear: bool = False,
     max_pixels: int | None = None,
     work_side: int | None = WORK_SIDE,
-):
+) -> tuple[CodedPixels | SkyImage, SkyImage]:
     """A sky photo for the estimator: (the full-resolution pixels it samples, a reduced SkyImage).
 
     The pixels are a :class:`CodedPixels` for an 8/16-bit photo (decoded once, linearised only
@@ -325,7 +334,7 @@ def read_sky_pixels(
         else:
             bits = _integer_bits(codes, p)
             pixels = CodedPixels(
-                codes,
+                cast("NDArray[np.unsignedinteger[Any]]", codes),  # uint8/uint16: _integer_bits checked it
                 decode_lut(bits, _transfer(gamma, linear), gamma),
                 SATURATION_FRACTION * (2**bits - 1),
                 str(p),
@@ -340,7 +349,7 @@ def read_sky_pixels(
     return img, reduce_image(img, factor)
 
 
-def _check_min_size(img, p) -> None:
+def _check_min_size(img: SkyImage | CodedPixels, p: str | Path) -> None:
     if min(img.shape) < 16:
         raise KasumiInputError(
             f"{p}: the image is only {img.shape[1]}x{img.shape[0]} pixels; "
@@ -348,7 +357,7 @@ def _check_min_size(img, p) -> None:
         )
 
 
-def _coded_work_image(px: CodedPixels, work_side) -> SkyImage:
+def _coded_work_image(px: CodedPixels, work_side: int | None) -> SkyImage:
     """The reduced SkyImage of coded pixels: :func:`reduce_image` of the photo's :func:`read_image`
     (linear block means, a block saturated when any of its pixels is; :func:`_reduce_codes`)."""
     import cv2
@@ -385,7 +394,9 @@ temporaries are small and reused, where whole-image ones (25 MB for a 2048 px ph
 on every photo (measured in a running estimate: 13 ms against 19 ms for a 2048 px JPEG)."""
 
 
-def _reduce_codes(cv2, px: CodedPixels, codes, f: int) -> tuple[np.ndarray, np.ndarray]:
+def _reduce_codes(
+    cv2: ModuleType, px: CodedPixels, codes: NDArray[np.unsignedinteger[Any]], f: int
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """(the linear mean of each f x f block, float32 (h, w, C); whether a block holds a code at the clip
     level, per channel) of ``codes``, strip by strip (:data:`REDUCE_STRIP_ROWS`). An 8-bit photo's
     linear values are averaged as 16-bit fractions of its LUT's largest (within 1/65535 of the float
@@ -408,14 +419,16 @@ def _reduce_codes(cv2, px: CodedPixels, codes, f: int) -> tuple[np.ndarray, np.n
     return lin.astype(np.float32) * scale, hot
 
 
-def _read_exr_image(p: Path, layer, max_pixels) -> SkyImage:
+def _read_exr_image(p: Path, layer: str | None, max_pixels: int | None) -> SkyImage:
     channels = read_exr_channels(p, max_pixels=max_pixels)
     rgb, alpha, _ = exr_layer_rgba(channels, layer)
     n_in = 1 if rgb.shape[-1] == 3 and len(channels) == 1 else 3
     return _finish_float(rgb, alpha, p, bit_depth=32, channels_in_file=n_in)
 
 
-def _read_codes(p: Path, max_pixels, notes: list, work_side=None):
+def _read_codes(
+    p: Path, max_pixels: int | None, notes: list[str], work_side: int | None = None
+) -> tuple[Decoded, Decoded | None, int, int, int]:
     """A non-EXR file's pixels as decoded: (codes (H, W, C) with C 1 (grey) or 3 (BGR), alpha codes or None,
     channels in the file, the factor the decoder reduced by, the factor still to reduce by).
 
@@ -429,7 +442,9 @@ def _read_codes(p: Path, max_pixels, notes: list, work_side=None):
         raise KasumiInputError(f"{p}: cannot read the file ({exc.strerror or exc}); check its permissions") from None
     check_jpeg_complete(data, p)
     factor = reduction_factor(head.width, head.height, work_side)
-    arr = _imdecode_reduced(cv2, data, p, notes, factor, head) if head.format == "jpeg" and factor > 1 else None
+    arr: Decoded | None = (
+        _imdecode_reduced(cv2, data, p, notes, factor, head) if head.format == "jpeg" and factor > 1 else None
+    )
     done = 1
     if arr is not None:
         done, factor = factor, 1
@@ -452,7 +467,7 @@ def _read_codes(p: Path, max_pixels, notes: list, work_side=None):
     return arr, alpha_raw, n_in, done, factor
 
 
-def _upright(arr, p: Path, head, notes: list):
+def _upright(arr: Decoded, p: Path, head: ImageHeader, notes: list[str]) -> Decoded:
     """The codes turned as the EXIF Orientation says (:mod:`core.io.orientation`): pixels as a viewer shows them."""
     if head.format not in ("jpeg", "tiff"):
         return arr
@@ -464,14 +479,23 @@ def _upright(arr, p: Path, head, notes: list):
     return orient(arr, code)
 
 
-def _integer_bits(arr, p) -> int:
+def _integer_bits(arr: Decoded, p: str | Path) -> int:
     bits = INTEGER_BITS.get(arr.dtype)
     if bits is None:
         raise KasumiInputError(f"{p}: unsupported pixel type {arr.dtype}; save as 8/16-bit or EXR")
     return bits
 
 
-def _codes_image(arr, alpha_raw, n_in, p: Path, gamma, linear, response, done: int) -> SkyImage:
+def _codes_image(
+    arr: Decoded,
+    alpha_raw: Decoded | None,
+    n_in: int,
+    p: Path,
+    gamma: float | None,
+    linear: bool,
+    response: ArrayLike | None,
+    done: int,
+) -> SkyImage:
     """The SkyImage of decoded codes (:func:`_read_codes`): linear RGB through the transfer function."""
     import cv2
 
@@ -491,19 +515,20 @@ def _codes_image(arr, alpha_raw, n_in, p: Path, gamma, linear, response, done: i
         rgb = cv2.LUT(arr, lut) if bits == 8 else lut[arr]
     alpha = alpha_raw.astype(np.float32) / full if alpha_raw is not None else None
     invalid = np.zeros(saturated.shape, dtype=bool)
+    rgb = cast("NDArray[np.float32]", rgb)  # codes looked up in a float32 table
     return SkyImage(rgb, saturated, invalid, alpha, str(p), False, bits, n_in, scale=done)
 
 
-def _transfer(gamma, linear) -> str:
+def _transfer(gamma: float | None, linear: bool) -> str:
     return "linear" if linear else ("gamma" if gamma is not None else "srgb")
 
 
-def imdecode(cv2, data: np.ndarray, p: Path, notes: list):
+def imdecode(cv2: ModuleType, data: NDArray[np.uint8], p: Path, notes: list[str]) -> Decoded | None:
     """cv2.imdecode with the decoder's own stderr lines captured (into ``notes``)
     and OpenCV's exceptions (its size limit, a failed allocation) as one-line input errors."""
     try:
         with c_stderr_silenced() as decoder_messages:
-            arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+            arr: Decoded | None = cv2.imdecode(data, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
     except cv2.error as exc:
         why = next((ln.strip() for ln in str(exc).splitlines() if "error:" in ln), str(exc).strip()[:120])
         raise KasumiInputError(f"{p}: OpenCV cannot decode the image ({why}); re-save it as PNG, JPEG or EXR") from None
@@ -536,13 +561,14 @@ def reduction_factor(width: int, height: int, work_side: int | None = WORK_SIDE)
     return f
 
 
-def _block_any(cv2, mask: np.ndarray, factor: int) -> np.ndarray:
+def _block_any(cv2: ModuleType, mask: NDArray[np.bool_], factor: int) -> NDArray[np.bool_]:
     """Whether each ``factor`` x ``factor`` block of a (cropped) bool mask holds a set pixel."""
     h, w = mask.shape[0] // factor, mask.shape[1] // factor
     if not mask.any():
         return np.zeros((h, w), bool)
     m = np.ascontiguousarray(mask[: h * factor, : w * factor], dtype=np.uint8) * np.uint8(255)
-    return cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA) > 0
+    small: NDArray[np.uint8] = cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA)
+    return small > 0
 
 
 def reduce_image(img: SkyImage, factor: int) -> SkyImage:
@@ -558,11 +584,11 @@ def reduce_image(img: SkyImage, factor: int) -> SkyImage:
     H, W = img.rgb.shape[:2]
     h, w = H // factor, W // factor
     rgb = np.ascontiguousarray(img.rgb[: h * factor, : w * factor], dtype=np.float32)
-    small = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+    small = cast("NDArray[np.float32]", cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA))  # float32 kept
     alpha = None
     if img.alpha is not None:
         a = np.ascontiguousarray(img.alpha[: h * factor, : w * factor], dtype=np.float32)
-        alpha = cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA)
+        alpha = cast("NDArray[np.float32]", cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA))
     return SkyImage(
         small,
         _block_any(cv2, img.saturated, factor),
@@ -577,7 +603,9 @@ def reduce_image(img: SkyImage, factor: int) -> SkyImage:
     )
 
 
-def _imdecode_reduced(cv2, data: np.ndarray, p: Path, notes: list, factor: int, head):
+def _imdecode_reduced(
+    cv2: ModuleType, data: NDArray[np.uint8], p: Path, notes: list[str], factor: int, head: ImageHeader
+) -> NDArray[np.uint8] | None:
     """A JPEG decoded reduced by ``factor`` (libjpeg's DCT scaling), in the stored orientation; None when
     the decoder cannot (the caller decodes it whole)."""
     grey = getattr(head, "channels", 3) == 1
@@ -601,7 +629,7 @@ def _imdecode_reduced(cv2, data: np.ndarray, p: Path, notes: list, factor: int, 
     return np.ascontiguousarray(arr[:h, :w])  # whole blocks only, as reduce_image
 
 
-def _saturated_codes(cv2, arr: np.ndarray, full: int, reduced: int) -> np.ndarray:
+def _saturated_codes(cv2: ModuleType, arr: Decoded, full: int, reduced: int) -> NDArray[np.bool_]:
     """Clipped pixels of integer codes (the largest channel at :data:`SATURATION_FRACTION` of full
     scale); in a DCT-reduced decode also the near-clipped pixels touching them (:data:`NEAR_CLIP_FRACTION`)."""
     peak = max_channel(arr)
@@ -612,7 +640,7 @@ def _saturated_codes(cv2, arr: np.ndarray, full: int, reduced: int) -> np.ndarra
     return saturated
 
 
-def check_jpeg_complete(data: np.ndarray, p: Path) -> None:
+def check_jpeg_complete(data: NDArray[np.uint8], p: Path) -> None:
     """OpenCV decodes a truncated JPEG without complaint (the missing part
     comes out grey), so look for the end-of-image marker ourselves."""
     if data.size < 4 or data[0] != 0xFF or data[1] != 0xD8:
@@ -622,7 +650,9 @@ def check_jpeg_complete(data: np.ndarray, p: Path) -> None:
         raise KasumiInputError(f"{p}: the JPEG is truncated (no end-of-image marker); copy the file again")
 
 
-def _finish_float(rgb, alpha, p, bit_depth, channels_in_file) -> SkyImage:
+def _finish_float(
+    rgb: NDArray[np.float32], alpha: NDArray[np.float32] | None, p: str | Path, bit_depth: int, channels_in_file: int
+) -> SkyImage:
     with np.errstate(over="ignore", invalid="ignore"):
         finite = bool(np.isfinite(rgb.sum()))  # no NaN or infinity (a fast pass)
         clean = finite and float(rgb.min()) >= 0.0  # nothing to flag

@@ -24,10 +24,14 @@ malformed) and :func:`describe` words it for the JSON.
 from __future__ import annotations
 
 import os
+from typing import TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["DESCRIPTIONS", "describe", "orient", "orientation_of", "swaps_axes"]
+
+_Pixel = TypeVar("_Pixel", bound=np.generic)
 
 DESCRIPTIONS = {
     1: "as stored",
@@ -42,7 +46,7 @@ DESCRIPTIONS = {
 """EXIF Orientation value -> what was done to the stored pixels to show them upright."""
 
 
-def orientation_of(path: str | os.PathLike) -> int:
+def orientation_of(path: str | os.PathLike[str]) -> int:
     """The EXIF Orientation (1-8) of a JPEG or TIFF file; 1 when there is none or it is not 1-8."""
     from .exif import read_exif
 
@@ -59,7 +63,7 @@ def swaps_axes(code: int) -> bool:
     return int(code) in (5, 6, 7, 8)
 
 
-def orient(a: np.ndarray, code: int) -> np.ndarray:
+def orient(a: NDArray[_Pixel], code: int) -> NDArray[_Pixel]:
     """``a`` (H, W[, C]) turned upright for EXIF Orientation ``code`` (a contiguous copy unless 1)."""
     code = int(code)
     if code == 2:

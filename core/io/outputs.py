@@ -16,8 +16,10 @@ import os
 import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiInputError, one_line
 from .files import c_stderr_silenced
@@ -32,7 +34,7 @@ __all__ = [
 ]
 
 
-def check_output_path(out: str | os.PathLike, inputs: Iterable[str | os.PathLike | None] = ()) -> Path:
+def check_output_path(out: str | os.PathLike[str], inputs: Iterable[str | os.PathLike[str] | None] = ()) -> Path:
     """Validate an output path before any work is done.
 
     The output must not be a folder, nor one of ``inputs``, nor a symlink or
@@ -78,7 +80,7 @@ def _check_creatable(o: Path, parent: Path) -> None:
         )
 
 
-def make_output_folder(path: str | os.PathLike) -> list[Path]:
+def make_output_folder(path: str | os.PathLike[str]) -> list[Path]:
     """Create the missing folders above the file ``path``; returns those created (outermost first).
 
     Raises
@@ -122,7 +124,7 @@ def _new_file_mode() -> int:
     return 0o666 & ~mask
 
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write bytes to ``path`` via a temporary file in the same folder and
     an atomic rename, so readers never see a partial file. Missing folders
     are created (and removed again when the write fails)."""
@@ -155,8 +157,8 @@ def _cannot_write(p: Path, exc: BaseException) -> KasumiInputError:
 
 
 def write_exr(
-    path: str | os.PathLike,
-    channels: Mapping[str, np.ndarray] | np.ndarray,
+    path: str | os.PathLike[str],
+    channels: Mapping[str, NDArray[np.floating[Any]]] | NDArray[np.floating[Any]],
     *,
     half: bool = False,
 ) -> Path:
@@ -204,7 +206,13 @@ def write_exr(
     return p
 
 
-def write_png(path: str | os.PathLike, image: np.ndarray, *, encode_srgb: bool = True, bits: int = 8) -> Path:
+def write_png(
+    path: str | os.PathLike[str],
+    image: NDArray[np.floating[Any] | np.unsignedinteger[Any]],
+    *,
+    encode_srgb: bool = True,
+    bits: int = 8,
+) -> Path:
     """Write an RGB(A) image as PNG atomically.
 
     Parameters
@@ -236,7 +244,9 @@ def write_png(path: str | os.PathLike, image: np.ndarray, *, encode_srgb: bool =
     return write_bytes_atomic(path, buf.tobytes())
 
 
-def write_image(path: str | os.PathLike, rgba: np.ndarray, inputs: Iterable = ()) -> Path:
+def write_image(
+    path: str | os.PathLike[str], rgba: NDArray[np.floating[Any]], inputs: Iterable[str | os.PathLike[str] | None] = ()
+) -> Path:
     """Write linear RGB(A) to ``.exr`` (float) or ``.png`` (sRGB 8-bit)
     depending on the extension, refusing to overwrite any of ``inputs``."""
     p = check_output_path(path, inputs)

@@ -34,10 +34,16 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiInputError, one_line
+
+if TYPE_CHECKING:
+    from .images import SkyImage
 
 __all__ = ["RAW_EXTENSIONS", "is_raw", "rawpy_available", "read_raw"]
 
@@ -75,7 +81,7 @@ SATURATION_FRACTION = 0.98
 """A raw value at or above this fraction of the white level (after black subtraction) is clipped."""
 
 
-def is_raw(path: str | os.PathLike) -> bool:
+def is_raw(path: str | os.PathLike[str]) -> bool:
     """True for a file name with one of :data:`RAW_EXTENSIONS`."""
     return Path(path).suffix.lower() in RAW_EXTENSIONS
 
@@ -88,7 +94,7 @@ def rawpy_available() -> bool:
     return True
 
 
-def _rawpy():
+def _rawpy() -> ModuleType:
     try:
         import rawpy
     except ImportError:
@@ -99,14 +105,14 @@ def _rawpy():
     return rawpy
 
 
-def _saturated_mask(raw, shape) -> np.ndarray:
+def _saturated_mask(raw: Any, shape: tuple[int, ...]) -> NDArray[np.bool_]:  # raw: a rawpy.RawPy (untyped)
     """Pixels at the white level in the mosaic, on the output grid (half-size mosaic upsampled)."""
     import cv2
 
     vis = raw.raw_image_visible
     black = np.asarray(raw.black_level_per_channel, np.float64).mean()
     white = float(raw.white_level)
-    clip = vis.astype(np.float32) >= black + SATURATION_FRACTION * (white - black)
+    clip: NDArray[np.bool_] = vis.astype(np.float32) >= black + SATURATION_FRACTION * (white - black)
     if vis.ndim == 3:  # linear raw: one plane per channel
         clip = clip.any(axis=2)
     if clip.shape != tuple(shape):
@@ -118,8 +124,12 @@ def _saturated_mask(raw, shape) -> np.ndarray:
 
 
 def read_raw(
-    path: str | os.PathLike, *, colourspace: str = "sRGB", max_pixels: int | None = None, use_camera_wb: bool = True
-):
+    path: str | os.PathLike[str],
+    *,
+    colourspace: str = "sRGB",
+    max_pixels: int | None = None,
+    use_camera_wb: bool = True,
+) -> SkyImage:
     """Decode a camera RAW file into a linear :class:`core.io.images.SkyImage`.
 
     Parameters

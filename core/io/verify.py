@@ -114,7 +114,7 @@ def decoded_size(path: str, ext: str) -> tuple[int, int] | str:
     return "undecodable" if arr is None else (arr.shape[1], arr.shape[0])
 
 
-def verify_image_file(path: str, final: str, size) -> None:
+def verify_image_file(path: str, final: str, size: tuple[int, int]) -> None:
     """Raise :class:`KasumiInputError` unless ``path`` (to become ``final``) is a complete ``size`` = (w, h) image.
 
     The file is decoded as ``final``'s type (EXR), checked chunk by chunk

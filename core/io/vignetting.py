@@ -25,32 +25,44 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import KasumiInputError
 
+if TYPE_CHECKING:
+    from .images import SkyImage
+
 __all__ = ["MIN_GAIN", "correct_lens_profile", "correct_polynomial", "find_lens", "polynomial_gain"]
+
+Coefficients = float | Sequence[float]
+"""``k1`` or ``(k1[, k2[, k3]])`` of :func:`polynomial_gain`."""
 
 MIN_GAIN = 0.05
 """A polynomial whose gain falls below this anywhere in r in [0, 1] is refused: dividing by it would
 amplify noise twenty-fold, and a real lens never vignettes that much inside its image circle."""
 
 
-def _coefficients(k) -> tuple:
-    k = tuple(float(v) for v in (k if np.ndim(k) else [k]))
-    if not 1 <= len(k) <= 3:
-        raise KasumiInputError(f"--vignetting takes 1 to 3 coefficients (k1 [k2 [k3]]), got {len(k)}")
-    return k + (0.0,) * (3 - len(k))
+def _coefficients(k: Coefficients) -> tuple[float, float, float]:
+    ks = tuple(float(v) for v in cast("Iterable[float]", k if np.ndim(k) else [k]))  # a number or numbers
+    if not 1 <= len(ks) <= 3:
+        raise KasumiInputError(f"--vignetting takes 1 to 3 coefficients (k1 [k2 [k3]]), got {len(ks)}")
+    k1, k2, k3 = ks + (0.0,) * (3 - len(ks))
+    return k1, k2, k3
 
 
-def polynomial_gain(r: np.ndarray, k) -> np.ndarray:
+def polynomial_gain(r: ArrayLike, k: Coefficients) -> NDArray[np.float64]:
     """``1 + k1 r^2 + k2 r^4 + k3 r^6``."""
     k1, k2, k3 = _coefficients(k)
     r2 = np.asarray(r, np.float64) ** 2
-    return 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    gain: NDArray[np.float64] = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    return gain
 
 
-def correct_polynomial(img, k, center: tuple, radius: float):
+def correct_polynomial(img: SkyImage, k: Coefficients, center: tuple[float, float], radius: float) -> SkyImage:
     """Divide the radial gain out of a SkyImage (in place; returns it).
 
     Raises
@@ -75,7 +87,7 @@ def correct_polynomial(img, k, center: tuple, radius: float):
     return img
 
 
-def find_lens(name: str):
+def find_lens(name: str) -> tuple[Any, Any]:  # (lensfunpy.Lens, lensfunpy.Database): untyped
     """The lensfun lens best matching ``"Maker Model"`` (lensfunpy's loose search), with its database.
 
     Raises
@@ -117,8 +129,12 @@ def find_lens(name: str):
 
 
 def correct_lens_profile(
-    img, name: str, focal_length_mm: float | None = None, aperture: float | None = None, distance_m: float = 1000.0
-):
+    img: SkyImage,
+    name: str,
+    focal_length_mm: float | None = None,
+    aperture: float | None = None,
+    distance_m: float = 1000.0,
+) -> SkyImage:
     """Divide a lensfun vignetting profile out of a SkyImage (in place; returns it).
 
     The focal length defaults to the profile's shortest (a fisheye zoom at its fisheye end), the
