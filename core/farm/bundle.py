@@ -40,6 +40,7 @@ import dataclasses
 import json
 import os
 import re
+from collections.abc import Iterable
 from typing import Any
 
 from ..errors import KasumiInputError
@@ -60,6 +61,9 @@ __all__ = [
 BUNDLE_FILES = ("template.yaml", "parameter_values.yaml", "asset_references.yaml", "openjd_params.yaml")
 SPECIFICATION = "jobtemplate-2023-09"
 
+Doc = dict[str, Any]
+"""A JSON/YAML object of the bundle (values of any JSON type)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class JobSpec:
@@ -74,8 +78,8 @@ class JobSpec:
     blender: str
     kind: str  # "blender" (a Blender binary) or "python" (a Python with bpy)
     extension_zip: str
-    render_args: tuple = ()
-    estimate_args: tuple = ()
+    render_args: tuple[str, ...] = ()
+    estimate_args: tuple[str, ...] = ()
     sky_folder: str | None = None  # a sequence: its folder ...
     sky_pattern: str | None = None  # ... and its file pattern ("." for every photo of the folder)
     photos: int = 0  # the sequence's photo count
@@ -105,20 +109,20 @@ def frame_output(template: str, frame: int, several: bool) -> str:
 
 
 # ------------------------------------------------------------------ template
-def _path(name, kind, flow, description, control=None):
-    d = {"name": name, "type": "PATH", "objectType": kind, "dataFlow": flow, "description": description}
+def _path(name: str, kind: str, flow: str, description: str, control: str | None = None) -> Doc:
+    d: Doc = {"name": name, "type": "PATH", "objectType": kind, "dataFlow": flow, "description": description}
     d["userInterface"] = {"control": control or ("CHOOSE_INPUT_FILE" if kind == "FILE" else "CHOOSE_DIRECTORY")}
     return d
 
 
-def _string(name, description, allowed=None):
-    d = {"name": name, "type": "STRING", "description": description}
+def _string(name: str, description: str, allowed: Iterable[str] | None = None) -> Doc:
+    d: Doc = {"name": name, "type": "STRING", "description": description}
     if allowed:
         d["allowedValues"] = list(allowed)
     return d
 
 
-def _parameters(spec: JobSpec) -> list:
+def _parameters(spec: JobSpec) -> list[Doc]:
     # BlenderFile, OutputDir and Frames as deadline-cloud-for-blender's own template names them
     out = [
         _path("BlenderFile", "FILE", "IN", "The .blend to render (self-contained: packed or relative files)."),
@@ -144,7 +148,7 @@ def _parameters(spec: JobSpec) -> list:
     return out
 
 
-def _command(spec: JobSpec, runner: str, words: list) -> dict:
+def _command(spec: JobSpec, runner: str, words: list[str]) -> Doc:
     """A runner call under Blender's Python: ``blender -b --factory-startup --python R -- ...`` or ``PY R ...``."""
     if spec.kind == "python":
         args = [runner, *words]
@@ -153,7 +157,7 @@ def _command(spec: JobSpec, runner: str, words: list) -> dict:
     return {"command": "{{Param.BlenderExecutable}}", "args": args, "cancelation": {"mode": "NOTIFY_THEN_TERMINATE"}}
 
 
-def _environment(spec: JobSpec) -> dict:
+def _environment(spec: JobSpec) -> Doc:
     return {
         "name": "Kasumi",
         "description": "Installs the Kasumi extension zip into a Blender user folder of this session only.",
@@ -172,7 +176,7 @@ RUNNER_PATH = "{{Session.WorkingDirectory}}/kasumi_blender_user/" + RUNNER_NAME
 """Where the environment's onEnter copies the runner (inside the job-local user folder)."""
 
 
-def _chunked(name: str, rng: str, count: int) -> dict:
+def _chunked(name: str, rng: str, count: int) -> Doc:
     return {
         "name": name,
         "type": "CHUNK[INT]",
@@ -181,10 +185,10 @@ def _chunked(name: str, rng: str, count: int) -> dict:
     }
 
 
-def _sky_steps(spec: JobSpec) -> list:
+def _sky_steps(spec: JobSpec) -> list[Doc]:
     sky = ["--sky", "{{Param.SkyFolder}}/{{Param.SkyPattern}}", "--work-dir", "{{Param.SkyWorkDir}}"]
     sky += ["--args", "{{Param.EstimateArgs}}"]
-    estimate = {
+    estimate: Doc = {
         "name": "Estimate sky",
         "description": "T of each photo of the sky sequence, one JSON record per photo (atomic; kept on rerun).",
         "parameterSpace": {"taskParameterDefinitions": [_chunked("Photo", "{{Param.SkyPhotos}}", spec.sky_chunk)]},
@@ -192,7 +196,7 @@ def _sky_steps(spec: JobSpec) -> list:
             "actions": {"onRun": _command(spec, RUNNER_PATH, ["estimate", "--photos", "{{Task.Param.Photo}}", *sky])}
         },
     }
-    smooth = {
+    smooth: Doc = {
         "name": "Smooth",
         "description": "The sigma-aware smoothing of kasumi estimate-sequence over every photo: the T curve.",
         "dependencies": [{"dependsOn": "Estimate sky"}],
@@ -201,7 +205,7 @@ def _sky_steps(spec: JobSpec) -> list:
     return [estimate, smooth]
 
 
-def _render_step(spec: JobSpec) -> dict:
+def _render_step(spec: JobSpec) -> Doc:
     words = ["render", "--frames", "{{Task.Param.Frame}}", "--all-frames", "{{Param.Frames}}"]
     words += ["--blend", "{{Param.BlenderFile}}", "--background", "{{Param.BackgroundPhoto}}"]
     words += ["--output", "{{Param.OutputDir}}/{{Param.OutputName}}", "--blender", "{{Param.BlenderExecutable}}"]
@@ -210,7 +214,7 @@ def _render_step(spec: JobSpec) -> dict:
         words += ["--work-dir", "{{Param.SkyWorkDir}}"]
     elif spec.sky_photo:
         words += ["--sky-photo", "{{Param.SkyPhoto}}"]
-    step: dict[str, Any] = {
+    step: Doc = {
         "name": "Render",
         "description": "addon/batch.py per frame (T from the curve for a sequence), each frame written atomically.",
         "parameterSpace": {"taskParameterDefinitions": [_chunked("Frame", "{{Param.Frames}}", spec.chunk)]},
@@ -221,7 +225,7 @@ def _render_step(spec: JobSpec) -> dict:
     return step
 
 
-def job_template(spec: JobSpec) -> dict:
+def job_template(spec: JobSpec) -> Doc:
     """The OpenJD job template of ``spec`` (a dict; :func:`write_bundle` writes it as YAML)."""
     return {
         "specificationVersion": SPECIFICATION,
@@ -235,9 +239,9 @@ def job_template(spec: JobSpec) -> dict:
 
 
 # -------------------------------------------------------------------- values
-def openjd_params(spec: JobSpec) -> dict:
+def openjd_params(spec: JobSpec) -> Doc:
     """Every job parameter's value (``openjd_params.yaml``)."""
-    v: dict[str, Any] = {
+    v: Doc = {
         "BlenderFile": spec.blend,
         "BackgroundPhoto": spec.background,
         "OutputDir": spec.output_dir,
@@ -261,12 +265,12 @@ def openjd_params(spec: JobSpec) -> dict:
     return v
 
 
-def parameter_values(spec: JobSpec) -> dict:
+def parameter_values(spec: JobSpec) -> Doc:
     """``parameter_values.yaml`` as Deadline Cloud's bundles have it."""
     return {"parameterValues": [{"name": k, "value": v} for k, v in openjd_params(spec).items()]}
 
 
-def asset_references(spec: JobSpec) -> dict:
+def asset_references(spec: JobSpec) -> Doc:
     """``asset_references.yaml``: the files job attachments upload and the folders they download."""
     files = [spec.blend, spec.background, spec.extension_zip] + ([spec.sky_photo] if spec.sky_photo else [])
     dirs = [spec.sky_folder] if spec.sequence else []
@@ -280,7 +284,7 @@ def asset_references(spec: JobSpec) -> dict:
     }
 
 
-def write_bundle(out_dir, spec: JobSpec) -> list:
+def write_bundle(out_dir: str | os.PathLike[str], spec: JobSpec) -> list[str]:
     """Write the four files into ``out_dir`` (created), each atomically; returns their paths."""
     docs = {
         "template.yaml": job_template(spec),
@@ -288,14 +292,14 @@ def write_bundle(out_dir, spec: JobSpec) -> list:
         "asset_references.yaml": asset_references(spec),
         "openjd_params.yaml": openjd_params(spec),
     }
-    out_dir = os.path.abspath(os.fspath(out_dir))
+    folder = os.path.abspath(os.fspath(out_dir))
     try:
-        os.makedirs(out_dir, exist_ok=True)
+        os.makedirs(folder, exist_ok=True)
     except OSError as exc:
-        raise KasumiInputError(f"{out_dir}: cannot create the bundle folder ({exc.strerror or exc})") from None
+        raise KasumiInputError(f"{folder}: cannot create the bundle folder ({exc.strerror or exc})") from None
     written = []
     for name in BUNDLE_FILES:
-        path = os.path.join(out_dir, name)
+        path = os.path.join(folder, name)
         _write_text(path, dump(docs[name]))
         written.append(path)
     return written

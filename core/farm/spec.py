@@ -18,11 +18,17 @@ Public: :data:`FARM_ONLY_KEYS`, :func:`add_farm_arguments`, :func:`option_words`
 
 from __future__ import annotations
 
+import argparse
 import os
+from collections.abc import Container, Mapping
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from .. import options as O
 from ..errors import KasumiInputError
 from .bundle import JobSpec
+
+if TYPE_CHECKING:
+    from ..sequence.estimate import SequencePlan
 
 __all__ = ["OUTPUT_TYPES", "add_farm_arguments", "make_spec", "option_words", "parse_bundle_words"]
 
@@ -32,7 +38,7 @@ OUTPUT_TYPES = (".exr", ".png", ".jpg", ".jpeg")
 SEQUENCE_KEYS = ("map_by", "start_frame", "start_time", "utc_offset_h", "smoothing", "outlier_sigma", "fps")
 
 
-def add_farm_arguments(p) -> None:
+def add_farm_arguments(p: argparse.ArgumentParser) -> None:
     """The batch's files-and-frames options, the schema's batch options and ``--fps``, and the farm's own."""
     g = p.add_argument_group("files and frames (as addon/batch.py takes them)")
     g.add_argument("--blend", required=True, help="the .blend to render (self-contained: packed or relative files)")
@@ -59,9 +65,9 @@ def add_farm_arguments(p) -> None:
     f.add_argument("--name", help="the job's name (default: the .blend's name)")
 
 
-def option_words(values: dict, keys) -> list:
+def option_words(values: Mapping[str, Any], keys: Container[str]) -> list[str]:
     """Command-line words of the schema options in ``keys`` that are given in ``values`` (floats exactly)."""
-    words = []
+    words: list[str] = []
     for opt in O.OPTIONS:
         v = values.get(opt.key)
         if opt.key not in keys or v is None or v is False:
@@ -79,7 +85,7 @@ def _frames(spec: object) -> range:
     return O.parse_frames(spec)
 
 
-def _check_files(a, sequence: bool) -> None:
+def _check_files(a: argparse.Namespace, sequence: bool) -> None:
     ext = os.path.splitext(a.output)[1].lower()
     if os.path.isdir(a.output):
         raise KasumiInputError(
@@ -96,7 +102,7 @@ def _check_files(a, sequence: bool) -> None:
             raise KasumiInputError(f"{path}: {what}")
 
 
-def _check_compositing(a) -> None:
+def _check_compositing(a: argparse.Namespace) -> None:
     if a.airlight_color is not None and a.airlight_from not in (None, "color"):
         raise KasumiInputError("--airlight-color is only used with --airlight-from color")
     if a.airlight_from == "color" and a.airlight_color is None:
@@ -111,7 +117,7 @@ def _check_compositing(a) -> None:
         raise KasumiInputError("give --sky SKY (to estimate T), --sky-from world or background, or --turbidity T")
 
 
-def _check_sequence(a, frames: range):
+def _check_sequence(a: argparse.Namespace, frames: range) -> SequencePlan:
     """The sequence's plan (photos, times, frames), checked as ``estimate-sequence`` and the batch check it."""
     from ..estimation import EstimateOptions
     from ..sequence import SequenceOptions, plan_sequence
@@ -134,7 +140,7 @@ def _check_sequence(a, frames: range):
     return plan
 
 
-def _sequence_source(sky: str) -> tuple:
+def _sequence_source(sky: str) -> tuple[str, str]:
     """``(folder, pattern)`` of a sequence ('.' for a folder's every photo)."""
     path = os.path.abspath(sky)
     if os.path.isdir(path):
@@ -142,7 +148,7 @@ def _sequence_source(sky: str) -> tuple:
     return os.path.dirname(path), os.path.basename(path)
 
 
-def make_spec(a, *, kind: str, extension_zip: str | None) -> JobSpec:
+def make_spec(a: argparse.Namespace, *, kind: str, extension_zip: str | None) -> JobSpec:
     """The checked job of ``kasumi farm bundle``'s namespace (``kind``: blender | python; ``extension_zip`` None:
     checked later, the spec's is then "")."""
     from ..sequence import is_sequence
@@ -163,7 +169,7 @@ def make_spec(a, *, kind: str, extension_zip: str | None) -> JobSpec:
     estimate_keys = {o.key for o in O.options_for("estimate-sequence")}
     batch_keys = {o.key for o in O.options_for("batch")} - {"frames"}  # (each Render task gives its own)
     out = os.path.abspath(a.output)
-    common = {
+    common: dict[str, Any] = {
         "name": a.name or os.path.splitext(os.path.basename(a.blend))[0],
         "blend": os.path.abspath(a.blend),
         "background": os.path.abspath(a.background),
@@ -195,13 +201,11 @@ def make_spec(a, *, kind: str, extension_zip: str | None) -> JobSpec:
     )
 
 
-def parse_bundle_words(words: list):
+def parse_bundle_words(words: list[str]) -> argparse.Namespace:
     """``kasumi farm bundle``'s namespace of command-line words (without OUT_DIR), or KasumiInputError with
     argparse's one line (the *Export farm job...* operator: Blender must not exit on a bad value)."""
-    import argparse
-
     class _Parser(argparse.ArgumentParser):
-        def error(self, message):
+        def error(self, message: str) -> NoReturn:
             raise KasumiInputError(O.argparse_message(message))
 
     p = _Parser(prog="kasumi farm bundle", add_help=False)

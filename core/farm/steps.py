@@ -45,8 +45,14 @@ import os
 import subprocess
 import sys
 import tempfile
+from typing import TYPE_CHECKING, Any, NoReturn, cast
 
 from ..errors import EXIT_INTERRUPTED, KasumiError, KasumiInputError, one_line
+
+if TYPE_CHECKING:
+    from ..estimation import EstimateOptions
+    from ..sequence import SequenceOptions
+    from ..sequence.estimate import SequencePlan
 
 __all__ = ["CURVE_NAME", "RECORDS_DIR", "main", "output_complete", "parse_chunk", "turbidity_at"]
 
@@ -56,7 +62,7 @@ CURVE_NAME = "sequence.json"
 """The Smooth step's curve: ``WORK_DIR/sequence.json``."""
 
 
-def parse_chunk(text: str) -> list:
+def parse_chunk(text: str) -> list[int]:
     """A task chunk's frames: ``"3-5"`` -> [3, 4, 5]; ``"1,4-5"`` -> [1, 4, 5]; ``"7"`` -> [7].
 
     >>> parse_chunk("1,4-5")
@@ -77,9 +83,9 @@ def parse_chunk(text: str) -> list:
     return out
 
 
-def _words(text: str) -> list:
+def _words(text: str) -> list[str]:
     try:
-        words = json.loads(text)
+        words: object = json.loads(text)
     except ValueError:
         words = None
     if not isinstance(words, list) or not all(isinstance(w, str) for w in words):
@@ -87,14 +93,14 @@ def _words(text: str) -> list:
     return words
 
 
-def _sequence_options(words: list):
+def _sequence_options(words: list[str]) -> tuple[EstimateOptions, SequenceOptions]:
     """``(EstimateOptions, SequenceOptions)`` of estimate-sequence's words, checked as the CLI checks them."""
     from ..estimation import EstimateOptions
     from ..options import add_arguments
     from ..sequence import SequenceOptions
 
     class _P(argparse.ArgumentParser):
-        def error(self, message):
+        def error(self, message: str) -> NoReturn:
             from ..options import argparse_message
 
             raise KasumiInputError(argparse_message(message))
@@ -107,14 +113,14 @@ def _sequence_options(words: list):
     return EstimateOptions.from_namespace(ns), seq
 
 
-def _plan(a):
+def _plan(a: argparse.Namespace) -> tuple[SequencePlan, EstimateOptions, SequenceOptions]:
     from ..sequence import plan_sequence
 
     opts, seq = _sequence_options(_words(a.args))
     return plan_sequence(a.sky, opts, seq), opts, seq
 
 
-def _estimate(a) -> int:
+def _estimate(a: argparse.Namespace) -> int:
     from ..sequence import estimate_photo, photo_options
     from ..sequence import records as R
 
@@ -144,11 +150,13 @@ def _estimate(a) -> int:
     return 0
 
 
-def _records(plan, opts, folder) -> tuple:
+def _records(
+    plan: SequencePlan, opts: EstimateOptions, folder: str
+) -> tuple[list[dict[str, Any] | None], list[str]]:
     from ..sequence import photo_options
     from ..sequence import records as R
 
-    raw: list[dict | None] = [None] * len(plan.photos)
+    raw: list[dict[str, Any] | None] = [None] * len(plan.photos)
     fps: list[str] = []
     for i, (p, slot, when) in enumerate(zip(plan.photos, plan.slots, plan.times, strict=True)):
         if slot.frame is None:
@@ -163,7 +171,7 @@ def _records(plan, opts, folder) -> tuple:
     return raw, fps
 
 
-def _smooth(a) -> int:
+def _smooth(a: argparse.Namespace) -> int:
     import dataclasses
     import hashlib
 
@@ -186,13 +194,14 @@ def _smooth(a) -> int:
     result = assemble_sequence(a.sky, plan, raw, seq)
     for w in result.warnings:
         print(f"kasumi farm: warning: {w}", flush=True)
-    R.write_json_atomic(curve, {**_clean(result.to_dict()), "fingerprint": key})
+    cleaned = cast("dict[str, Any]", _clean(result.to_dict()))  # a dict comes back a dict
+    R.write_json_atomic(curve, {**cleaned, "fingerprint": key})
     c = result.counts()
     print(f"kasumi farm: {curve}: {c['ok']} ok, {c['outlier']} outlier, {c['refused']} refused", flush=True)
     return 0
 
 
-def _clean(obj):
+def _clean(obj: object) -> object:
     import math
 
     if isinstance(obj, float):
@@ -260,7 +269,7 @@ def _remove_partials(out: str) -> None:
             pass
 
 
-def _batch_command(a, package: str, frame: int, out: str, cache: str) -> list:
+def _batch_command(a: argparse.Namespace, package: str, frame: int, out: str, cache: str) -> list[str]:
     batch = os.path.join(package, "addon", "batch.py")
     args = ["--background", a.background, "--output", out, "--frames", str(frame), "--cache", cache]
     if a.work_dir:
@@ -273,7 +282,7 @@ def _batch_command(a, package: str, frame: int, out: str, cache: str) -> list:
     return [a.blender, "--background", a.blend, "--python", batch, "--", *args]
 
 
-def _render_frame(a, package: str, frame: int, out: str) -> int:
+def _render_frame(a: argparse.Namespace, package: str, frame: int, out: str) -> int:
     import shutil
 
     cache = tempfile.mkdtemp(prefix="kasumi-farm-cache-")
@@ -294,7 +303,7 @@ def _render_frame(a, package: str, frame: int, out: str) -> int:
     return 0
 
 
-def _render(a, package: str) -> int:
+def _render(a: argparse.Namespace, package: str) -> int:
     from .bundle import frame_output
 
     every = parse_chunk(a.all_frames)
@@ -331,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list, package: str = "") -> int:
+def main(argv: list[str], package: str = "") -> int:
     """Run one step (the words after the runner's name); returns Kasumi's exit code, errors as one line."""
     a = build_parser().parse_args(argv)
     try:

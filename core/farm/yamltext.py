@@ -23,7 +23,7 @@ import json
 __all__ = ["dump"]
 
 
-def _scalar(v) -> str:
+def _scalar(v: object) -> str:
     if v is None:
         return "null"
     if isinstance(v, bool):
@@ -33,15 +33,15 @@ def _scalar(v) -> str:
     return json.dumps(str(v))
 
 
-def _block(text: str, indent: int) -> list:
+def _block(text: str, indent: int) -> list[str]:
     pad = " " * (indent + 2)
     keep = "|+" if text.endswith("\n\n") else "|" if text.endswith("\n") else "|-"
     return [keep] + [(pad + ln) if ln else "" for ln in text.rstrip("\n").split("\n")]
 
 
-def _lines(obj, indent: int) -> list:
+def _lines(obj: object, indent: int) -> list[str]:
     pad = " " * indent
-    out = []
+    out: list[str] = []
     if isinstance(obj, dict):
         for k, v in obj.items():
             out += _item(f"{pad}{json.dumps(str(k)) if not str(k).replace('_', '').isalnum() else k}:", v, indent)
@@ -57,7 +57,7 @@ def _lines(obj, indent: int) -> list:
     return out
 
 
-def _item(head: str, v, indent: int) -> list:
+def _item(head: str, v: object, indent: int) -> list[str]:
     if isinstance(v, dict) and v:
         return [head, *_lines(v, indent + 2)]
     if isinstance(v, list) and v:
@@ -70,6 +70,6 @@ def _item(head: str, v, indent: int) -> list:
     return [f"{head} {_scalar(v)}"]
 
 
-def dump(obj) -> str:
+def dump(obj: object) -> str:
     """Block-style YAML of ``obj`` (dicts, lists, str, int, float, bool, None)."""
     return "\n".join(_lines(obj, 0)) + "\n"

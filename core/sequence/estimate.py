@@ -203,6 +203,10 @@ class _Plan:
     times: tuple  # aware (or naive) datetimes or None, per photo
 
 
+SequencePlan = _Plan
+"""The plan's name for annotations outside this module (:func:`plan_sequence` returns one)."""
+
+
 def _start_time(seq: SequenceOptions):
     if seq.start_time is None:
         return None
