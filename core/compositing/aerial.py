@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import KasumiInputError
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from ..scattering import AttenuationTable
 
@@ -60,9 +60,12 @@ threads, small enough that the scratch buffers stay in a 2 MB L2 (measured
 best at 64k-130k on the 2-core dev machine)."""
 
 _LOCAL = threading.local()
+F32 = NDArray[np.float32]
 
 
-def _gamma_of(gamma_table: Callable[[np.ndarray], ArrayLike], distance: np.ndarray) -> np.ndarray:
+def _gamma_of(
+    gamma_table: Callable[[NDArray[np.float32]], ArrayLike], distance: NDArray[np.float32]
+) -> NDArray[np.float32]:
     g = gamma_table(distance)
     g = np.asarray(g, dtype=np.float32)
     if g.shape != distance.shape + (3,):
@@ -70,7 +73,7 @@ def _gamma_of(gamma_table: Callable[[np.ndarray], ArrayLike], distance: np.ndarr
     return g
 
 
-def _airlight_array(airlight: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
+def _airlight_array(airlight: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float32]:
     al = np.asarray(airlight, dtype=np.float32)
     h, w = shape
     if al.shape == (3,):
@@ -82,7 +85,7 @@ def _airlight_array(airlight: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
     raise KasumiInputError(f"airlight must be an RGB triple, (W, 3) or (H, W, 3); got shape {al.shape}")
 
 
-def _check_rgba(rgba: ArrayLike) -> np.ndarray:
+def _check_rgba(rgba: ArrayLike) -> NDArray[np.generic]:
     arr = np.asarray(rgba)
     if arr.ndim != 3 or arr.shape[2] != 4:
         raise KasumiInputError(f"the render must be RGBA (H, W, 4), got shape {arr.shape}")
@@ -92,9 +95,9 @@ def _check_rgba(rgba: ArrayLike) -> np.ndarray:
 def composite_aerial(
     rgba_premultiplied: ArrayLike,
     distance_m: ArrayLike,
-    gamma_table: Callable[[np.ndarray], ArrayLike],
+    gamma_table: Callable[[NDArray[np.float32]], ArrayLike],
     airlight: ArrayLike,
-) -> np.ndarray:
+) -> NDArray[np.float32]:
     """Apply Eq. 2 to a premultiplied RGBA render.
 
     Parameters
@@ -134,7 +137,7 @@ def composite_aerial(
     return out
 
 
-def alpha_over(fg_rgba_premult: ArrayLike, background_rgb: ArrayLike) -> np.ndarray:
+def alpha_over(fg_rgba_premult: ArrayLike, background_rgb: ArrayLike) -> NDArray[np.float32]:
     """Porter-Duff over for a premultiplied foreground: fg + (1 - a) bg.
 
     Returns
@@ -160,19 +163,19 @@ def alpha_over(fg_rgba_premult: ArrayLike, background_rgb: ArrayLike) -> np.ndar
 def composite_numpy_baseline(
     rgba: ArrayLike,
     distance_m: ArrayLike,
-    gamma_table: Callable[[np.ndarray], np.ndarray],
+    gamma_table: Callable[[NDArray[np.float32]], NDArray[np.float32]],
     airlight: ArrayLike,
-    background: np.ndarray,
-) -> np.ndarray:
+    background: NDArray[np.float32],
+) -> NDArray[np.float32]:
     """A plain numpy Eq. 2 + over, the straightforward way (benchmark baseline).
 
     ``gamma_table`` is called on the whole frame; no blocking, no skipping.
     """
     fg = np.asarray(rgba, dtype=np.float32)
     g = gamma_table(np.asarray(distance_m, dtype=np.float32))
-    a = fg[..., 3:4]
+    a: NDArray[np.float32] = fg[..., 3:4]
     al = np.asarray(airlight, dtype=np.float32)
-    out = a * al + g * (fg[..., :3] - a * al)
+    out: NDArray[np.float32] = a * al + g * (fg[..., :3] - a * al)
     return out + (1.0 - a) * background[..., :3]
 
 
@@ -181,17 +184,18 @@ def composite_numpy_baseline(
 # --------------------------------------------------------------------------
 
 
-def _buffers(nr: int, nc: int) -> list[np.ndarray]:
+def _buffers(nr: int, nc: int) -> tuple[F32, F32, F32, F32, F32, F32, NDArray[np.int32]]:
     """Per-thread scratch planes (nr, nc): 6 float32 and one int32."""
     n = nr * nc
     buf = getattr(_LOCAL, "buf", None)
     if buf is None or buf[0] < n:
         buf = (n, [np.empty(n, np.float32) for _ in range(6)], np.empty(n, np.int32))
         _LOCAL.buf = buf
-    return [f[:n].reshape(nr, nc) for f in buf[1]] + [buf[2][:n].reshape(nr, nc)]
+    f32 = [f[:n].reshape(nr, nc) for f in buf[1]]
+    return f32[0], f32[1], f32[2], f32[3], f32[4], f32[5], buf[2][:n].reshape(nr, nc)
 
 
-def _planes(img: ArrayLike, k: int, name: str) -> list[np.ndarray]:
+def _planes(img: ArrayLike, k: int, name: str) -> list[NDArray[np.float32]]:
     if isinstance(img, (list, tuple)):
         if len(img) < k:
             raise KasumiInputError(f"{name}: expected {k} planes")
@@ -204,13 +208,13 @@ def _planes(img: ArrayLike, k: int, name: str) -> list[np.ndarray]:
     return [arr[..., c] for c in range(k)]
 
 
-def to_planes(img: ArrayLike) -> list[np.ndarray]:
+def to_planes(img: ArrayLike) -> list[NDArray[np.float32]]:
     """Contiguous float32 planes of an (H, W, C) image (the fast kernel's layout)."""
     arr = np.asarray(img, dtype=np.float32)
     return [np.ascontiguousarray(arr[..., c]) for c in range(arr.shape[2])]
 
 
-def _row_col_spans(alpha: np.ndarray, block_rows: int) -> list[tuple[int, int, int, int]]:
+def _row_col_spans(alpha: NDArray[np.float32], block_rows: int) -> list[tuple[int, int, int, int]]:
     """Per block of rows: (r0, r1, c0, c1) of the columns holding alpha > 0."""
     h = alpha.shape[0]
     spans = []
@@ -226,7 +230,7 @@ def _row_col_spans(alpha: np.ndarray, block_rows: int) -> list[tuple[int, int, i
 
 def _input_planes(
     rgba: ArrayLike, distance_m: ArrayLike, background: ArrayLike
-) -> tuple[list[np.ndarray], np.ndarray, list[np.ndarray]]:
+) -> tuple[list[NDArray[np.float32]], NDArray[np.float32], list[NDArray[np.float32]]]:
     """(4 render planes, the float32 distance, 3 background planes), checked to share one size."""
     render = _planes(rgba, 4, "render")
     h, w = render[3].shape
@@ -244,7 +248,7 @@ def _input_planes(
 
 def _airlight_planes(
     airlight: ArrayLike, h: int, w: int
-) -> tuple[list[np.ndarray], None] | tuple[None, list[np.float32]]:
+) -> tuple[list[NDArray[np.float32]], None] | tuple[None, list[np.float32]]:
     """(3 float32 planes, None) of an airlight map, or (None, 3 float32 constants) of an RGB triple."""
     if isinstance(airlight, (list, tuple)) and len(airlight) == 3 and np.ndim(airlight[0]) == 2:
         alp = [np.asarray(p, dtype=np.float32) for p in airlight]
@@ -260,7 +264,7 @@ def _airlight_planes(
     return alp, None
 
 
-def _output_planes(out: ArrayLike | None, h: int, w: int) -> tuple[list[np.ndarray], Any]:
+def _output_planes(out: ArrayLike | None, h: int, w: int) -> tuple[list[NDArray[np.float32]], Any]:
     """(3 writeable float32 planes, what to return) of ``composite_over``'s ``out`` (None: a new array)."""
     if out is None:
         out_arr = np.empty((h, w, 3), np.float32)
@@ -369,15 +373,15 @@ def composite_over(
 class _Job:
     """What every row block of one :func:`composite_over` reads and writes (planes of (H, W))."""
 
-    planes: Sequence[np.ndarray]  # premultiplied render R, G, B
-    alpha: np.ndarray
-    distance: np.ndarray
-    background: Sequence[np.ndarray]
-    out: Sequence[np.ndarray]
+    planes: Sequence[NDArray[np.float32]]  # premultiplied render R, G, B
+    alpha: NDArray[np.float32]
+    distance: NDArray[np.float32]
+    background: Sequence[NDArray[np.float32]]
+    out: Sequence[NDArray[np.float32]]
     inplace: tuple[bool, ...]  # per channel: the output is the background plane itself
-    airlight: Sequence[np.ndarray] | None  # I_inf planes, or None with airlight_const
+    airlight: Sequence[NDArray[np.float32]] | None  # I_inf planes, or None with airlight_const
     airlight_const: Sequence[np.float32] | None
-    tables: Sequence[np.ndarray]  # the Gamma table's channels
+    tables: Sequence[NDArray[np.float32]]  # the Gamma table's channels
     scale: np.float32
     kmax: np.float32
     skip_distance: float  # below it (at a block's farthest covered pixel) Gamma is 1; -1: never
@@ -433,7 +437,7 @@ def _composite_block(job: _Job, r0: int, r1: int, c0: int, c1: int) -> tuple[int
     for c in range(3):
         # out = Gamma (I0 - a I_inf) + [a I_inf + (1 - a) bg]
         if job.airlight_const is not None:
-            ac: np.ndarray | np.float32 = job.airlight_const[c]
+            ac: NDArray[np.float32] | np.float32 = job.airlight_const[c]
         else:
             assert job.airlight is not None  # _airlight_planes gives the planes or the constants
             ac = job.airlight[c][r0:r1, c0:c1]

@@ -54,7 +54,7 @@ from ..errors import KasumiEstimationError, KasumiInputError
 from .camera_view import CameraView, view_directions
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from ..fisheye import FisheyeCamera
 
@@ -99,10 +99,10 @@ def check_airlight_color(color: object) -> tuple[float, ...] | None:
     return checked
 
 
-_DIRECTIONS_CACHE: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+_DIRECTIONS_CACHE: dict[str, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}
 
 
-def cached_view_directions(view: CameraView) -> tuple[np.ndarray, np.ndarray]:
+def cached_view_directions(view: CameraView) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """(zenith, azimuth) float32 of every pixel of ``view`` (:func:`view_directions`), cached for
     the last few views (a frame's airlight and the add-on's view maps ask for the same camera)."""
     key = view.to_json()
@@ -116,13 +116,13 @@ def cached_view_directions(view: CameraView) -> tuple[np.ndarray, np.ndarray]:
     return hit
 
 
-def _gradient(turbidity: float, theta: ArrayLike) -> np.ndarray:
+def _gradient(turbidity: float, theta: ArrayLike) -> NDArray[np.float64]:
     from ..sky.preetham import perez_luminance_gradient
 
     return np.asarray(perez_luminance_gradient(turbidity, theta), dtype=np.float64)
 
 
-def gradient_ratio(turbidity: float, theta_a: ArrayLike, theta_b: ArrayLike) -> np.ndarray | None:
+def gradient_ratio(turbidity: float, theta_a: ArrayLike, theta_b: ArrayLike) -> NDArray[np.float64] | None:
     """F(theta_a) / F(theta_b) of Eq. 4, or None where the model is invalid.
 
     The Perez Y gradation is negative near the zenith for T < 1.643 and
@@ -147,7 +147,7 @@ def gradient_ratio(turbidity: float, theta_a: ArrayLike, theta_b: ArrayLike) -> 
     return fa / fb
 
 
-def _box_fill(values: np.ndarray, found: np.ndarray, window: int) -> np.ndarray:
+def _box_fill(values: NDArray[np.float64], found: NDArray[np.bool_], window: int) -> NDArray[np.float64]:
     """Smooth (W, C) values over columns with a normalised box filter that
     ignores missing columns, then fill gaps by linear interpolation."""
     w = values.shape[0]
@@ -165,8 +165,12 @@ def _box_fill(values: np.ndarray, found: np.ndarray, window: int) -> np.ndarray:
 
 
 def sky_reference_from_background(
-    rgb: ArrayLike, view: CameraView, *, unusable: np.ndarray | None = None, sky_mask: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, int]:
+    rgb: ArrayLike,
+    view: CameraView,
+    *,
+    unusable: NDArray[np.bool_] | None = None,
+    sky_mask: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Clear-sky colour and zenith angle per column of a perspective photo.
 
     In every column the sky is the run of pixels from the top of the image
@@ -265,7 +269,7 @@ FLAT_GREY_SPREAD = 0.02
 """A plate whose luminance varies by less than this (relative standard deviation) over the whole frame is flat."""
 
 
-def _refuse_flat_grey(img: np.ndarray, ok: np.ndarray) -> None:
+def _refuse_flat_grey(img: NDArray[np.float32], ok: NDArray[np.bool_]) -> None:
     """A uniform neutral plate (one grey from top to bottom: a backdrop, a placeholder, fog) shows no sky.
 
     The whole frame, not its top: a hazy or overcast sky above a skyline is grey and flat too, and it is the
@@ -289,10 +293,10 @@ def sky_reference_from_fisheye(
     sky_rgb: ArrayLike,
     camera: FisheyeCamera,
     *,
-    unusable: np.ndarray | None = None,
+    unusable: NDArray[np.bool_] | None = None,
     reference_zenith: float | None = None,
     n_azimuths: int = 360,
-) -> tuple[np.ndarray, np.ndarray, float]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Clear-sky colour per azimuth near the horizon of a fisheye sky photo.
 
     Samples a 5 x 5 patch (zenith +-2 deg, azimuth +-1.5 deg) around
@@ -363,7 +367,7 @@ def sky_reference_from_fisheye(
     return az, colour, theta_b
 
 
-def _camera_from_options(sky_arr: np.ndarray, options: Mapping[str, Any], notes: list[str]) -> FisheyeCamera:
+def _camera_from_options(sky_arr: NDArray[np.float32], options: Mapping[str, Any], notes: list[str]) -> FisheyeCamera:
     """FisheyeCamera of a sky photo: the options given; the image circle is
     detected when none of cx, cy, radius is given (else the inscribed circle)."""
     from ..fisheye import FisheyeCamera, detect_image_circle
@@ -422,14 +426,14 @@ def airlight_map(
     *,
     source: str = "background",
     background: ArrayLike | None = None,
-    background_unusable: np.ndarray | None = None,
-    sky_mask: np.ndarray | None = None,
+    background_unusable: NDArray[np.bool_] | None = None,
+    sky_mask: NDArray[np.bool_] | None = None,
     sky: ArrayLike | None = None,
-    sky_unusable: np.ndarray | None = None,
+    sky_unusable: NDArray[np.bool_] | None = None,
     sky_options: Mapping[str, Any] | None = None,
     color: ArrayLike | None = None,
-    region: np.ndarray | None = None,
-) -> tuple[np.ndarray | list[np.ndarray], dict[str, Any]]:
+    region: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.float32] | list[NDArray[np.float32]], dict[str, Any]]:
     """Per-pixel airlight I_inf (Eq. 4) for the render's pixels.
 
     Parameters
@@ -484,7 +488,7 @@ def airlight_map(
         sky_options=sky_options,
     )
     notes += ref_notes
-    ratio: np.ndarray | float | None = gradient_ratio(t, zen.astype(np.float64), theta_b)
+    ratio: NDArray[np.float64] | float | None = gradient_ratio(t, zen.astype(np.float64), theta_b)
     if ratio is None:
         notes.append("Eq. 4 gradient not applied: the Perez Y gradation is invalid for T < 1.7")
         ratio = 1.0
@@ -510,12 +514,12 @@ def airlight_reference(
     source: str = "background",
     *,
     background: ArrayLike | None = None,
-    background_unusable: np.ndarray | None = None,
-    sky_mask: np.ndarray | None = None,
+    background_unusable: NDArray[np.bool_] | None = None,
+    sky_mask: NDArray[np.bool_] | None = None,
     sky: ArrayLike | None = None,
-    sky_unusable: np.ndarray | None = None,
+    sky_unusable: NDArray[np.bool_] | None = None,
     sky_options: Mapping[str, Any] | None = None,
-) -> tuple[np.ndarray, np.ndarray, list[str]]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[str]]:
     """The T-independent half of Eq. 4: the sky reference I_inf^b and its zenith angle theta_b.
 
     Returns

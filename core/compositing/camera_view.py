@@ -61,7 +61,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from numpy.typing import DTypeLike
+    from numpy.typing import DTypeLike, NDArray
 
 from ..errors import KasumiInputError
 
@@ -211,10 +211,11 @@ class CameraView:
         cy = (self.height - 1) / 2.0 + self.shift_y * size
         return cx, cy
 
-    def rotation(self) -> np.ndarray:
+    def rotation(self) -> NDArray[np.float64]:
         """Camera-to-world rotation (3x3, columns normalised)."""
         r = np.asarray(self.matrix_world, dtype=np.float64)[:3, :3]
-        return r / np.linalg.norm(r, axis=0)
+        rot: NDArray[np.float64] = r / np.linalg.norm(r, axis=0)
+        return rot
 
 
 def _is_matrix(m: object) -> bool:
@@ -225,7 +226,7 @@ def _is_matrix(m: object) -> bool:
     return bool(a.ndim == 2)
 
 
-def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
+def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Camera-space ray coordinates (x, y) on the plane z = -1 (float64).
 
     Returns
@@ -244,7 +245,7 @@ def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[np.ndarray
     return x, y
 
 
-def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> np.ndarray:
+def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> NDArray[np.floating[Any]]:
     """sqrt(1 + x^2 + y^2) per pixel: radial distance per unit planar depth.
 
     Examples
@@ -257,7 +258,7 @@ def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> np.nda
     return np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2).astype(dtype)
 
 
-def world_directions(view: CameraView) -> np.ndarray:
+def world_directions(view: CameraView) -> NDArray[np.float64]:
     """Unit world direction of every pixel's ray, (H, W, 3) float64 (east, north, up)."""
     x, y = camera_rays(view)
     r = view.rotation()
@@ -266,7 +267,7 @@ def world_directions(view: CameraView) -> np.ndarray:
     return d
 
 
-def view_directions(view: CameraView) -> tuple[np.ndarray, np.ndarray]:
+def view_directions(view: CameraView) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per-pixel zenith angle and azimuth (radians) of the camera rays.
 
     Returns

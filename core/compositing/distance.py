@@ -45,7 +45,7 @@ distance after that are counted and left infinitely far.
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -53,7 +53,7 @@ from ..errors import KasumiInputError
 from .camera_view import CameraView, ray_length_factor
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "BACKGROUND_DEPTH",
@@ -75,7 +75,7 @@ _ALPHA_FULL = 1.0 - 1e-4
 """Alpha at or above this counts as full coverage (float noise in EXRs)."""
 
 
-def _as_plane(a: ArrayLike, name: str) -> np.ndarray:
+def _as_plane(a: ArrayLike, name: str) -> NDArray[np.float32]:
     arr = np.asarray(a)
     if arr.ndim == 3 and arr.shape[2] == 1:
         arr = arr[..., 0]
@@ -86,7 +86,7 @@ def _as_plane(a: ArrayLike, name: str) -> np.ndarray:
 
 def ray_distance_from_depth(
     depth: ArrayLike, view: CameraView | None = None, *, alpha: ArrayLike | None = None
-) -> np.ndarray:
+) -> NDArray[np.float32]:
     """Ray distance (metres, float32) from Blender's planar Depth pass.
 
     Parameters
@@ -113,7 +113,7 @@ def ray_distance_from_depth(
     return prepare_distance(depth, view, alpha=alpha, kind="depth")[0]
 
 
-def distance_from_mist(mist: ArrayLike, view: CameraView, *, alpha: ArrayLike | None = None) -> np.ndarray:
+def distance_from_mist(mist: ArrayLike, view: CameraView, *, alpha: ArrayLike | None = None) -> NDArray[np.float32]:
     """Ray distance (metres, float32) from a LINEAR Mist pass (see the module notes).
 
     Raises
@@ -124,7 +124,7 @@ def distance_from_mist(mist: ArrayLike, view: CameraView, *, alpha: ArrayLike | 
     return prepare_distance(mist, view, alpha=alpha, kind="mist")[0]
 
 
-def _invalid_to_inf(s: np.ndarray) -> np.ndarray:
+def _invalid_to_inf(s: NDArray[np.float32]) -> NDArray[np.float32]:
     with np.errstate(invalid="ignore"):
         bad = ~(s >= 0)  # NaN and negatives
     s[bad] = np.inf
@@ -132,8 +132,11 @@ def _invalid_to_inf(s: np.ndarray) -> np.ndarray:
 
 
 def fix_edge_distances(
-    distance: np.ndarray, alpha: ArrayLike, radius: int = EDGE_RADIUS, factor: np.ndarray | None = None
-) -> tuple[np.ndarray, dict[str, int]]:
+    distance: NDArray[np.float32],
+    alpha: ArrayLike,
+    radius: int = EDGE_RADIUS,
+    factor: NDArray[np.float32] | None = None,
+) -> tuple[NDArray[np.float32], dict[str, int]]:
     """Give partially covered pixels the nearest covered neighbour's distance.
 
     Parameters
@@ -174,13 +177,13 @@ def fix_edge_distances(
     r0, r1 = max(int(rows[0]) - radius - 1, 0), min(int(rows[-1]) + radius + 2, s.shape[0])
     sub = s[r0:r1]
     fac = None if factor is None else np.asarray(factor, dtype=np.float32)[r0:r1]
-    src: np.ndarray = np.where(np.isfinite(sub), sub, np.float32(np.inf)).astype(np.float32)
+    src: NDArray[np.float32] = np.where(np.isfinite(sub), sub, np.float32(np.inf)).astype(np.float32)
     if fac is not None:
         src = src / fac
     fill = np.full_like(src, np.inf)
     m = src
     for _ in range(max(int(radius), 1)):
-        m = cv2.erode(m, kernel, borderType=cv2.BORDER_REPLICATE)
+        m = cast("NDArray[np.float32]", cv2.erode(m, kernel, borderType=cv2.BORDER_REPLICATE))  # float32 kept
         # the smallest window that finds a distance wins
         np.copyto(fill, m, where=~np.isfinite(fill))
     if fac is not None:
@@ -193,7 +196,7 @@ def fix_edge_distances(
 
 def prepare_distance(
     pass_values: ArrayLike, view: CameraView | None = None, *, alpha: ArrayLike | None = None, kind: str = "depth"
-) -> tuple[np.ndarray, dict[str, Any]]:
+) -> tuple[NDArray[np.float32], dict[str, Any]]:
     """Distance (metres) from a Depth or Mist pass, plus statistics.
 
     Returns

@@ -33,7 +33,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -48,7 +48,7 @@ from .camera_view import CameraView
 from .distance import prepare_distance
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from ..scattering import AttenuationTable
     from ..scattering.cameras import CameraSpec
@@ -75,7 +75,7 @@ def _share(n: int, total: int) -> str:
     return f"{n} pixel{'s' if n != 1 else ''} ({100.0 * n / max(total, 1):.2g} %)"
 
 
-def repair_render(planes: list[np.ndarray]) -> list[str]:
+def repair_render(planes: list[NDArray[np.float32]]) -> list[str]:
     """Repair the render's R, G, B, A planes in place; one warning per kind of repair.
 
     NaN/inf colour or alpha: the pixel is made empty (all planes 0). Negative
@@ -124,7 +124,7 @@ def repair_render(planes: list[np.ndarray]) -> list[str]:
     return warns
 
 
-def _check_finite_output(result: Sequence[np.ndarray], out_p: Path) -> None:
+def _check_finite_output(result: Sequence[NDArray[np.float32]], out_p: Path) -> None:
     """Refuse a composite with NaN/inf pixels (never written, never exit 0)."""
     bad = 0
     for p in result:
@@ -138,7 +138,7 @@ def _check_finite_output(result: Sequence[np.ndarray], out_p: Path) -> None:
 
 def _render_planes(
     path: str | os.PathLike[str], depth_path: str | os.PathLike[str] | None = None, max_pixels: int | None = None
-) -> tuple[list[np.ndarray], np.ndarray, str, list[str], list[str]]:
+) -> tuple[list[NDArray[np.float32]], NDArray[np.float32], str, list[str], list[str]]:
     channels = read_exr_channels(path, max_pixels=max_pixels)
     if all(_is_distance_channel(k) for k in channels):
         # exr_layer_rgba would take a lone channel as grey colour: depth values as pixels
@@ -182,7 +182,7 @@ def _render_planes(
 
 def load_render(
     path: str | os.PathLike[str], depth: str | os.PathLike[str] | None = None, *, max_pixels: int | None = None
-) -> tuple[list[np.ndarray], np.ndarray, str, list[str]]:
+) -> tuple[list[NDArray[np.float32]], NDArray[np.float32], str, list[str]]:
     """Read a render: (4 float32 planes R, G, B, A premultiplied, depth pass, kind, notes).
 
     The planes are repaired by :func:`repair_render`; its warnings come first in ``notes``.
@@ -192,8 +192,8 @@ def load_render(
 
 
 def fit_background(
-    rgb: np.ndarray, unusable: np.ndarray, w: int, h: int, notes: list[str]
-) -> tuple[np.ndarray, np.ndarray]:
+    rgb: NDArray[np.float32], unusable: NDArray[np.bool_], w: int, h: int, notes: list[str]
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """The photo (and its unusable-pixel mask) at the render size ``w`` x ``h``.
 
     Same size: returned as is. Same aspect ratio (within 1 %): resized (area
@@ -210,7 +210,7 @@ def fit_background(
     import cv2
 
     interp = cv2.INTER_AREA if bw > w else cv2.INTER_LINEAR
-    out = cv2.resize(rgb, (w, h), interpolation=interp)
+    out = cast("NDArray[np.float32]", cv2.resize(rgb, (w, h), interpolation=interp))  # float32 kept
     un = cv2.resize(unusable.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     notes.append(f"background resized from {bw}x{bh} to {w}x{h}")
     return out, un
@@ -241,7 +241,7 @@ def _depth_warnings(dstats: dict[str, Any], n_pixels: int, kind: str) -> list[st
 
 
 def _coverage_ranges(
-    dist: np.ndarray, covered: np.ndarray, table: AttenuationTable, warns: list[str], notes: list[str]
+    dist: NDArray[np.float32], covered: NDArray[np.bool_], table: AttenuationTable, warns: list[str], notes: list[str]
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """(gamma_range, distance_m) of the summary over covered pixels; an empty render adds a note."""
     if not covered.any():
@@ -266,10 +266,10 @@ def _plate_and_airlight(
     airlight_color: ArrayLike | None,
     view: CameraView,
     turbidity: float,
-    covered: np.ndarray,
+    covered: NDArray[np.bool_],
     limit: int,
     notes: list[str],
-) -> tuple[np.ndarray, np.ndarray | list[np.ndarray], dict[str, Any]]:
+) -> tuple[NDArray[np.float32], NDArray[np.float32] | list[NDArray[np.float32]], dict[str, Any]]:
     """(the plate fitted to the render, the airlight I_inf, its info): Eq. 4 from the chosen source."""
     bg = read_image(background, max_pixels=limit)
     bg_rgb, bg_un = fit_background(bg.rgb, bg.saturated | bg.invalid, view.width, view.height, notes)
@@ -309,7 +309,7 @@ def _render_distances(
     limit: int,
     vw: CameraView | None,
     notes: list[str],
-) -> tuple[list[np.ndarray], np.ndarray, dict[str, Any], str, list[str], CameraView]:
+) -> tuple[list[NDArray[np.float32]], NDArray[np.float32], dict[str, Any], str, list[str], CameraView]:
     """(the render's RGBA planes, the distance of every pixel, the distance statistics, the pass used,
     the render's warnings, the view of the airlight geometry) of a render (notes added to ``notes``)."""
     planes, dpass, kind, rnotes, warns = _render_planes(render, depth, limit)
@@ -331,11 +331,11 @@ def _render_distances(
 
 
 def _composite_and_write(
-    planes: list[np.ndarray],
-    dist: np.ndarray,
+    planes: list[NDArray[np.float32]],
+    dist: NDArray[np.float32],
     table: AttenuationTable,
-    al: np.ndarray | list[np.ndarray],
-    bg_rgb: np.ndarray,
+    al: NDArray[np.float32] | list[NDArray[np.float32]],
+    bg_rgb: NDArray[np.float32],
     out_p: Path,
     threads: int | None,
 ) -> tuple[dict[str, int], float]:

@@ -204,6 +204,7 @@ def make_spec(a: argparse.Namespace, *, kind: str, extension_zip: str | None) ->
 def parse_bundle_words(words: list[str]) -> argparse.Namespace:
     """``kasumi farm bundle``'s namespace of command-line words (without OUT_DIR), or KasumiInputError with
     argparse's one line (the *Export farm job...* operator: Blender must not exit on a bad value)."""
+
     class _Parser(argparse.ArgumentParser):
         def error(self, message: str) -> NoReturn:
             raise KasumiInputError(O.argparse_message(message))

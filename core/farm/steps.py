@@ -150,9 +150,7 @@ def _estimate(a: argparse.Namespace) -> int:
     return 0
 
 
-def _records(
-    plan: SequencePlan, opts: EstimateOptions, folder: str
-) -> tuple[list[dict[str, Any] | None], list[str]]:
+def _records(plan: SequencePlan, opts: EstimateOptions, folder: str) -> tuple[list[dict[str, Any] | None], list[str]]:
     from ..sequence import photo_options
     from ..sequence import records as R
 
