@@ -60,6 +60,7 @@ from types import ModuleType
 from typing import Any, TypedDict, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import KasumiInputError, one_line
 
@@ -91,8 +92,8 @@ class ColourTables(TypedDict):
     """What :func:`tables` returns (read-only arrays; see the module docstring)."""
 
     colour_version: str
-    rgb_to_xyz: dict[str, np.ndarray]
-    cameras: dict[str, tuple[np.ndarray, np.ndarray]]
+    rgb_to_xyz: dict[str, NDArray[np.float64]]
+    cameras: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]
 
 
 def import_colour() -> ModuleType:
@@ -231,7 +232,7 @@ def _parse(raw: Any, source: str) -> ColourTables:
     return {"colour_version": version, "rgb_to_xyz": matrices, "cameras": cameras}
 
 
-def _frozen(values: Any, shape: tuple[int, ...]) -> np.ndarray:
+def _frozen(values: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
     a = np.array(values, dtype=np.float64)
     if a.ndim != len(shape) or any(s not in (-1, n) for s, n in zip(shape, a.shape, strict=True)):
         raise ValueError(f"shape {a.shape}, expected {shape}")

@@ -44,6 +44,8 @@ if TYPE_CHECKING:
 
     from ..scattering import AttenuationTable
 
+    F32 = NDArray[np.float32]
+
 __all__ = [
     "BLOCK_PIXELS",
     "alpha_over",
@@ -60,7 +62,6 @@ threads, small enough that the scratch buffers stay in a 2 MB L2 (measured
 best at 64k-130k on the 2-core dev machine)."""
 
 _LOCAL = threading.local()
-F32 = NDArray[np.float32]
 
 
 def _gamma_of(

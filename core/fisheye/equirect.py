@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import KasumiInputError
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["MIN_ASPECT", "EquirectCamera", "north_offset_of_mapping"]
 
@@ -113,11 +113,13 @@ class EquirectCamera:
         """Angular size of one pixel (radians), the same in both directions."""
         return float(2 * np.pi / self.width)
 
-    def edge_rho(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
+    def edge_rho(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
         """Distance from the zenith in units of the image's zenith extent (1 at the bottom edge)."""
         return (np.asarray(y, dtype=np.float64) + 0.5) / self.height
 
-    def pixel_to_direction(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pixel_to_direction(
+        self, x: ArrayLike, y: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Sky direction (zenith, azimuth in radians) of pixels, and whether they lie in the image."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
@@ -129,7 +131,7 @@ class EquirectCamera:
         inside = (y >= -0.5) & (y <= self.height - 0.5) & (x >= -0.5) & (x <= self.width - 0.5) & (zen <= np.pi)
         return np.clip(zen, 0.0, np.pi), az, inside
 
-    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel (x, y) of sky directions (radians); x in [-0.5, W - 0.5), y beyond the image below its edge."""
         zen = np.asarray(zenith, dtype=np.float64)
         az = np.asarray(azimuth, dtype=np.float64)
@@ -138,21 +140,21 @@ class EquirectCamera:
         u = np.mod(nominal / (2 * np.pi) + 0.25, 1.0)
         return u * self.width - 0.5, zen / self.pixel_scale() - 0.5
 
-    def sky_mask(self, max_zenith: float) -> np.ndarray:
+    def sky_mask(self, max_zenith: float) -> NDArray[np.bool_]:
         """Pixels at most ``max_zenith`` (radians) from the zenith, as an (H, W) bool array."""
         rows = (np.arange(self.height) + 0.5) * self.pixel_scale() <= max_zenith
         return np.repeat(rows[:, None], self.width, axis=1)
 
     # -- Blender -------------------------------------------------------------
     @staticmethod
-    def blender_direction(zenith: ArrayLike, azimuth: ArrayLike) -> np.ndarray:
+    def blender_direction(zenith: ArrayLike, azimuth: ArrayLike) -> NDArray[np.float64]:
         """World direction (+X east, +Y north, +Z up) of a sky direction, as Blender's world uses it."""
         zen = np.asarray(zenith, dtype=np.float64)
         az = np.asarray(azimuth, dtype=np.float64)
         return np.stack([np.sin(zen) * np.sin(az), np.sin(zen) * np.cos(az), np.cos(zen)], axis=-1)
 
     @staticmethod
-    def blender_uv(direction: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    def blender_uv(direction: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Cycles' ``direction_to_equirectangular``: (u, v) of a world direction, v = 0 at the bottom row."""
         d = np.asarray(direction, dtype=np.float64)
         n = np.linalg.norm(d, axis=-1)

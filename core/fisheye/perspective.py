@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import KasumiInputError
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["PerspectiveCamera"]
 
@@ -91,7 +91,7 @@ class PerspectiveCamera:
     def pixel_scale(self) -> float:
         return 1.0 / self.f_px
 
-    def _axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _axes(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         yaw, tilt, roll = (math.radians(float(v)) for v in (self.north_offset_deg, self.tilt_deg, self.roll_deg))
         fwd = np.array([math.sin(yaw) * math.cos(tilt), math.cos(yaw) * math.cos(tilt), math.sin(tilt)])
         right0 = np.array([math.cos(yaw), -math.sin(yaw), 0.0])
@@ -102,14 +102,16 @@ class PerspectiveCamera:
             right = -right
         return right, down, fwd
 
-    def edge_rho(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
+    def edge_rho(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
         """1 - (distance to the nearest image edge) / :attr:`radius`: 1 on the frame."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         d = np.minimum(np.minimum(x + 0.5, self.width - 0.5 - x), np.minimum(y + 0.5, self.height - 0.5 - y))
         return 1.0 - d / self.radius
 
-    def pixel_to_direction(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pixel_to_direction(
+        self, x: ArrayLike, y: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Sky direction (zenith, azimuth in radians) of pixels, and whether they lie in the frame."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
@@ -122,7 +124,7 @@ class PerspectiveCamera:
         inside = (x >= -0.5) & (x <= self.width - 0.5) & (y >= -0.5) & (y <= self.height - 0.5)
         return zen, az, inside
 
-    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel (x, y) of sky directions; directions behind the camera map far outside the frame."""
         zen = np.asarray(zenith, dtype=np.float64)
         az = np.asarray(azimuth, dtype=np.float64)
@@ -135,7 +137,7 @@ class PerspectiveCamera:
         y = np.where(ok, self.cy + (d @ down) * s, -1e9)
         return x, y
 
-    def sky_mask(self, max_zenith: float) -> np.ndarray:
+    def sky_mask(self, max_zenith: float) -> NDArray[np.bool_]:
         """Pixels at most ``max_zenith`` (radians) from the zenith, as an (H, W) bool array."""
         yy, xx = np.mgrid[: self.height, : self.width].astype(np.float64)
         zen, _, _ = self.pixel_to_direction(xx, yy)

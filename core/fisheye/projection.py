@@ -36,14 +36,14 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, cast, overload
 
 import numpy as np
 
 from ..errors import KasumiInputError
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "PROJECTIONS",
@@ -70,7 +70,7 @@ def _check_projection(projection: str, fov: float) -> None:
         raise KasumiInputError("the stereographic projection needs --fov below 360 deg")
 
 
-def zenith_to_rho(theta: ArrayLike, projection: str = "equidistant", fov: float = np.pi) -> np.ndarray:
+def zenith_to_rho(theta: ArrayLike, projection: str = "equidistant", fov: float = np.pi) -> NDArray[np.float64]:
     """Normalised image radius rho = r / R of a zenith angle.
 
     Parameters
@@ -88,17 +88,20 @@ def zenith_to_rho(theta: ArrayLike, projection: str = "equidistant", fov: float 
     0.541196
     """
     _check_projection(projection, fov)
-    t = np.asarray(theta, dtype=np.float64)
+    t: NDArray[np.float64] = np.asarray(theta, dtype=np.float64)
     if projection == "equidistant":
         return t / (fov / 2)
     if projection == "equisolid":
-        return np.sin(t / 2) / np.sin(fov / 4)
+        rho: NDArray[np.float64] = np.sin(t / 2) / np.sin(fov / 4)
+        return rho
     if projection == "orthographic":
-        return np.sin(np.minimum(t, np.pi / 2)) / np.sin(fov / 2)
-    return np.tan(np.minimum(t, np.pi - 1e-9) / 2) / np.tan(fov / 4)
+        rho = np.sin(np.minimum(t, np.pi / 2)) / np.sin(fov / 2)
+        return rho
+    rho = np.tan(np.minimum(t, np.pi - 1e-9) / 2) / np.tan(fov / 4)
+    return rho
 
 
-def rho_to_zenith(rho: ArrayLike, projection: str = "equidistant", fov: float = np.pi) -> np.ndarray:
+def rho_to_zenith(rho: ArrayLike, projection: str = "equidistant", fov: float = np.pi) -> NDArray[np.float64]:
     """Zenith angle (radians) of a normalised image radius; NaN where the
     mapping is undefined (e.g. rho > 1/sin(fov/2) for orthographic).
 
@@ -108,7 +111,7 @@ def rho_to_zenith(rho: ArrayLike, projection: str = "equidistant", fov: float = 
     45.0
     """
     _check_projection(projection, fov)
-    r = np.asarray(rho, dtype=np.float64)
+    r: NDArray[np.float64] = np.asarray(rho, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         if projection == "equidistant":
             return r * (fov / 2)
@@ -118,7 +121,8 @@ def rho_to_zenith(rho: ArrayLike, projection: str = "equidistant", fov: float = 
         if projection == "orthographic":
             s = r * np.sin(fov / 2)
             return np.where(s <= 1, np.arcsin(np.clip(s, -1, 1)), np.nan)
-        return 2 * np.arctan(r * np.tan(fov / 4))
+        zen: NDArray[np.float64] = 2 * np.arctan(r * np.tan(fov / 4))
+        return zen
 
 
 @dataclass(frozen=True)
@@ -185,7 +189,9 @@ class FisheyeCamera:
         """Zenith angle (radians) at the image-circle edge (fov / 2)."""
         return self.fov / 2
 
-    def pixel_to_direction(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pixel_to_direction(
+        self, x: ArrayLike, y: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Sky direction of pixel positions.
 
         Parameters
@@ -211,7 +217,7 @@ class FisheyeCamera:
         az = np.mod(az, 2 * np.pi)
         return np.where(inside, zen, np.nan_to_num(zen, nan=np.pi)), az, inside
 
-    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel position (x, y) of sky directions (radians); directions
         outside the field of view map beyond the circle (rho > 1)."""
         zen = np.asarray(zenith, dtype=np.float64)
@@ -231,7 +237,7 @@ class FisheyeCamera:
         """Approximate angular size of one pixel at the centre (radians)."""
         return float(rho_to_zenith(1.0 / self.radius, self.projection, self.fov))
 
-    def edge_rho(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
+    def edge_rho(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
         """Distance from the circle's centre in units of the radius (1 at the field-of-view edge)."""
         return (
             np.hypot(np.asarray(x, dtype=np.float64) - self.cx, np.asarray(y, dtype=np.float64) - self.cy) / self.radius
@@ -265,7 +271,7 @@ def fit_circle(x: ArrayLike, y: ArrayLike) -> tuple[float, float, float]:
     return float(cx + mx), float(cy + my), float(r)
 
 
-def _circle_ransac(x: np.ndarray, y: np.ndarray, tol: float, trials: int = 250, seed: int = 0) -> np.ndarray:
+def _circle_ransac(x: NDArray[np.float64], y: NDArray[np.float64], tol: float, trials: int = 250, seed: int = 0) -> NDArray[np.bool_]:
     """Best 3-point circle by inlier count (vectorised RANSAC)."""
     rng = np.random.default_rng(seed)
     n = len(x)
@@ -282,12 +288,13 @@ def _circle_ransac(x: np.ndarray, y: np.ndarray, tol: float, trials: int = 250, 
     res = np.abs(np.hypot(x[None, :] - ux[:, None], y[None, :] - uy[:, None]) - ur[:, None])
     score = np.where(ok, (res < tol).sum(axis=1), -1)
     best = int(np.argmax(score))
-    return res[best] < tol
+    inliers: NDArray[np.bool_] = res[best] < tol
+    return inliers
 
 
 def _robust_circle(
-    x: np.ndarray, y: np.ndarray, tol: float = 1.5, iterations: int = 4
-) -> tuple[float, float, float, np.ndarray]:
+    x: NDArray[np.float64], y: NDArray[np.float64], tol: float = 1.5, iterations: int = 4
+) -> tuple[float, float, float, NDArray[np.bool_]]:
     keep = _circle_ransac(x, y, tol) if len(x) >= 3 else np.ones(len(x), dtype=bool)
     cx = cy = r = np.nan
     for _ in range(iterations):
@@ -369,7 +376,7 @@ def _circle_failure() -> KasumiInputError:
     )
 
 
-def _luminance(a: np.ndarray) -> np.ndarray:
+def _luminance(a: NDArray[np.floating[Any]]) -> NDArray[np.floating[Any]]:
     y = a if a.ndim == 2 else a[..., 0] * 0.2126 + a[..., 1] * 0.7152 + a[..., 2] * 0.0722
     return np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
 
@@ -378,7 +385,7 @@ DISC_PERCENTILES = (60, 80, 92)
 """Luminance percentiles tried, in order, for the exposed disc's level (:func:`detect_image_circle`)."""
 
 
-def _disc_outline(arr: np.ndarray, scale: int) -> tuple[np.ndarray, np.ndarray, bool, tuple[float, float]]:
+def _disc_outline(arr: NDArray[np.floating[Any]], scale: int) -> tuple[NDArray[np.float64], NDArray[np.float64], bool, tuple[float, float]]:
     """Full-resolution points of the exposed disc's outline (off the frame edge), whether the frame crops it, and
     the (dark, bright) levels; on a strided grid (the full image is never filtered; the opening removes the
     isolated noisy pixels this lets through, burned-in text too)."""
@@ -393,9 +400,10 @@ def _disc_outline(arr: np.ndarray, scale: int) -> tuple[np.ndarray, np.ndarray, 
     bright = next((float(b) for b in np.percentile(small, DISC_PERCENTILES) if b > dark * 1.5 + 1e-12), None)
     if bright is None:
         raise _circle_failure()
-    mask: np.ndarray = (small > dark + 0.1 * (bright - dark)).astype(np.uint8)
+    mask: NDArray[np.uint8] = (small > dark + 0.1 * (bright - dark)).astype(np.uint8)
     k = max(3, (min(sh, sw) // 60) | 1)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    mask = cast("NDArray[np.uint8]", opened)  # uint8 kept
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n < 2:
         raise _circle_failure()
@@ -416,8 +424,8 @@ def _disc_outline(arr: np.ndarray, scale: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 def _radial_edges(
-    arr: np.ndarray, cx: float, cy: float, r: float, scale: int, levels: tuple[float, float]
-) -> tuple[np.ndarray, np.ndarray]:
+    arr: NDArray[np.floating[Any]], cx: float, cy: float, r: float, scale: int, levels: tuple[float, float]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sub-pixel edge points along 720 radial rays on the full image: where the luminance crosses half-way
     between the inside and the outside levels (rays that leave the image or show no edge are skipped)."""
     import cv2
@@ -434,14 +442,10 @@ def _radial_edges(
     if not valid_ray.any():
         return np.zeros(0), np.zeros(0)
     src = arr if arr.ndim == 2 or arr.shape[2] in (1, 3, 4) else arr[..., :3]
-    prof = _luminance(
-        cv2.remap(
-            np.ascontiguousarray(src),
-            px[valid_ray].astype(np.float32),
-            py[valid_ray].astype(np.float32),
-            cv2.INTER_LINEAR,
-        )
+    sampled = cv2.remap(
+        np.ascontiguousarray(src), px[valid_ray].astype(np.float32), py[valid_ray].astype(np.float32), cv2.INTER_LINEAR
     )
+    prof = _luminance(cast("NDArray[np.floating[Any]]", sampled))  # remap keeps the image's float dtype
     m = len(steps)
     inner, outer = np.median(prof[:, : m // 5], axis=1), np.median(prof[:, -m // 5 :], axis=1)
     half = 0.5 * (inner + outer)

@@ -51,7 +51,7 @@ from .cameras import DEFAULT_CAMERA, CameraSensitivity, CameraSpec, load_camera
 from .coefficients import beta_mie, beta_rayleigh, check_height, check_turbidity
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 _CameraKey = tuple[str, bytes, bytes]
 
@@ -85,7 +85,7 @@ def _camera(camera: CameraSpec) -> CameraSensitivity:
 
 
 @functools.lru_cache(maxsize=64)
-def _weights_cached(key: _CameraKey, step_nm: float) -> tuple[np.ndarray, np.ndarray]:
+def _weights_cached(key: _CameraKey, step_nm: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     cam = _WEIGHT_CAMERAS[key]
     lam_nm = np.arange(C.WAVELENGTH_MIN_NM, C.WAVELENGTH_MAX_NM + 0.5 * step_nm, step_nm)
     lam_nm = lam_nm[lam_nm <= C.WAVELENGTH_MAX_NM + 1e-9]
@@ -107,7 +107,7 @@ _WEIGHT_CAMERAS: dict[_CameraKey, CameraSensitivity] = {}
 
 def spectral_weights(
     camera: CameraSpec = DEFAULT_CAMERA, step_nm: float = C.REFERENCE_STEP_NM
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Quadrature of Eq. 3: wavelengths (nm) and normalised trapezoid weights.
 
     Returns
@@ -125,12 +125,12 @@ def spectral_weights(
     return _weights_cached(key, float(step_nm))
 
 
-def _betas(lam_nm: np.ndarray, turbidity: float, height_m: float) -> np.ndarray:
+def _betas(lam_nm: NDArray[np.float64], turbidity: float, height_m: float) -> NDArray[np.float64]:
     lam = lam_nm * 1e-9
     return np.asarray(beta_rayleigh(lam, height_m) + beta_mie(lam, turbidity, height_m), dtype=np.float64)
 
 
-def _check_distance(distance_m: ArrayLike) -> np.ndarray:
+def _check_distance(distance_m: ArrayLike) -> NDArray[np.float64]:
     s = np.asarray(distance_m, dtype=np.float64)
     if np.any(np.isnan(s)):
         raise KasumiInputError("distance is NaN; give distances in metres (inf for the sky)")
@@ -146,7 +146,7 @@ def gamma_spectral(
     camera: CameraSpec = DEFAULT_CAMERA,
     *,
     step_nm: float = C.REFERENCE_STEP_NM,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """Reference attenuation Gamma_c(T, s), Eq. 3, by a trapezoid integral.
 
     Parameters
@@ -269,7 +269,7 @@ class AttenuationTable:
             f"camera={self.camera.name!r}, cells={self.cells})"
         )
 
-    def index(self, distance_m: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
+    def index(self, distance_m: ArrayLike, out: NDArray[np.int32] | None = None) -> NDArray[np.int32]:
         """Row index (int32) of each distance; no validation (internal fast path).
 
         NaN and inf map to the last row (Gamma = 0). ``distance_m`` must be
@@ -284,7 +284,7 @@ class AttenuationTable:
         np.copyto(out.reshape(-1), u, casting="unsafe")
         return out
 
-    def __call__(self, distance_m: ArrayLike) -> np.ndarray:
+    def __call__(self, distance_m: ArrayLike) -> NDArray[np.float32]:
         """Gamma for distances in metres, shape ``distance.shape + (3,)`` float32."""
         s = np.asarray(distance_m, dtype=np.float32)
         with np.errstate(invalid="ignore"):
@@ -323,13 +323,14 @@ def attenuation_table(turbidity: float, height_m: float = 0.0, camera: CameraSpe
     return _table_cached(t, h, key)
 
 
-def _fit_grid(beta_min: float, s_max: float) -> np.ndarray:
+def _fit_grid(beta_min: float, s_max: float) -> NDArray[np.float64]:
     u = np.linspace(0.0, math.sqrt(s_max), 600)
     s = np.concatenate([u * u, np.geomspace(1e-2 / beta_min, s_max, 100)])
-    return np.unique(s)
+    grid: NDArray[np.float64] = np.unique(s)
+    return grid
 
 
-def _nonneg_lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _nonneg_lstsq(A: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     """Least squares with non-negative coefficients (tiny active-set loop;
     numpy only, so it runs inside Blender without scipy)."""
     active = np.ones(A.shape[1], bool)
@@ -347,7 +348,7 @@ def _nonneg_lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x
 
 
-def _levenberg_marquardt(fun: Callable[[np.ndarray], np.ndarray], p0: np.ndarray, iterations: int = 100) -> np.ndarray:
+def _levenberg_marquardt(fun: Callable[[NDArray[np.float64]], NDArray[np.float64]], p0: NDArray[np.float64], iterations: int = 100) -> NDArray[np.float64]:
     """Minimise ||fun(p)||^2 (forward-difference Jacobian; numpy only)."""
     p = np.asarray(p0, dtype=np.float64).copy()
     r = fun(p)
@@ -382,15 +383,15 @@ def _levenberg_marquardt(fun: Callable[[np.ndarray], np.ndarray], p0: np.ndarray
 
 
 def _fit_channel(
-    s: np.ndarray,
-    y: np.ndarray,
-    beta: np.ndarray,
-    w_c: np.ndarray,
+    s: NDArray[np.float64],
+    y: NDArray[np.float64],
+    beta: NDArray[np.float64],
+    w_c: NDArray[np.float64],
     bmin: float,
     bmax: float,
     n: int,
     anchor: float,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """One channel of :func:`exponential_mixture`: (weights, rates) of the ``n`` terms fitted to
     ``y`` = Gamma_c(s), rates increasing (``w_c`` the channel's spectral weights over ``beta``)."""
     y2 = np.concatenate([y, [anchor]])
@@ -403,20 +404,22 @@ def _fit_channel(
     # rates inside that range: a bounded (logistic) parametrisation keeps LM there.
     lo, span = math.log(bmin), max(math.log(bmax / bmin), 1e-9)
 
-    def rates_of(p: np.ndarray) -> np.ndarray:
-        return np.exp(lo + span / (1.0 + np.exp(-np.clip(p, -30, 30))))
+    def rates_of(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        rates: NDArray[np.float64] = np.exp(lo + span / (1.0 + np.exp(-np.clip(p, -30, 30))))
+        return rates
 
-    def solve(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def solve(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         A = np.exp(-np.multiply.outer(s, rates_of(p)))
         wk = _nonneg_lstsq(np.vstack([A, np.full((1, n), anchor)]), y2)
         return wk, A @ wk - y
 
-    def to_p(r: np.ndarray) -> np.ndarray:
+    def to_p(r: NDArray[np.float64]) -> NDArray[np.float64]:
         q = np.clip((np.log(r) - lo) / span, 1e-4, 1 - 1e-4)
-        return np.log(q / (1 - q))
+        p: NDArray[np.float64] = np.log(q / (1 - q))
+        return p
 
     starts = [to_p(r0), to_p(np.exp(lo + span * (np.arange(n) + 0.5) / n))]
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
     for p0 in starts:
         p = _levenberg_marquardt(lambda q: solve(q)[1], p0)
         wk, res = solve(p)
@@ -436,7 +439,7 @@ def exponential_mixture(
     n_terms: int = 3,
     *,
     max_distance_m: float = C.FAST_PATH_MAX_DISTANCE_M,
-) -> tuple[np.ndarray, np.ndarray, float]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Fit Gamma_c(s) ~ sum_k w_ck exp(-r_ck s) for each channel.
 
     Meant for the Blender compositor node group, which can evaluate a few

@@ -43,7 +43,7 @@ from ..errors import KasumiError, KasumiInputError
 from . import constants as C
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "DATA_DIR",
@@ -92,12 +92,12 @@ class CameraSensitivity:
         Where the data comes from (file, licence, notes).
     """
 
-    wavelengths_nm: np.ndarray
-    rgb: np.ndarray
+    wavelengths_nm: NDArray[np.float64]
+    rgb: NDArray[np.float64]
     name: str
     source: str = ""
 
-    def resample(self, wavelengths_nm: ArrayLike) -> np.ndarray:
+    def resample(self, wavelengths_nm: ArrayLike) -> NDArray[np.float64]:
         """Linear interpolation of the sensitivities at ``wavelengths_nm``
         (zero outside the tabulated range), shape (M, 3), float64."""
         w = np.asarray(wavelengths_nm, dtype=np.float64)
@@ -114,7 +114,7 @@ CameraSpec: TypeAlias = "str | os.PathLike[str] | CameraSensitivity | None"
 """What :func:`load_camera` accepts: a name, a CSV path, a loaded camera, or None (the default)."""
 
 
-def _validate(w: np.ndarray, rgb: np.ndarray, origin: str, *, require_coverage: bool = True) -> None:
+def _validate(w: NDArray[np.float64], rgb: NDArray[np.float64], origin: str, *, require_coverage: bool = True) -> None:
     if w.ndim != 1 or rgb.shape != (w.shape[0], 3):
         raise KasumiInputError(f"{origin}: expected columns wavelength_nm,r,g,b")
     if w.size < 2:
@@ -196,7 +196,7 @@ def _is_number(s: str) -> bool:
     return True
 
 
-def _colour_cameras() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _colour_cameras() -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
     """colour-science's cameras {name: (wavelengths, values)} from :func:`core.colour_tables.tables`, or {}."""
     try:
         return tables()["cameras"]

@@ -35,7 +35,7 @@ from ..errors import KasumiInputError
 from . import constants as C
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "beta_mie",
@@ -86,7 +86,7 @@ def check_height(height_m: float) -> float:
     return h
 
 
-def _wavelength(wavelength_m: ArrayLike) -> np.ndarray:
+def _wavelength(wavelength_m: ArrayLike) -> NDArray[np.float64]:
     lam = np.asarray(wavelength_m, dtype=np.float64)
     if not np.all(np.isfinite(lam)) or np.any(lam <= 0):
         raise KasumiInputError("wavelengths must be positive and finite, in metres (e.g. 550e-9)")
@@ -128,7 +128,7 @@ def mie_factor(turbidity: float) -> float:
     return C.MIE_PREFACTOR * haze_concentration(turbidity) * math.pi * math.pow(2.0 * math.pi, nu - 2.0) * C.K_MIE
 
 
-def beta_rayleigh(wavelength_m: ArrayLike, height_m: float = 0.0) -> float | np.ndarray:
+def beta_rayleigh(wavelength_m: ArrayLike, height_m: float = 0.0) -> float | NDArray[np.float64]:
     """Rayleigh total scattering coefficient, paper Eq. 5 (m^-1).
 
     beta_R = 8 pi^3 (n^2 - 1)^2 / (3 N lambda^4) (6 + 3 p_n)/(6 - 7 p_n) K_R exp(-h0 / H_R)
@@ -155,7 +155,7 @@ def beta_rayleigh(wavelength_m: ArrayLike, height_m: float = 0.0) -> float | np.
     return float(out) if out.ndim == 0 else out
 
 
-def beta_mie(wavelength_m: ArrayLike, turbidity: float, height_m: float = 0.0) -> float | np.ndarray:
+def beta_mie(wavelength_m: ArrayLike, turbidity: float, height_m: float = 0.0) -> float | NDArray[np.float64]:
     """Mie (haze) total scattering coefficient, paper Eq. 6 (m^-1).
 
     beta_M = 0.434 c(T) pi (2 pi / lambda)^(nu - 2) K_M exp(-h0 / H_M), with
@@ -184,7 +184,7 @@ def beta_mie(wavelength_m: ArrayLike, turbidity: float, height_m: float = 0.0) -
     return float(out) if out.ndim == 0 else out
 
 
-def beta_total(wavelength_m: ArrayLike, turbidity: float, height_m: float = 0.0) -> float | np.ndarray:
+def beta_total(wavelength_m: ArrayLike, turbidity: float, height_m: float = 0.0) -> float | NDArray[np.float64]:
     """beta_sc = beta_R + beta_M (m^-1), the extinction used in Eq. 3."""
     return beta_rayleigh(wavelength_m, height_m) + beta_mie(wavelength_m, turbidity, height_m)
 

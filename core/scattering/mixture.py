@@ -37,14 +37,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from .cameras import CameraSpec
 
 __all__ = ["exponential_sum", "gauss_mixture", "gauss_rule"]
 
 
-def gauss_rule(nodes: ArrayLike, masses: ArrayLike, n: int) -> tuple[np.ndarray, np.ndarray]:
+def gauss_rule(nodes: ArrayLike, masses: ArrayLike, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """n-point Gauss rule of the discrete measure ``sum_i masses_i delta(nodes_i)``.
 
     Parameters
@@ -106,7 +106,7 @@ def gauss_rule(nodes: ArrayLike, masses: ArrayLike, n: int) -> tuple[np.ndarray,
     return w, ev * scale
 
 
-def exponential_sum(beta: ArrayLike, weights: ArrayLike, n_terms: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def exponential_sum(beta: ArrayLike, weights: ArrayLike, n_terms: int = 3) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per-channel exponential sums from spectral extinction and weights.
 
     Parameters
@@ -144,7 +144,7 @@ def exponential_sum(beta: ArrayLike, weights: ArrayLike, n_terms: int = 3) -> tu
 
 def gauss_mixture(
     turbidity: float, height_m: float = 0.0, camera: CameraSpec = None, n_terms: int = 3
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(weights (3, K), rates_per_m (3, K))`` with
     Gamma_c(s) ~= sum_k w_ck exp(-r_ck s) for the paper's Eq. 3.
 

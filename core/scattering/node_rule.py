@@ -58,7 +58,7 @@ from .coefficients import check_height, check_turbidity, mie_factor, rayleigh_fa
 from .mixture import gauss_rule
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from .cameras import CameraSpec
 
@@ -107,7 +107,7 @@ class NodeRule:
 
 def channel_measures(
     camera: CameraSpec = DEFAULT_CAMERA, matrix: ArrayLike | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """x = lambda^-2 (m^-2) of the 1 nm grid and the (L, 3) channel masses.
 
     ``matrix``: 3x3 from Rec.709 to the working space (None: Rec.709). Rows
@@ -177,7 +177,7 @@ def mie_per_turbidity() -> float:
     return mie_factor(2.0)
 
 
-def rule_gamma(rule: NodeRule, turbidity: float, height_m: float, distance_m: ArrayLike) -> np.ndarray:
+def rule_gamma(rule: NodeRule, turbidity: float, height_m: float, distance_m: ArrayLike) -> NDArray[np.float64]:
     """Gamma of the rule, (..., 3), the value the node group computes (float64)."""
     a, b = rule_amplitudes(turbidity, height_m)
     s = np.asarray(distance_m, dtype=np.float64)[..., None]
