@@ -131,7 +131,9 @@ class EquirectCamera:
         inside = (y >= -0.5) & (y <= self.height - 0.5) & (x >= -0.5) & (x <= self.width - 0.5) & (zen <= np.pi)
         return np.clip(zen, 0.0, np.pi), az, inside
 
-    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def direction_to_pixel(
+        self, zenith: ArrayLike, azimuth: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel (x, y) of sky directions (radians); x in [-0.5, W - 0.5), y beyond the image below its edge."""
         zen = np.asarray(zenith, dtype=np.float64)
         az = np.asarray(azimuth, dtype=np.float64)

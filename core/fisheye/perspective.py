@@ -124,7 +124,9 @@ class PerspectiveCamera:
         inside = (x >= -0.5) & (x <= self.width - 0.5) & (y >= -0.5) & (y <= self.height - 0.5)
         return zen, az, inside
 
-    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def direction_to_pixel(
+        self, zenith: ArrayLike, azimuth: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel (x, y) of sky directions; directions behind the camera map far outside the frame."""
         zen = np.asarray(zenith, dtype=np.float64)
         az = np.asarray(azimuth, dtype=np.float64)

@@ -217,7 +217,9 @@ class FisheyeCamera:
         az = np.mod(az, 2 * np.pi)
         return np.where(inside, zen, np.nan_to_num(zen, nan=np.pi)), az, inside
 
-    def direction_to_pixel(self, zenith: ArrayLike, azimuth: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def direction_to_pixel(
+        self, zenith: ArrayLike, azimuth: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel position (x, y) of sky directions (radians); directions
         outside the field of view map beyond the circle (rho > 1)."""
         zen = np.asarray(zenith, dtype=np.float64)
@@ -271,7 +273,9 @@ def fit_circle(x: ArrayLike, y: ArrayLike) -> tuple[float, float, float]:
     return float(cx + mx), float(cy + my), float(r)
 
 
-def _circle_ransac(x: NDArray[np.float64], y: NDArray[np.float64], tol: float, trials: int = 250, seed: int = 0) -> NDArray[np.bool_]:
+def _circle_ransac(
+    x: NDArray[np.float64], y: NDArray[np.float64], tol: float, trials: int = 250, seed: int = 0
+) -> NDArray[np.bool_]:
     """Best 3-point circle by inlier count (vectorised RANSAC)."""
     rng = np.random.default_rng(seed)
     n = len(x)
@@ -385,7 +389,9 @@ DISC_PERCENTILES = (60, 80, 92)
 """Luminance percentiles tried, in order, for the exposed disc's level (:func:`detect_image_circle`)."""
 
 
-def _disc_outline(arr: NDArray[np.floating[Any]], scale: int) -> tuple[NDArray[np.float64], NDArray[np.float64], bool, tuple[float, float]]:
+def _disc_outline(
+    arr: NDArray[np.floating[Any]], scale: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], bool, tuple[float, float]]:
     """Full-resolution points of the exposed disc's outline (off the frame edge), whether the frame crops it, and
     the (dark, bright) levels; on a strided grid (the full image is never filtered; the opening removes the
     isolated noisy pixels this lets through, burned-in text too)."""

@@ -348,7 +348,9 @@ def _nonneg_lstsq(A: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.
     return x
 
 
-def _levenberg_marquardt(fun: Callable[[NDArray[np.float64]], NDArray[np.float64]], p0: NDArray[np.float64], iterations: int = 100) -> NDArray[np.float64]:
+def _levenberg_marquardt(
+    fun: Callable[[NDArray[np.float64]], NDArray[np.float64]], p0: NDArray[np.float64], iterations: int = 100
+) -> NDArray[np.float64]:
     """Minimise ||fun(p)||^2 (forward-difference Jacobian; numpy only)."""
     p = np.asarray(p0, dtype=np.float64).copy()
     r = fun(p)

@@ -106,7 +106,9 @@ def gauss_rule(nodes: ArrayLike, masses: ArrayLike, n: int) -> tuple[NDArray[np.
     return w, ev * scale
 
 
-def exponential_sum(beta: ArrayLike, weights: ArrayLike, n_terms: int = 3) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def exponential_sum(
+    beta: ArrayLike, weights: ArrayLike, n_terms: int = 3
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per-channel exponential sums from spectral extinction and weights.
 
     Parameters

@@ -58,7 +58,7 @@ import numpy as np
 from .preetham import angle_between
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
     from .preetham import _PixelCamera
 
@@ -109,8 +109,8 @@ class HosekWilkieDataset:
         The scale L per channel, albedo, turbidity and control point.
     """
 
-    config: np.ndarray
-    radiance: np.ndarray
+    config: NDArray[np.float64]
+    radiance: NDArray[np.float64]
 
 
 def _read_rows(path: Path) -> list[list[str]]:
@@ -143,16 +143,17 @@ def load_dataset(data_dir: str | None = None) -> HosekWilkieDataset:
     return HosekWilkieDataset(config, radiance)
 
 
-def _bernstein(sun_zenith: float) -> np.ndarray:
+def _bernstein(sun_zenith: float) -> NDArray[np.float64]:
     """The six quintic Bernstein weights at e = (elevation / (pi/2))^{1/3}."""
     elev = np.pi / 2 - min(max(float(sun_zenith), 0.0), np.pi / 2)
     e = (elev / (np.pi / 2)) ** (1.0 / 3.0)
     binom = np.array([1.0, 5.0, 10.0, 10.0, 5.0, 1.0])
     k = np.arange(6)
-    return binom * e**k * (1.0 - e) ** (5 - k)
+    basis: NDArray[np.float64] = binom * e**k * (1.0 - e) ** (5 - k)
+    return basis
 
 
-def _check(turbidity: np.ndarray, albedo: float) -> None:
+def _check(turbidity: NDArray[np.float64], albedo: float) -> None:
     lo, hi = TURBIDITY_RANGE
     if not (np.all(np.isfinite(turbidity)) and np.all(turbidity >= lo) and np.all(turbidity <= hi)):
         raise ValueError(f"Hosek-Wilkie turbidity must lie in [{lo:g}, {hi:g}]")
@@ -162,7 +163,7 @@ def _check(turbidity: np.ndarray, albedo: float) -> None:
 
 def coefficients(
     turbidity: ArrayLike, sun_zenith: float, albedo: float = DEFAULT_ALBEDO, *, extrapolate: bool = False
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Parameters A..I and scales L of the X, Y and Z channels.
 
     Parameters
@@ -209,7 +210,7 @@ def coefficients(
     return config, radiance
 
 
-def radiance_distribution(config: ArrayLike, theta: ArrayLike, gamma: ArrayLike) -> np.ndarray:
+def radiance_distribution(config: ArrayLike, theta: ArrayLike, gamma: ArrayLike) -> NDArray[np.float64]:
     """F(theta, gamma) of one channel (``config`` (9, ...) in the published order, broadcasting with
     theta and gamma); theta clamped to :data:`HORIZON_CLAMP`.
 
@@ -224,7 +225,10 @@ def radiance_distribution(config: ArrayLike, theta: ArrayLike, gamma: ArrayLike)
     ga = np.asarray(gamma, dtype=np.float64)
     ct, cg = np.cos(th), np.cos(ga)
     mie = (1.0 + cg * cg) / (1.0 + H * H - 2.0 * H * cg) ** 1.5
-    return (1.0 + A * np.exp(B / (ct + 0.01))) * (C + D * np.exp(E * ga) + F * cg * cg + G * mie + I * np.sqrt(ct))
+    f: NDArray[np.float64] = (1.0 + A * np.exp(B / (ct + 0.01))) * (
+        C + D * np.exp(E * ga) + F * cg * cg + G * mie + I * np.sqrt(ct)
+    )
+    return f
 
 
 def _channels(
@@ -234,7 +238,7 @@ def _channels(
     sun_zenith: float,
     albedo: float,
     extrapolate: bool = False,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """X, Y, Z (..., 3) at (theta, gamma) for T broadcasting with them."""
     config, radiance = coefficients(turbidity, sun_zenith, albedo, extrapolate=extrapolate)
     return np.stack([radiance_distribution(config[c], theta, gamma) * radiance[c] for c in range(3)], axis=-1)
@@ -247,7 +251,7 @@ def sky_XYZ(
     sun_zenith: float,
     sun_azimuth: float,
     albedo: float = DEFAULT_ALBEDO,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """CIE X, Y, Z of the sky (the authors' units: 683 Y is the luminance in cd/m^2).
 
     Examples
@@ -268,7 +272,7 @@ def log_luminance(
     albedo: float = DEFAULT_ALBEDO,
     *,
     extrapolate: bool = False,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """ln Y at (theta, gamma) (T a scalar or a column (k, 1) against samples (n,)); Y floored at 1e-12.
     ``extrapolate``: see :func:`coefficients`.
 
@@ -282,7 +286,8 @@ def log_luminance(
         np.asarray(turbidity, dtype=np.float64), sun_zenith, albedo, extrapolate=extrapolate
     )
     Y = radiance_distribution(config[1], theta, gamma) * radiance[1]
-    return np.log(np.maximum(Y, 1e-12))
+    logY: NDArray[np.float64] = np.log(np.maximum(Y, 1e-12))
+    return logY
 
 
 def chroma(
@@ -294,7 +299,7 @@ def chroma(
     albedo: float = DEFAULT_ALBEDO,
     *,
     extrapolate: bool = False,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """ln(R/G), ln(B/G) of the sky (..., 2) through ``xyz_to_rgb``; NaN where a channel is <= 0.
     ``extrapolate``: see :func:`coefficients`.
 
@@ -310,7 +315,9 @@ def chroma(
     rgb = XYZ @ np.asarray(xyz_to_rgb, dtype=np.float64).T
     bad = (rgb <= 0).any(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.stack([np.log(rgb[..., 0] / rgb[..., 1]), np.log(rgb[..., 2] / rgb[..., 1])], axis=-1)
+        out: NDArray[np.float64] = np.stack(
+            [np.log(rgb[..., 0] / rgb[..., 1]), np.log(rgb[..., 2] / rgb[..., 1])], axis=-1
+        )
     out[bad] = np.nan
     return out
 
@@ -324,7 +331,7 @@ def render_fisheye_sky(
     colourspace: str = "ITU-R BT.709",
     scale: float = BLENDER_RGB_SCALE,
     supersample: int = 1,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """The sky as a fisheye image in linear RGB, as Blender's ``HOSEK_WILKIE`` Sky Texture renders it.
 
     Parameters

@@ -38,7 +38,7 @@ from . import hosek_wilkie as _hw
 from . import preetham as _pr
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "DEFAULT_SKY_MODEL",
@@ -76,8 +76,8 @@ class SkyModel:
     name: str
     label: str
     turbidity_range: Callable[[float], tuple[float, float] | None]
-    log_luminance: Callable[[ArrayLike, ArrayLike, ArrayLike, float, float], np.ndarray]
-    chroma: Callable[[ArrayLike, ArrayLike, ArrayLike, float, ArrayLike, float], np.ndarray]
+    log_luminance: Callable[[ArrayLike, ArrayLike, ArrayLike, float, float], NDArray[np.float64]]
+    chroma: Callable[[ArrayLike, ArrayLike, ArrayLike, float, ArrayLike, float], NDArray[np.float64]]
     attenuation_turbidity: Callable[[float, float, float], float]
     uses_albedo: bool = False
     native_perez: bool = False
@@ -95,23 +95,24 @@ class BoundSky:
     sun_zenith: float
     albedo: float
 
-    def log_luminance(self, T: ArrayLike, theta: ArrayLike, gamma: ArrayLike) -> np.ndarray:
+    def log_luminance(self, T: ArrayLike, theta: ArrayLike, gamma: ArrayLike) -> NDArray[np.float64]:
         return self.model.log_luminance(T, theta, gamma, self.sun_zenith, self.albedo)
 
-    def chroma(self, T: ArrayLike, theta: ArrayLike, gamma: ArrayLike, xyz_to_rgb: ArrayLike) -> np.ndarray:
+    def chroma(self, T: ArrayLike, theta: ArrayLike, gamma: ArrayLike, xyz_to_rgb: ArrayLike) -> NDArray[np.float64]:
         return self.model.chroma(T, theta, gamma, self.sun_zenith, xyz_to_rgb, self.albedo)
 
 
 def _preetham_log_luminance(
     T: ArrayLike, theta: ArrayLike, gamma: ArrayLike, sun_zenith: float, albedo: float | None
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     c = _pr.perez_coefficients(np.asarray(T, dtype=np.float64))["Y"]
-    return np.log(np.maximum(_pr.perez_function(theta, gamma, c), 1e-12))
+    logY: NDArray[np.float64] = np.log(np.maximum(_pr.perez_function(theta, gamma, c), 1e-12))
+    return logY
 
 
 def _preetham_chroma(
     T: ArrayLike, theta: ArrayLike, gamma: ArrayLike, sun_zenith: float, xyz_to_rgb: ArrayLike, albedo: float | None
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """ln(R/G), ln(B/G) from the model's xy: x = x_z F_x(theta, gamma) / F_x(0, theta_s), likewise y."""
     T = np.asarray(T, dtype=np.float64)
     coeffs = _pr.perez_coefficients(T)
@@ -122,7 +123,9 @@ def _preetham_chroma(
     rgb = XYZ @ np.asarray(xyz_to_rgb, dtype=np.float64).T
     bad = (rgb <= 0).any(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.stack([np.log(rgb[..., 0] / rgb[..., 1]), np.log(rgb[..., 2] / rgb[..., 1])], axis=-1)
+        out: NDArray[np.float64] = np.stack(
+            [np.log(rgb[..., 0] / rgb[..., 1]), np.log(rgb[..., 2] / rgb[..., 1])], axis=-1
+        )
     out[bad] = np.nan
     return out
 
@@ -145,7 +148,7 @@ MAPPING_SUN_EXCLUSION = np.radians(10.0)
 (the estimator's default ``max_zenith_deg`` and ``sun_exclusion_deg``)."""
 
 
-def _mapping_dome(sun_zenith: float, n: int = 1500) -> tuple[np.ndarray, np.ndarray]:
+def _mapping_dome(sun_zenith: float, n: int = 1500) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(theta, gamma) of an even lattice over the mapping dome (sun at azimuth 0)."""
     k = np.arange(n, dtype=np.float64) + 0.5
     cz = 1.0 - k / n * (1.0 - np.cos(MAPPING_ZENITH))
@@ -173,7 +176,9 @@ def preetham_equivalent_turbidity(T: float, sun_zenith: float, albedo: float = _
     return _closest_preetham(target, theta, gamma, sun_zenith)
 
 
-def _closest_preetham(target: np.ndarray, theta: np.ndarray, gamma: np.ndarray, sun_zenith: float) -> float:
+def _closest_preetham(
+    target: NDArray[np.float64], theta: NDArray[np.float64], gamma: NDArray[np.float64], sun_zenith: float
+) -> float:
     """The Preetham T (in its valid range for the sun) whose ln Y is closest to ``target`` up to a constant."""
     # never None for a sun above the horizon, the only suns a Hosek-Wilkie sky (_hosek_range) is fitted for
     lo, hi = _preetham_range(sun_zenith)  # type: ignore[misc]

@@ -45,7 +45,7 @@ import numpy as np
 from ..options import TURBIDITY_MAX, TURBIDITY_MIN
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "BLENDER_LUMINANCE_SCALE",
@@ -121,11 +121,11 @@ arbitrary factor; use it in :func:`render_fisheye_sky` to match a Cycles
 Preetham sky texture."""
 
 
-def _T(turbidity: ArrayLike) -> np.ndarray:
+def _T(turbidity: ArrayLike) -> NDArray[np.float64]:
     return np.asarray(turbidity, dtype=np.float64)
 
 
-def perez_coefficients(turbidity: ArrayLike) -> dict[str, np.ndarray]:
+def perez_coefficients(turbidity: ArrayLike) -> dict[str, NDArray[np.float64]]:
     """Perez coefficients A..E of the Y, x and y channels.
 
     Parameters
@@ -151,7 +151,7 @@ def perez_coefficients(turbidity: ArrayLike) -> dict[str, np.ndarray]:
     }
 
 
-def perez_function(theta: ArrayLike, gamma: ArrayLike, coeffs: np.ndarray) -> np.ndarray:
+def perez_function(theta: ArrayLike, gamma: ArrayLike, coeffs: NDArray[np.float64]) -> NDArray[np.float64]:
     """Perez distribution F(theta, gamma) = (1 + A e^{B/cos theta})(1 + C e^{D gamma} + E cos^2 gamma).
 
     Parameters
@@ -173,10 +173,11 @@ def perez_function(theta: ArrayLike, gamma: ArrayLike, coeffs: np.ndarray) -> np
     gamma = np.asarray(gamma, dtype=np.float64)
     A, B, C, D, E = coeffs
     cg = np.cos(gamma)
-    return (1.0 + A * np.exp(B / np.cos(theta))) * (1.0 + C * np.exp(D * gamma) + E * cg * cg)
+    f: NDArray[np.float64] = (1.0 + A * np.exp(B / np.cos(theta))) * (1.0 + C * np.exp(D * gamma) + E * cg * cg)
+    return f
 
 
-def perez_luminance_gradient(turbidity: ArrayLike, theta: ArrayLike) -> np.ndarray:
+def perez_luminance_gradient(turbidity: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]:
     """The Y gradation factor 1 + A_Y(T) exp(B_Y(T) / cos theta).
 
     This is the factor of the Kasumi paper's Eq. 4 (A_Y = 0.1787T - 1.4630,
@@ -199,10 +200,11 @@ def perez_luminance_gradient(turbidity: ArrayLike, theta: ArrayLike) -> np.ndarr
     (a1, a0), (b1, b0) = PEREZ_COEFFICIENTS["Y"][:2]
     A = a1 * T + a0
     B = b1 * T + b0
-    return 1.0 + A * np.exp(B / np.cos(theta))
+    grad: NDArray[np.float64] = 1.0 + A * np.exp(B / np.cos(theta))
+    return grad
 
 
-def zenith_luminance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
+def zenith_luminance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> NDArray[np.float64]:
     """Zenith luminance Y_z in kcd/m^2 (Preetham 1999, Appendix A.2).
 
     Y_z = (4.0453 T - 4.9710) tan(chi) - 0.2155 T + 2.4192 with
@@ -217,10 +219,11 @@ def zenith_luminance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
     T = _T(turbidity)
     ts = np.asarray(sun_zenith, dtype=np.float64)
     chi = (4.0 / 9.0 - T / 120.0) * (np.pi - 2.0 * ts)
-    return (4.0453 * T - 4.9710) * np.tan(chi) - 0.2155 * T + 2.4192
+    Yz: NDArray[np.float64] = (4.0453 * T - 4.9710) * np.tan(chi) - 0.2155 * T + 2.4192
+    return Yz
 
 
-def zenith_chromaticity(turbidity: ArrayLike, sun_zenith: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+def zenith_chromaticity(turbidity: ArrayLike, sun_zenith: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Zenith chromaticity (x_z, y_z) (Preetham 1999, Appendix A.2).
 
     Examples
@@ -239,7 +242,9 @@ def zenith_chromaticity(turbidity: ArrayLike, sun_zenith: ArrayLike) -> tuple[np
     return out[0], out[1]
 
 
-def angle_between(zenith_a: ArrayLike, azimuth_a: ArrayLike, zenith_b: ArrayLike, azimuth_b: ArrayLike) -> np.ndarray:
+def angle_between(
+    zenith_a: ArrayLike, azimuth_a: ArrayLike, zenith_b: ArrayLike, azimuth_b: ArrayLike
+) -> NDArray[np.float64]:
     """Great-circle angle (radians) between two directions given by zenith and
     azimuth angles (radians); numerically safe near 0 and pi.
 
@@ -251,12 +256,13 @@ def angle_between(zenith_a: ArrayLike, azimuth_a: ArrayLike, zenith_b: ArrayLike
     za, aa, zb, ab = (np.asarray(v, dtype=np.float64) for v in (zenith_a, azimuth_a, zenith_b, azimuth_b))
     # haversine form: accurate for small angles, unlike arccos of a dot product
     h = np.sin((zb - za) / 2) ** 2 + np.sin(za) * np.sin(zb) * np.sin((ab - aa) / 2) ** 2
-    return 2.0 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
+    angle: NDArray[np.float64] = 2.0 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
+    return angle
 
 
 def sky_xyY(
     turbidity: ArrayLike, view_zenith: ArrayLike, view_azimuth: ArrayLike, sun_zenith: ArrayLike, sun_azimuth: ArrayLike
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """CIE xyY of the Preetham sky (Y in kcd/m^2).
 
     Y = Y_z F_Y(theta, gamma) / F_Y(0, theta_s), and likewise for x and y.
@@ -296,7 +302,7 @@ def sky_xyY(
 
 def sky_luminance_ratio(
     turbidity: ArrayLike, view_zenith: ArrayLike, view_gamma: ArrayLike, ref_zenith: ArrayLike, ref_gamma: ArrayLike
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """Y(view) / Y(reference) of the Preetham sky for the same sun.
 
     Y_z and the normalisation F(0, theta_s) cancel, so the ratio is
@@ -321,7 +327,7 @@ def sky_luminance_ratio(
     return perez_function(view_zenith, view_gamma, c) / perez_function(ref_zenith, ref_gamma, c)
 
 
-def xyY_to_XYZ(xyY: ArrayLike) -> np.ndarray:
+def xyY_to_XYZ(xyY: ArrayLike) -> NDArray[np.float64]:
     """CIE xyY -> XYZ (X = x Y / y, Z = (1 - x - y) Y / y; zero where y = 0).
 
     Examples
@@ -341,7 +347,7 @@ def xyY_to_XYZ(xyY: ArrayLike) -> np.ndarray:
 # --------------------------------------------------------------------------
 
 
-def perez_Y_gradient_minimum(turbidity: ArrayLike) -> np.ndarray:
+def perez_Y_gradient_minimum(turbidity: ArrayLike) -> NDArray[np.float64]:
     """Minimum over view zenith angles in [0, :data:`HORIZON_CLAMP`] of the Y
     gradation factor 1 + A_Y e^{B_Y/cos theta}.
 
@@ -358,7 +364,7 @@ def perez_Y_gradient_minimum(turbidity: ArrayLike) -> np.ndarray:
     return np.minimum(perez_luminance_gradient(T, 0.0), perez_luminance_gradient(T, HORIZON_CLAMP))
 
 
-def max_valid_turbidity(sun_zenith: ArrayLike, upper: float = TURBIDITY_RANGE[1]) -> np.ndarray:
+def max_valid_turbidity(sun_zenith: ArrayLike, upper: float = TURBIDITY_RANGE[1]) -> NDArray[np.float64]:
     """Largest T <= ``upper`` with a positive zenith luminance for this sun.
 
     Y_z(T) is checked on a fine grid (0.001) because it is not monotone in T
@@ -479,7 +485,9 @@ class _PixelCamera(Protocol):
     def width(self) -> int: ...
     @property
     def height(self) -> int: ...
-    def pixel_to_direction(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def pixel_to_direction(
+        self, x: Any, y: Any
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]: ...
 
 
 def render_fisheye_sky(
@@ -490,7 +498,7 @@ def render_fisheye_sky(
     colourspace: str = "sRGB",
     *,
     luminance_scale: float = 1.0,
-) -> np.ndarray:
+) -> NDArray[np.float32]:
     """Render the Preetham sky as a fisheye image in linear RGB.
 
     Parameters

@@ -97,7 +97,7 @@ from . import _sun_tables as _tables
 from .preetham import BLENDER_LUMINANCE_SCALE, sky_xyY, validity
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "ANGSTROM_ALPHA",
@@ -141,7 +141,7 @@ __all__ = [
     "water_vapour_transmittance",
 ]
 
-WAVELENGTHS_NM: np.ndarray = _tables.SOLAR_RADIANCE_START_NM + _tables.SOLAR_RADIANCE_STEP_NM * np.arange(
+WAVELENGTHS_NM: NDArray[np.float64] = _tables.SOLAR_RADIANCE_START_NM + _tables.SOLAR_RADIANCE_STEP_NM * np.arange(
     len(_tables.SOLAR_RADIANCE), dtype=np.float64
 )
 """380, 390, ..., 750 nm: the grid of the solar spectrum and of every spectral result here."""
@@ -191,7 +191,7 @@ BLENDER_RENDER_UNITS_PER_LUX: float = BLENDER_LUMINANCE_SCALE / 1000.0
 _NM_PER_UM = 1000.0
 
 
-def relative_air_mass(zenith: ArrayLike) -> np.ndarray:
+def relative_air_mass(zenith: ArrayLike) -> NDArray[np.float64]:
     """Relative optical air mass m(theta_s), Kasten (1966) as in Preetham's code.
 
     m = 1 / (cos theta + 0.15 (93.885 - theta_deg)^-1.253), for 0 <= theta <= 90 deg
@@ -209,7 +209,7 @@ def relative_air_mass(zenith: ArrayLike) -> np.ndarray:
     return np.where(ok, m, np.nan)
 
 
-def rayleigh_transmittance(wavelength_nm: ArrayLike, air_mass: ArrayLike) -> np.ndarray:
+def rayleigh_transmittance(wavelength_nm: ArrayLike, air_mass: ArrayLike) -> NDArray[np.float64]:
     """Rayleigh (molecular) transmittance exp(-m 0.008735 lambda_um^-4.08) (Iqbal 6.12.7).
 
     Examples
@@ -221,7 +221,7 @@ def rayleigh_transmittance(wavelength_nm: ArrayLike, air_mass: ArrayLike) -> np.
     return np.exp(-np.asarray(air_mass, dtype=np.float64) * RAYLEIGH_COEFFICIENT * lam**-RAYLEIGH_EXPONENT)
 
 
-def angstrom_beta(turbidity: ArrayLike) -> np.ndarray:
+def angstrom_beta(turbidity: ArrayLike) -> NDArray[np.float64]:
     """Angstrom's turbidity coefficient beta(T) = 0.04608 T - 0.04586 (Preetham A.1).
 
     Examples
@@ -232,7 +232,7 @@ def angstrom_beta(turbidity: ArrayLike) -> np.ndarray:
     return ANGSTROM_BETA_SLOPE * np.asarray(turbidity, dtype=np.float64) + ANGSTROM_BETA_OFFSET
 
 
-def aerosol_transmittance(wavelength_nm: ArrayLike, turbidity: ArrayLike, air_mass: ArrayLike) -> np.ndarray:
+def aerosol_transmittance(wavelength_nm: ArrayLike, turbidity: ArrayLike, air_mass: ArrayLike) -> NDArray[np.float64]:
     """Aerosol transmittance exp(-m beta(T) lambda_um^-alpha), alpha = 1.3 (Angstrom; Iqbal 6.13).
 
     Examples
@@ -245,7 +245,7 @@ def aerosol_transmittance(wavelength_nm: ArrayLike, turbidity: ArrayLike, air_ma
     return np.exp(-np.asarray(air_mass, dtype=np.float64) * beta * lam**-ANGSTROM_ALPHA)
 
 
-def _absorption(table: Sequence[tuple[float, float]], wavelength_nm: ArrayLike) -> np.ndarray:
+def _absorption(table: Sequence[tuple[float, float]], wavelength_nm: ArrayLike) -> NDArray[np.float64]:
     """k(lambda) of an irregular (wavelength, k) table: linear in between, zero outside."""
     w = np.array([p[0] for p in table], dtype=np.float64)
     k = np.array([p[1] for p in table], dtype=np.float64)
@@ -254,7 +254,7 @@ def _absorption(table: Sequence[tuple[float, float]], wavelength_nm: ArrayLike) 
 
 def ozone_transmittance(
     wavelength_nm: ArrayLike, air_mass: ArrayLike, thickness_cm: float = OZONE_THICKNESS_CM
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """Ozone transmittance exp(-m k_o(lambda) l) (Iqbal 6.14; k_o from Iqbal p. 127, l = 0.35 cm).
 
     Examples
@@ -263,10 +263,11 @@ def ozone_transmittance(
     0.95719
     """
     k = _absorption(_tables.OZONE_ABSORPTION, wavelength_nm)
-    return np.exp(-np.asarray(air_mass, dtype=np.float64) * k * float(thickness_cm))
+    t: NDArray[np.float64] = np.exp(-np.asarray(air_mass, dtype=np.float64) * k * float(thickness_cm))
+    return t
 
 
-def mixed_gas_transmittance(wavelength_nm: ArrayLike, air_mass: ArrayLike) -> np.ndarray:
+def mixed_gas_transmittance(wavelength_nm: ArrayLike, air_mass: ArrayLike) -> NDArray[np.float64]:
     """Uniformly mixed gases (O2): exp(-1.41 k_g m / (1 + 118.93 k_g m)^0.45) (Iqbal 6.15).
 
     Examples
@@ -280,7 +281,7 @@ def mixed_gas_transmittance(wavelength_nm: ArrayLike, air_mass: ArrayLike) -> np
 
 def water_vapour_transmittance(
     wavelength_nm: ArrayLike, air_mass: ArrayLike, water_cm: float = PRECIPITABLE_WATER_CM
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """Water vapour: exp(-0.2385 k_wa w m / (1 + 20.07 k_wa w m)^0.45) (Iqbal 6.16; w = 2 cm).
 
     Examples
@@ -296,7 +297,7 @@ def water_vapour_transmittance(
     return np.exp(-0.2385 * kwm / (1.0 + 20.07 * kwm) ** 0.45)
 
 
-def sun_transmittance(wavelength_nm: ArrayLike, turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
+def sun_transmittance(wavelength_nm: ArrayLike, turbidity: ArrayLike, sun_zenith: ArrayLike) -> NDArray[np.float64]:
     """Spectral transmittance of the direct sun along its path: the product of the five factors.
 
     Parameters
@@ -322,7 +323,7 @@ def sun_transmittance(wavelength_nm: ArrayLike, turbidity: ArrayLike, sun_zenith
     )
 
 
-def sun_spectral_radiance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
+def sun_spectral_radiance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> NDArray[np.float64]:
     """The sun's mean disc radiance at the ground, W m^-2 sr^-1 nm^-1, on :data:`WAVELENGTHS_NM`.
 
     Returns
@@ -341,11 +342,11 @@ def sun_spectral_radiance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.nda
     return np.asarray(_tables.SOLAR_RADIANCE, dtype=np.float64) * sun_transmittance(WAVELENGTHS_NM, T, z)
 
 
-def _cmfs() -> np.ndarray:
+def _cmfs() -> NDArray[np.float64]:
     return np.array([row[1:] for row in _tables.CIE_1931_CMFS], dtype=np.float64)
 
 
-def spectrum_to_XYZ(spectrum: ArrayLike) -> np.ndarray:
+def spectrum_to_XYZ(spectrum: ArrayLike) -> NDArray[np.float64]:
     """CIE XYZ of a spectral quantity on :data:`WAVELENGTHS_NM`: 683 sum(S x_bar) d_lambda, ...
 
     Radiance in W m^-2 sr^-1 nm^-1 gives cd/m^2, irradiance gives lux.
@@ -360,7 +361,7 @@ def spectrum_to_XYZ(spectrum: ArrayLike) -> np.ndarray:
     return LUMINOUS_EFFICACY * _tables.SOLAR_RADIANCE_STEP_NM * (s @ _cmfs())
 
 
-def sun_normal_XYZ(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
+def sun_normal_XYZ(turbidity: ArrayLike, sun_zenith: ArrayLike) -> NDArray[np.float64]:
     """XYZ (lux) of the direct sun on a plane facing it: the disc radiance times its solid angle.
 
     Examples
@@ -371,7 +372,7 @@ def sun_normal_XYZ(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
     return SUN_SOLID_ANGLE_SR * spectrum_to_XYZ(sun_spectral_radiance(turbidity, sun_zenith))
 
 
-def sun_normal_illuminance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.ndarray:
+def sun_normal_illuminance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> NDArray[np.float64]:
     """Direct-normal illuminance of the sun (lux) after the atmosphere at turbidity T.
 
     Examples
@@ -382,7 +383,7 @@ def sun_normal_illuminance(turbidity: ArrayLike, sun_zenith: ArrayLike) -> np.nd
     return sun_normal_XYZ(turbidity, sun_zenith)[..., 1]
 
 
-def sun_colour(turbidity: ArrayLike, sun_zenith: ArrayLike, colourspace: str = "ITU-R BT.709") -> np.ndarray:
+def sun_colour(turbidity: ArrayLike, sun_zenith: ArrayLike, colourspace: str = "ITU-R BT.709") -> NDArray[np.float64]:
     """The direct sun's colour as linear RGB of ``colourspace``, brightest channel 1.
 
     XYZ -> RGB with the colourspace's matrix (:func:`core.io.images.rgb_to_XYZ_matrix`,
@@ -398,11 +399,12 @@ def sun_colour(turbidity: ArrayLike, sun_zenith: ArrayLike, colourspace: str = "
 
     rgb = sun_normal_XYZ(turbidity, sun_zenith) @ np.linalg.inv(rgb_to_XYZ_matrix(colourspace)).T
     rgb = np.clip(rgb, 0.0, None)
-    return rgb / np.max(rgb, axis=-1, keepdims=True)
+    colour: NDArray[np.float64] = rgb / np.max(rgb, axis=-1, keepdims=True)
+    return colour
 
 
 def hemisphere_illuminance(
-    radiance: Callable[[np.ndarray, np.ndarray], ArrayLike],
+    radiance: Callable[[NDArray[np.float64], NDArray[np.float64]], ArrayLike],
     n_zenith: int = SKY_QUADRATURE[0],
     n_azimuth: int = SKY_QUADRATURE[1],
 ) -> float:
@@ -421,7 +423,7 @@ def hemisphere_illuminance(
     >>> round(hemisphere_illuminance(lambda t, p: np.ones_like(t * p)) / np.pi, 12)  # uniform: pi L
     1.0
     """
-    x, w = np.polynomial.legendre.leggauss(int(n_zenith))
+    x, w = np.polynomial.legendre.leggauss(int(n_zenith))  # type: ignore[no-untyped-call]  # numpy 1.26 leaves it unannotated
     mu, wmu = 0.5 * (x + 1.0), 0.5 * w
     phi = (np.arange(int(n_azimuth), dtype=np.float64) + 0.5) * (2.0 * np.pi / int(n_azimuth))
     L = np.asarray(radiance(np.arccos(mu)[:, None], phi[None, :]), dtype=np.float64)
