@@ -30,6 +30,7 @@ import platform
 import re
 import subprocess
 import sys
+from typing import Any
 
 from ..errors import KasumiInputError, one_line
 
@@ -68,7 +69,7 @@ def _platform() -> str:
 
 
 @functools.cache
-def probe_blender(exe: str) -> tuple:
+def probe_blender(exe: str) -> tuple[str, tuple[int, int]]:
     """``(kind, (major, minor))`` of ``--blender``: a Blender binary (``blender``) or a Python with bpy (``python``)."""
     is_binary = os.path.basename(exe).lower().startswith("blender")
     cmd = [exe, "--version"] if is_binary else [exe, "-c", "import bpy; print('Blender', bpy.app.version_string)"]
@@ -86,7 +87,7 @@ def probe_blender(exe: str) -> tuple:
     return ("blender" if is_binary else "python"), (major, minor)
 
 
-def _blender(args: argparse.Namespace) -> tuple:
+def _blender(args: argparse.Namespace) -> tuple[str, tuple[int, int]]:
     """``(kind, version)``: from ``--blender-version`` and the name when given, else probed."""
     if not args.blender_version:
         return probe_blender(args.blender)
@@ -97,7 +98,7 @@ def _blender(args: argparse.Namespace) -> tuple:
     return kind, (int(m.group(1)), int(m.group(2)))
 
 
-def find_extension_zip(version: tuple) -> str:
+def find_extension_zip(version: tuple[int, int]) -> str:
     """This checkout's zip for the Blender line of ``version`` (``dist/``), built when it is missing."""
     from .. import __version__
 
@@ -121,7 +122,7 @@ def find_extension_zip(version: tuple) -> str:
     return path
 
 
-def run_bundle(args: argparse.Namespace) -> dict:
+def run_bundle(args: argparse.Namespace) -> dict[str, Any]:
     """Write a job bundle (template.yaml, parameter_values.yaml, asset_references.yaml, openjd_params.yaml)."""
     import dataclasses
 
@@ -144,7 +145,7 @@ def run_bundle(args: argparse.Namespace) -> dict:
     }
 
 
-def _summary(r: dict) -> str:
+def _summary(r: dict[str, Any]) -> str:
     return (
         f"{r['bundle']}: steps {' -> '.join(r['steps'])}; frames {r['frames']}"
         + (f", {r['photos']} sky photos" if r["photos"] else "")
@@ -153,7 +154,7 @@ def _summary(r: dict) -> str:
     )
 
 
-def run_check(args: argparse.Namespace) -> dict:
+def run_check(args: argparse.Namespace) -> dict[str, Any]:
     """Validate BUNDLE's template and parameter values with openjd-model (creates the job as a farm would)."""
     try:
         from openjd.model import DecodeValidationError, create_job, decode_job_template, preprocess_job_parameters

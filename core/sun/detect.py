@@ -49,9 +49,10 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, NotRequired, Protocol, TypedDict
+from typing import Any, NotRequired, Protocol, TypedDict, cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiInputError
 
@@ -182,20 +183,22 @@ class _Camera(Protocol):
     @property
     def max_zenith(self) -> float: ...
     def pixel_scale(self) -> float: ...
-    def pixel_to_direction(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-    def direction_to_pixel(self, zenith: Any, azimuth: Any) -> tuple[np.ndarray, np.ndarray]: ...
-    def edge_rho(self, x: Any, y: Any) -> np.ndarray: ...
+    def pixel_to_direction(
+        self, x: Any, y: Any
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]: ...
+    def direction_to_pixel(self, zenith: Any, azimuth: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def edge_rho(self, x: Any, y: Any) -> NDArray[np.float64]: ...
 
 
 class _Pixels(Protocol):
     """What the search reads of an image (:class:`core.io.images.SkyImage`)."""
 
     @property
-    def rgb(self) -> np.ndarray: ...
+    def rgb(self) -> NDArray[np.float32]: ...
     @property
-    def saturated(self) -> np.ndarray: ...
+    def saturated(self) -> NDArray[np.bool_]: ...
     @property
-    def invalid(self) -> np.ndarray: ...
+    def invalid(self) -> NDArray[np.bool_]: ...
 
 
 class _Windowed(Protocol):
@@ -203,7 +206,7 @@ class _Windowed(Protocol):
 
     @property
     def shape(self) -> tuple[int, int]: ...
-    def window(self, y0: int, y1: int, cols: np.ndarray) -> _Pixels: ...
+    def window(self, y0: int, y1: int, cols: NDArray[np.intp]) -> _Pixels: ...
 
 
 class _Candidate(TypedDict):
@@ -227,9 +230,9 @@ class _Search(TypedDict):
     """The pixels the search looks at (:func:`_prepare`) and the ``near`` window of :func:`detect_sun`."""
 
     lum: _Luminance
-    allowed: np.ndarray
+    allowed: NDArray[np.bool_]
     sky_median: float
-    sat: np.ndarray
+    sat: NDArray[np.bool_]
     n_sat: int
     camera: _Camera
     shape: tuple[int, int]
@@ -239,14 +242,14 @@ class _Search(TypedDict):
 _LUMA = np.array([[0.2126, 0.7152, 0.0722]], dtype=np.float32)  # Rec. 709 / sRGB Y
 
 
-def _luminance(rgb: np.ndarray) -> np.ndarray:
+def _luminance(rgb: NDArray[np.float32]) -> NDArray[np.float32]:
     """Relative luminance, NaN/inf -> 0 (only relative brightness matters)."""
     import cv2
 
     rgb = np.ascontiguousarray(rgb, dtype=np.float32)
     if rgb.size == 0:
         return np.zeros(rgb.shape[:2], np.float32)
-    y = cv2.transform(rgb, _LUMA)  # one pass, several times faster than numpy
+    y = cast("NDArray[np.float32]", cv2.transform(rgb, _LUMA))  # one pass, several times faster than numpy
     y = y.reshape(rgb.shape[:2])
     m = float(y.max())
     if not np.isfinite(m) or float(y.min()) < 0.0:
@@ -255,7 +258,7 @@ def _luminance(rgb: np.ndarray) -> np.ndarray:
     return y
 
 
-def _sky_disc_mask(camera: _Camera, shape: tuple[int, int]) -> tuple[np.ndarray, float]:
+def _sky_disc_mask(camera: _Camera, shape: tuple[int, int]) -> tuple[NDArray[np.bool_], float]:
     """Pixels inside the image circle and above the horizon; also the
     usable radius in pixels."""
     H, W = shape
@@ -287,7 +290,7 @@ def _pixels_per_degree(camera: _Camera, x: float, y: float) -> float:
     return 1.0 / s if np.isfinite(s) and s > 0 else float(camera.radius) / 90.0
 
 
-def _fill_small_holes(mask: np.ndarray, max_hole: int) -> np.ndarray:
+def _fill_small_holes(mask: NDArray[np.bool_], max_hole: int) -> NDArray[np.bool_]:
     """Fill holes up to ``max_hole`` pixels (JPEG speckle inside a clipped
     disc) but not the counters of glyphs such as 'O' (holes as big as the
     strokes)."""
@@ -302,15 +305,16 @@ def _fill_small_holes(mask: np.ndarray, max_hole: int) -> np.ndarray:
     small = st[:, cv2.CC_STAT_AREA] <= max_hole
     small[border] = False
     small[0] = False  # label 0 of the inverted crop is the blob itself
-    return mask | small[lab]
+    filled: NDArray[np.bool_] = mask | small[lab]
+    return filled
 
 
-def _blob_features(blob: np.ndarray) -> tuple[float, float, float, float, tuple[float, float]]:
+def _blob_features(blob: NDArray[np.bool_]) -> tuple[float, float, float, float, tuple[float, float]]:
     """compactness, solidity, elongation, inscribed radius, and the
     centroid (crop coordinates) of the blob's core."""
     import cv2
 
-    padded: np.ndarray = np.pad(blob.astype(np.uint8), 1)
+    padded: NDArray[np.uint8] = np.pad(blob.astype(np.uint8), 1)
     dist = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
     # a pixel-sampled disc of radius r has max distance ~ r + 0.5 (pixel centres)
     r_in = float(dist.max())
@@ -326,7 +330,7 @@ def _blob_features(blob: np.ndarray) -> tuple[float, float, float, float, tuple[
         k = min(int(r_in), 15) | 1
         opened = cv2.morphologyEx(padded, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
         if opened.any():
-            padded = opened
+            padded = cast("NDArray[np.uint8]", opened)  # uint8 kept
             blob = opened[1:-1, 1:-1].astype(bool)
     area = float(blob.sum())
     contours, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -351,7 +355,9 @@ def _blob_features(blob: np.ndarray) -> tuple[float, float, float, float, tuple[
     return compact, solidity, elong, r_in, centre
 
 
-def _weighted_centroid(lum_crop: np.ndarray, blob: np.ndarray, level_lo: float, level_hi: float) -> tuple[float, float]:
+def _weighted_centroid(
+    lum_crop: NDArray[np.float32], blob: NDArray[np.bool_], level_lo: float, level_hi: float
+) -> tuple[float, float]:
     """Sub-pixel centroid of a small blob: the blob dilated by one pixel,
     each pixel weighted by how far it is from the background level to the
     clip (or peak) level."""
@@ -372,21 +378,21 @@ class _Luminance:
     """Luminance on demand: the clipped-blob path only needs it around a
     few candidates, which saves most of the work on large photos."""
 
-    def __init__(self, rgb: np.ndarray) -> None:
+    def __init__(self, rgb: NDArray[np.float32]) -> None:
         self.rgb = rgb
-        self.full: np.ndarray | None = None
+        self.full: NDArray[np.float32] | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
         h, w = self.rgb.shape[:2]
         return h, w
 
-    def all(self) -> np.ndarray:
+    def all(self) -> NDArray[np.float32]:
         if self.full is None:
             self.full = _luminance(self.rgb)
         return self.full
 
-    def crop(self, y0: int, y1: int, x0: int, x1: int, step: int = 1) -> np.ndarray:
+    def crop(self, y0: int, y1: int, x0: int, x1: int, step: int = 1) -> NDArray[np.float32]:
         if self.full is not None:
             return self.full[y0:y1:step, x0:x1:step]
         return _luminance(self.rgb[y0:y1:step, x0:x1:step])
@@ -440,7 +446,7 @@ the rings on one side as much as it lowers them on the other; the sun's aureole 
 
 
 def _aureole(
-    lum: _Luminance, allowed: np.ndarray, x: float, y: float, r0: float, ppd: float
+    lum: _Luminance, allowed: NDArray[np.bool_], x: float, y: float, r0: float, ppd: float
 ) -> tuple[float, bool, float]:
     """(relative falloff of the rings around a candidate (:data:`AUREOLE_RINGS_DEG`), the median over
     :data:`AUREOLE_SECTORS`; whether the inner ring is brighter than the middle one; the innermost
@@ -488,7 +494,7 @@ def _ordered(results: list[_Candidate]) -> list[_Candidate]:
 def detect_sun(
     image: _Pixels,
     camera: _Camera,
-    valid_mask: np.ndarray | None = None,
+    valid_mask: NDArray[np.bool_] | None = None,
     expected: tuple[float, float] | None = None,
     near: tuple[float, float, float] | None = None,
 ) -> SunDetection | None:
@@ -599,7 +605,7 @@ def _seam_shift(image: _Pixels, camera: _Camera) -> int:
 def _detect_rolled(
     image: _Pixels,
     camera: _Camera,
-    valid_mask: np.ndarray | None,
+    valid_mask: NDArray[np.bool_] | None,
     expected: tuple[float, float] | None,
     shift: int,
     near: tuple[float, float, float] | None = None,
@@ -626,7 +632,7 @@ def _detect_rolled(
     return replace(det, x=float(cam._x(det.x)))
 
 
-def _prepare(image: _Pixels, camera: _Camera, valid_mask: np.ndarray | None) -> _Search | None:
+def _prepare(image: _Pixels, camera: _Camera, valid_mask: NDArray[np.bool_] | None) -> _Search | None:
     """The pixels the search looks at: luminance, the allowed (sky) mask, the sky's median and the
     clipped pixels; None when there is no sky to search."""
     lum = _Luminance(np.asarray(image.rgb).astype(np.float32, copy=False))
@@ -677,11 +683,12 @@ def _peak_candidates(ctx: _Search, beside_clipped: bool) -> list[_Candidate]:
     return _measure_blobs(ctx, search & (lum >= 0.5 * peak), "peak", peak)
 
 
-def _measure_blobs(ctx: _Search, cand_mask: np.ndarray, method: str, peak: float) -> list[_Candidate]:
+def _measure_blobs(ctx: _Search, cand_mask: NDArray[np.bool_], method: str, peak: float) -> list[_Candidate]:
     """Shape, size, glow and aureole of the connected blobs of ``cand_mask`` that pass the shape tests."""
     import cv2
 
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(cand_mask.astype(np.uint8), connectivity=8)
+    n, lab_img, lab_stats, _ = cv2.connectedComponentsWithStats(cand_mask.astype(np.uint8), connectivity=8)
+    labels, stats = cast("NDArray[np.int32]", lab_img), cast("NDArray[np.int32]", lab_stats)  # OpenCV's int32
     if n <= 1:
         return []
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
@@ -709,7 +716,7 @@ def _measure_blobs(ctx: _Search, cand_mask: np.ndarray, method: str, peak: float
     return out
 
 
-def _bbox_near(stats: np.ndarray, near: tuple[float, float, float]) -> np.ndarray:
+def _bbox_near(stats: NDArray[np.integer[Any]], near: tuple[float, float, float]) -> NDArray[np.bool_]:
     """Whether each blob's bounding box (OpenCV's stats rows) comes within ``near[2]`` of (``near[0]``, ``near[1]``)."""
     x, y, r = (float(v) for v in near)
     x0, y0 = stats[:, 0].astype(np.float64), stats[:, 1].astype(np.float64)
@@ -720,12 +727,12 @@ def _bbox_near(stats: np.ndarray, near: tuple[float, float, float]) -> np.ndarra
 
 def _measure_blob(
     ctx: _Search,
-    labels: np.ndarray,
-    stats: np.ndarray,
+    labels: NDArray[np.integer[Any]],
+    stats: NDArray[np.integer[Any]],
     lab: int,
     method: str,
     peak: float,
-    ring_allowed: np.ndarray,
+    ring_allowed: NDArray[np.bool_],
 ) -> _Candidate | None:
     """One blob's features, centroid and score; None when a shape or size test rejects it."""
     lum, sat, camera, sky_median = ctx["lum"], ctx["sat"], ctx["camera"], ctx["sky_median"]
@@ -823,7 +830,7 @@ class _WindowCamera:
     """A camera for the window (rows [y0, y0 + height), columns ``cols``) of another camera's image:
     pixel (x, y) of the window is pixel (cols[x], y0 + y) there (columns wrap around a panorama)."""
 
-    def __init__(self, base: _Camera, y0: int, cols: np.ndarray, height: int) -> None:
+    def __init__(self, base: _Camera, y0: int, cols: NDArray[np.intp], height: int) -> None:
         self.base, self.y0, self.cols = base, int(y0), np.asarray(cols, dtype=np.intp)
         self.x0 = int(self.cols[0])
         self.width, self.height = len(self.cols), int(height)
@@ -840,31 +847,33 @@ class _WindowCamera:
     def cy(self) -> float:
         return float(self.base.cy) - self.y0
 
-    def _x(self, x: Any) -> np.ndarray:
+    def _x(self, x: Any) -> NDArray[np.float64]:
         x = np.asarray(x, dtype=np.float64) + self.x0
-        return np.mod(x + 0.5, self.base.width) - 0.5 if self.wrap else x
+        wrapped: NDArray[np.float64] = np.mod(x + 0.5, self.base.width) - 0.5 if self.wrap else x
+        return wrapped
 
-    def pixel_to_direction(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pixel_to_direction(self, x: Any, y: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         return self.base.pixel_to_direction(self._x(x), np.asarray(y, dtype=np.float64) + self.y0)
 
-    def direction_to_pixel(self, zenith: Any, azimuth: Any) -> tuple[np.ndarray, np.ndarray]:
+    def direction_to_pixel(self, zenith: Any, azimuth: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         x, y = self.base.direction_to_pixel(zenith, azimuth)
         x = np.asarray(x, dtype=np.float64) - self.x0
         if self.wrap:
             x = np.mod(x + 0.5, self.base.width) - 0.5
         return x, np.asarray(y, dtype=np.float64) - self.y0
 
-    def edge_rho(self, x: Any, y: Any) -> np.ndarray:
+    def edge_rho(self, x: Any, y: Any) -> NDArray[np.float64]:
         return self.base.edge_rho(self._x(x), np.asarray(y, dtype=np.float64) + self.y0)
 
 
 class _WindowSkyMask(_WindowCamera):
     """:class:`_WindowCamera` of a camera with a ``sky_mask`` (a panorama, a perspective view)."""
 
-    def sky_mask(self, max_zenith: float) -> np.ndarray:
+    def sky_mask(self, max_zenith: float) -> NDArray[np.bool_]:
         # _Camera has no sky_mask (a fisheye has none); this class wraps only cameras that have one
-        mask = self.base.sky_mask(max_zenith)  # type: ignore[attr-defined]
-        return mask[self.y0 : self.y0 + self.height][:, self.cols]
+        mask: NDArray[np.bool_] = self.base.sky_mask(max_zenith)  # type: ignore[attr-defined]
+        window: NDArray[np.bool_] = mask[self.y0 : self.y0 + self.height][:, self.cols]
+        return window
 
 
 def _window(

@@ -39,6 +39,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import KasumiInputError
 from ..options import TIME_HELP
@@ -85,7 +86,7 @@ _EARTH_POLAR_RATIO = 0.99664719
 _YEAR_RANGE = (-2000, 6000)
 
 
-def _terms(table: Iterable[Iterable[tuple[float, float, float]]]) -> list[np.ndarray]:
+def _terms(table: Iterable[Iterable[tuple[float, float, float]]]) -> list[NDArray[np.float64]]:
     return [np.asarray(t, dtype=np.float64) for t in table]
 
 
@@ -124,23 +125,23 @@ class SolarPosition:
         The Julian day (UT) used and Delta T = TT - UT in seconds.
     """
 
-    zenith_deg: float | np.ndarray
-    azimuth_deg: float | np.ndarray
-    elevation_deg: float | np.ndarray
-    elevation_uncorrected_deg: float | np.ndarray
-    refraction_deg: float | np.ndarray
-    declination_deg: float | np.ndarray
-    right_ascension_deg: float | np.ndarray
-    geocentric_declination_deg: float | np.ndarray
-    geocentric_right_ascension_deg: float | np.ndarray
-    hour_angle_deg: float | np.ndarray
-    equation_of_time_min: float | np.ndarray
-    earth_sun_distance_au: float | np.ndarray
-    julian_day: float | np.ndarray
-    delta_t_s: float | np.ndarray
+    zenith_deg: float | NDArray[np.float64]
+    azimuth_deg: float | NDArray[np.float64]
+    elevation_deg: float | NDArray[np.float64]
+    elevation_uncorrected_deg: float | NDArray[np.float64]
+    refraction_deg: float | NDArray[np.float64]
+    declination_deg: float | NDArray[np.float64]
+    right_ascension_deg: float | NDArray[np.float64]
+    geocentric_declination_deg: float | NDArray[np.float64]
+    geocentric_right_ascension_deg: float | NDArray[np.float64]
+    hour_angle_deg: float | NDArray[np.float64]
+    equation_of_time_min: float | NDArray[np.float64]
+    earth_sun_distance_au: float | NDArray[np.float64]
+    julian_day: float | NDArray[np.float64]
+    delta_t_s: float | NDArray[np.float64]
 
     @property
-    def above_horizon(self) -> bool | np.ndarray:
+    def above_horizon(self) -> bool | NDArray[np.bool_]:
         """True where the centre of the (refracted) disc is above the horizon."""
         return np.asarray(self.elevation_deg) > 0.0 if np.ndim(self.elevation_deg) else bool(self.elevation_deg > 0.0)
 
@@ -167,7 +168,7 @@ def _as_datetimes(when: _dt.datetime | str | Iterable[_dt.datetime | str]) -> tu
     return out, False
 
 
-def julian_day(when: _dt.datetime | str | Iterable[_dt.datetime | str]) -> float | np.ndarray:
+def julian_day(when: _dt.datetime | str | Iterable[_dt.datetime | str]) -> float | NDArray[np.float64]:
     """Julian day (UT) of aware datetime(s) or ISO 8601 text.
 
     Raises
@@ -196,7 +197,7 @@ def julian_day(when: _dt.datetime | str | Iterable[_dt.datetime | str]) -> float
     return float(jd[0]) if scalar else jd
 
 
-def delta_t_espenak_meeus(year: float | np.ndarray) -> float | np.ndarray:
+def delta_t_espenak_meeus(year: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
     """Delta T = TT - UT in seconds from the Espenak & Meeus (2006) polynomials.
 
     Valid -1999..3000 (long-term parabola outside -500..2150). Observed
@@ -216,7 +217,7 @@ def delta_t_espenak_meeus(year: float | np.ndarray) -> float | np.ndarray:
     y = np.asarray(year, dtype=np.float64)
     dt = np.empty_like(y)
 
-    def seg(lo: float, hi: float) -> np.ndarray:
+    def seg(lo: float, hi: float) -> NDArray[np.bool_]:
         return (y >= lo) & (y < hi)
 
     u = (y - 1820.0) / 100.0
@@ -270,7 +271,7 @@ def delta_t_espenak_meeus(year: float | np.ndarray) -> float | np.ndarray:
 # --------------------------------------------------------------------------
 
 
-def _periodic(series: list[np.ndarray], jme: np.ndarray) -> np.ndarray:
+def _periodic(series: list[NDArray[np.float64]], jme: NDArray[np.float64]) -> NDArray[np.float64]:
     """Eq. 9-11: sum_i jme^i * sum_k A cos(B + C jme), over all series."""
     total = np.zeros_like(jme)
     for i, t in enumerate(series):
@@ -279,7 +280,7 @@ def _periodic(series: list[np.ndarray], jme: np.ndarray) -> np.ndarray:
     return total / 1e8
 
 
-def _nutation(jce: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _nutation(jce: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Eq. 15-23: nutation in longitude and obliquity, degrees."""
     x = np.stack(
         [
@@ -299,14 +300,21 @@ def _nutation(jce: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_site(
-    latitude_deg: float | np.ndarray,
-    longitude_deg: float | np.ndarray,
-    elevation_m: float | np.ndarray,
-    pressure_hpa: float | np.ndarray,
-    temperature_c: float | np.ndarray,
-    delta_t_s: float | np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    def finite(name: str, v: float | np.ndarray) -> np.ndarray:
+    latitude_deg: float | NDArray[np.float64],
+    longitude_deg: float | NDArray[np.float64],
+    elevation_m: float | NDArray[np.float64],
+    pressure_hpa: float | NDArray[np.float64],
+    temperature_c: float | NDArray[np.float64],
+    delta_t_s: float | NDArray[np.float64] | None,
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64] | None,
+]:
+    def finite(name: str, v: float | NDArray[np.float64]) -> NDArray[np.float64]:
         a = np.asarray(v, dtype=np.float64)
         if not np.all(np.isfinite(a)):
             raise KasumiInputError(f"{name} must be a finite number, got {v!r}")
@@ -346,20 +354,20 @@ def _check_site(
     return lat, lon, elev, p, temp, dt
 
 
-def _wrap360(d: float | np.ndarray) -> np.ndarray:
+def _wrap360(d: float | NDArray[np.float64]) -> NDArray[np.float64]:
     return np.mod(d, 360.0)
 
 
 def spa_julian(
-    jd: float | np.ndarray,
-    latitude_deg: float | np.ndarray,
-    longitude_deg: float | np.ndarray,
-    elevation_m: float | np.ndarray = 0.0,
-    pressure_hpa: float | np.ndarray = 1013.25,
-    temperature_c: float | np.ndarray = 12.0,
-    delta_t_s: float | np.ndarray | None = None,
+    jd: float | NDArray[np.float64],
+    latitude_deg: float | NDArray[np.float64],
+    longitude_deg: float | NDArray[np.float64],
+    elevation_m: float | NDArray[np.float64] = 0.0,
+    pressure_hpa: float | NDArray[np.float64] = 1013.25,
+    temperature_c: float | NDArray[np.float64] = 12.0,
+    delta_t_s: float | NDArray[np.float64] | None = None,
     *,
-    details: dict[str, np.ndarray] | None = None,
+    details: dict[str, NDArray[np.float64]] | None = None,
 ) -> SolarPosition:
     """NREL SPA from Julian day(s) (UT); inputs broadcast against each other.
 
@@ -417,14 +425,14 @@ def spa_julian(
 
 
 def _spa_inputs(
-    jd: float | np.ndarray,
-    latitude_deg: float | np.ndarray,
-    longitude_deg: float | np.ndarray,
-    elevation_m: float | np.ndarray,
-    pressure_hpa: float | np.ndarray,
-    temperature_c: float | np.ndarray,
-    delta_t_s: float | np.ndarray | None,
-) -> tuple[np.ndarray, ...]:
+    jd: float | NDArray[np.float64],
+    latitude_deg: float | NDArray[np.float64],
+    longitude_deg: float | NDArray[np.float64],
+    elevation_m: float | NDArray[np.float64],
+    pressure_hpa: float | NDArray[np.float64],
+    temperature_c: float | NDArray[np.float64],
+    delta_t_s: float | NDArray[np.float64] | None,
+) -> tuple[NDArray[np.float64], ...]:
     """Checked, broadcast float64 inputs of :func:`spa_julian` (Delta T from Espenak-Meeus when None)."""
     lat, lon, elev, p_hpa, temp, dt = _check_site(
         latitude_deg, longitude_deg, elevation_m, pressure_hpa, temperature_c, delta_t_s
@@ -442,21 +450,21 @@ def _spa_inputs(
     return tuple(np.broadcast_arrays(jd, lat, lon, elev, p_hpa, temp, dt))
 
 
-def _time_scales(jd: np.ndarray, dt: np.ndarray) -> dict[str, np.ndarray]:
+def _time_scales(jd: NDArray[np.float64], dt: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """3.1: Julian century, ephemeris day/century/millennium."""
     jde = jd + dt / 86400.0
     jce = (jde - _J2000) / 36525.0
     return {"jd": jd, "jc": (jd - _J2000) / 36525.0, "jde": jde, "jce": jce, "jme": jce / 10.0}
 
 
-def _heliocentric(jme: np.ndarray) -> dict[str, np.ndarray]:
+def _heliocentric(jme: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """3.2-3.3: Earth heliocentric longitude, latitude (degrees), radius vector (AU); geocentric theta, beta."""
     L = _wrap360(np.degrees(_periodic(_L, jme)))
     B = np.degrees(_periodic(_B, jme))
     return {"L": L, "B": B, "R": _periodic(_R, jme), "theta": _wrap360(L + 180.0), "beta": -B}
 
 
-def _nutation_obliquity(jce: np.ndarray, jme: np.ndarray) -> dict[str, np.ndarray]:
+def _nutation_obliquity(jce: NDArray[np.float64], jme: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """3.4-3.5: nutation in longitude and obliquity, and the true obliquity of the ecliptic (degrees)."""
     dpsi, deps = _nutation(jce)
     eps0 = np.polyval(
@@ -465,7 +473,7 @@ def _nutation_obliquity(jce: np.ndarray, jme: np.ndarray) -> dict[str, np.ndarra
     return {"delta_psi": dpsi, "delta_epsilon": deps, "epsilon0": eps0, "epsilon": eps0 / 3600.0 + deps}
 
 
-def _geocentric_sun(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def _geocentric_sun(q: dict[str, NDArray[np.float64]]) -> dict[str, NDArray[np.float64]]:
     """3.6-3.10: aberration, apparent longitude, sidereal time at Greenwich, geocentric RA and declination."""
     dtau = -20.4898 / (3600.0 * q["R"])
     lam = q["theta"] + q["delta_psi"] + dtau
@@ -488,8 +496,8 @@ def _geocentric_sun(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def _topocentric_sun(
-    q: dict[str, np.ndarray], lat: np.ndarray, lon: np.ndarray, elev: np.ndarray
-) -> dict[str, np.ndarray]:
+    q: dict[str, NDArray[np.float64]], lat: NDArray[np.float64], lon: NDArray[np.float64], elev: NDArray[np.float64]
+) -> dict[str, NDArray[np.float64]]:
     """3.11-3.13: local hour angle, parallax, topocentric RA, declination and hour angle (degrees)."""
     H = _wrap360(q["nu"] + lon - q["alpha"])
     xi_r = np.radians(8.794 / (3600.0 * q["R"]))
@@ -512,8 +520,8 @@ def _topocentric_sun(
 
 
 def _refracted_elevation(
-    q: dict[str, np.ndarray], lat: np.ndarray, p_hpa: np.ndarray, temp: np.ndarray
-) -> dict[str, np.ndarray]:
+    q: dict[str, NDArray[np.float64]], lat: NDArray[np.float64], p_hpa: NDArray[np.float64], temp: NDArray[np.float64]
+) -> dict[str, NDArray[np.float64]]:
     """3.14: topocentric elevation without and with atmospheric refraction, and the zenith angle (degrees)."""
     lat_r, dp_r, hp_r = np.radians(lat), np.radians(q["delta_prime"]), np.radians(q["H_prime"])
     e0 = np.degrees(np.arcsin(np.sin(lat_r) * np.sin(dp_r) + np.cos(lat_r) * np.cos(dp_r) * np.cos(hp_r)))
@@ -524,14 +532,14 @@ def _refracted_elevation(
     return {"e0": e0, "delta_e": de, "e": e0 + de, "zenith": 90.0 - (e0 + de)}
 
 
-def _topocentric_azimuth(q: dict[str, np.ndarray], lat: np.ndarray) -> dict[str, np.ndarray]:
+def _topocentric_azimuth(q: dict[str, NDArray[np.float64]], lat: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """3.15: astronomers' azimuth (from south) gamma and navigators' (from north, towards east)."""
     lat_r, dp_r, hp_r = np.radians(lat), np.radians(q["delta_prime"]), np.radians(q["H_prime"])
     gamma = _wrap360(np.degrees(np.arctan2(np.sin(hp_r), np.cos(hp_r) * np.sin(lat_r) - np.tan(dp_r) * np.cos(lat_r))))
     return {"gamma": gamma, "azimuth": _wrap360(gamma + 180.0)}
 
 
-def _equation_of_time(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def _equation_of_time(q: dict[str, NDArray[np.float64]]) -> dict[str, NDArray[np.float64]]:
     """Appendix A.1: the sun's mean longitude M (degrees) and the equation of time (minutes)."""
     M = _wrap360(
         np.polyval([-1.0 / 2000000.0, -1.0 / 15300.0, 1.0 / 49931.0, 0.03032028, 360007.6982779, 280.4664567], q["jme"])
@@ -540,10 +548,10 @@ def _equation_of_time(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {"M": M, "eot": 4.0 * ((eot_deg + 180.0) % 360.0 - 180.0)}
 
 
-def _solar_position(q: dict[str, np.ndarray], dt: np.ndarray) -> SolarPosition:
+def _solar_position(q: dict[str, NDArray[np.float64]], dt: NDArray[np.float64]) -> SolarPosition:
     """The :class:`SolarPosition` of the stages' quantities (floats for scalar input)."""
 
-    def out(a: np.ndarray) -> float | np.ndarray:
+    def out(a: NDArray[np.float64]) -> float | NDArray[np.float64]:
         a = np.asarray(a, dtype=np.float64)
         return float(a) if a.ndim == 0 else a
 
@@ -612,11 +620,11 @@ def solar_position(
 
 
 def angular_separation_deg(
-    zenith1_deg: float | np.ndarray,
-    azimuth1_deg: float | np.ndarray,
-    zenith2_deg: float | np.ndarray,
-    azimuth2_deg: float | np.ndarray,
-) -> float | np.ndarray:
+    zenith1_deg: float | NDArray[np.float64],
+    azimuth1_deg: float | NDArray[np.float64],
+    zenith2_deg: float | NDArray[np.float64],
+    azimuth2_deg: float | NDArray[np.float64],
+) -> float | NDArray[np.float64]:
     """Great-circle angle (degrees) between two sky directions given as
     zenith and azimuth in degrees; vectorised (haversine form, accurate for
     small angles).
