@@ -12,10 +12,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING, cast
 
 from .checks import check_clear_fraction, check_colour_match
 from .state import Run, frozen_mapping
 from .uncertainty import perturbation_sigma, sun_disc_sigma, view_sigma
+
+if TYPE_CHECKING:
+    from .fit import FitResult
 
 __all__ = ["stage_accept"]
 
@@ -26,7 +30,9 @@ def stage_accept(run: Run) -> Run:
     check_clear_fraction(run)
     l, th, _, az, _ = run.used()
     assert run.consensus is not None  # check_clear_fraction passed: a consensus with a fit
-    fit, extra = sun_disc_sigma(run.consensus.fit, run.sun_extra, l, th, az, run.consensus.inliers, *run.t_range)
+    fit, extra = sun_disc_sigma(
+        cast("FitResult", run.consensus.fit), run.sun_extra, l, th, az, run.consensus.inliers, *run.t_range
+    )
     if len(run.ensemble) >= 2:
         fit = dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, perturbation_sigma(run.ensemble))))
     sv, view_terms = view_sigma(run, fit)
@@ -39,7 +45,7 @@ def stage_accept(run: Run) -> Run:
     return run.with_warnings(*_fit_warnings(run))
 
 
-def _fit_warnings(run: Run) -> list:
+def _fit_warnings(run: Run) -> list[str]:
     """Warnings about where the fitted T lies and how well it fits."""
     from ..sky.preetham import SAFE_MIN_TURBIDITY
 

@@ -10,16 +10,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any, cast
 
 from ..errors import KasumiInputError
 from .load import relative_scale, to_image_px, work_image
 from .options import EstimateOptions
 from .state import Run
 
+if TYPE_CHECKING:
+    from ..fisheye import EquirectCamera, PerspectiveCamera
+    from ..io.images import SkyImage
+    from .state import Camera, Pixels
+
 __all__ = ["resolve_camera", "stage_camera"]
 
 
-def resolve_camera(img, options: EstimateOptions, work=None):
+def resolve_camera(
+    img: Pixels, options: EstimateOptions, work: SkyImage | None = None
+) -> tuple[Camera, dict[str, Any]]:
     """The camera model of a photo: a FisheyeCamera with its circle given or detected
     (centre and/or radius), or an EquirectCamera for ``projection="equirectangular"``.
 
@@ -60,7 +68,7 @@ def resolve_camera(img, options: EstimateOptions, work=None):
     return cam, info
 
 
-def _panorama_camera(img, options: EstimateOptions):
+def _panorama_camera(img: Pixels, options: EstimateOptions) -> tuple[EquirectCamera, dict[str, Any]]:
     """The :class:`~core.fisheye.EquirectCamera` of a latitude-longitude panorama."""
     from ..fisheye import EquirectCamera
 
@@ -69,7 +77,7 @@ def _panorama_camera(img, options: EstimateOptions):
     return cam, {"source": "equirectangular", "width": W, "height": H, "max_zenith_deg": math.degrees(cam.max_zenith)}
 
 
-def _perspective_camera(img, options: EstimateOptions):
+def _perspective_camera(img: Pixels, options: EstimateOptions) -> tuple[PerspectiveCamera, dict[str, Any]]:
     """The :class:`~core.fisheye.PerspectiveCamera` of an ordinary photo (focal length, tilt and roll given)."""
     from ..fisheye import PerspectiveCamera
 
@@ -100,12 +108,12 @@ def _perspective_camera(img, options: EstimateOptions):
     }
 
 
-def _detect_circle(img, work):
+def _detect_circle(img: Pixels, work: SkyImage | None) -> tuple[tuple[float, float, float], float, bool]:
     """The image circle (cx, cy, r), its fit RMS and whether the frame crops it, in ``img``'s pixels;
     found in ``work``, the reduced copy of ``img`` (:func:`work_image` when None)."""
     from ..fisheye import detect_image_circle
 
-    work = work_image(img) if work is None else work
+    work = work_image(cast("SkyImage", img)) if work is None else work  # coded pixels come with their work image
     src, f = work, relative_scale(img, work)
     (cx, cy, r), det = detect_image_circle(src.rgb, return_details=True)
     return (to_image_px(cx, f), to_image_px(cy, f), r * f), det["rms_px"] * f, det["cropped"]
@@ -114,5 +122,5 @@ def _detect_circle(img, work):
 def stage_camera(run: Run) -> Run:
     """The camera model: a fisheye image circle, or a panorama's geometry."""
     run.report(0.15, "finding the image circle")
-    camera, circle = resolve_camera(run.img, run.opts, work=run.work)
+    camera, circle = resolve_camera(cast("Pixels", run.img), run.opts, work=run.work)  # stage_load ran
     return replace(run, camera=camera, circle=circle)

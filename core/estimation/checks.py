@@ -13,11 +13,18 @@ Acceptance checks
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ..errors import KasumiEstimationError
 from .load import relative_scale
+
+if TYPE_CHECKING:
+    from ..io.images import SkyImage
+    from .fit import RansacResult
+    from .sampling import Samples
+    from .state import F64, Camera, Pixels
 from .state import Run
 
 __all__ = [
@@ -105,7 +112,7 @@ def colour_mismatch(run: Run) -> float:
     return mismatch
 
 
-def check_colour_match(run: Run) -> tuple:
+def check_colour_match(run: Run) -> tuple[float | None, tuple[str, ...]]:
     """(the fraction of samples whose luminance but not colour fits, or None without colour; the
     warnings); refuse a grey or mis-coloured 'clear sky'."""
     if not run.use_chroma:
@@ -113,7 +120,8 @@ def check_colour_match(run: Run) -> tuple:
     R = run.consensus
     assert R is not None and run.fit is not None  # called by stage_accept once the fit is final
     _, th, ga, _, ch = run.used()
-    _check_sky_colour(R, ch, th, ga, run.sun_zenith, run.xyz_to_rgb, run.fit.turbidity)
+    xyz_to_rgb = cast("F64", run.xyz_to_rgb)  # stage_colour set it
+    _check_sky_colour(R, ch, th, ga, run.sun_zenith, xyz_to_rgb, run.fit.turbidity)
     mismatch = colour_mismatch(run)
     if mismatch > 0.2:
         return mismatch, (
@@ -123,7 +131,9 @@ def check_colour_match(run: Run) -> tuple:
     return mismatch, ()
 
 
-def _check_sky_colour(R, chroma, theta, gamma, sun_zenith, xyz_to_rgb, T):
+def _check_sky_colour(
+    R: RansacResult, chroma: F64, theta: F64, gamma: F64, sun_zenith: float, xyz_to_rgb: F64, T: float
+) -> None:
     """Refuse a grey 'clear sky': a bright uniform cloud deck mimics a hazy
     sky in luminance, but the Preetham sky of the fitted T is blue."""
     from .fit import chroma_model
@@ -166,15 +176,16 @@ def refusal_diagnostics(run: Run) -> None:
         "samples_used": run.n_use,
         "residual_rms": R.fit.residual_rms if R.fit is not None else float("nan"),
     }
+    work = cast("SkyImage", run.work)  # the stages up to the consensus ran
     write_diagnostics(
-        run.opts.diagnostics,
-        run.work,
-        run.camera,
-        run.samples,
+        cast("str", run.opts.diagnostics),
+        work,
+        cast("Camera", run.camera),
+        cast("Samples", run.samples),
         run.use,
         R,
         partial,
         run.xyz_to_rgb,
         inputs=run.inputs or [None],
-        scale=relative_scale(run.img, run.work),
+        scale=relative_scale(cast("Pixels", run.img), work),
     )

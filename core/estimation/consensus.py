@@ -13,20 +13,26 @@ Stage 5: colour and consensus
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ..errors import KasumiEstimationError
 from .state import ENSEMBLE_SIZE, Run, member_sun
 
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from .state import F64
+
 __all__ = ["sample_blocks", "stage_colour", "stage_consensus"]
 
 
-def sample_blocks(zenith, azimuth, sun_azimuth):
+def sample_blocks(zenith: F64, azimuth: F64, sun_azimuth: float) -> NDArray[np.int_]:
     """Spatial block label (8 azimuth sectors from the sun x 2 zenith rings)."""
     sector = np.floor(np.mod(azimuth - sun_azimuth, 2 * np.pi) / (2 * np.pi / 8)).astype(int)
     ring = (zenith > np.radians(45.0)).astype(int)
-    return sector * 2 + ring
+    return cast("NDArray[np.int_]", sector * 2 + ring)
 
 
 def _check_gradient(run: Run) -> None:

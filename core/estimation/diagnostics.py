@@ -17,7 +17,23 @@ Drawn with OpenCV (no matplotlib); written atomically.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Iterable, Sequence
+    from pathlib import Path
+
+    from numpy.typing import ArrayLike, NDArray
+
+    from ..io.images import SkyImage
+    from .fit import RansacResult
+    from .sampling import Samples
+    from .state import F64, Camera, Mask
+
+    U8 = NDArray[np.uint8]
 
 __all__ = ["RESIDUAL_RANGE", "diverging_colours", "write_diagnostics"]
 
@@ -25,7 +41,7 @@ RESIDUAL_RANGE = 0.3
 """|ln ratio| mapped to full colour on the residual panel."""
 
 
-def diverging_colours(t: np.ndarray) -> np.ndarray:
+def diverging_colours(t: ArrayLike) -> U8:
     """Blue (-1) - white (0) - red (+1) colours, uint8 RGB, shape (..., 3).
 
     Examples
@@ -38,29 +54,29 @@ def diverging_colours(t: np.ndarray) -> np.ndarray:
     blue = np.array([40.0, 70.0, 200.0])
     red = np.array([200.0, 40.0, 40.0])
     c = np.where(t < 0, white + (blue - white) * (-t), white + (red - white) * t)
-    return np.rint(c).astype(np.uint8)
+    return cast("U8", np.rint(c).astype(np.uint8))
 
 
-def _srgb8(lin):
+def _srgb8(lin: NDArray[np.floating[Any]]) -> U8:
     x = np.clip(lin, 0.0, 1.0)
     x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.rint(x * 255).astype(np.uint8)
+    return cast("U8", np.rint(x * 255).astype(np.uint8))
 
 
 def write_diagnostics(
-    path,
-    img,
-    camera,
-    samples,
-    used,
-    ransac_result,
-    result,
-    xyz_to_rgb=None,
+    path: str | os.PathLike[str],
+    img: SkyImage,
+    camera: Camera,
+    samples: Samples,
+    used: Mask,
+    ransac_result: RansacResult,
+    result: dict[str, Any],
+    xyz_to_rgb: F64 | None = None,
     *,
-    inputs=(),
+    inputs: Iterable[str | os.PathLike[str] | None] = (),
     width: int = 640,
     scale: int = 1,
-):
+) -> Path:
     """Draw and write the diagnostics PNG; returns the path written.
 
     Parameters
@@ -90,7 +106,7 @@ def write_diagnostics(
     H, W = img.rgb.shape[:2]
     s = width / max(H, W)
     w2, h2 = max(1, int(round(W * s))), max(1, int(round(H * s)))
-    small = cv2.resize(img.rgb, (w2, h2), interpolation=cv2.INTER_AREA)
+    small = cast("NDArray[np.float32]", cv2.resize(img.rgb, (w2, h2), interpolation=cv2.INTER_AREA))
     s = s / scale  # panel pixels per pixel of the camera's image
     lum_used = samples.luminance[used]
     expo = 0.8 / max(float(np.percentile(lum_used, 95)), 1e-12)
@@ -104,7 +120,17 @@ def write_diagnostics(
     return write_png(p, out[..., ::-1].copy(), encode_srgb=False)
 
 
-def _residual_panel(small, saturated, camera, samples, used, inl, result, xyz_to_rgb, s: float) -> np.ndarray:
+def _residual_panel(
+    small: NDArray[np.float32],
+    saturated: Mask,
+    camera: Camera,
+    samples: Samples,
+    used: Mask,
+    inl: Mask,
+    result: dict[str, Any],
+    xyz_to_rgb: F64 | None,
+    s: float,
+) -> U8:
     """The right panel (BGR): ln(photo / model) over the dome on the grid of ``small``, offset so the
     clear-sky (inlier) samples average 0; grey where saturated, off the dome or undefined."""
     from ..sky.preetham import angle_between
@@ -134,7 +160,9 @@ def _residual_panel(small, saturated, camera, samples, used, inl, result, xyz_to
     return right
 
 
-def _draw_geometry(left, right, camera, samples, used, inl, sun_pixel, s: float) -> None:
+def _draw_geometry(
+    left: U8, right: U8, camera: Camera, samples: Samples, used: Mask, inl: Mask, sun_pixel: Sequence[float], s: float
+) -> None:
     """The image circle and the sun on both panels, the samples on the left one (in place)."""
     import cv2
 
@@ -161,7 +189,7 @@ def _draw_geometry(left, right, camera, samples, used, inl, sun_pixel, s: float)
         cv2.circle(panel, sp, 9, (0, 230, 255), 1, cv2.LINE_AA)
 
 
-def _draw_colour_bar(right) -> None:
+def _draw_colour_bar(right: U8) -> None:
     """The residual's colour bar at the bottom of the right panel (in place), when it fits."""
     import cv2
 
@@ -187,7 +215,7 @@ def _draw_colour_bar(right) -> None:
         )
 
 
-def _title(result: dict, width: int) -> np.ndarray:
+def _title(result: dict[str, Any], width: int) -> U8:
     """The white header (BGR): T, sigma, clear-sky fraction, RMS and the sun's source; the legend."""
     import cv2
 

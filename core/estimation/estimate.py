@@ -48,6 +48,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 from ..errors import KasumiError
 from .accept import stage_accept
@@ -64,7 +65,11 @@ from .sun import stage_sun
 __all__ = ["estimate_turbidity"]
 
 
-def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, progress: Callable | None = None) -> dict:
+def estimate_turbidity(
+    image_or_path: object,
+    options: EstimateOptions | None = None,
+    progress: Callable[[float, str], object] | None = None,
+) -> dict[str, Any]:
     """Estimate the turbidity of the sky in a fisheye photo or panorama.
 
     Parameters
@@ -122,7 +127,7 @@ def _fit_stages(run: Run, reached: list[Run]) -> Run:
     return check_bounds(run)
 
 
-def _timed(stage: Callable, run: Run) -> Run:
+def _timed(stage: Callable[[Run], Run], run: Run) -> Run:
     """``stage(run)`` with its wall time added to ``stage_times`` (``stage_seconds`` in the result)."""
     t0 = _time.perf_counter()
     out = stage(run)

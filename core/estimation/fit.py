@@ -49,11 +49,11 @@ References
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -66,7 +66,18 @@ from ..sky.preetham import (
 from .optimize import levenberg_marquardt, minimize_scalar_bounded
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+
     from ..sky.models import BoundSky
+
+    F32 = NDArray[np.float32]
+    F64 = NDArray[np.float64]
+    Mask = NDArray[np.bool_]
+    Index = NDArray[np.integer[Any]]
+    Tables = dict[str, Any]  # :func:`_ransac_tables`: arrays, flags and the grid by name
+    Coarse = tuple[Index, F64]  # :func:`fit_lm`'s ``coarse``: (grid rows, the cost there)
+    Start = tuple[int, Mask]  # a consensus to refine: (grid index, inliers)
+    Refined = tuple[Mask, float, float, F64, F64, float]  # :func:`_ransac_refine`'s result
 
 __all__ = [
     "CHROMA_TOLERANCE",
@@ -120,7 +131,7 @@ def sky_scope(sky: BoundSky | None) -> Iterator[None]:
         _SKY.reset(token)
 
 
-def log_luminance_model(T, theta, gamma) -> np.ndarray:
+def log_luminance_model(T: ArrayLike, theta: ArrayLike, gamma: ArrayLike) -> F64:
     """ln F_Y(theta, gamma; T): the model's log luminance up to a constant (the model of the
     :func:`sky_scope`, Preetham by default).
 
@@ -137,10 +148,10 @@ def log_luminance_model(T, theta, gamma) -> np.ndarray:
     if sky is not None:
         return sky.log_luminance(T, theta, gamma)
     c = perez_coefficients(np.asarray(T, dtype=np.float64))["Y"]
-    return np.log(np.maximum(perez_function(theta, gamma, c), 1e-12))
+    return cast("F64", np.log(np.maximum(perez_function(theta, gamma, c), 1e-12)))
 
 
-def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> np.ndarray:
+def chroma_model(T: ArrayLike, theta: ArrayLike, gamma: ArrayLike, sun_zenith: float, xyz_to_rgb: F64) -> F64:
     """ln(R/G), ln(B/G) of the Preetham sky (shape (..., 2)).
 
     Depends on the chromaticity only, so neither exposure nor Y_z matter;
@@ -155,7 +166,7 @@ def chroma_model(T, theta, gamma, sun_zenith: float, xyz_to_rgb: np.ndarray) -> 
     return _chroma_of(T, lambda c: perez_function(theta, gamma, c), sun_zenith, xyz_to_rgb)
 
 
-def _chroma_of(T, perez, sun_zenith: float, xyz_to_rgb: np.ndarray) -> np.ndarray:
+def _chroma_of(T: ArrayLike, perez: Callable[[F64], F64], sun_zenith: float, xyz_to_rgb: F64) -> F64:
     """:func:`chroma_model` with the Perez function at the samples given as ``perez(coefficients)``
     (:meth:`_Points.perez` reuses the samples' geometry)."""
     T = np.asarray(T, dtype=np.float64)
@@ -175,12 +186,12 @@ def _chroma_of(T, perez, sun_zenith: float, xyz_to_rgb: np.ndarray) -> np.ndarra
     # so it predicts nothing (NaN) and such samples cannot pass the colour test
     bad = (r <= 0) | (g <= 0) | (b <= 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.stack([np.log(r / g), np.log(b / g)], axis=-1)
+        out: F64 = np.stack([np.log(r / g), np.log(b / g)], axis=-1)
     out[bad] = np.nan
     return out
 
 
-def projected_residual(T, l, theta, gamma) -> np.ndarray:
+def projected_residual(T: ArrayLike, l: F64, theta: ArrayLike, gamma: ArrayLike) -> F64:
     """Residuals r_i(T) of Eq. 1 in log form, reference = geometric mean.
 
     Examples
@@ -191,7 +202,7 @@ def projected_residual(T, l, theta, gamma) -> np.ndarray:
     True
     """
     u = l - log_luminance_model(T, theta, gamma)
-    return u - u.mean(axis=-1, keepdims=True)
+    return cast("F64", u - u.mean(axis=-1, keepdims=True))
 
 
 @dataclass(frozen=True)
@@ -200,48 +211,49 @@ class _Points:
     gamma and cos^2 gamma, computed once (a fit evaluates the model 10-20 times on the same samples;
     :func:`log_luminance_model` recomputes both cosines every time)."""
 
-    sec: np.ndarray
-    gamma: np.ndarray
-    cg2: np.ndarray
-    theta: np.ndarray
+    sec: F64
+    gamma: F64
+    cg2: F64
+    theta: F64
     sky: BoundSky | None = None  # the sky_scope's model (None: Preetham, by the Perez code here)
 
     @classmethod
-    def of(cls, theta, gamma) -> _Points:
+    def of(cls, theta: ArrayLike, gamma: ArrayLike) -> _Points:
         ga = np.asarray(gamma, dtype=np.float64)
         cg = np.cos(ga)
         th = np.asarray(theta, dtype=np.float64)
         return cls(1.0 / np.cos(np.minimum(th, HORIZON_CLAMP)), ga, cg * cg, th, _SKY.get())
 
-    def perez(self, coeffs) -> np.ndarray:
+    def perez(self, coeffs: F64) -> F64:
         """:func:`core.sky.perez_function` at these samples for one channel's coefficients (5, ...)."""
         A, B, C, D, E = coeffs
-        return (1.0 + A * np.exp(B * self.sec)) * (1.0 + C * np.exp(D * self.gamma) + E * self.cg2)
+        return cast("F64", (1.0 + A * np.exp(B * self.sec)) * (1.0 + C * np.exp(D * self.gamma) + E * self.cg2))
 
-    def log_luminance(self, T) -> np.ndarray:
+    def log_luminance(self, T: ArrayLike) -> F64:
         """:func:`log_luminance_model` at these samples (T a scalar or a column (k, 1))."""
         if self.sky is not None:
             return self.sky.log_luminance(T, self.theta, self.gamma)
-        return np.log(np.maximum(self.perez(perez_coefficients(np.asarray(T, dtype=np.float64))["Y"]), 1e-12))
+        y = self.perez(perez_coefficients(np.asarray(T, dtype=np.float64))["Y"])
+        return cast("F64", np.log(np.maximum(y, 1e-12)))
 
-    def chroma(self, T, sun_zenith: float, xyz_to_rgb) -> np.ndarray:
+    def chroma(self, T: ArrayLike, sun_zenith: float, xyz_to_rgb: F64) -> F64:
         """:func:`chroma_model` at these samples."""
         if self.sky is not None:
             return self.sky.chroma(T, self.theta, self.gamma, xyz_to_rgb)
         return _chroma_of(T, self.perez, sun_zenith, xyz_to_rgb)
 
-    def residual(self, T, l) -> np.ndarray:
+    def residual(self, T: ArrayLike, l: F64) -> F64:
         """:func:`projected_residual` at these samples."""
         u = l - self.log_luminance(T)
-        return u - u.mean(axis=-1, keepdims=True)
+        return cast("F64", u - u.mean(axis=-1, keepdims=True))
 
-    def cost(self, grid, l) -> np.ndarray:
+    def cost(self, grid: ArrayLike, l: F64) -> F64:
         """:func:`coarse_scan` at these samples."""
         r = self.residual(np.asarray(grid, dtype=np.float64)[:, None], l)
-        return np.sum(r * r, axis=1)
+        return cast("F64", np.sum(r * r, axis=1))
 
 
-def turbidity_grid(lo: float, hi: float, n: int = 121) -> np.ndarray:
+def turbidity_grid(lo: float, hi: float, n: int = 121) -> F64:
     """Geometric grid on [lo, hi] (the ratio curves change fastest at low T).
 
     Examples
@@ -253,7 +265,7 @@ def turbidity_grid(lo: float, hi: float, n: int = 121) -> np.ndarray:
     return np.geomspace(lo, hi, int(n))
 
 
-def coarse_scan(grid, l, theta, gamma):
+def coarse_scan(grid: F64, l: F64, theta: F64, gamma: F64) -> F64:
     """Sum of squared projected residuals for every T of ``grid``.
 
     Returns
@@ -261,7 +273,7 @@ def coarse_scan(grid, l, theta, gamma):
     cost : ndarray (len(grid),)
     """
     r = projected_residual(grid[:, None], l[None, :], theta[None, :], gamma[None, :])
-    return np.sum(r * r, axis=1)
+    return cast("F64", np.sum(r * r, axis=1))
 
 
 @dataclass
@@ -297,7 +309,7 @@ class FitResult:
     sigma_split: float = float("nan")
 
 
-def _jackknife_sigma(T, l, pts: _Points, blocks, h=1e-4) -> float:
+def _jackknife_sigma(T: float, l: F64, pts: _Points, blocks: Index, h: float = 1e-4) -> float:
     """Delete-one-block jackknife standard error, one Gauss-Newton step per block.
 
     Each block's sums are the totals less that block's (one ``bincount`` each), so the cost does
@@ -320,7 +332,7 @@ def _jackknife_sigma(T, l, pts: _Points, blocks, h=1e-4) -> float:
     return float(np.sqrt((k - 1) / k * np.sum((ests - ests.mean()) ** 2)))
 
 
-def _parabolic_vertex(grid, cost, i0: int) -> float:
+def _parabolic_vertex(grid: F64, cost: F64, i0: int) -> float:
     """T at the vertex of the parabola (in ln T) through the coarse minimum and its neighbours."""
     T = float(grid[i0])
     if 0 < i0 < len(grid) - 1:
@@ -335,7 +347,7 @@ def _parabolic_vertex(grid, cost, i0: int) -> float:
     return T
 
 
-def _refine(fun, grid, i0: int, lo: float, hi: float) -> tuple[float, int]:
+def _refine(fun: Callable[[float], F64], grid: F64, i0: int, lo: float, hi: float) -> tuple[float, int]:
     """LM from the coarse minimum grid[i0]; Brent on its grid cell if LM leaves [lo, hi] or jumps basins.
 
     Returns (T, residual evaluations of the LM).
@@ -351,7 +363,7 @@ def _refine(fun, grid, i0: int, lo: float, hi: float) -> tuple[float, int]:
     return float(T), nfev
 
 
-def _secondary_minimum(grid, cost, T: float, sigma: float, best: float, s2: float) -> float | None:
+def _secondary_minimum(grid: F64, cost: F64, T: float, sigma: float, best: float, s2: float) -> float | None:
     """A local minimum of the coarse scan away from T whose cost is within the noise of the best, or None."""
     interior = (cost[1:-1] <= cost[:-2]) & (cost[1:-1] <= cost[2:])
     for j in np.flatnonzero(interior) + 1:
@@ -360,7 +372,9 @@ def _secondary_minimum(grid, cost, T: float, sigma: float, best: float, s2: floa
     return None
 
 
-def _scan(l, pts: _Points, grid, table, cost, coarse):
+def _scan(
+    l: F64, pts: _Points, grid: F64, table: F64 | None, cost: F64 | None, coarse: Coarse | None
+) -> tuple[int, F64, F64, int, F64, F64]:
     """The coarse-scan minimum of Eq. 1's cost: (its index in ``grid``, the T values and costs the
     parabola through it uses with its index there, the T values and costs searched for a secondary
     minimum). With ``coarse`` = (rows, costs there) the grid is scanned only between the neighbours of
@@ -386,18 +400,18 @@ def _scan(l, pts: _Points, grid, table, cost, coarse):
 
 
 def fit_lm(
-    l,
-    theta,
-    gamma,
+    l: ArrayLike,
+    theta: ArrayLike,
+    gamma: ArrayLike,
     lo: float,
     hi: float,
     *,
-    blocks=None,
-    grid=None,
-    table=None,
+    blocks: Index | None = None,
+    grid: F64 | None = None,
+    table: F64 | None = None,
     quick: bool = False,
-    cost=None,
-    coarse=None,
+    cost: F64 | None = None,
+    coarse: Coarse | None = None,
 ) -> FitResult:
     """Fit T in [lo, hi] to log luminances ``l`` at (theta, gamma).
 
@@ -445,7 +459,7 @@ def fit_lm(
     i0, vgrid, vcost, vj, sgrid, scost = _scan(l, pts, grid, table, cost, coarse)
     T0 = float(grid[i0])
 
-    def fun(t):
+    def fun(t: float) -> F64:
         return pts.residual(t, l)
 
     if quick:
@@ -473,7 +487,17 @@ def fit_lm(
 
 
 def _with_split_sigma(
-    fit: FitResult, l, theta, gamma, lo, hi, grid, table=None, min_half: int = 30, *, costs=None
+    fit: FitResult,
+    l: F64,
+    theta: F64,
+    gamma: F64,
+    lo: float,
+    hi: float,
+    grid: F64,
+    table: F64 | None = None,
+    min_half: int = 30,
+    *,
+    costs: Callable[[Mask], Coarse] | None = None,
 ) -> FitResult:
     """Add a model-consistency term to the uncertainty.
 
@@ -498,7 +522,17 @@ def _with_split_sigma(
     return fit
 
 
-def _half_T(l, theta, gamma, m, lo, hi, grid, table, costs) -> float:
+def _half_T(
+    l: F64,
+    theta: F64,
+    gamma: F64,
+    m: Mask,
+    lo: float,
+    hi: float,
+    grid: F64,
+    table: F64 | None,
+    costs: Callable[[Mask], Coarse] | None,
+) -> float:
     """The quick fit of T on the samples ``m``."""
     if costs is not None:
         return fit_lm(l[m], theta[m], gamma[m], lo, hi, grid=grid, coarse=costs(m), quick=True).turbidity
@@ -512,7 +546,7 @@ tabulated too) from a table of the model, then the grid between the neighbours o
 from the model itself (:func:`fit_lm` ``coarse``)."""
 
 
-def coarse_rows(n: int, step: int = COARSE_STEP) -> np.ndarray:
+def coarse_rows(n: int, step: int = COARSE_STEP) -> Index:
     """Grid indices of the coarse scan: every ``step``-th of ``n`` and the last.
 
     Examples
@@ -524,7 +558,7 @@ def coarse_rows(n: int, step: int = COARSE_STEP) -> np.ndarray:
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-def _masked_costs(tab, l, w):
+def _masked_costs(tab: Tables, l: F64, w: Mask | Index) -> Coarse:
     """The coarse scan of the samples ``w`` (bool, or indices) as ``fit_lm``'s ``coarse``: the cost at
     every tabulated T from three matrix-vector products with the (row-centred) table."""
     M, M2 = tab["Mc"], tab["Mc2"]
@@ -567,18 +601,18 @@ class RansacResult:
         The model tables of the search (:func:`complete_uncertainty` reuses them).
     """
 
-    inliers: np.ndarray
+    inliers: Mask
     turbidity: float
     iterations: int
     required_iterations: int
     tolerance: float
     chroma_tolerance: float
-    residual: np.ndarray | None = field(repr=False, default=None)
-    chroma_residual: np.ndarray | None = field(repr=False, default=None)
+    residual: F64 | None = field(repr=False, default=None)
+    chroma_residual: F64 | None = field(repr=False, default=None)
     fit: FitResult | None = None
-    candidates: list = field(default_factory=list)
+    candidates: list[tuple[int, float, int]] = field(default_factory=list)
     rival: float = float("nan")
-    tables: dict | None = field(repr=False, default=None)
+    tables: Tables | None = field(repr=False, default=None)
 
 
 CONSENSUS_CANDIDATES = 4
@@ -601,25 +635,25 @@ BASIN_ROWS = 3
 
 
 def ransac(
-    l,
-    chroma,
-    theta,
-    gamma,
+    l: ArrayLike,
+    chroma: F64,
+    theta: F64,
+    gamma: F64,
     sun_zenith: float,
     lo: float,
     hi: float,
     *,
-    xyz_to_rgb: np.ndarray | None = None,
+    xyz_to_rgb: F64 | None = None,
     use_chroma: bool = True,
     confidence: float = 0.999,
     max_iterations: int = 1000,
     batch: int = 64,
     refinements: int = 3,
     seed: int = 0,
-    blocks=None,
+    blocks: Index | None = None,
     grid_size: int = 121,
     exhaustive: bool = True,
-    start_rows=None,
+    start_rows: Iterable[int] | None = None,
     uncertainty: bool = True,
 ) -> RansacResult:
     """Separate clear-sky samples (inliers) from clouds and obstacles.
@@ -696,7 +730,9 @@ def ransac(
     )
 
 
-def complete_uncertainty(R: RansacResult, l, theta, gamma, lo: float, hi: float, blocks=None) -> RansacResult:
+def complete_uncertainty(
+    R: RansacResult, l: ArrayLike, theta: F64, gamma: F64, lo: float, hi: float, blocks: Index | None = None
+) -> RansacResult:
     """``R`` of :func:`ransac` with ``uncertainty=False``, its final fit given the jackknife and split-half
     sigma (the same fit as ``uncertainty=True`` gives)."""
     if R.fit is None or R.tables is None:
@@ -707,7 +743,18 @@ def complete_uncertainty(R: RansacResult, l, theta, gamma, lo: float, hi: float,
     return replace(R, fit=fit)
 
 
-def _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks, uncertainty: bool = True):
+def _final_fit(
+    tab: Tables,
+    l: F64,
+    theta: F64,
+    gamma: F64,
+    lo: float,
+    hi: float,
+    grid: F64,
+    inliers: Mask,
+    blocks: Index | None,
+    uncertainty: bool = True,
+) -> FitResult | None:
     """LM on the inliers with its uncertainty (Gauss-Newton, jackknife, split halves; only the first
     without ``uncertainty``); None for < 5."""
     if inliers.sum() < 5:
@@ -722,18 +769,29 @@ def _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks, uncertainty:
     return _with_split_sigma(fit, li, ti, gi, lo, hi, grid, costs=lambda m: _masked_costs(tab, l, idx[m]))
 
 
-def _refine_all(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, starts, refinements) -> list:
+def _refine_all(
+    tab: Tables,
+    l: F64,
+    theta: F64,
+    gamma: F64,
+    sun_zenith: float,
+    lo: float,
+    hi: float,
+    xyz_to_rgb: F64 | None,
+    starts: list[Start],
+    refinements: int,
+) -> list[tuple[Mask, float, float, F64, F64, float, int]]:
     """:func:`_ransac_refine` of every start, with its support (:func:`_support`) appended; a start whose
     first refinement gives an inlier set already refined is not refined again."""
     out = []
-    seen: dict[bytes, tuple] = {}
+    seen: dict[bytes, Refined] = {}
     for _, inl in starts:
         r = _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inl.copy(), refinements, seen)
         out.append(r + (_support(tab, r[3], r[4]),))
     return out
 
 
-def _support(tab, resid, cres) -> int:
+def _support(tab: Tables, resid: F64, cres: F64) -> int:
     """Samples of a refined consensus within the first-pass thresholds of its own model and offsets:
     one yardstick for consensus sets whose refined thresholds differ."""
     ok = np.abs(resid) < LUMINANCE_TOLERANCE[1]
@@ -742,13 +800,22 @@ def _support(tab, resid, cres) -> int:
     return int(ok.sum())
 
 
-def _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma) -> dict:
+def _ransac_tables(
+    l: F64,
+    chroma: F64,
+    theta: F64,
+    gamma: F64,
+    sun_zenith: float,
+    grid: F64,
+    xyz_to_rgb: F64 | None,
+    use_chroma: bool,
+) -> Tables:
     """Model tables of every sample on the coarse T grid (:func:`coarse_rows`): luminance (rows centred,
     and squared, for :func:`_masked_costs`) and chromaticity."""
     rows = coarse_rows(len(grid))
     Mt = log_luminance_model(grid[rows][:, None], theta[None, :], gamma[None, :])  # (Gc, n)
     Mc = Mt - Mt.mean(axis=1, keepdims=True)
-    tab = {
+    tab: Tables = {
         "grid": grid,
         "rows": rows,
         "Mc": Mc,
@@ -758,7 +825,8 @@ def _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_ch
     }
     if tab["chroma_ok"]:
         tab["cvalid"] = np.isfinite(chroma).all(axis=1)
-        tab["C0"], tab["C1"] = _chroma_model32(grid[rows], theta, gamma, sun_zenith, xyz_to_rgb)  # (Gc, n) each
+        rgb_of = cast("F64", xyz_to_rgb)  # chroma_ok: given
+        tab["C0"], tab["C1"] = _chroma_model32(grid[rows], theta, gamma, sun_zenith, rgb_of)  # (Gc, n) each
         # nearest chroma-grid row for every luminance-grid row
         tab["nearest"] = np.abs(np.log(grid)[:, None] - np.log(grid[rows])[None, :]).argmin(axis=1)
         tab["cobs"] = np.where(np.isfinite(chroma), chroma, 0.0)
@@ -767,7 +835,7 @@ def _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_ch
     return tab
 
 
-def _score_batch(tab, Mt, l, idx, tolL: float, tolC: float):
+def _score_batch(tab: Tables, Mt: F64, l: F64, idx: Index, tolL: float, tolC: float) -> tuple[Index, Mask, F64]:
     """Inliers and truncated (MSAC) cost of a batch of minimal sets ``idx`` (B, s); ``Mt`` the model on the grid."""
     B = idx.shape[0]
     D = l[idx][None, :, :] - Mt[:, idx]  # (G, B, s)
@@ -791,7 +859,7 @@ def _score_batch(tab, Mt, l, idx, tolL: float, tolC: float):
     return g, inl, score
 
 
-def _window_offsets(u) -> np.ndarray:
+def _window_offsets(u: F32) -> F32:
     """For each row of ``u`` (G, n): the mean of the members of its densest window of width twice the
     first-pass luminance tolerance (the first of the densest windows starting at a member)."""
     G, n = u.shape
@@ -807,10 +875,10 @@ def _window_offsets(u) -> np.ndarray:
     # the window's mean: its members are contiguous in the sorted row
     edges = np.stack([rows * n + j, rows * n + j + c], axis=1).ravel()
     flat = np.append(us.ravel(), us.dtype.type(0)).astype(np.float64)
-    return (np.add.reduceat(flat, np.minimum(edges, G * n))[0::2] / np.maximum(c, 1)).astype(u.dtype)
+    return cast("F32", (np.add.reduceat(flat, np.minimum(edges, G * n))[0::2] / np.maximum(c, 1)).astype(u.dtype))
 
 
-def _row_medians(v, mask) -> np.ndarray:
+def _row_medians(v: F32, mask: Mask) -> F64:
     """Median of ``v`` (G, n) over ``mask`` in each row; 0 for a row without any (or a NaN median)."""
     G, n = v.shape
     k = mask.sum(axis=1)
@@ -823,7 +891,7 @@ def _row_medians(v, mask) -> np.ndarray:
     return np.where((k > 0) & np.isfinite(med), med, 0.0)
 
 
-def _grid_hypotheses(tab, l, theta, gamma):
+def _grid_hypotheses(tab: Tables, l: F64, theta: F64, gamma: F64) -> tuple[list[Start], int, int, float]:
     """The first pass (:func:`_first_pass`) at every T of the grid; the best of each basin of its count
     (:func:`_basin_peaks`) start the refinement.
 
@@ -832,7 +900,9 @@ def _grid_hypotheses(tab, l, theta, gamma):
     return _first_pass(tab, l, theta, gamma, np.arange(len(tab["grid"])), peaks=True)
 
 
-def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
+def _first_pass(
+    tab: Tables, l: F64, theta: F64, gamma: F64, rows: Index, *, peaks: bool
+) -> tuple[list[Start], int, int, float]:
     """For each grid T of ``rows`` the densest luminance window (width twice the tolerance) of ln Y -
     model, then the chromaticity test of its samples with their median chromaticity offset; the most
     inliers win, the truncated cost breaks ties. In float32 (counts are decided here, not the fit).
@@ -874,11 +944,11 @@ def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
     return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G, _rival(key)
 
 
-def _perez32(coeffs, sec, g32, cg2) -> np.ndarray:
+def _perez32(coeffs: F64, sec: F32, g32: F32, cg2: F32) -> F32:
     """The Perez function for coefficient vectors (5, G) at precomputed geometry (1, n), float32 (G, n)."""
     f32 = np.float32
     A, B, C, D, E = (np.asarray(v, dtype=f32)[:, None] for v in coeffs)
-    p = B * sec
+    p: F32 = B * sec
     np.exp(p, out=p)
     p *= A
     p += f32(1.0)
@@ -891,7 +961,7 @@ def _perez32(coeffs, sec, g32, cg2) -> np.ndarray:
     return p
 
 
-def _geometry32(theta, gamma):
+def _geometry32(theta: ArrayLike, gamma: ArrayLike) -> tuple[F32, F32, F32]:
     """(sec theta, gamma, cos^2 gamma) as float32 rows (1, n), theta clamped as the model clamps it."""
     th = np.minimum(np.asarray(theta, dtype=np.float64), HORIZON_CLAMP)
     ga = np.asarray(gamma, dtype=np.float64)
@@ -899,7 +969,9 @@ def _geometry32(theta, gamma):
     return (1.0 / np.cos(th)).astype(f32)[None, :], ga.astype(f32)[None, :], (np.cos(ga) ** 2).astype(f32)[None, :]
 
 
-def _chroma_model32(T, theta, gamma, sun_zenith: float, xyz_to_rgb) -> tuple[np.ndarray, np.ndarray]:
+def _chroma_model32(
+    T: ArrayLike, theta: ArrayLike, gamma: ArrayLike, sun_zenith: float, xyz_to_rgb: ArrayLike
+) -> tuple[F32, F32]:
     """:func:`chroma_model` for a vector of T (G,) at samples (n,): (ln R/G, ln B/G), each float32 (G, n),
     NaN out of gamut (the first pass's chromaticity table)."""
     T = np.asarray(T, dtype=np.float64)
@@ -933,7 +1005,7 @@ def _chroma_model32(T, theta, gamma, sun_zenith: float, xyz_to_rgb) -> tuple[np.
     return r, b
 
 
-def _log_model32(T, theta, gamma) -> np.ndarray:
+def _log_model32(T: ArrayLike, theta: ArrayLike, gamma: ArrayLike) -> F32:
     """:func:`log_luminance_model` for a vector of T (G,) at samples (n,), as float32 (G, n): the
     first pass's table, in place where it can."""
     f32 = np.float32
@@ -942,15 +1014,15 @@ def _log_model32(T, theta, gamma) -> np.ndarray:
         return log_luminance_model(T[:, None], np.asarray(theta)[None, :], np.asarray(gamma)[None, :]).astype(f32)
     p = _perez32(perez_coefficients(np.asarray(T, dtype=np.float64))["Y"], *_geometry32(theta, gamma))
     np.maximum(p, f32(1e-12), out=p)
-    return np.log(p, out=p)
+    return cast("F32", np.log(p, out=p))
 
 
-def _basin_peaks(key, fraction: float = CANDIDATE_FRACTION, limit: int = CONSENSUS_CANDIDATES) -> list:
+def _basin_peaks(key: F64, fraction: float = CANDIDATE_FRACTION, limit: int = CONSENSUS_CANDIDATES) -> list[int]:
     """Rows of the best of each basin of ``key`` (best first): each the largest within
     :data:`BASIN_ROWS` of it, at least ``fraction`` of the best, at most ``limit``."""
     order = np.argsort(-key, kind="stable")
     top = float(key[order[0]])
-    peaks: list = []
+    peaks: list[int] = []
     for g in (int(v) for v in order):
         if len(peaks) >= limit or key[g] < fraction * top:
             break
@@ -960,7 +1032,7 @@ def _basin_peaks(key, fraction: float = CANDIDATE_FRACTION, limit: int = CONSENS
     return peaks or [int(order[0])]
 
 
-def _rival(key) -> float:
+def _rival(key: F64) -> float:
     """The first-pass count of the strongest basin after the best, over the best's (0 for one basin;
     1 when the best holds nothing): how near the consensus came to another answer.
 
@@ -976,7 +1048,9 @@ def _rival(key) -> float:
     return float(key[peaks[1]]) / top if len(peaks) > 1 else 0.0
 
 
-def _ransac_hypotheses(tab, l, theta, gamma, confidence: float, max_iterations: int, batch: int, seed: int):
+def _ransac_hypotheses(
+    tab: Tables, l: F64, theta: F64, gamma: F64, confidence: float, max_iterations: int, batch: int, seed: int
+) -> tuple[Start | None, int, int]:
     """Draw minimal sets in batches until the adaptive count or the cap: (best (g, inliers), iterations, required)."""
     rng = np.random.default_rng(seed)
     n = len(l)
@@ -1003,7 +1077,7 @@ def _ransac_hypotheses(tab, l, theta, gamma, confidence: float, max_iterations: 
     return best, it, need
 
 
-def _minimal_sets(rng, B: int, n: int) -> np.ndarray:
+def _minimal_sets(rng: np.random.Generator, B: int, n: int) -> Index:
     """``B`` random sets of :data:`_MIN_SET` distinct sample indices (B, s)."""
     if n <= _MIN_SET:
         return np.tile(np.arange(n), (B, 1))
@@ -1019,7 +1093,19 @@ def _minimal_sets(rng, B: int, n: int) -> np.ndarray:
         idx[dup] = rng.integers(0, n, (int(dup.sum()), _MIN_SET))
 
 
-def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers, refinements: int, seen=None):
+def _ransac_refine(
+    tab: Tables,
+    l: F64,
+    theta: F64,
+    gamma: F64,
+    sun_zenith: float,
+    lo: float,
+    hi: float,
+    xyz_to_rgb: F64 | None,
+    inliers: Mask,
+    refinements: int,
+    seen: dict[bytes, Refined] | None = None,
+) -> Refined:
     """LM fit, thresholds from the inliers' robust spread, new inliers; repeated until stable.
 
     ``seen`` maps the first refined inlier set of earlier starts (as bytes) to their results: a start
@@ -1052,7 +1138,7 @@ def _ransac_refine(tab, l, theta, gamma, sun_zenith, lo, hi, xyz_to_rgb, inliers
         new = np.abs(resid) < tolL
         if chroma_ok:
             cvalid = tab["cvalid"]
-            cu = tab["cobs"] - pts.chroma(T, sun_zenith, xyz_to_rgb)
+            cu = tab["cobs"] - pts.chroma(T, sun_zenith, cast("F64", xyz_to_rgb))  # chroma_ok: given
             sel = inliers & cvalid & np.isfinite(cu).all(axis=1)
             if sel.sum() >= 5:
                 cres = cu - np.median(cu[sel], axis=0)

@@ -14,12 +14,17 @@ from __future__ import annotations
 import time as _time
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from ..errors import KasumiInputError
 from .options import EstimateOptions
 from .state import Run
+
+if TYPE_CHECKING:
+    from ..io.images import SkyImage
+    from .state import Camera, Pixels
 
 __all__ = [
     "check_diagnostics_path",
@@ -32,7 +37,7 @@ __all__ = [
 ]
 
 
-def load_photo(image_or_path, options: EstimateOptions):
+def load_photo(image_or_path: object, options: EstimateOptions) -> tuple[Pixels, SkyImage, float]:
     """(the pixels the samples read, at the resolution given; a reduced SkyImage for whole-image work
     (:data:`core.io.images.WORK_SIDE`: the image circle, the sun, the diagnostics); seconds).
 
@@ -68,7 +73,7 @@ def load_photo(image_or_path, options: EstimateOptions):
     return img, work, _time.perf_counter() - t0
 
 
-def work_image(img):
+def work_image(img: SkyImage) -> SkyImage:
     """The reduced copy of ``img`` the estimator finds the image circle and the sun in
     (:data:`core.io.images.WORK_SIDE`; ``img`` itself when it is small)."""
     from ..io.images import WORK_SIDE, reduce_image, reduction_factor
@@ -77,23 +82,23 @@ def work_image(img):
     return reduce_image(img, reduction_factor(W, H, WORK_SIDE))
 
 
-def relative_scale(img, work) -> int:
+def relative_scale(img: Pixels, work: SkyImage) -> int:
     """How many pixels of ``img`` one pixel of its reduced copy ``work`` spans."""
     return max(1, int(round(img.shape[0] / work.shape[0]))) if work is not img else 1
 
 
-def work_camera(camera, work_shape, f: int):
+def work_camera(camera: Camera, work_shape: tuple[int, int], f: int) -> Camera:
     """``camera`` for the image reduced by ``f`` (pixel x there is (x + 0.5) f - 0.5 here)."""
     if f == 1:
         return camera
     h, w = work_shape
-    kw = {"width": int(w), "height": int(h)}
+    kw: dict[str, Any] = {"width": int(w), "height": int(h)}
     if camera.projection not in ("equirectangular", "perspective"):
         kw.update(cx=(camera.cx + 0.5) / f - 0.5, cy=(camera.cy + 0.5) / f - 0.5, radius=camera.radius / f)
     return replace(camera, **kw)
 
 
-def to_image_px(v, f: int) -> float:
+def to_image_px(v: float, f: int) -> float:
     """A coordinate of the reduced image in the pixels of the image given."""
     return (float(v) + 0.5) * f - 0.5 if f != 1 else float(v)
 
@@ -112,6 +117,6 @@ def stage_load(run: Run) -> Run:
     """Decode the photo (or take the SkyImage/array given)."""
     run.report(0.0, "reading the photo")
     img, work, decode_s = load_photo(run.source_ref, run.opts)
-    if getattr(img, "invalid", None) is not None and img.invalid.all():
+    if getattr(img, "invalid", None) is not None and cast("SkyImage", img).invalid.all():  # a SkyImage's mask
         raise KasumiInputError("every pixel is NaN, infinite or negative; this is not a usable sky image")
     return replace(run, img=img, work=work, decode_s=decode_s, t_decoded=_time.perf_counter())

@@ -37,8 +37,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike, NDArray
+
+    F64 = NDArray[np.float64]
+    Residuals = Callable[[float], ArrayLike]
 
 __all__ = [
     "LMResult",
@@ -83,7 +92,7 @@ class LMResult:
     """
 
     x: float
-    fun: np.ndarray = field(repr=False)
+    fun: F64 = field(repr=False)
     cost: float
     nfev: int
     status: int
@@ -110,16 +119,16 @@ class ScalarResult:
 class _Counted:
     """Wrap a residual function: float in, float64 vector out, calls counted."""
 
-    def __init__(self, fun):
+    def __init__(self, fun: Residuals) -> None:
         self.fun = fun
         self.nfev = 0
 
-    def __call__(self, x: float) -> np.ndarray:
+    def __call__(self, x: float) -> F64:
         self.nfev += 1
         return np.atleast_1d(np.asarray(self.fun(x), dtype=np.float64)).ravel()
 
 
-def forward_difference(fun, x: float, r0: np.ndarray, rel_step: float = math.sqrt(_EPS)) -> np.ndarray:
+def forward_difference(fun: Residuals, x: float, r0: F64, rel_step: float = math.sqrt(_EPS)) -> F64:
     """dr/dx by MINPACK's forward difference (``fdjac2``): step h = rel_step * |x|, rel_step at x = 0.
 
     Examples
@@ -134,7 +143,7 @@ def forward_difference(fun, x: float, r0: np.ndarray, rel_step: float = math.sqr
     return (np.asarray(fun(x + h), dtype=np.float64) - r0) / h
 
 
-def _jacobian(f: _Counted, jac, x: float, r: np.ndarray) -> np.ndarray:
+def _jacobian(f: _Counted, jac: Residuals | None, x: float, r: F64) -> F64:
     """dr/dx at x: ``jac`` or a forward difference (backward where the forward one is not finite).
 
     A Jacobian that is finite neither way is taken as zero: the gtol test
@@ -148,7 +157,7 @@ def _jacobian(f: _Counted, jac, x: float, r: np.ndarray) -> np.ndarray:
     return J if np.all(np.isfinite(J)) else np.zeros_like(r)
 
 
-def _qr_1d(J: np.ndarray, r: np.ndarray) -> tuple[float, float, float]:
+def _qr_1d(J: F64, r: F64) -> tuple[float, float, float]:
     """MINPACK ``qrfac`` + Q^T r for one column: (R's diagonal, (Q^T r)_1, ||J||)."""
     acnorm = float(np.linalg.norm(J))
     if acnorm == 0.0:
@@ -221,7 +230,7 @@ class _LM:
     """MINPACK ``lmdif``'s state, scaled variable d*x (d = 1 / x_scale)."""
 
     x: float
-    r: np.ndarray
+    r: F64
     fnorm: float
     d: float
     delta: float = 0.0
@@ -272,10 +281,10 @@ _MINPACK_TO_STATUS = {1: 2, 2: 3, 3: 4, 4: 1, 5: 0}  # as scipy's least_squares 
 
 
 def levenberg_marquardt(
-    fun,
+    fun: Residuals,
     x0: float,
     *,
-    jac=None,
+    jac: Residuals | None = None,
     x_scale: float = 1.0,
     xtol: float = 1e-12,
     ftol: float = 1e-12,
@@ -417,7 +426,9 @@ def _accept(s: _Brent, u: float, fu: float) -> None:
         s.v, s.fv = u, fu
 
 
-def minimize_scalar_bounded(func, bounds, *, xatol: float = 1e-5, maxiter: int = 500) -> ScalarResult:
+def minimize_scalar_bounded(
+    func: Callable[[float], float], bounds: tuple[float, float], *, xatol: float = 1e-5, maxiter: int = 500
+) -> ScalarResult:
     """Minimise a scalar function on [a, b] by Brent's method.
 
     Golden-section steps, parabolic interpolation where it is safe; every

@@ -9,10 +9,15 @@ Options of the estimate
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
 
 from ..errors import KasumiInputError
 from ..options import MAX_PIXELS_DEFAULT
+
+if TYPE_CHECKING:
+    import argparse
 
 __all__ = ["EstimateOptions"]
 
@@ -67,11 +72,11 @@ class EstimateOptions:
 
     projection: str = "equidistant"
     fov_deg: float = 180.0
-    center: tuple | None = None
+    center: tuple[float, float] | None = None
     radius: float | None = None
     north_offset_deg: float = 0.0
     mirror: bool = False
-    sun_pixel: tuple | None = None
+    sun_pixel: tuple[float, float] | None = None
     sun_zenith_deg: float | None = None
     sun_azimuth_deg: float | None = None
     latitude: float | None = None
@@ -94,10 +99,10 @@ class EstimateOptions:
     details: bool = False
     max_pixels: int = MAX_PIXELS_DEFAULT
     # photo input (decoded by core.io: brackets, camera response, vignetting, lens profile)
-    exposures: tuple | None = None
+    exposures: tuple[float, ...] | None = None
     save_hdr: str | None = None
     response: str | None = None
-    vignetting: tuple | None = None
+    vignetting: tuple[float, ...] | None = None
     lens: str | None = None
     focal_length_mm: float | None = None
     aperture: float | None = None
@@ -139,7 +144,7 @@ class EstimateOptions:
             raise KasumiInputError("the sun position from place and time needs all of --lat, --lon and --time")
 
     @classmethod
-    def from_namespace(cls, args) -> EstimateOptions:
+    def from_namespace(cls, args: argparse.Namespace) -> EstimateOptions:
         """From a namespace of :func:`core.options.add_arguments` (CLI or batch): only the options given."""
         names = {f.name for f in fields(cls)}
         given = {k: v for k, v in vars(args).items() if k in names and v is not None}
@@ -149,7 +154,7 @@ class EstimateOptions:
         return cls(**given)
 
     @classmethod
-    def from_mapping(cls, values: dict) -> EstimateOptions:
+    def from_mapping(cls, values: Mapping[str, Any]) -> EstimateOptions:
         """Build from a dict, ignoring unknown keys (for the add-on/batch)."""
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in values.items() if k in names})

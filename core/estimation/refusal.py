@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import textwrap
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn, cast
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from ..errors import KasumiError, KasumiEstimationError
 from ..options import TURBIDITY_MAX, TURBIDITY_MIN
 from .fit import fitted_model_name
 from .state import Run
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 __all__ = ["BOUND_TOLERANCE", "check_bounds", "draw_refusal", "refuse_with_diagnostics"]
 
@@ -88,7 +91,7 @@ def _wrap(text: str, width: int) -> list[str]:
     return textwrap.wrap(text, width=max(20, width)) or [text]
 
 
-def draw_refusal(run: Run, reason: str, width: int = 640) -> np.ndarray:
+def draw_refusal(run: Run, reason: str, width: int = 640) -> NDArray[np.uint8]:
     """The refusal image (uint8 RGB): the photo as far as the estimate got, and the reason written over it."""
     import cv2
 
@@ -101,7 +104,7 @@ def draw_refusal(run: Run, reason: str, width: int = 640) -> np.ndarray:
     s = width / max(H, W)
     w2, h2 = max(1, int(round(W * s))), max(1, int(round(H * s)))
     rgb = np.nan_to_num(np.asarray(img.rgb, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
-    small = cv2.resize(np.clip(rgb, 0.0, None), (w2, h2), interpolation=cv2.INTER_AREA)
+    small = cast("NDArray[np.float32]", cv2.resize(np.clip(rgb, 0.0, None), (w2, h2), interpolation=cv2.INTER_AREA))
     expo = 0.8 / max(float(np.percentile(small, 95)), 1e-12)
     x = np.clip(small * expo, 0.0, 1.0)
     x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
@@ -113,7 +116,7 @@ def draw_refusal(run: Run, reason: str, width: int = 640) -> np.ndarray:
     for k, line in enumerate(lines):
         colour = (0, 0, 200) if k == 0 else (0, 0, 0)
         cv2.putText(head, line, (8, 18 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
-    return np.concatenate([head, panel], axis=0)[..., ::-1].copy()
+    return cast("NDArray[np.uint8]", np.concatenate([head, panel], axis=0)[..., ::-1].copy())
 
 
 def _scale(run: Run) -> int:
@@ -122,7 +125,7 @@ def _scale(run: Run) -> int:
     return max(1, int(round(run.img.shape[0] / run.work.shape[0])))
 
 
-def _draw_geometry(panel: np.ndarray, run: Run, s: float) -> None:
+def _draw_geometry(panel: NDArray[np.uint8], run: Run, s: float) -> None:
     """Image circle, samples and sun, where the estimate found them."""
     import cv2
 

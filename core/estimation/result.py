@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import math
 import time as _time
+from typing import TYPE_CHECKING, Any, cast
 
 from .load import relative_scale
 from .state import Run
 from .uncertainty import perturbation_sigma
+
+if TYPE_CHECKING:
+    from ..io.images import SkyImage
+    from .state import Camera, Pixels
 
 __all__ = ["RESULT_KEYS", "stage_report"]
 
@@ -33,7 +38,7 @@ RESULT_KEYS = (
 """Keys of the ``kasumi estimate --json`` contract (more keys may follow)."""
 
 
-def stage_report(run: Run) -> dict:
+def stage_report(run: Run) -> dict[str, Any]:
     """The result dict, the optional diagnostics image and the timings."""
     t_report = _time.perf_counter()
     result = _result(run)
@@ -62,15 +67,15 @@ def stage_report(run: Run) -> dict:
         result["diagnostics"] = str(
             write_diagnostics(
                 run.opts.diagnostics,
-                run.work,
-                run.camera,
+                cast("SkyImage", run.work),  # stage_load made it
+                cast("Camera", run.camera),
                 S,
                 run.use,
                 run.consensus,
                 result,
                 run.xyz_to_rgb,
                 inputs=run.inputs or [None],
-                scale=relative_scale(run.img, run.work),
+                scale=relative_scale(cast("Pixels", run.img), cast("SkyImage", run.work)),
             )
         )
     t_end = _time.perf_counter()
@@ -82,7 +87,7 @@ def stage_report(run: Run) -> dict:
     return result
 
 
-def _result(run: Run) -> dict:
+def _result(run: Run) -> dict[str, Any]:
     """The JSON-able result (keys of :data:`RESULT_KEYS` first)."""
     fit, R, S = run.fit, run.consensus, run.samples
     assert fit is not None and R is not None and S is not None  # stage_accept ran

@@ -12,11 +12,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ..errors import KasumiEstimationError
 from .state import ENSEMBLE_SIZE, Run, member_sun, usable_arrays
+
+if TYPE_CHECKING:
+    from .sampling import Samples
+    from .state import Pixels
 
 __all__ = [
     "AUREOLE_CLIP_FACTOR",
@@ -58,7 +63,7 @@ def _sun_exclusion(run: Run) -> float:
     return excl
 
 
-def _widen_aureole(S, excl: float) -> tuple:
+def _widen_aureole(S: Samples, excl: float) -> tuple[Samples, float]:
     """The glare around a clipped sun reaches beyond the clipped pixels: (the samples with the aureole
     widened, the exclusion radius)."""
     near_sat = (S.reason == "saturated") & (S.gamma < math.radians(AUREOLE_SEARCH_DEG))
@@ -90,9 +95,8 @@ def stage_samples(run: Run) -> Run:
     # the lattice turns with the sun, so a rotated photo is sampled at the same sky points
     sz, sa = member_sun(run)
     az = np.mod(az + run.sun_azimuth + 2 * np.pi * run.member / ENSEMBLE_SIZE, 2 * np.pi)
-    S = gather_samples(
-        run.img, cam, zen, az, sz, sa, max_zenith=max_zen, sun_exclusion=excl, colourspace=opts.colourspace
-    )
+    img = cast("Pixels", run.img)  # stage_load ran
+    S = gather_samples(img, cam, zen, az, sz, sa, max_zenith=max_zen, sun_exclusion=excl, colourspace=opts.colourspace)
     S, excl = _widen_aureole(S, excl)
     n_use = int(S.usable.sum())
     if n_use < MIN_USABLE:

@@ -27,8 +27,20 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from ..fisheye import EquirectCamera, FisheyeCamera, PerspectiveCamera
+    from ..io.images import CodedPixels, SkyImage
+
+    F64 = NDArray[np.float64]
+    Mask = NDArray[np.bool_]
+    Index = NDArray[np.integer[Any]]
+    Camera = FisheyeCamera | EquirectCamera | PerspectiveCamera
 
 __all__ = [
     "EXCLUSION_REASONS",
@@ -48,7 +60,7 @@ too close to the horizon, in the sun's aureole, saturated, NaN/inf/negative,
 near-black."""
 
 
-def dome_directions(n: int, max_zenith: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def dome_directions(n: int, max_zenith: float, seed: int = 0) -> tuple[F64, F64]:
     """``n`` directions evenly spread in solid angle over zenith <= max_zenith.
 
     Parameters
@@ -117,24 +129,24 @@ class Samples:
         Half size of the averaging box.
     """
 
-    x: np.ndarray
-    y: np.ndarray
-    zenith: np.ndarray
-    azimuth: np.ndarray
-    gamma: np.ndarray
-    rgb: np.ndarray
-    luminance: np.ndarray
-    chroma: np.ndarray
-    reason: np.ndarray
+    x: F64
+    y: F64
+    zenith: F64
+    azimuth: F64
+    gamma: F64
+    rgb: F64
+    luminance: F64
+    chroma: F64
+    reason: NDArray[np.object_]
     patch: int
-    counts: dict = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
 
     @property
-    def usable(self) -> np.ndarray:
-        return self.reason == ""
+    def usable(self) -> Mask:
+        return cast("Mask", self.reason == "")
 
 
-def _read_pixels(image, ys, xs):
+def _read_pixels(image: SkyImage | CodedPixels, ys: Index, xs: Index) -> tuple[NDArray[np.float32], Mask, Mask]:
     """(linear RGB, saturated, invalid) of the pixels (ys, xs): of a SkyImage's arrays, or what a
     :class:`core.io.images.CodedPixels` linearises for them."""
     if hasattr(image, "read"):
@@ -143,10 +155,10 @@ def _read_pixels(image, ys, xs):
 
 
 def gather_samples(
-    image,
-    camera,
-    zenith: np.ndarray,
-    azimuth: np.ndarray,
+    image: SkyImage | CodedPixels,
+    camera: Camera,
+    zenith: F64,
+    azimuth: F64,
     sun_zenith: float,
     sun_azimuth: float,
     *,
@@ -232,7 +244,7 @@ def gather_samples(
     return Samples(x, y, zenith, azimuth, gamma, rgb, lum, chroma, reason, int(patch), counts)
 
 
-def _patch_pixels(xi, yi, patch: int, W: int, H: int, wrap: bool) -> tuple:
+def _patch_pixels(xi: Index, yi: Index, patch: int, W: int, H: int, wrap: bool) -> tuple[Index, Index]:
     """(columns, rows), each (n, (2 patch + 1)^2), of the box around every sample's pixel; columns
     wrap around a panorama (``wrap``), else both are clipped to the image."""
     offs = np.arange(-patch, patch + 1)
@@ -243,7 +255,7 @@ def _patch_pixels(xi, yi, patch: int, W: int, H: int, wrap: bool) -> tuple:
     return xs, ys
 
 
-def _dark_floor(image, lum_good, dark_fraction: float) -> float:
+def _dark_floor(image: SkyImage | CodedPixels, lum_good: F64, dark_fraction: float) -> float:
     """The luminance at or below which a usable sample is "dark": ``dark_fraction`` of the median of
     ``lum_good``, and for an integer image at least 2 % of the code range."""
     floor = 0.0

@@ -24,22 +24,35 @@ the sidebar through the same EstimateOptions fields). It lives beside the estima
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any, cast
 
 from ..errors import KasumiInputError
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Sequence
+
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from ..io.images import SkyImage
+    from .options import EstimateOptions
+
+    PathArg = str | os.PathLike[str]
 
 __all__ = ["PHOTO_INPUT_FIELDS", "load_sky", "scaled_options", "unscale_result"]
 
 _PIXEL_KEYS = ("center", "radius", "sun_pixel")
 
 
-def scaled_options(opts, scale: float):
+def scaled_options(opts: EstimateOptions, scale: float) -> EstimateOptions:
     """EstimateOptions with the pixel options moved from the photos' pixels to the merged image's."""
     import dataclasses
 
     if scale == 1.0:
         return opts
     s = 1.0 / scale
-    kw: dict[str, object] = {}
+    kw: dict[str, Any] = {}
     if opts.center is not None:
         kw["center"] = tuple((float(v) + 0.5) * s - 0.5 for v in opts.center)
     if opts.radius is not None:
@@ -49,12 +62,12 @@ def scaled_options(opts, scale: float):
     return dataclasses.replace(opts, **kw) if kw else opts
 
 
-def unscale_result(r: dict, scale: float) -> dict:
+def unscale_result(r: dict[str, Any], scale: float) -> dict[str, Any]:
     """Pixel positions of a result on the merged image -> the photos' own pixels."""
     if scale == 1.0:
         return r
 
-    def pt(v):
+    def pt(v: float) -> float:
         return (float(v) + 0.5) * scale - 0.5
 
     if r.get("sun_pixel") is not None:
@@ -77,7 +90,7 @@ def unscale_result(r: dict, scale: float) -> dict:
     return r
 
 
-def _circle(img, opts):
+def _circle(img: SkyImage, opts: EstimateOptions) -> tuple[tuple[float, float], float]:
     """Where r = 1 for ``--vignetting``: a fisheye's image circle (given, else detected as the estimator
     does); for a panorama or a perspective photo, the half-diagonal around the image center."""
     from .camera import resolve_camera
@@ -95,17 +108,17 @@ estimator never applies them a second time); ``focal_length_mm`` stays (perspect
 
 
 def load_sky(
-    paths,
-    opts,
+    paths: Sequence[PathArg],
+    opts: EstimateOptions,
     *,
-    exposures=None,
-    save_hdr=None,
-    response=None,
-    vignetting=None,
-    lens=None,
-    focal_length_mm=None,
-    aperture=None,
-):
+    exposures: Sequence[float] | None = None,
+    save_hdr: str | None = None,
+    response: str | None = None,
+    vignetting: Sequence[float] | None = None,
+    lens: str | None = None,
+    focal_length_mm: float | None = None,
+    aperture: float | None = None,
+) -> tuple[SkyImage, EstimateOptions, float, dict[str, Any]]:
     """The photo(s) of one sky -> (SkyImage, EstimateOptions for it, scale, info dict).
 
     Each photo-input keyword not given is taken from the EstimateOptions field of the same name
@@ -124,7 +137,12 @@ def load_sky(
     from ..io import hdr
 
     t0 = time.perf_counter()
-    given = {"exposures": exposures, "save_hdr": save_hdr, "response": response, "vignetting": vignetting}
+    given: dict[str, Any] = {
+        "exposures": exposures,
+        "save_hdr": save_hdr,
+        "response": response,
+        "vignetting": vignetting,
+    }
     given |= {"lens": lens, "focal_length_mm": focal_length_mm, "aperture": aperture}
     kw = {k: v if v is not None else getattr(opts, k, None) for k, v in given.items()}
     paths = [str(x) for x in paths]
@@ -136,7 +154,7 @@ def load_sky(
     else:
         img, info, scale = _read_one(paths[0], opts, kw["exposures"], kw["save_hdr"], curve), {}, 1.0
     eopts = scaled_options(opts, scale)
-    done = {k: None for k in PHOTO_INPUT_FIELDS if getattr(eopts, k, None) is not None}
+    done: dict[str, Any] = {k: None for k in PHOTO_INPUT_FIELDS if getattr(eopts, k, None) is not None}
     if done:
         import dataclasses
 
@@ -149,7 +167,13 @@ def load_sky(
     return img, eopts, scale, info
 
 
-def _read_bracket(paths: list, opts, exposures, save_hdr, curve) -> tuple:
+def _read_bracket(
+    paths: Sequence[PathArg],
+    opts: EstimateOptions,
+    exposures: Sequence[float] | None,
+    save_hdr: str | None,
+    curve: NDArray[np.float32] | None,
+) -> tuple[SkyImage, dict[str, Any], float]:
     """(the merged SkyImage, the bracket's info, its scale) of an exposure bracket."""
     from ..io import hdr
     from ..io.raw import is_raw
@@ -174,7 +198,13 @@ def _read_bracket(paths: list, opts, exposures, save_hdr, curve) -> tuple:
     return img, info, info["scale"]
 
 
-def _read_one(path: str, opts, exposures, save_hdr, curve):
+def _read_one(
+    path: PathArg,
+    opts: EstimateOptions,
+    exposures: Sequence[float] | None,
+    save_hdr: str | None,
+    curve: NDArray[np.float32] | None,
+) -> SkyImage:
     """The SkyImage of a single photo (RAW decoded linearly, an 8-bit photo through ``curve``)."""
     from ..io.images import read_image
     from ..io.raw import is_raw, read_raw
@@ -195,7 +225,9 @@ def _read_one(path: str, opts, exposures, save_hdr, curve):
     return img
 
 
-def _correct_vignetting(img, eopts, first_path: str, kw: dict, info: dict) -> None:
+def _correct_vignetting(
+    img: SkyImage, eopts: EstimateOptions, first_path: PathArg, kw: dict[str, Any], info: dict[str, Any]
+) -> None:
     """Divide out ``--vignetting`` and/or the ``--lens`` profile (in place), noting them in ``info``."""
     if kw["vignetting"]:
         from ..io.vignetting import correct_polynomial
@@ -210,5 +242,6 @@ def _correct_vignetting(img, eopts, first_path: str, kw: dict, info: dict) -> No
         tags = read_exif(first_path)
         f = kw["focal_length_mm"] or tags.get("focal_length_mm")
         a = kw["aperture"] or tags.get("f_number")
-        correct_lens_profile(img, kw["lens"], f, a)
+        # read_exif keeps these two tags only as positive numbers
+        correct_lens_profile(img, kw["lens"], cast("float | None", f), cast("float | None", a))
         info["lens"] = img.notes[-1].split("lensfun ", 1)[-1]

@@ -28,12 +28,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from ..errors import KasumiEstimationError
 from ..sky.models import DEFAULT_SKY_MODEL, SKY_MODELS, SkyModel, sky_model
 from .fit import LUMINANCE_TOLERANCE, log_luminance_model, sky_scope
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..sky.models import BoundSky
+    from .fit import FitResult
+    from .state import Run
 
 __all__ = ["TIE", "attenuation", "explained_residual", "fit_sky_models", "models_asked"]
 
@@ -52,7 +60,7 @@ def models_asked(name: str) -> list[SkyModel]:
     return [sky_model(name)]
 
 
-def _for_model(run, model: SkyModel):
+def _for_model(run: Run, model: SkyModel) -> Run:
     """The run after the sun stage, with the model's T range and warnings of its own."""
     rng = model.turbidity_range(run.sun_zenith)
     if rng is None:
@@ -60,10 +68,10 @@ def _for_model(run, model: SkyModel):
     warnings = tuple(run.warnings)
     if not model.native_perez:
         warnings = tuple(w for w in warnings if not w.startswith(PREETHAM_LIMIT_WARNING))
-    return replace(run, t_range=tuple(float(v) for v in rng), warnings=warnings)
+    return replace(run, t_range=cast("tuple[float, float]", tuple(float(v) for v in rng)), warnings=warnings)
 
 
-def explained_residual(l, theta, gamma, turbidity: float) -> float:
+def explained_residual(l: ArrayLike, theta: ArrayLike, gamma: ArrayLike, turbidity: float) -> float:
     """How well the model of the current :func:`~core.estimation.fit.sky_scope` at ``turbidity`` explains
     the samples' ln Y: the RMS of the ln-ratio residuals, each truncated at the ceiling of the inlier
     tolerance (:data:`~core.estimation.fit.LUMINANCE_TOLERANCE`, so clouds count the same for every
@@ -85,11 +93,11 @@ def explained_residual(l, theta, gamma, turbidity: float) -> float:
     return float(np.sqrt(np.mean(np.minimum(u * u, tol * tol))))
 
 
-def attenuation(bound, T: float, sigma: float, t_range) -> tuple[float, float]:
+def attenuation(bound: BoundSky, T: float, sigma: float, t_range: tuple[float, float]) -> tuple[float, float]:
     """The attenuation turbidity of the model's T and its sigma: half the change of the mapping over
     T +- sigma (within the model's T range; for the identity mapping exactly sigma)."""
 
-    def f(t):
+    def f(t: float) -> float:
         return float(bound.model.attenuation_turbidity(float(t), bound.sun_zenith, bound.albedo))
 
     lo, hi = max(T - sigma, t_range[0]), min(T + sigma, t_range[1])
@@ -98,11 +106,12 @@ def attenuation(bound, T: float, sigma: float, t_range) -> tuple[float, float]:
     return f(T), s
 
 
-def _summary(bound, run, residual: float) -> dict:
-    att, att_sigma = attenuation(bound, run.fit.turbidity, run.fit.sigma, run.t_range)
+def _summary(bound: BoundSky, run: Run, residual: float) -> dict[str, Any]:
+    fit = cast("FitResult", run.fit)  # a fitted run
+    att, att_sigma = attenuation(bound, fit.turbidity, fit.sigma, run.t_range)
     return {
-        "turbidity": float(run.fit.turbidity),
-        "turbidity_sigma": float(run.fit.sigma),
+        "turbidity": float(fit.turbidity),
+        "turbidity_sigma": float(fit.sigma),
         "residual": residual,
         "inlier_fraction": float(run.inlier_fraction),
         "attenuation_turbidity": att,
@@ -110,7 +119,7 @@ def _summary(bound, run, residual: float) -> dict:
     }
 
 
-def fit_sky_models(run, fit_one: Callable, report: Callable) -> dict:
+def fit_sky_models(run: Run, fit_one: Callable[[Run], Run], report: Callable[[Run], dict[str, Any]]) -> dict[str, Any]:
     """Fit the models ``run.opts.sky_model`` asks for and report the one kept (see the module notes).
 
     ``fit_one(run)``: the run fitted (the estimator's consensus and acceptance stages); ``report(run)``:
@@ -132,7 +141,7 @@ def fit_sky_models(run, fit_one: Callable, report: Callable) -> dict:
     residuals = {}
     for name, (bound, r) in fitted.items():
         with sky_scope(bound):
-            residuals[name] = explained_residual(l, th, ga, r.fit.turbidity)
+            residuals[name] = explained_residual(l, th, ga, cast("FitResult", r.fit).turbidity)
     kept = _choose(residuals)
     bound, chosen = fitted[kept]
     with sky_scope(bound):

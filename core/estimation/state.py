@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -24,15 +24,24 @@ from ..sky.preetham import TURBIDITY_RANGE
 from .options import EstimateOptions
 
 if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
     from ..fisheye import EquirectCamera, FisheyeCamera, PerspectiveCamera
     from ..io.images import CodedPixels, SkyImage
     from .fit import FitResult, RansacResult
     from .sampling import Samples
 
+    F64 = NDArray[np.float64]
+    Mask = NDArray[np.bool_]
+    Camera = FisheyeCamera | EquirectCamera | PerspectiveCamera
+    Pixels = SkyImage | CodedPixels  # what the samples read: decoded, or codes linearised where read
+    Used = tuple[F64, F64, F64, F64, F64]  # ln Y, zenith, gamma, azimuth, chroma of the usable samples
+    UsedArrays = tuple[F64, F64, F64, F64, F64, Mask]  # and their mask
+
 __all__ = ["ENSEMBLE_SIZE", "Run", "frozen_mapping", "member_sun", "usable_arrays"]
 
 
-def frozen_mapping(values: Mapping | None = None) -> Mapping:
+def frozen_mapping(values: Mapping[str, Any] | None = None) -> Mapping[str, Any]:
     """A read-only copy of ``values`` (for :attr:`Run.sun_extra`)."""
     return MappingProxyType(dict(values or {}))
 
@@ -75,13 +84,13 @@ class Run:
     candidates: int = 0
     samples: Samples | None = None  # stage_samples on
     use_chroma: bool = True
-    xyz_to_rgb: np.ndarray | None = None
+    xyz_to_rgb: F64 | None = None
     consensus: RansacResult | None = None  # stage_consensus on
     fit: FitResult | None = None  # stage_accept on
     colour_mismatch: float | None = None
     member: int = 0  # which perturbed copy of the sampling and consensus (0: as given)
     ensemble: tuple[float, ...] = ()  # T of every member that gave an estimate
-    used_arrays: tuple[np.ndarray, ...] | None = None  # usable_arrays(samples), once the samples are final
+    used_arrays: UsedArrays | None = None  # usable_arrays(samples), once the samples are final
     stage_times: tuple[tuple[str, float], ...] = ()  # (stage name, seconds) of the stages run so far
 
     def with_warnings(self, *messages: str) -> Run:
@@ -94,11 +103,11 @@ class Run:
             self.progress(float(fraction), message)
 
     @property
-    def inputs(self) -> list:
+    def inputs(self) -> list[str | Path]:
         return [self.source_ref] if isinstance(self.source_ref, (str, Path)) else []
 
     @property
-    def use(self) -> np.ndarray:
+    def use(self) -> Mask:
         assert self.samples is not None  # called from stage_samples on
         return self.used_arrays[5] if self.used_arrays is not None else self.samples.usable
 
@@ -115,20 +124,20 @@ class Run:
     def inlier_fraction(self) -> float:
         return self.n_in / max(self.n_use, 1)
 
-    def used(self):
+    def used(self) -> Used:
         """(ln Y, zenith, gamma, azimuth, chroma) of the usable samples."""
         if self.used_arrays is not None:
             return self.used_arrays[:5]
-        return usable_arrays(self.samples)[:5]
+        return usable_arrays(cast("Samples", self.samples))[:5]  # called from stage_samples on
 
 
-def usable_arrays(S) -> tuple:
+def usable_arrays(S: Samples) -> UsedArrays:
     """(ln Y, zenith, gamma, azimuth, chroma, mask) of the usable samples of ``S``."""
     u = S.usable
     return np.log(S.luminance[u]), S.zenith[u], S.gamma[u], S.azimuth[u], S.chroma[u], u
 
 
-def member_sun(run: Run) -> tuple:
+def member_sun(run: Run) -> tuple[float, float]:
     """The sun of an ensemble member: as given for member 0, else one pixel away."""
     if run.member == 0 or run.sun_source not in ("pixel", "image"):
         return run.sun_zenith, run.sun_azimuth  # a sun given as angles or by place and time is exact

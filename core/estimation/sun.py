@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -23,6 +24,11 @@ from ..errors import KasumiEstimationError, KasumiInputError
 from .load import relative_scale, to_image_px, work_camera, work_image
 from .options import EstimateOptions
 from .state import Run, frozen_mapping
+
+if TYPE_CHECKING:
+    from ..io.images import SkyImage
+    from ..sun.detect import SunDetection
+    from .state import Camera, Pixels
 
 __all__ = [
     "SUN_MAX_RADIUS_DEG",
@@ -84,7 +90,9 @@ confident discs (and the image is only searched when it has clipped pixels)."""
 _SUN_FLAGS = {"pixel": "--sun-pixel", "given": "--sun-zenith/--sun-azimuth", "geo": "--lat/--lon/--time"}
 
 
-def resolve_sun(img, camera, options: EstimateOptions, warnings: list, work=None):
+def resolve_sun(
+    img: Pixels, camera: Camera, options: EstimateOptions, warnings: list[str], work: SkyImage | None = None
+) -> tuple[float, float, str, dict[str, Any]]:
     """Sun direction by precedence: pixel, given angles, place/time, detected.
 
     A given sun is cross-checked against the sun disc in the image
@@ -103,8 +111,8 @@ def resolve_sun(img, camera, options: EstimateOptions, warnings: list, work=None
         No sun given and none found, or a given sun far from a confident disc.
     """
     options.check()  # a direct caller's options too: a place without a time is one clear line, not a TypeError
-    extras: dict = {}
-    work = work_image(img) if work is None else work
+    extras: dict[str, Any] = {}
+    work = work_image(cast("SkyImage", img)) if work is None else work  # coded pixels come with their work image
     given = _given_sun(camera, options)
     if given is not None:
         zen, az, source = given
@@ -123,7 +131,7 @@ def resolve_sun(img, camera, options: EstimateOptions, warnings: list, work=None
     return math.radians(detection.zenith_deg), math.radians(detection.azimuth_deg), "image", extras
 
 
-def _given_sun(camera, options: EstimateOptions):
+def _given_sun(camera: Camera, options: EstimateOptions) -> tuple[float, float, str] | None:
     """(zenith_rad, azimuth_rad, source) of a sun the user gave, by precedence; None when none was."""
     if options.sun_pixel is not None:
         x, y = (float(v) for v in options.sun_pixel)
@@ -158,7 +166,16 @@ def _given_sun(camera, options: EstimateOptions):
     return math.radians(float(pos.zenith_deg)), math.radians(float(pos.azimuth_deg)), "geo"
 
 
-def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: dict, warnings: list, work=None) -> None:
+def _cross_check_sun(
+    img: Pixels,
+    camera: Camera,
+    zen: float,
+    az: float,
+    source: str,
+    extras: dict[str, Any],
+    warnings: list[str],
+    work: SkyImage | None = None,
+) -> None:
     """Compare a given sun with the disc in the image: report, warn, or refuse (see :data:`SUN_REFUSE_DEG`)."""
     from ..sky.preetham import angle_between
 
@@ -201,7 +218,9 @@ def _cross_check_sun(img, camera, zen: float, az: float, source: str, extras: di
         )
 
 
-def _detect_sun(img, camera, expected=None, work=None):
+def _detect_sun(
+    img: Pixels, camera: Camera, expected: tuple[float, float] | None = None, work: SkyImage | None = None
+) -> SunDetection | None:
     """The sun disc in the image (:func:`core.sun.detect.detect_sun`), found in ``work`` (a reduced copy,
     when given) and reported in ``img``'s pixels; None when there is none."""
     if work is not None and work is not img:
@@ -216,12 +235,12 @@ def _detect_sun(img, camera, expected=None, work=None):
     except ImportError:  # pragma: no cover - the sun package is part of core
         return None
     try:
-        return detect_sun(img, camera, expected=expected)
+        return detect_sun(cast("SkyImage", img), camera, expected=expected)  # without a work image: a SkyImage
     except KasumiInputError:
         return None
 
 
-def scale_detection(det, camera, f: int):
+def scale_detection(det: SunDetection, camera: Camera, f: int) -> SunDetection:
     """A SunDetection in a reduced image -> in the pixels of ``camera``'s image (its direction from ``camera``)."""
     if f == 1:
         return det
@@ -234,13 +253,13 @@ def scale_detection(det, camera, f: int):
         y=y,
         radius_px=det.radius_px * f,
         area_px=int(det.area_px * f * f),
-        alternatives=alts,
+        alternatives=cast("tuple[tuple[float, float, str, bool], ...]", alts),
         zenith_deg=float(np.degrees(zen[0])),
         azimuth_deg=float(np.degrees(az[0])) % 360.0,
     )
 
 
-def detected_info(det, camera, given=None) -> dict:
+def detected_info(det: SunDetection, camera: Camera, given: tuple[float, float] | None = None) -> dict[str, Any]:
     """``sun_detected`` of the result: the disc found, whether the sky falls off around it as around the
     sun, and the other candidates (with their angle from a given sun)."""
     from ..sky.preetham import angle_between
@@ -270,8 +289,9 @@ def stage_sun(run: Run) -> Run:
     from ..sky.preetham import TURBIDITY_RANGE, valid_turbidity_range
 
     run.report(0.3, "locating the sun")
-    warnings: list = []
-    sz, sa, source, extra = resolve_sun(run.img, run.camera, run.opts, warnings, work=run.work)
+    warnings: list[str] = []
+    img, camera = cast("Pixels", run.img), cast("Camera", run.camera)  # stage_load and stage_camera ran
+    sz, sa, source, extra = resolve_sun(img, camera, run.opts, warnings, work=run.work)
     if sz > math.pi / 2:
         raise KasumiEstimationError(
             f"the sun is {math.degrees(sz) - 90:.2f} deg below the horizon (zenith {math.degrees(sz):.2f} deg); "

@@ -12,17 +12,24 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .checks import MIN_INLIERS
 from .state import Run
 
+if TYPE_CHECKING:
+    from .fit import FitResult
+    from .state import F64, Mask
+
 __all__ = ["VIEW_TREND_MIN_SEPARATION_DEG", "perturbation_sigma", "sun_disc_sigma", "view_sigma"]
 
 
-def sun_disc_sigma(fit, extras: Mapping, l, theta, azimuth, inliers, lo: float, hi: float) -> tuple:
+def sun_disc_sigma(
+    fit: FitResult, extras: Mapping[str, Any], l: F64, theta: F64, azimuth: F64, inliers: Mask, lo: float, hi: float
+) -> tuple[FitResult, dict[str, Any]]:
     """(``fit`` with its sigma widened by the change of T with the sun at the disc, ``extras`` with
     that change as ``sigma_sun`` in place of ``sun_disc``) (:data:`core.estimation.sun.SUN_WARN_DEG`)."""
     from ..sky.preetham import angle_between
@@ -38,12 +45,12 @@ def sun_disc_sigma(fit, extras: Mapping, l, theta, azimuth, inliers, lo: float, 
     return dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, sigma_sun))), extras
 
 
-def perturbation_sigma(ts) -> float:
+def perturbation_sigma(ts: Sequence[float]) -> float:
     """The spread of the ensemble's T: the sample standard deviation."""
     return float(np.std(np.asarray(ts, dtype=np.float64), ddof=1))
 
 
-def view_sigma(run: Run, fit) -> tuple:
+def view_sigma(run: Run, fit: FitResult) -> tuple[float | None, dict[str, float]]:
     """For a perspective view: how far T of a narrow patch of sky may be from the whole dome's, and its
     three terms (``sigma_view_parts``, ``sigma_view_trend``, ``sigma_view_unexplained``); (None, {})
     for other cameras.
@@ -90,7 +97,7 @@ def view_sigma(run: Run, fit) -> tuple:
     return float(min(math.hypot(worst, trend, unexplained), hi - lo)), terms
 
 
-def _view_unexplained(run: Run, l, th, ga, fit) -> float:
+def _view_unexplained(run: Run, l: F64, th: F64, ga: F64, fit: FitResult) -> float:
     """|T refitted on the clear samples plus those outside the consensus whose colour still matches the
     fitted sky - T|: a narrow frame's consensus may keep one part of a clear sky and leave the rest,
     which the model cannot fit at the same T, out (a cloud has a cloud's colour and stays out)."""
@@ -111,7 +118,7 @@ VIEW_TREND_MIN_SEPARATION_DEG = 2.0
 """The zenith trend of a view is only taken when its two halves' mean zeniths are this far apart."""
 
 
-def _view_trend(run: Run, l, th, ga, inl, key, dome_mean: float) -> float:
+def _view_trend(run: Run, l: F64, th: F64, ga: F64, inl: Mask, key: F64, dome_mean: float) -> float:
     """|dT/d key| of the view (T of its clear samples below vs above their median ``key``, a zenith angle
     or an angle from the sun, over the halves' mean ``key`` difference) times the distance from the
     patch's mean ``key`` to the dome's, at most the width of the T range."""

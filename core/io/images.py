@@ -295,7 +295,7 @@ class CodedPixels:
         )
 
     def read(
-        self, ys: NDArray[np.intp], xs: NDArray[np.intp]
+        self, ys: NDArray[np.integer[Any]], xs: NDArray[np.integer[Any]]
     ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
         """(linear RGB float32 (..., 3), saturated (...), invalid (...)) of the pixels (ys, xs)."""
         c = self.codes[ys, xs]
