@@ -27,11 +27,23 @@ import dataclasses
 import math
 import os
 import time as _time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, cast
 
 from ..errors import KasumiEstimationError, KasumiInputError, one_line
 from . import frames as _frames
 from .smooth import DEFAULT_OUTLIER_SIGMA, DEFAULT_SPAN, SIGMA_MODEL, smooth_sequence
+
+if TYPE_CHECKING:
+    import datetime as _dt
+
+    from ..estimation import EstimateOptions
+    from .frames import FrameSlot, SkyPhoto
+    from .smooth import Smoothed
+
+    PathArg = str | os.PathLike[str]
+    Progress = Callable[[float, str], object]  # progress(fraction, message)
+    Record = dict[str, Any]  # one photo's estimate (:func:`estimate_photo`), as a --frame-dir JSON holds it
 
 __all__ = [
     "FILTER_NAME",
@@ -98,7 +110,7 @@ class SequenceOptions:
             O.check_value(O.option(f.name), getattr(self, f.name))
 
     @classmethod
-    def from_mapping(cls, values: dict) -> SequenceOptions:
+    def from_mapping(cls, values: Mapping[str, Any]) -> SequenceOptions:
         """From a dict or argparse ``vars()``: the fields given (not None), the schema's defaults for the rest."""
         names = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in values.items() if k in names and v is not None})
@@ -131,7 +143,7 @@ class SequenceFrame:
         """True when the key at this frame comes from the other frames only (refused or outlier)."""
         return self.status in ("outlier", "refused")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["file"] = os.path.basename(d.pop("path"))
         d["path"] = self.path
@@ -144,25 +156,25 @@ class SequenceResult:
     """The sequence's photos in their order, the settings used and the filter's numbers."""
 
     source: str
-    frames: tuple
+    frames: tuple[SequenceFrame, ...]
     options: SequenceOptions
-    filter: dict
+    filter: dict[str, Any]
     seconds: float
-    warnings: tuple = ()
+    warnings: tuple[str, ...] = ()
     diagnostics: str | None = None
 
-    def keyed(self) -> tuple:
+    def keyed(self) -> tuple[SequenceFrame, ...]:
         """The frames with a render frame (every status but ``skipped``), by render frame."""
-        return tuple(sorted((f for f in self.frames if f.frame is not None), key=lambda f: f.frame))
+        return tuple(sorted((f for f in self.frames if f.frame is not None), key=lambda f: cast(int, f.frame)))
 
-    def counts(self) -> dict:
+    def counts(self) -> dict[str, int]:
         return {s: sum(1 for f in self.frames if f.status == s) for s in STATUSES}
 
-    def at(self, frame: int):
+    def at(self, frame: int) -> tuple[float, float, SequenceFrame | None] | None:
         """``(T, sigma, record)`` at a render frame: a keyed frame's own smoothed values (``record`` its
         :class:`SequenceFrame`), between two keyed frames their linear interpolation (``record`` None, as
         Blender's LINEAR keys give), outside the keyed frames None."""
-        keys = self.keyed()
+        keys: tuple[Any, ...] = self.keyed()  # keyed frames: their frame and smoothed values are set
         for a, b in zip(keys, keys[1:] + (None,), strict=True):
             if a.frame == frame:
                 return a.smoothed, a.smoothed_sigma, a
@@ -175,7 +187,7 @@ class SequenceResult:
                 )
         return None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         keys = self.keyed()
         return {
             "source": self.source,
@@ -198,16 +210,16 @@ class SequenceResult:
 # ------------------------------------------------------------------ planning
 @dataclasses.dataclass(frozen=True)
 class _Plan:
-    photos: tuple
-    slots: tuple
-    times: tuple  # aware (or naive) datetimes or None, per photo
+    photos: tuple[SkyPhoto, ...]
+    slots: tuple[FrameSlot, ...]
+    times: tuple[_dt.datetime | None, ...]  # aware (or naive) datetimes or None, per photo
 
 
 SequencePlan = _Plan
 """The plan's name for annotations outside this module (:func:`plan_sequence` returns one)."""
 
 
-def _start_time(seq: SequenceOptions):
+def _start_time(seq: SequenceOptions) -> _dt.datetime | None:
     if seq.start_time is None:
         return None
     from ..options import parse_iso_time
@@ -215,7 +227,7 @@ def _start_time(seq: SequenceOptions):
     return parse_iso_time(seq.start_time, flag="--start-time")
 
 
-def _check_geo(options, plan: _Plan) -> None:
+def _check_geo(options: EstimateOptions, plan: _Plan) -> None:
     """With --lat/--lon, every keyed photo needs its own time with a UTC offset."""
     if options.time is not None:
         raise KasumiInputError(
@@ -246,7 +258,7 @@ def _check_geo(options, plan: _Plan) -> None:
     dataclasses.replace(options, time=first.isoformat()).check()  # every other option, before any photo is read
 
 
-def plan_sequence(source, options, seq: SequenceOptions) -> _Plan:
+def plan_sequence(source: PathArg, options: EstimateOptions, seq: SequenceOptions) -> _Plan:
     """The photos, their render frames and times, checked before any photo is estimated."""
     seq.check()
     photos = _frames.expand_sequence(source)
@@ -263,14 +275,16 @@ def plan_sequence(source, options, seq: SequenceOptions) -> _Plan:
 
 
 # ---------------------------------------------------------------- estimating
-def photo_options(options, when):
+def photo_options(options: EstimateOptions, when: _dt.datetime | None) -> EstimateOptions:
     """The options one photo of a sequence is estimated with: its own time (for --lat/--lon), no diagnostics."""
     return dataclasses.replace(
-        options, diagnostics=None, time=when.isoformat() if options.latitude is not None else None
+        options, diagnostics=None, time=cast("_dt.datetime", when).isoformat() if options.latitude is not None else None
     )
 
 
-def estimate_photo(path: str, when, options, progress=None) -> dict:
+def estimate_photo(
+    path: str, when: _dt.datetime | None, options: EstimateOptions, progress: Progress | None = None
+) -> Record:
     """One photo's estimate as a record dict; a refusal (exit-3 class) is a record too, not an exception.
 
     ``options`` are the sequence's (:func:`photo_options` applies the photo's time); ``status`` is ``ok``
@@ -314,7 +328,9 @@ def estimate_photo(path: str, when, options, progress=None) -> dict:
     }
 
 
-def _load_records(plan: _Plan, options, todo, frame_dir, raw: list) -> dict:
+def _load_records(
+    plan: _Plan, options: EstimateOptions, todo: list[int], frame_dir: PathArg, raw: list[Record | None]
+) -> dict[int, str]:
     """Fill ``raw`` from the valid records in ``frame_dir``; returns index -> fingerprint of every photo to do."""
     from . import records
 
@@ -327,18 +343,25 @@ def _load_records(plan: _Plan, options, todo, frame_dir, raw: list) -> dict:
     return fps
 
 
-def _estimate_all(plan: _Plan, options, progress, cancel, workers=None, frame_dir=None) -> list:
+def _estimate_all(
+    plan: _Plan,
+    options: EstimateOptions,
+    progress: Progress | None,
+    cancel: Callable[[], bool] | None,
+    workers: int | None = None,
+    frame_dir: PathArg | None = None,
+) -> list[Record | None]:
     """Every keyed photo's record dict, by index: from ``frame_dir``'s valid records, else estimated (and recorded)
     in this process (``workers`` None or 1) or in a pool of ``workers`` processes."""
     from . import records
 
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
-    raw: list = [None] * len(plan.photos)
+    raw: list[Record | None] = [None] * len(plan.photos)
     fps = _load_records(plan, options, todo, frame_dir, raw) if frame_dir else {}
     left = [i for i in todo if raw[i] is None]
     count = {"done": len(todo) - len(left)}
 
-    def done(i, r):
+    def done(i: int, r: Record) -> None:
         raw[i] = r
         if frame_dir:
             records.write_record(frame_dir, plan.photos[i].path, fps[i], r)
@@ -363,23 +386,25 @@ def _estimate_all(plan: _Plan, options, progress, cancel, workers=None, frame_di
     return raw
 
 
-def _said(r: dict) -> str:
+def _said(r: Record) -> str:
     if r["status"] == "ok":
         return f"T {r['turbidity']:.3f} +- {r['sigma']:.3f} ({r['seconds']:.1f} s)"
     return f"{r['status']}: {r.get('reason', '')}"  # refused, or skipped (unreadable)
 
 
-def _estimate_each(plan: _Plan, options, progress, cancel) -> list:
+def _estimate_each(
+    plan: _Plan, options: EstimateOptions, progress: Progress | None, cancel: Callable[[], bool] | None
+) -> list[Record | None]:
     """The sequence's photos one after another in this process, with progress inside each photo."""
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
-    raw: list = [None] * len(plan.photos)
+    raw: list[Record | None] = [None] * len(plan.photos)
     for n, i in enumerate(todo):
         if cancel is not None and cancel():
             raise SequenceCancelled()
         path = plan.photos[i].path
         name = os.path.basename(path)
 
-        def sub(fraction, message="", _n=n, _name=name):
+        def sub(fraction: float, message: str = "", _n: int = n, _name: str = name) -> None:
             if progress is not None:
                 progress(
                     (_n + min(max(float(fraction), 0.0), 1.0)) / len(todo),
@@ -393,10 +418,12 @@ def _estimate_each(plan: _Plan, options, progress, cancel) -> list:
 
 
 # ----------------------------------------------------------------- assembling
-def _smooth(plan: _Plan, raw: list, seq: SequenceOptions):
+def _smooth(plan: _Plan, raw: Sequence[Record], seq: SequenceOptions) -> tuple[list[int], Smoothed]:
     import numpy as np
 
-    keyed = sorted((i for i, s in enumerate(plan.slots) if s.frame is not None), key=lambda i: plan.slots[i].frame)
+    keyed = sorted(
+        (i for i, s in enumerate(plan.slots) if s.frame is not None), key=lambda i: cast(int, plan.slots[i].frame)
+    )
     _check_enough(plan, raw, keyed)
     keyed = [i for i in keyed if raw[i]["status"] != "skipped"]  # (unreadable photos: not keyed)
     ok = [i for i in keyed if raw[i]["status"] == "ok"]
@@ -413,7 +440,7 @@ def _smooth(plan: _Plan, raw: list, seq: SequenceOptions):
     return keyed, sm
 
 
-def _check_enough(plan: _Plan, raw: list, keyed: list) -> None:
+def _check_enough(plan: _Plan, raw: Sequence[Record], keyed: list[int]) -> None:
     """A sequence loses a photo, not the run: refuse only when too few photos give an estimate.
 
     None readable: the first photo's input error (exit 2), as one unreadable photo is for ``kasumi estimate``;
@@ -431,9 +458,11 @@ def _check_enough(plan: _Plan, raw: list, keyed: list) -> None:
         )
 
 
-def _record(i: int, plan: _Plan, raw, at: dict) -> SequenceFrame:
+def _record(
+    i: int, plan: _Plan, raw: Sequence[Record], at: dict[int, tuple[float, float, float, bool]]
+) -> SequenceFrame:
     p, slot, when = plan.photos[i], plan.slots[i], plan.times[i]
-    base = {
+    base: dict[str, Any] = {
         "path": p.path,
         "index": i,
         "frame": slot.frame,
@@ -446,7 +475,7 @@ def _record(i: int, plan: _Plan, raw, at: dict) -> SequenceFrame:
         base["frame"] = None
         return SequenceFrame(**base, status="skipped", reason=f"frame {slot.frame} left out: {raw[i]['reason']}")
     r, (x, s, z, outlier) = raw[i], at[i]
-    fields = {
+    fields: dict[str, Any] = {
         k: r.get(k)
         for k in ("turbidity", "sigma", "sun_zenith_deg", "sun_azimuth_deg", "sun_source", "inlier_fraction")
     }
@@ -476,15 +505,15 @@ def _warning(f: SequenceFrame) -> str | None:
 
 
 def estimate_sequence(
-    source,
-    options=None,
+    source: PathArg,
+    options: EstimateOptions | None = None,
     seq: SequenceOptions | None = None,
     *,
-    diagnostics=None,
-    progress: Callable | None = None,
-    cancel: Callable | None = None,
+    diagnostics: str | None = None,
+    progress: Progress | None = None,
+    cancel: Callable[[], bool] | None = None,
     workers: int | None = None,
-    frame_dir=None,
+    frame_dir: PathArg | None = None,
 ) -> SequenceResult:
     """T for every photo of a sky sequence, smoothed with each photo's sigma (see :mod:`core.sequence.smooth`).
 
@@ -534,15 +563,18 @@ def estimate_sequence(
     return dataclasses.replace(result, seconds=_time.perf_counter() - t0)
 
 
-def assemble_sequence(source, plan: _Plan, raw: list, seq: SequenceOptions, diagnostics=None) -> SequenceResult:
+def assemble_sequence(
+    source: PathArg, plan: _Plan, raw: Sequence[Record | None], seq: SequenceOptions, diagnostics: str | None = None
+) -> SequenceResult:
     """The smoothed :class:`SequenceResult` of every keyed photo's record dict (``raw``, by photo index).
 
     The second half of :func:`estimate_sequence`; the farm's *Smooth* step calls it on the records of the
     *Estimate sky* step's tasks. ``seconds`` is 0 (the caller times it).
     """
-    keyed, sm = _smooth(plan, raw, seq)
+    got = cast("Sequence[Record]", raw)  # the keyed photos' records: the others (None) are never read
+    keyed, sm = _smooth(plan, got, seq)
     at = {i: (float(sm.value[j]), float(sm.sigma[j]), float(sm.z[j]), bool(sm.outlier[j])) for j, i in enumerate(keyed)}
-    records = tuple(_record(i, plan, raw, at) for i in range(len(plan.photos)))
+    records = tuple(_record(i, plan, got, at) for i in range(len(plan.photos)))
     filt = {
         "name": FILTER_NAME,
         "smoothing": float(seq.smoothing),

@@ -31,9 +31,15 @@ import math
 import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 from ..errors import KasumiInputError
 from ..options import MAX_FRAME
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Mapping, Sequence
+
+    PathArg = str | os.PathLike[str]
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -83,7 +89,7 @@ class FrameSlot:
     reason: str = ""
 
 
-def is_sequence(path) -> bool:
+def is_sequence(path: PathArg) -> bool:
     """True for a folder or a file name with a ``#`` run (a pattern), False for one photo.
 
     >>> is_sequence("shots/sky_####.jpg"), is_sequence("sky_0001.jpg")
@@ -92,7 +98,7 @@ def is_sequence(path) -> bool:
     return "#" in os.path.basename(os.fspath(path)) or os.path.isdir(os.fspath(path))
 
 
-def _natural_key(name: str):
+def _natural_key(name: str) -> list[tuple[int, int, str]]:
     return [(0, int(p), p) if p.isdigit() else (1, 0, p.lower()) for p in re.split(r"(\d+)", name) if p]
 
 
@@ -138,7 +144,7 @@ def _folder_photos(folder: str) -> list[SkyPhoto]:
     return [SkyPhoto(os.path.join(folder, n)) for n in names]
 
 
-def expand_sequence(source) -> list[SkyPhoto]:
+def expand_sequence(source: PathArg) -> list[SkyPhoto]:
     """The photos of a ``#`` pattern (by number) or a folder (natural name order), with their times.
 
     Raises
@@ -156,7 +162,7 @@ def expand_sequence(source) -> list[SkyPhoto]:
     return [dataclasses.replace(p, time=t, time_source=s) for p in photos for t, s in [photo_time(p.path)]]
 
 
-def pattern_of(path) -> str:
+def pattern_of(path: PathArg) -> str:
     """The ``#`` pattern of the sequence a photo belongs to (its last run of digits), or the path itself.
 
     >>> pattern_of("/shots/sky_0007.jpg")
@@ -178,7 +184,7 @@ def pattern_of(path) -> str:
 _OFFSET_RX = re.compile(r"([+-])(\d{2}):?(\d{2})\Z")
 
 
-def _offset(text) -> _dt.timezone | None:
+def _offset(text: object) -> _dt.timezone | None:
     m = _OFFSET_RX.match(str(text or "").strip())
     if not m:
         return None
@@ -188,7 +194,7 @@ def _offset(text) -> _dt.timezone | None:
     return _dt.timezone(_dt.timedelta(minutes=minutes if m.group(1) == "+" else -minutes))
 
 
-def time_from_exif(tags: dict) -> _dt.datetime | None:
+def time_from_exif(tags: Mapping[str, object]) -> _dt.datetime | None:
     """The EXIF DateTimeOriginal of :func:`core.io.exif.read_exif`'s tags (aware with OffsetTimeOriginal).
 
     >>> time_from_exif({"datetime_original": "2024:05:03 10:30:00", "offset_time_original": "+09:00"}).isoformat()
@@ -237,7 +243,7 @@ def time_from_name(name: str) -> _dt.datetime | None:
     return found
 
 
-def photo_time(path) -> tuple[_dt.datetime | None, str]:
+def photo_time(path: PathArg) -> tuple[_dt.datetime | None, str]:
     """``(time, source)`` of a photo: EXIF DateTimeOriginal, else a time in its name, else ``(None, "none")``."""
     from ..io.exif import read_exif
 
@@ -248,7 +254,9 @@ def photo_time(path) -> tuple[_dt.datetime | None, str]:
     return (when, "name") if when is not None else (None, "none")
 
 
-def aware_times(photos, utc_offset_h: float | None, default_tz: _dt.tzinfo | None = None) -> list:
+def aware_times(
+    photos: Iterable[SkyPhoto], utc_offset_h: float | None, default_tz: _dt.tzinfo | None = None
+) -> list[_dt.datetime | None]:
     """Every photo's time with a UTC offset: its own, else ``utc_offset_h``, else ``default_tz``; None stays None.
 
     A time that stays naive (no offset anywhere) is returned naive.
@@ -263,37 +271,44 @@ def aware_times(photos, utc_offset_h: float | None, default_tz: _dt.tzinfo | Non
     return out
 
 
-def _in_order(photos, start_frame: int) -> list[int]:
+def _in_order(photos: Sequence[SkyPhoto], start_frame: int) -> list[int]:
     if all(p.number is not None for p in photos):  # a pattern: the file numbers' own spacing
         first = photos[0].number
-        return [start_frame + p.number - first for p in photos]
+        return [start_frame + p.number - first for p in photos]  # type: ignore[operator]  # all numbers given
     return [start_frame + i for i in range(len(photos))]
 
 
-def _by_time(photos, times, start_frame: int, fps: float, start_time) -> list[int]:
+def _by_time(
+    photos: Sequence[SkyPhoto],
+    times: Sequence[_dt.datetime | None],
+    start_frame: int,
+    fps: float,
+    start_time: _dt.datetime | None,
+) -> list[int]:
     missing = [p.path for p, t in zip(photos, times, strict=True) if t is None]
     if missing:
         raise KasumiInputError(
             f"{missing[0]}: no time (no EXIF DateTimeOriginal, no time like 20240503_103000 in "
             f"its name; {len(missing)} of {len(photos)} photos lack one); use --map-by order"
         )
-    t0 = start_time if start_time is not None else times[0]
-    if any((t.tzinfo is None) != (t0.tzinfo is None) for t in times):
+    known = cast("Sequence[_dt.datetime]", times)  # none is missing
+    t0 = start_time if start_time is not None else known[0]
+    if any((t.tzinfo is None) != (t0.tzinfo is None) for t in known):
         raise KasumiInputError(
             "some photo times carry a UTC offset and others (or --start-time) do not; "
             "give --utc-offset H for the photos' clock"
         )
-    return [start_frame + math.floor((t - t0).total_seconds() * fps + 0.5) for t in times]
+    return [start_frame + math.floor((t - t0).total_seconds() * fps + 0.5) for t in known]
 
 
 def map_frames(
-    photos,
+    photos: Sequence[SkyPhoto],
     *,
     map_by: str = "order",
     start_frame: int = 1,
     fps: float = 24.0,
     start_time: _dt.datetime | None = None,
-    times=None,
+    times: Iterable[_dt.datetime | None] | None = None,
 ) -> list[FrameSlot]:
     """The render frame of every photo.
 
@@ -324,7 +339,7 @@ def map_frames(
         )
     else:
         raise KasumiInputError(f"--map-by {map_by!r}: use order or time")
-    taken: dict = {}
+    taken: dict[int, str] = {}
     out = []
     for p, f in zip(photos, frames, strict=True):
         if abs(f) > MAX_FRAME:

@@ -17,8 +17,40 @@ Drawn with OpenCV (no matplotlib); written atomically (:func:`core.io.images.wri
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Iterable, Sequence
+    from pathlib import Path
+
+    from numpy.typing import ArrayLike, NDArray
+
+    from .estimate import SequenceResult
+
+    U8 = NDArray[np.uint8]
+    BGR = tuple[int, int, int]
+
+    class KeyedFrame(Protocol):
+        """A :class:`~core.sequence.estimate.SequenceFrame` of :meth:`SequenceResult.keyed`: its frame and
+        smoothed values are set (``turbidity`` and ``sigma`` only where it was estimated)."""
+
+        @property
+        def frame(self) -> int: ...
+        @property
+        def status(self) -> str: ...
+        @property
+        def turbidity(self) -> float | None: ...
+        @property
+        def sigma(self) -> float | None: ...
+        @property
+        def smoothed(self) -> float: ...
+        @property
+        def smoothed_sigma(self) -> float: ...
+
+    Keys = Sequence[KeyedFrame]
 
 __all__ = ["nice_ticks", "write_sequence_diagnostics"]
 
@@ -30,7 +62,7 @@ _BLACK, _GREY, _RED, _BLUE, _BAND = (20, 20, 20), (150, 150, 150), (40, 40, 215)
 # (BGR for OpenCV)
 
 
-def nice_ticks(lo: float, hi: float, n: int = 6) -> np.ndarray:
+def nice_ticks(lo: float, hi: float, n: int = 6) -> NDArray[np.floating[Any]]:
     """About ``n`` round values covering [lo, hi].
 
     >>> nice_ticks(2.0, 4.0).tolist()
@@ -47,22 +79,22 @@ def nice_ticks(lo: float, hi: float, n: int = 6) -> np.ndarray:
 class _Axes:
     """A panel's mapping from (frame, value) to pixels."""
 
-    def __init__(self, img, top, height, xlo, xhi, ylo, yhi):
+    def __init__(self, img: U8, top: int, height: int, xlo: float, xhi: float, ylo: float, yhi: float) -> None:
         self.img, self.top, self.height = img, top, height
         self.x0, self.x1 = MARGIN_L, WIDTH - MARGIN_R
         self.xlo, self.xhi = xlo, xhi if xhi > xlo else xlo + 1.0
         self.ylo, self.yhi = ylo, yhi if yhi > ylo else ylo + 1e-3
 
-    def px(self, x):
+    def px(self, x: ArrayLike) -> NDArray[np.float64]:
         return self.x0 + (np.asarray(x, float) - self.xlo) / (self.xhi - self.xlo) * (self.x1 - self.x0)
 
-    def py(self, y):
+    def py(self, y: ArrayLike) -> NDArray[np.float64]:
         return self.top + self.height - (np.asarray(y, float) - self.ylo) / (self.yhi - self.ylo) * self.height
 
-    def pt(self, x, y):
+    def pt(self, x: float, y: float) -> tuple[int, int]:
         return int(round(float(self.px(x)))), int(round(float(self.py(y))))
 
-    def frame(self, label: str, yfmt: str = "{:g}"):
+    def frame(self, label: str, yfmt: str = "{:g}") -> None:
         import cv2
 
         for v in nice_ticks(self.ylo, self.yhi, 5):
@@ -74,7 +106,7 @@ class _Axes:
             self.img, label, (self.x0 + 6, self.top + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.42, _BLACK, 1, cv2.LINE_AA
         )
 
-    def xticks(self):
+    def xticks(self) -> None:
         import cv2
 
         for v in nice_ticks(self.xlo, self.xhi, 8):
@@ -88,29 +120,29 @@ class _Axes:
             )
 
 
-def _cross(img, p, colour, r=5):
+def _cross(img: U8, p: tuple[int, int], colour: BGR, r: int = 5) -> None:
     import cv2
 
     cv2.line(img, (p[0] - r, p[1] - r), (p[0] + r, p[1] + r), colour, 2, cv2.LINE_AA)
     cv2.line(img, (p[0] - r, p[1] + r), (p[0] + r, p[1] - r), colour, 2, cv2.LINE_AA)
 
 
-def _dashed_vline(img, x, y0, y1, colour):
+def _dashed_vline(img: U8, x: int, y0: int, y1: int, colour: BGR) -> None:
     import cv2
 
     for y in range(y0, y1, 8):
         cv2.line(img, (x, y), (x, min(y + 4, y1)), colour, 1)
 
 
-def _t_range(keys):
+def _t_range(keys: Keys) -> tuple[float, float]:
     vals = [f.smoothed - f.smoothed_sigma for f in keys] + [f.smoothed + f.smoothed_sigma for f in keys]
-    vals += [f.turbidity + s * f.sigma for f in keys if f.status == "ok" for s in (-1, 1)]
+    vals += [f.turbidity + s * f.sigma for f in keys if f.status == "ok" for s in (-1, 1)]  # type: ignore[operator]  # status ok: T and sigma set
     lo, hi = min(vals), max(vals)
     pad = max(0.08 * (hi - lo), 0.02)
     return lo - pad, hi + pad
 
 
-def _draw_t_panel(ax: _Axes, keys) -> None:
+def _draw_t_panel(ax: _Axes, keys: Keys) -> None:
     import cv2
 
     fr = np.array([f.frame for f in keys], float)
@@ -145,7 +177,7 @@ def _draw_t_panel(ax: _Axes, keys) -> None:
                 cv2.LINE_AA,
             )
             continue
-        lo, hi = ax.pt(f.frame, f.turbidity - f.sigma), ax.pt(f.frame, f.turbidity + f.sigma)
+        lo, hi = ax.pt(f.frame, f.turbidity - f.sigma), ax.pt(f.frame, f.turbidity + f.sigma)  # type: ignore[operator]  # T set: so is its sigma
         cv2.line(ax.img, lo, hi, colour, 1, cv2.LINE_AA)
         c = ax.pt(f.frame, f.turbidity)
         if f.status == "outlier":
@@ -154,7 +186,7 @@ def _draw_t_panel(ax: _Axes, keys) -> None:
             cv2.circle(ax.img, c, 3, colour, -1, cv2.LINE_AA)
 
 
-def _draw_sigma_panel(ax: _Axes, keys) -> None:
+def _draw_sigma_panel(ax: _Axes, keys: Keys) -> None:
     import cv2
 
     ax.frame("sigma (dots: each photo's; line: smoothed)", "{:.3f}")
@@ -177,7 +209,7 @@ def _draw_sigma_panel(ax: _Axes, keys) -> None:
     ax.xticks()
 
 
-def _header(img, result) -> None:
+def _header(img: U8, result: SequenceResult) -> None:
     import cv2
 
     c = result.counts()
@@ -198,7 +230,12 @@ def _header(img, result) -> None:
     cv2.putText(img, legend, (8, 54), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (70, 70, 70), 1, cv2.LINE_AA)
 
 
-def write_sequence_diagnostics(path, result, *, inputs=None):
+def write_sequence_diagnostics(
+    path: str | os.PathLike[str],
+    result: SequenceResult,
+    *,
+    inputs: Iterable[str | os.PathLike[str] | None] | None = None,
+) -> Path:
     """Draw the plot of a :class:`core.sequence.estimate.SequenceResult` and write it (PNG, atomic).
 
     Refuses a path that is one of the sequence's photos (or ``inputs``), or not a ``.png``.
@@ -209,7 +246,7 @@ def write_sequence_diagnostics(path, result, *, inputs=None):
     p = check_output_path(path, inputs if inputs is not None else [f.path for f in result.frames])
     if p.suffix.lower() != ".png":
         raise KasumiInputError(f"{p}: the diagnostics image is a PNG; use a .png path")
-    keys = result.keyed()
+    keys = cast("Keys", result.keyed())  # keyed: frame and smoothed values set
     height = HEAD_H + TOP_H + GAP + BOTTOM_H + 28
     img = np.full((height, WIDTH, 3), 255, np.uint8)
     _header(img, result)

@@ -28,6 +28,17 @@ import contextlib
 import os
 import signal
 import sys
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import datetime as _dt
+    from collections.abc import Callable, Sequence
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing.context import BaseContext
+
+    from ..estimation import EstimateOptions
+
+    Job = tuple[int, str, _dt.datetime | None]  # (index, path, time) of a photo
 
 __all__ = ["THREAD_VARIABLES", "default_workers", "estimate_photos", "pin_threads", "warm_up"]
 
@@ -51,7 +62,7 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _loaded_blas() -> list:
+def _loaded_blas() -> list[str]:
     """Paths of the BLAS libraries loaded in this process (Linux: /proc/self/maps), else []."""
     try:
         with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
@@ -95,7 +106,7 @@ def warm_up() -> None:
     colour_tables.tables()
 
 
-def _context():
+def _context() -> BaseContext:
     import multiprocessing
 
     pin_threads()  # before the server starts: it and the workers inherit one-thread BLAS settings
@@ -113,14 +124,14 @@ def _start_worker() -> None:
     warm_up()
 
 
-def _work(job):
+def _work(job: tuple[int, str, _dt.datetime | None, EstimateOptions]) -> tuple[int, dict[str, Any]]:
     from .estimate import estimate_photo
 
     i, path, when, options = job
     return i, estimate_photo(path, when, options)
 
 
-def _end(pool) -> None:
+def _end(pool: ProcessPoolExecutor) -> None:
     """Stop a pool at once: pending photos dropped, running workers terminated."""
     procs = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
@@ -131,7 +142,14 @@ def _end(pool) -> None:
         p.join(timeout=5)
 
 
-def estimate_photos(jobs, options, workers: int, *, done, cancel=None) -> None:
+def estimate_photos(
+    jobs: Sequence[Job],
+    options: EstimateOptions,
+    workers: int,
+    *,
+    done: Callable[[int, dict[str, Any]], object],
+    cancel: Callable[[], bool] | None = None,
+) -> None:
     """Estimate ``jobs`` (``(index, path, when)``) in ``workers`` processes; ``done(index, raw)`` as each ends.
 
     ``done`` runs in this process, in the order photos finish (the caller stores by index). An unreadable

@@ -28,8 +28,17 @@ import dataclasses
 import hashlib
 import json
 import os
+from typing import TYPE_CHECKING, Any
 
 from ..errors import KasumiInputError
+
+if TYPE_CHECKING:
+    import datetime as _dt
+    from collections.abc import Iterable
+
+    from ..estimation import EstimateOptions
+
+    Folder = str | os.PathLike[str]
 
 __all__ = [
     "RECORD_VERSION",
@@ -60,24 +69,24 @@ def _file_digest(path: str) -> str:
     return h.hexdigest()
 
 
-def options_key(when, options) -> str:
+def options_key(when: _dt.datetime | None, options: EstimateOptions) -> str:
     """SHA-256 (hex) of the photo's time, the options it is estimated with and the record format."""
     opts = {k: v for k, v in dataclasses.asdict(options).items() if k != "diagnostics"}
     key = {"version": RECORD_VERSION, "time": when.isoformat() if when is not None else None, "options": opts}
     return hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def fingerprint(path: str, when, options) -> str:
+def fingerprint(path: str, when: _dt.datetime | None, options: EstimateOptions) -> str:
     """``<options_key>-<SHA-256 of the photo's bytes>``: what a record must match to be used again."""
     return f"{options_key(when, options)}-{_file_digest(path)}"
 
 
-def record_path(folder, photo_path: str) -> str:
+def record_path(folder: Folder, photo_path: str) -> str:
     """``folder/<photo file name>.json``."""
     return os.path.join(os.fspath(folder), os.path.basename(photo_path) + ".json")
 
 
-def write_json_atomic(path: str, obj) -> str:
+def write_json_atomic(path: str, obj: object) -> str:
     """Write ``obj`` as JSON under a temporary name in the same folder, then rename it to ``path``."""
     folder = os.path.dirname(os.path.abspath(path))
     try:
@@ -101,13 +110,13 @@ def write_json_atomic(path: str, obj) -> str:
     return path
 
 
-def write_record(folder, photo_path: str, fp: str, raw: dict) -> str:
+def write_record(folder: Folder, photo_path: str, fp: str, raw: dict[str, Any]) -> str:
     """The photo's record (``raw`` plus ``photo`` and ``fingerprint``), written atomically."""
     rec = {**raw, "photo": os.path.basename(photo_path), "fingerprint": fp, "record_version": RECORD_VERSION}
     return write_json_atomic(record_path(folder, photo_path), rec)
 
 
-def read_record(folder, photo_path: str, fp: str) -> dict | None:
+def read_record(folder: Folder, photo_path: str, fp: str) -> dict[str, Any] | None:
     """The photo's estimate from its record when the record is complete and matches ``fp``; else None.
 
     ``fp`` is a :func:`fingerprint` (the photo's bytes checked too) or an :func:`options_key` alone (the
@@ -129,7 +138,7 @@ def read_record(folder, photo_path: str, fp: str) -> dict | None:
     return {k: v for k, v in rec.items() if k not in ("photo", "fingerprint", "record_version")}
 
 
-def remove_stale(folder, photo_paths) -> list:
+def remove_stale(folder: Folder, photo_paths: Iterable[str]) -> list[str]:
     """Remove the temporary files a killed writer left for these photos' records; returns their paths.
 
     Only these photos' (each photo belongs to one task, so a task never removes another one's file)."""

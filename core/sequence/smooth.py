@@ -86,8 +86,18 @@ References
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
+
+    from numpy.typing import ArrayLike, NDArray
+
+    F64 = NDArray[np.float64]
+    Mask = NDArray[np.bool_]
+    Bands = tuple[F64, F64, F64]  # :func:`penalty_bands`: the diagonals of K
 
 __all__ = [
     "DEFAULT_OUTLIER_SIGMA",
@@ -145,18 +155,18 @@ class Smoothed:
         better than their own estimate (rule 5 of the module docstring): worth a look, not replaced.
     """
 
-    value: np.ndarray
-    sigma: np.ndarray
-    z: np.ndarray
-    used: np.ndarray
-    outlier: np.ndarray
+    value: F64
+    sigma: F64
+    z: F64
+    used: Mask
+    outlier: Mask
     lam: float
     variance_ref: float
     iterations: int
-    unconfirmed: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))
+    unconfirmed: Mask = dataclasses.field(default_factory=lambda: np.zeros(0, bool))
 
 
-def penalty_bands(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def penalty_bands(t: ArrayLike) -> Bands:
     """Diagonals (offsets 0, 1, 2) of ``K = D2' C D2``: ``x' K x = sum_j c_j (D2 x)_j**2``.
 
     Examples
@@ -182,7 +192,7 @@ def penalty_bands(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return d0, d1, d2
 
 
-def _ldl(d0, d1, d2) -> tuple[list[float], list[float], list[float]]:
+def _ldl(d0: Sequence[float], d1: Sequence[float], d2: Sequence[float]) -> tuple[list[float], list[float], list[float]]:
     """Banded LDL' of the symmetric pentadiagonal matrix: (D, L1, L2), ``L1[i] = L[i+1, i]``, ``L2[i] = L[i+2, i]``."""
     n = len(d0)
     D, L1, L2 = [0.0] * n, [0.0] * (n + 1), [0.0] * (n + 2)
@@ -196,7 +206,7 @@ def _ldl(d0, d1, d2) -> tuple[list[float], list[float], list[float]]:
     return D, L1, L2
 
 
-def _solve(D, L1, L2, b):
+def _solve(D: list[float], L1: list[float], L2: list[float], b: list[float]) -> F64:
     n = len(D)
     y = [0.0] * n
     for i in range(n):
@@ -207,7 +217,7 @@ def _solve(D, L1, L2, b):
     return np.array(x[:n])
 
 
-def _inverse_diagonal(D, L1, L2):
+def _inverse_diagonal(D: list[float], L1: list[float], L2: list[float]) -> F64:
     """diag(A^-1) from A's LDL' factor (Takahashi's recursion restricted to the band)."""
     n = len(D)
     s0, s1 = [0.0] * (n + 2), [0.0] * (n + 2)  # (A^-1)_ii, (A^-1)_{i,i+1}
@@ -218,7 +228,7 @@ def _inverse_diagonal(D, L1, L2):
     return np.array(s0[:n])
 
 
-def banded_solve(d0, d1, d2, b) -> tuple[np.ndarray, np.ndarray]:
+def banded_solve(d0: Iterable[float], d1: Iterable[float], d2: Iterable[float], b: Iterable[float]) -> tuple[F64, F64]:
     """``(A^-1 b, diag(A^-1))`` of the symmetric positive-definite pentadiagonal ``A`` with diagonals d0, d1, d2.
 
     >>> x, s = banded_solve(np.array([2.0, 2.0]), np.array([1.0, 0.0]), np.zeros(2), np.array([3.0, 3.0]))
@@ -229,7 +239,7 @@ def banded_solve(d0, d1, d2, b) -> tuple[np.ndarray, np.ndarray]:
     return _solve(*factor, list(map(float, b))), _inverse_diagonal(*factor)
 
 
-def _fit(u, T, v, used, lam, bands):
+def _fit(u: F64, T: F64, v: F64, used: Mask, lam: float, bands: Bands) -> tuple[F64, F64]:
     """Curve and posterior variance with the frames ``used`` in the data term."""
     w = np.where(used, 1.0 / v, 0.0)
     if used.sum() == 1:  # one estimate: a constant with its variance (a line needs two)
@@ -246,14 +256,14 @@ def _fit(u, T, v, used, lam, bands):
     return y0 + r, np.maximum(var, 0.0)
 
 
-def _z(T, v, x, var, used):
+def _z(T: F64, v: F64, x: F64, var: F64, used: Mask) -> F64:
     e = T - x
     inside = v - var
     loo = np.where(inside > 1e-12 * v, e / np.sqrt(np.where(inside > 0, inside, 1.0)), 0.0)
-    return np.where(used, loo, e / np.sqrt(v + var))
+    return cast("F64", np.where(used, loo, e / np.sqrt(v + var)))
 
 
-def _relax(u, T, v, used, unconfirmed, lam, bands):
+def _relax(u: F64, T: F64, v: F64, used: Mask, unconfirmed: Mask, lam: float, bands: Bands) -> tuple[F64, F64, float]:
     """Rule 5's last sentence: the fit with ``lam`` divided by 4 until every unconfirmed frame's curve value
     lies within its own ``sqrt(v)``; returns (x, var, lam)."""
     x, var = _fit(u, T, v, used, lam, bands)
@@ -266,9 +276,9 @@ def _relax(u, T, v, used, unconfirmed, lam, bands):
 
 
 def smooth_sequence(
-    t,
-    T,
-    sigma,
+    t: ArrayLike,
+    T: ArrayLike,
+    sigma: ArrayLike,
     *,
     span: float = DEFAULT_SPAN,
     k: float = DEFAULT_OUTLIER_SIGMA,
