@@ -18,8 +18,7 @@ repos:
         language: system
         types_or: [python, pyi]
         require_serial: true
-      # mypy over core/ as a whole (its config names the files). Manual until dev.sh's MYPY_GATES is 1
-      # (mypy still reports findings): `pre-commit run --hook-stage manual mypy`. Then drop the stages line.
+      # mypy over core/ as a whole (its config names the files: full strict, 0 findings, as ./dev.sh lint gates it)
       - id: mypy
         name: mypy core
         entry: .venv-lint/bin/mypy --python-executable .venv/bin/python
@@ -27,4 +26,3 @@ repos:
         files: ^core/.*\.py$
         pass_filenames: false
         require_serial: true
-        stages: [manual]
