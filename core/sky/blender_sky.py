@@ -50,14 +50,16 @@ import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import KasumiEstimationError, KasumiInputError
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    from numpy.typing import ArrayLike, NDArray
+
+    F64 = NDArray[np.float64]
 
 __all__ = [
     "CHROMATICITY_TOLERANCE",
@@ -126,7 +128,7 @@ _ARRAYS = {"ln_luminance_ratio": (1e-3, 0.0), "x": (1e-4, 0.0), "y": (1e-4, 0.0)
 _SCALARS = ("ln_zenith_luminance", "ln_horizontal_illuminance")
 
 
-def direction_vectors(directions: ArrayLike, sun_azimuth_deg: float) -> np.ndarray:
+def direction_vectors(directions: ArrayLike, sun_azimuth_deg: float) -> F64:
     """(N, 3) unit vectors (+X east, +Y north, +Z up) of (zenith, azimuth from the sun) pairs in degrees."""
     d = np.radians(np.asarray(directions, dtype=np.float64).reshape(-1, 2))
     z, a = d[:, 0], d[:, 1] + math.radians(sun_azimuth_deg)
@@ -134,7 +136,7 @@ def direction_vectors(directions: ArrayLike, sun_azimuth_deg: float) -> np.ndarr
 
 
 # ------------------------------------------------------------------ the file
-def encode(values: np.ndarray, step: float, offset: float) -> str:
+def encode(values: F64, step: float, offset: float) -> str:
     """``q = round((values - offset) / step)``, differenced along axis 1 (the aerosol axis: neighbours are
     close), as little-endian int16, zlib-compressed, base64 text; :func:`_decode` sums the differences back."""
     q = np.rint((np.asarray(values, dtype=np.float64) - offset) / step)
@@ -146,13 +148,13 @@ def encode(values: np.ndarray, step: float, offset: float) -> str:
     return base64.b64encode(zlib.compress(d.astype("<i2").tobytes(), 9)).decode("ascii")
 
 
-def _decode(text: str, step: float, offset: float, shape: Sequence[int]) -> np.ndarray:
+def _decode(text: str, step: float, offset: float, shape: Sequence[int]) -> F64:
     d = np.frombuffer(zlib.decompress(base64.b64decode(text)), dtype="<i2").astype(np.float64).reshape(shape)
     q = np.cumsum(d, axis=1) if d.ndim > 1 else d
     return q * step + offset
 
 
-def write_table(path: str | os.PathLike, section: dict) -> None:
+def write_table(path: str | os.PathLike[str], section: dict[str, Any]) -> None:
     """Replace ``section['sky_type']``'s section of the table at ``path`` (others kept); atomic."""
     path = Path(path)
     doc = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
@@ -184,13 +186,13 @@ def write_table(path: str | os.PathLike, section: dict) -> None:
 class _Table:
     sky_type: str
     bpy_version: str
-    elevations: np.ndarray
-    aerosols: np.ndarray
-    airs: np.ndarray
-    ln_ratio: np.ndarray  # (E, A, R, D): ln luminance ratio to the zenith over DIRECTIONS
-    xy: np.ndarray  # (E, A, R, C, 2): x, y over CHROMA_DIRECTIONS
-    scalars: np.ndarray  # (E, A, R, 2): ln zenith luminance, ln horizontal illuminance
-    depths: np.ndarray  # (A,): the aerosol's optical depth at the zenith (luminance, air 1), per density
+    elevations: F64
+    aerosols: F64
+    airs: F64
+    ln_ratio: F64  # (E, A, R, D): ln luminance ratio to the zenith over DIRECTIONS
+    xy: F64  # (E, A, R, C, 2): x, y over CHROMA_DIRECTIONS
+    scalars: F64  # (E, A, R, 2): ln zenith luminance, ln horizontal illuminance
+    depths: F64  # (A,): the aerosol's optical depth at the zenith (luminance, air 1), per density
 
 
 @functools.cache
@@ -231,7 +233,7 @@ def load_table(sky_type: str, path: str | None = None) -> _Table:
 
 
 # ------------------------------------------------------------------ interpolation
-def _lagrange(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
+def _lagrange(nodes: F64, x: F64) -> F64:
     """(len(x), len(nodes)) weights of 4-point Lagrange interpolation (fewer nodes: all of them), x clamped."""
     nodes = np.asarray(nodes, dtype=np.float64)
     x = np.clip(np.atleast_1d(np.asarray(x, dtype=np.float64)), nodes[0], nodes[-1])
@@ -250,7 +252,7 @@ def _lagrange(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def _weights(
     t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[F64, F64, F64]:
     """Lagrange weights over the table's elevations (one), aerosol densities and air densities (arrays)."""
     lo, hi = t.elevations[0], t.elevations[-1]
     if not (lo - 1e-9 <= elevation_deg <= hi + 1e-9):
@@ -261,7 +263,7 @@ def _weights(
     return we, _lagrange(t.aerosols, np.asarray(aerosol)), _lagrange(t.airs, np.asarray(air))
 
 
-def _interpolate(t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+def _interpolate(t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike) -> tuple[F64, F64]:
     """(ln ratios (Na, Nr, D), xy (Na, Nr, C, 2)) on the outer grid of ``aerosol`` x ``air`` (1-D arrays)."""
     we, wa, wr = _weights(t, elevation_deg, aerosol, air)
     ln_ratio = np.einsum("ia,jr,ard->ijd", wa, wr, np.tensordot(we, t.ln_ratio, axes=1), optimize=True)
@@ -271,7 +273,7 @@ def _interpolate(t: _Table, elevation_deg: float, aerosol: ArrayLike, air: Array
 
 def predict(
     sky_type: str, sun_elevation_deg: float, aerosol: float, air: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[F64, F64, F64]:
     """(ln luminance ratio to the zenith over :data:`DIRECTIONS`, x and y over :data:`CHROMA_DIRECTIONS`) of
     Blender's ``sky_type`` sky."""
     ln_ratio, xy = _interpolate(load_table(sky_type), sun_elevation_deg, [aerosol], [air])
@@ -292,7 +294,7 @@ def resample(
     x: ArrayLike,
     y: ArrayLike,
     radius_deg: float = 4.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[F64, F64, F64]:
     """A photo's sky samples read at :data:`DIRECTIONS`: (luminance, x, y) arrays over them, each the mean of
     the samples within ``radius_deg`` of the direction (luminance: the geometric mean), NaN where none is."""
     z, a = np.radians(np.asarray(zenith_deg, dtype=np.float64)), np.radians(np.asarray(rel_azimuth_deg, float))
@@ -342,8 +344,8 @@ class SkyDensities:
 
 
 def _cost(
-    t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike, obs: dict, w_xy: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike, obs: dict[str, F64], w_xy: float
+) -> tuple[F64, F64, F64]:
     """(cost (Na, Nr), ln residuals (Na, Nr, n), xy distances (Na, Nr, m)) of the grid's skies, exposure
     eliminated (the mean ln residual removed)."""
     ln_model, xy_model = _interpolate(t, elevation_deg, aerosol, air)
@@ -356,7 +358,7 @@ def _cost(
     return cost, r, dxy
 
 
-def _search(t: _Table, elevation_deg: float, obs: dict, w_xy: float) -> tuple[float, float]:
+def _search(t: _Table, elevation_deg: float, obs: dict[str, F64], w_xy: float) -> tuple[float, float]:
     """The (aerosol, air) of least cost: a 49 x 25 grid over the table's box, then three 21 x 21 grids, each
     around the best of the one before (+- two of its steps)."""
     lo_a, hi_a, lo_r, hi_r = t.aerosols[0], t.aerosols[-1], t.airs[0], t.airs[-1]
@@ -372,7 +374,7 @@ def _search(t: _Table, elevation_deg: float, obs: dict, w_xy: float) -> tuple[fl
     return best
 
 
-def _observed(sun_elevation_deg: float, luminance: ArrayLike, x: ArrayLike, y: ArrayLike) -> dict:
+def _observed(sun_elevation_deg: float, luminance: ArrayLike, x: ArrayLike, y: ArrayLike) -> dict[str, F64]:
     """The usable measurements: ln luminance and xy at the directions measured (finite, positive) and at least
     :data:`MIN_SUN_DISTANCE_DEG` from the sun."""
     n = len(DIRECTIONS)
@@ -428,7 +430,7 @@ def fit_densities(
 
 
 def _densities(
-    t: _Table, elevation_deg: float, densities: Sequence[float], obs: dict, w_xy: float, at_bound: bool
+    t: _Table, elevation_deg: float, densities: Sequence[float], obs: dict[str, F64], w_xy: float, at_bound: bool
 ) -> SkyDensities:
     """:class:`SkyDensities` of ``densities`` (aerosol, air) with their residual against ``obs``."""
     _, r, dxy = _cost(t, elevation_deg, [densities[0]], [densities[1]], obs, w_xy)
@@ -522,7 +524,7 @@ def hosek_wilkie_irradiance(turbidity: float, sun_zenith: float) -> float:
     from . import hosek_wilkie as hw
     from .sunlight import hemisphere_illuminance
 
-    def radiance(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    def radiance(theta: F64, phi: F64) -> F64:
         th, ph = np.broadcast_arrays(theta, phi)
         y = hw.sky_XYZ(float(turbidity), th.ravel(), ph.ravel(), float(sun_zenith), 0.0)[:, 1]
         return y.reshape(th.shape) * hw.BLENDER_RGB_SCALE
