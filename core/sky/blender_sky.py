@@ -250,9 +250,7 @@ def _lagrange(nodes: F64, x: F64) -> F64:
     return w
 
 
-def _weights(
-    t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike
-) -> tuple[F64, F64, F64]:
+def _weights(t: _Table, elevation_deg: float, aerosol: ArrayLike, air: ArrayLike) -> tuple[F64, F64, F64]:
     """Lagrange weights over the table's elevations (one), aerosol densities and air densities (arrays)."""
     lo, hi = t.elevations[0], t.elevations[-1]
     if not (lo - 1e-9 <= elevation_deg <= hi + 1e-9):
@@ -271,9 +269,7 @@ def _interpolate(t: _Table, elevation_deg: float, aerosol: ArrayLike, air: Array
     return ln_ratio, xy
 
 
-def predict(
-    sky_type: str, sun_elevation_deg: float, aerosol: float, air: float
-) -> tuple[F64, F64, F64]:
+def predict(sky_type: str, sun_elevation_deg: float, aerosol: float, air: float) -> tuple[F64, F64, F64]:
     """(ln luminance ratio to the zenith over :data:`DIRECTIONS`, x and y over :data:`CHROMA_DIRECTIONS`) of
     Blender's ``sky_type`` sky."""
     ln_ratio, xy = _interpolate(load_table(sky_type), sun_elevation_deg, [aerosol], [air])
