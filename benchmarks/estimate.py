@@ -97,26 +97,76 @@ def add_parser(subparsers) -> None:
         help="also time one estimate (decode included) of each photo against cv2.imread of it "
         "(default: the shipped real photos and bpy's HDRIs; give none to skip)",
     )
+    p.add_argument("--photos-only", action="store_true", help="time the single estimates only (no sweep)")
+    p.add_argument(
+        "--rounds", type=int, default=5, help="interleaved rounds of the single estimates, min and median (default 5)"
+    )
+    p.add_argument(
+        "--sky-models",
+        nargs="+",
+        default=["preetham", "auto"],
+        choices=["preetham", "hosek-wilkie", "auto"],
+        help="--sky-model values the single estimates are timed with (default: preetham auto)",
+    )
+    p.add_argument(
+        "--against",
+        metavar="CHECKOUT",
+        help="also time the estimator of another checkout (its core/), interleaved in the same run",
+    )
+    p.add_argument("--record", metavar="JSON", help="write every single estimate's T and sigma (or refusal) here")
+    p.add_argument(
+        "--compare",
+        metavar="JSON",
+        help="a --record file of another tree: print T and sigma before and after and |dT| in sigma",
+    )
     p.set_defaults(func=_run, summary=_summary)
 
 
 def _run(args):
-    r = run_benchmark(
-        size=args.size,
-        samples=args.samples,
-        efforts=args.efforts,
-        turbidities=args.turbidities,
-        cover=args.cover,
-        repeats=args.repeats,
-        given_circle=args.given_circle,
-        out=args.out,
+    if args.rounds < 1:
+        from core.errors import KasumiInputError
+
+        raise KasumiInputError("--rounds must be at least 1")
+    r = (
+        {}
+        if args.photos_only
+        else run_benchmark(
+            size=args.size,
+            samples=args.samples,
+            efforts=args.efforts,
+            turbidities=args.turbidities,
+            cover=args.cover,
+            repeats=args.repeats,
+            given_circle=args.given_circle,
+            out=args.out,
+        )
     )
-    photos = shipped_photos() if args.photos is None else [(p, {}) for p in args.photos]
+    if args.photos is None:
+        photos = [(p, kw, "real") for p, kw in shipped_photos()]
+    else:
+        photos = [(p, {}, "given") for p in args.photos]
     with tempfile.TemporaryDirectory() as d:
-        rendered = rendered_photos(d, size=args.size, turbidity=args.turbidities[0], cover=args.cover)
-        r["single_estimates"] = single_estimates(photos + rendered, repeats=args.repeats)
-    r["single_csv"] = str(_write_single_csv(r["single_estimates"], Path(r["csv"]).parent / "bench_single.csv"))
+        rendered = rendered_photos_all(d, args)
+        r["single_estimates"] = single_estimates(
+            photos + rendered, rounds=args.rounds, sky_models=args.sky_models, against=args.against
+        )
+    outdir = Path(args.out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    r["single_csv"] = str(_write_single_csv(r["single_estimates"], outdir / "bench_single.csv"))
+    if args.record:
+        r["record"] = str(record_answers(r["single_estimates"], Path(args.record)))
+    if args.compare or args.against:
+        before = load_answers(Path(args.compare)) if args.compare else _answers(r["single_estimates"], "against")
+        r["compare"] = compare_answers(r["single_estimates"], before)
     return r
+
+
+def rendered_photos_all(folder, args) -> list:
+    """:func:`rendered_photos` of every ``--turbidities`` value, tagged "rendered"."""
+    out = []
+    for T in args.turbidities:
+        out += [(p, kw, "rendered") for p, kw in rendered_photos(folder, size=args.size, turbidity=T, cover=args.cover)]
+    return out
 
 
 STAGES = ("load", "camera", "sun", "ensemble", "accept", "report")
@@ -124,22 +174,19 @@ STAGES = ("load", "camera", "sun", "ensemble", "accept", "report")
 
 
 def _write_single_csv(rows, path: Path) -> Path:
-    """``bench_single.csv``: per file, the estimate and imread times, their ratio, the answer and the
-    time of each stage (ms)."""
-    head = ["file", "estimate_ms", "imread_ms", "ratio", "turbidity", "sigma", "members"] + [f"{s}_ms" for s in STAGES]
+    """``bench_single.csv``: per file and sky model, the estimate's and imread's min and median (ms), the
+    ratio of the minima, the answer and the time of each stage in the fastest round (ms)."""
+    head = ["file", "kind", "sky_model", "tree", "rounds", "estimate_min_ms", "estimate_median_ms", "imread_min_ms"]
+    head += ["imread_median_ms", "ratio", "turbidity", "sigma", "members", "refused"]
+    head += [f"{s}_ms" for s in STAGES]
     table = []
     for row in rows:
         st = row.get("stages", {})
         table.append(
-            [
-                Path(row["path"]).name,
-                1000 * row["estimate_s"],
-                1000 * row["imread_s"],
-                row["ratio"],
-                row.get("turbidity", float("nan")),
-                row.get("sigma", float("nan")),
-                row.get("members", 0),
-            ]
+            [Path(row["path"]).name, row["kind"], row["sky_model_asked"], row["tree"], row["rounds"]]
+            + [1000 * row[k] for k in ("estimate_s", "estimate_median_s", "imread_s", "imread_median_s")]
+            + [row["ratio"], row.get("turbidity", float("nan")), row.get("sigma", float("nan"))]
+            + [row.get("members", 0), "yes" if "refused" in row else ""]
             + [1000 * st.get(s, float("nan")) for s in STAGES]
         )
     return _write_csv(path, head, table)
@@ -191,13 +238,17 @@ HIDDEN_SUN_PIXELS = {"uceeb_20180321085500_11.jpg": (415.0, 1235.0)}
 give it; without it that photo is refused (no sun), which times nothing."""
 
 
+BPY_HDRIS = ("sunrise", "sunset", "city", "courtyard", "forest", "interior", "night", "studio")
+"""bpy's studio-light HDRIs (1024 x 512 equirectangular EXR): two clear skies, the rest refused."""
+
+
 def shipped_photos() -> list:
     """(path, EstimateOptions keywords) of the real captures: the sky photos that ship (with the
     sun pixel their metadata gives, else :data:`HIDDEN_SUN_PIXELS`, else detected) and bpy's
-    sunrise/sunset HDRIs when installed."""
+    HDRIs (:data:`BPY_HDRIS`) when installed."""
     import json
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]
     out = []
     meta = root / "sample_scenes" / "sky_photos" / "metadata.json"
     if meta.exists():
@@ -205,18 +256,13 @@ def shipped_photos() -> list:
             px = m.get("sun_pixel") or HIDDEN_SUN_PIXELS.get(m["file"])
             kw = {"sun_pixel": tuple(px)} if px else {}
             out.append((meta.parent / m["file"], kw))
-    try:
-        import bpy  # noqa: F401 - only to find its data files
-    except ImportError:
-        return out
     import importlib.util
 
-    spec = importlib.util.find_spec("bpy")
-    base = Path(spec.origin).parent if spec and spec.origin else None
-    for name in ("sunrise", "sunset"):
-        for p in sorted(base.glob(f"*/datafiles/studiolights/world/{name}.exr")) if base else []:
-            out.append((p, {"projection": "equirectangular"}))
-            break
+    spec = importlib.util.find_spec("bpy")  # located, not imported (an import would start Blender in here)
+    bases = [Path(p) for p in (spec.submodule_search_locations or [])] if spec else []
+    for name in BPY_HDRIS:
+        found = [p for b in bases for p in sorted(b.glob(f"*/datafiles/studiolights/world/{name}.exr"))]
+        out += [(found[0], {"projection": "equirectangular"})] if found else []
     return out
 
 
@@ -229,51 +275,156 @@ def _time(fn, repeats):
     return min(ts), v
 
 
-def single_estimates(photos, repeats: int = 3) -> list:
-    """For each (path, options keywords): the fastest of ``repeats`` full estimates (decode included)
-    and of ``cv2.imread(path, IMREAD_UNCHANGED)``, measured alternately in the same run (the fastest:
-    on a shared machine the others measure its load)."""
+def _answer(r: dict) -> dict:
+    """What a row keeps of an estimate's result."""
+    return {
+        "turbidity": r["turbidity"],
+        "sigma": r["turbidity_sigma"],
+        "inlier_fraction": r["inlier_fraction"],
+        "ransac_iterations": r["ransac_iterations"],
+        "decode_s": r["decode_seconds"],
+        "members": len(r["ensemble_turbidities"]),
+        "sky_model": r.get("sky_model", ""),
+    }
+
+
+def _estimator(tree: str | None = None):
+    """(estimate_turbidity, EstimateOptions, KasumiEstimationError) of this checkout's ``core``, or of the
+    ``core`` package of the checkout at ``tree`` (imported under another name, so both run in one
+    process: ``--against``)."""
+    import importlib
+
+    if tree is None:
+        from core.errors import KasumiEstimationError
+        from core.estimation import EstimateOptions, estimate_turbidity
+
+        return estimate_turbidity, EstimateOptions, KasumiEstimationError
+    import importlib.util
+    import sys
+
+    from core.errors import KasumiInputError
+
+    name = "kasumi_against_core"
+    if name not in sys.modules:
+        init = Path(tree) / "core" / "__init__.py"
+        if not init.is_file():
+            raise KasumiInputError(f"--against {tree}: no core/__init__.py there (give a Kasumi checkout)")
+        spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(init.parent)])
+        assert spec is not None and spec.loader is not None
+        sys.modules[name] = module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    est = importlib.import_module(f"{name}.estimation")
+    return est.estimate_turbidity, est.EstimateOptions, importlib.import_module(f"{name}.errors").KasumiEstimationError
+
+
+def _one_round(path: str, kw: dict, model: str, estimator=None):
+    """(seconds, answer or refusal, stage_seconds) of one estimate of ``path``, decode included, by
+    ``estimator`` (:func:`_estimator`, this checkout's by default)."""
+    estimate_turbidity, EstimateOptions, refusal = estimator or _estimator()
+    t0 = time.perf_counter()
+    try:
+        r = estimate_turbidity(path, EstimateOptions(sky_model=model, **kw))
+    except refusal as exc:
+        return time.perf_counter() - t0, {"refused": str(exc)}, {}
+    return time.perf_counter() - t0, _answer(r), dict(r["stage_seconds"])
+
+
+def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against: str | None = None) -> list:
+    """Warm per-capture timings: for each (path, options keywords[, kind]) and each ``--sky-model`` of
+    ``sky_models``, ``rounds`` full estimates (decode included, a refusal timed too) and as many
+    ``cv2.imread(path, IMREAD_UNCHANGED)``, interleaved round by round in the same run so both see the
+    same load; min and median of each. One untimed estimate of each first (imports, caches: warm).
+    With ``against`` (another checkout), its estimator is timed too, interleaved the same way (rows with
+    ``tree`` "against"; this checkout's "this")."""
     import os
 
     os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
     import cv2
 
-    from core.errors import KasumiEstimationError
-    from core.estimation import EstimateOptions, estimate_turbidity
+    trees = [("this", _estimator())] + ([("against", _estimator(against))] if against else [])
+    jobs = [(str(p[0]), p[1], p[2] if len(p) > 2 else "given", m, t) for p in photos for m in sky_models for t in trees]
+    times: list[list[float]] = [[] for _ in jobs]
+    reads: dict[str, list[float]] = {job[0]: [] for job in jobs}
+    ok = {path: cv2.imread(path, cv2.IMREAD_UNCHANGED) is not None for path in reads}
+    answers = [_one_round(path, kw, m, t[1])[1:] for path, kw, _, m, t in jobs]  # the untimed warm-up round
+    best = [(math.inf, {}) for _ in jobs]
+    for _ in range(max(1, int(rounds))):
+        for k, (path, kw, _, m, t) in enumerate(jobs):
+            if m == sky_models[0] and t is trees[0]:
+                t0 = time.perf_counter()
+                cv2.imread(path, cv2.IMREAD_UNCHANGED)
+                reads[path].append(time.perf_counter() - t0)
+            sec, ans, st = _one_round(path, kw, m, t[1])
+            times[k].append(sec)
+            best[k] = min(best[k], (sec, st), key=lambda v: v[0])
+            if ans != answers[k][0]:  # an estimate is deterministic: flag it, do not hide it
+                answers[k] = ({**answers[k][0], "changed_between_rounds": True}, answers[k][1])
+    return [_single_row(job, times[k], reads, ok, answers[k][0], best[k][1]) for k, job in enumerate(jobs)]
 
-    rows = []
-    for photo, kw in photos:
-        path = str(photo)
-        t_est, t_cv, res, img = float("inf"), float("inf"), {}, None
-        for _ in range(max(1, repeats)):  # alternately, so both see the same load
-            a, img = _time(lambda: cv2.imread(path, cv2.IMREAD_UNCHANGED), 1)
-            t_cv = min(t_cv, a)
-            try:
-                b, r = _time(lambda: estimate_turbidity(path, EstimateOptions(**kw)), 1)
-                if b >= t_est:
-                    continue
-                t_est = b
-                res = {
-                    "turbidity": r["turbidity"],
-                    "sigma": r["turbidity_sigma"],
-                    "inlier_fraction": r["inlier_fraction"],
-                    "ransac_iterations": r["ransac_iterations"],
-                    "decode_s": r["decode_seconds"],
-                    "members": len(r["ensemble_turbidities"]),
-                    "stages": r["stage_seconds"],
-                }
-            except KasumiEstimationError as exc:
-                t_est, res = float("nan"), {"refused": str(exc)}
-        rows.append(
-            {
-                "path": path,
-                "estimate_s": t_est,
-                "imread_s": t_cv if img is not None else float("nan"),
-                "ratio": t_est / t_cv if img is not None and t_cv > 0 else float("nan"),
-                **res,
-            }
-        )
-    return rows
+
+def _single_row(job, times, reads, ok, answer, stages) -> dict:
+    path, _kw, kind, model, tree = job
+    cv = reads[path] if ok[path] else [float("nan")]
+    row = {"path": path, "kind": kind, "sky_model_asked": model, "tree": tree[0], "rounds": len(times)}
+    row.update(estimate_s=min(times), estimate_median_s=statistics.median(times))
+    row.update(imread_s=min(cv), imread_median_s=statistics.median(cv))
+    row["ratio"] = row["estimate_s"] / row["imread_s"] if ok[path] and row["imread_s"] > 0 else float("nan")
+    return {**row, **answer, "stages": stages}
+
+
+def record_answers(rows, path: Path) -> Path:
+    """``--record``: this checkout's T and sigma (or refusal) per file and sky model, as JSON."""
+    import json
+
+    from core.io.images import write_bytes_atomic
+
+    return write_bytes_atomic(path, (json.dumps(_answers(rows, "this"), indent=1, sort_keys=True) + "\n").encode())
+
+
+def _key(row) -> str:
+    return f"{Path(row['path']).name} [{row['sky_model_asked']}]"
+
+
+def _answers(rows, tree: str) -> dict:
+    """The T and sigma (or refusal) of ``tree``'s rows, by :func:`_key`."""
+    return {_key(r): {k: r[k] for k in ("turbidity", "sigma", "refused") if k in r} for r in rows if r["tree"] == tree}
+
+
+def load_answers(path: Path) -> dict:
+    """A ``--record`` file."""
+    import json
+
+    from core.errors import KasumiInputError
+
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise KasumiInputError(f"--compare {path}: not a --record file ({exc})") from None
+
+
+def _words(message):
+    """A refusal without its figures (numbers), to compare the reason itself."""
+    import re
+
+    return None if message is None else re.sub(r"-?\d+(\.\d+)?", "#", message)
+
+
+def compare_answers(rows, before: dict) -> list:
+    """Per row of this checkout, T and sigma of ``before`` (:func:`load_answers`, or the ``--against``
+    rows) and of this run, |dT| and |dT| / sigma(before)."""
+    out = []
+    for r in rows:
+        b = before.get(_key(r))
+        if b is None or r["tree"] != "this":
+            continue
+        d = {"file": _key(r), "kind": r["kind"], "before": b, "after": {k: r[k] for k in b if k in r}}
+        if "turbidity" in b and "turbidity" in r:
+            d["dT"] = abs(r["turbidity"] - b["turbidity"])
+            d["dT_sigma"] = d["dT"] / b["sigma"] if b["sigma"] > 0 else float("inf")
+        d["same_refusal"] = b.get("refused") == r.get("refused")
+        d["same_words"] = _words(b.get("refused")) == _words(r.get("refused"))
+        out.append(d)
+    return out
 
 
 def _time_decode(rgb, repeats):
@@ -475,6 +626,8 @@ def _plot(rows, path, size, decode):
 
 
 def _summary(r: dict) -> str:
+    if "rows" not in r:  # --photos-only
+        return "\n".join(_single_summary(r))
     lines = [
         f"bench estimate: {r['size']}x{r['size']} skies ({len(r['skies'])}: clear and "
         f"{100 * r['cloud_cover']:.0f} % cloud), circle {r['circle']}",
@@ -491,22 +644,56 @@ def _summary(r: dict) -> str:
         )
     lines.append(f"csv: {r['csv']}  plot: {r['png']}")
     if r.get("single_estimates"):
-        lines.append(
-            "one estimate, decode included, against cv2.imread of the same file (same run, fastest of the repeats):"
-        )
-        for row in r["single_estimates"]:
-            what = (
-                f"T {row['turbidity']:.2f} +- {row['sigma']:.2f}, {row['members']} member"
-                f"{'s' if row['members'] > 1 else ''}"
-                if "turbidity" in row
-                else "refused"
-            )
-            lines.append(
-                f"  {Path(row['path']).name:<40} estimate {1000 * row['estimate_s']:7.1f} ms  imread "
-                f"{1000 * row['imread_s']:6.1f} ms  x{row['ratio']:5.1f}  {what}"
-            )
-            if row.get("stages"):
-                lines.append("      ms: " + "  ".join(f"{k} {1000 * v:.1f}" for k, v in row["stages"].items()))
-        if r.get("single_csv"):
-            lines.append(f"csv: {r['single_csv']}")
+        lines += _single_summary(r)
     return "\n".join(lines)
+
+
+def _single_summary(r: dict) -> list:
+    rows = r["single_estimates"]
+    lines = [
+        f"one estimate, decode included, against cv2.imread of the same file (warm, interleaved in the same run, "
+        f"min / median of {rows[0]['rounds']} rounds):",
+        f"  {'file':<38} {'sky model':<9} {'tree':<7} {'estimate min/med ms':>19} {'imread min/med ms':>17}"
+        f" {'ratio':>6}  answer",
+    ]
+    for row in rows:
+        if "turbidity" in row:
+            s = "s" if row["members"] > 1 else ""
+            what = f"T {row['turbidity']:.4f} +- {row['sigma']:.4f} ({row['sky_model']}), {row['members']} member{s}"
+        else:
+            what = "refused: " + row["refused"][:60]
+        lines.append(
+            f"  {Path(row['path']).name:<38} {row['sky_model_asked']:<9} {row['tree']:<7} "
+            f"{1000 * row['estimate_s']:9.1f}/"
+            f"{1000 * row['estimate_median_s']:<9.1f} {1000 * row['imread_s']:8.1f}/"
+            f"{1000 * row['imread_median_s']:<8.1f}"
+            f" {row['ratio']:6.1f}  {what}"
+        )
+        if row.get("stages"):
+            lines.append("      ms: " + "  ".join(f"{k} {1000 * v:.1f}" for k, v in row["stages"].items()))
+    if r.get("single_csv"):
+        lines.append(f"csv: {r['single_csv']}")
+    if r.get("record"):
+        lines.append(f"answers recorded: {r['record']}")
+    if r.get("compare") is not None:
+        lines.append("T and sigma before (the --compare file, else the --against checkout) and after (this one):")
+        lines += _compare_summary(r["compare"])
+    return lines
+
+
+def _compare_summary(rows: list) -> list:
+    """The ``--compare`` table: T +- sigma before and after, |dT| and |dT| / sigma(before)."""
+    lines = [f"  {'file':<50} {'before':>22} {'after':>22} {'|dT|':>9} {'|dT|/sigma':>10}"]
+
+    def show(a):
+        return f"T {a['turbidity']:.4f} +- {a['sigma']:.4f}" if "turbidity" in a else "refused"
+
+    for d in rows:
+        if "dT" in d:
+            tail = f"{d['dT']:9.5f} {d['dT_sigma']:10.4f}"
+        elif d["same_refusal"]:
+            tail = "same refusal"
+        else:
+            tail = "same words, other figures" if d.get("same_words") else "CHANGED"
+        lines.append(f"  {d['file']:<50} {show(d['before']):>22} {show(d['after']):>22} {tail}")
+    return lines

@@ -7,6 +7,8 @@ Acceptance checks
 - :func:`check_colour_match`, :func:`colour_mismatch`: a clear sky's colour, not a grey or
   mis-coloured deck (:data:`MAX_COLOUR_MISMATCH`, :data:`GREY_SKY_BLUENESS`, :data:`GREY_SKY_RATIO`,
   :data:`MIN_MODEL_BLUENESS`).
+- :func:`will_be_grey`: a grey sky told from one consensus, so that it is refused before the
+  perturbed ensemble members run (:data:`EARLY_GREY_MARGIN`; :func:`is_grey`, :func:`sky_blueness`).
 - :func:`refusal_diagnostics`: the diagnostics PNG of a refused estimate.
 """
 
@@ -21,6 +23,7 @@ from .load import relative_scale
 from .state import Run
 
 __all__ = [
+    "EARLY_GREY_MARGIN",
     "GREY_SKY_BLUENESS",
     "GREY_SKY_RATIO",
     "MAX_COLOUR_MISMATCH",
@@ -30,7 +33,10 @@ __all__ = [
     "check_clear_fraction",
     "check_colour_match",
     "colour_mismatch",
+    "is_grey",
     "refusal_diagnostics",
+    "sky_blueness",
+    "will_be_grey",
 ]
 
 
@@ -126,27 +132,68 @@ def check_colour_match(run: Run) -> tuple:
 def _check_sky_colour(R, chroma, theta, gamma, sun_zenith, xyz_to_rgb, T):
     """Refuse a grey 'clear sky': a bright uniform cloud deck mimics a hazy
     sky in luminance, but the Preetham sky of the fitted T is blue."""
-    from .fit import chroma_model
-
-    inl = R.inliers & np.isfinite(chroma).all(axis=1)
-    if inl.sum() < 5:
+    blue = sky_blueness(R, chroma, theta, gamma, sun_zenith, xyz_to_rgb, T)
+    if blue is None:
         return
-    photo = float(np.mean(chroma[inl, 1] - chroma[inl, 0]))  # ln(B/R)
-    cm = chroma_model(T, theta[inl], gamma[inl], sun_zenith, xyz_to_rgb)
-    ok = np.isfinite(cm).all(axis=1)
-    if not ok.any():
+    photo, model = blue
+    if not math.isfinite(model):
         raise KasumiEstimationError(
             f"the best-fitting Preetham sky (T = {T:.2f}) has no physical colour for this sun; "
             "the photo is probably overcast or fog"
         )
-    model = float(np.mean(cm[ok, 1] - cm[ok, 0]))
-    if (abs(photo) < GREY_SKY_BLUENESS and model > MIN_MODEL_BLUENESS) or (
-        model > MIN_MODEL_BLUENESS and photo < GREY_SKY_RATIO * model
-    ):
+    if is_grey(photo, model):
         raise KasumiEstimationError(
             f"the 'clear sky' is grey (ln B/R = {photo:.2f}) where a Preetham sky of T = {T:.2f} is blue "
             f"({model:.2f}): an overcast or cloud deck, not a clear sky (or a strong white-balance shift)"
         )
+
+
+def sky_blueness(R, chroma, theta, gamma, sun_zenith, xyz_to_rgb, T) -> tuple[float, float] | None:
+    """(the photo's, the fitted sky's) mean ln(B/R) over the consensus ``R``'s inliers with a colour; the
+    model's NaN where it has no physical colour at any of them; None for fewer than 5 such inliers."""
+    from .fit import chroma_model
+
+    inl = R.inliers & np.isfinite(chroma).all(axis=1)
+    if inl.sum() < 5:
+        return None
+    photo = float(np.mean(chroma[inl, 1] - chroma[inl, 0]))  # ln(B/R)
+    cm = chroma_model(T, theta[inl], gamma[inl], sun_zenith, xyz_to_rgb)
+    ok = np.isfinite(cm).all(axis=1)
+    return photo, float(np.mean(cm[ok, 1] - cm[ok, 0])) if ok.any() else float("nan")
+
+
+def is_grey(photo: float, model: float, margin: float = 1.0) -> bool:
+    """Whether a photo sky of ln(B/R) ``photo`` is grey where the fitted sky's is ``model``
+    (:data:`GREY_SKY_BLUENESS`, :data:`GREY_SKY_RATIO`, :data:`MIN_MODEL_BLUENESS`); ``margin`` < 1
+    tightens every threshold (:func:`will_be_grey`).
+
+    >>> is_grey(0.27, 1.17), is_grey(0.27, 1.17, margin=0.8), is_grey(0.30, 1.17, margin=0.8), is_grey(1.1, 0.49)
+    (True, True, False, False)
+    """
+    return model > MIN_MODEL_BLUENESS / margin and (
+        abs(photo) < margin * GREY_SKY_BLUENESS or photo < margin * GREY_SKY_RATIO * model
+    )
+
+
+EARLY_GREY_MARGIN = 0.8
+""":func:`will_be_grey` calls a sky grey from one consensus when it is grey with every threshold of
+:func:`is_grey` tightened by this factor. Measured on the two grey bpy HDRIs, the five ensemble members'
+ln(B/R) ratio photo / model: city 0.228-0.233 (refused below 0.3), night 0.052-0.145 (|ln B/R|
+0.037-0.107, refused below 0.15); the clear captures are at 0.93-2.3: a 20 % margin is 10x the
+members' spread on city."""
+
+
+def will_be_grey(run: Run) -> bool:
+    """Whether the acceptance stage will refuse this sky as grey whichever ensemble member reports: the
+    consensus of ``run`` (member 0, the photo as given) is grey by :func:`is_grey` with the margin
+    :data:`EARLY_GREY_MARGIN`. Such a sky is refused from member 0 alone (``stage_ensemble``): the same
+    refusal, its figures those of member 0's fit rather than the median member's."""
+    R = run.consensus
+    if not run.use_chroma or R is None or R.fit is None:
+        return False
+    _, th, ga, _, ch = run.used()
+    blue = sky_blueness(R, ch, th, ga, run.sun_zenith, run.xyz_to_rgb, R.fit.turbidity)
+    return blue is not None and math.isfinite(blue[1]) and is_grey(*blue, margin=EARLY_GREY_MARGIN)
 
 
 def refusal_diagnostics(run: Run) -> None:

@@ -3,7 +3,8 @@ Stage 6: ensemble
 =================
 
 - :func:`stage_ensemble`: samples -> colour -> consensus for the photo as given and, where the
-  consensus found a rival basin of T (:data:`ENSEMBLE_RIVAL`), for :data:`ENSEMBLE_SIZE` - 1
+  consensus found a rival basin of T (:data:`ENSEMBLE_RIVAL`) and the sky is not one the acceptance
+  stage will refuse as grey (:func:`.checks.will_be_grey`), for :data:`ENSEMBLE_SIZE` - 1
   perturbed sample sets; the median member goes on.
 """
 
@@ -15,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import KasumiEstimationError
-from .checks import check_clear_fraction
+from .checks import check_clear_fraction, will_be_grey
 from .consensus import sample_blocks, stage_colour, stage_consensus
 from .samples import stage_samples
 from .state import ENSEMBLE_SIZE, Run
@@ -67,9 +68,11 @@ def _run_member(run: Run, member: int) -> Run:
 
 def _needs_ensemble(m0: Run) -> bool:
     """Whether the perturbed members must run (:data:`ENSEMBLE_RIVAL`; NaN, a search that was not
-    exhaustive, runs them; a second refined basin has a rival of at least ``fit.CANDIDATE_FRACTION``)."""
+    exhaustive, runs them; a second refined basin has a rival of at least ``fit.CANDIDATE_FRACTION``).
+    Not for a sky the acceptance stage will refuse as grey whichever member reports
+    (:func:`.checks.will_be_grey`): member 0 goes on alone and is refused there, with the same words."""
     assert m0.consensus is not None  # _run_member ran stage_consensus
-    return not m0.consensus.rival < ENSEMBLE_RIVAL
+    return not m0.consensus.rival < ENSEMBLE_RIVAL and not will_be_grey(m0)
 
 
 def _with_uncertainty(m: Run) -> Run:

@@ -534,10 +534,17 @@ def _masked_costs(tab, l, w):
     lw = lc * wf
     nw = max(float(wf.sum()), 1.0)
     s_l = float(lw.sum())
-    Mw = M @ wf
+    Mw = _matvec(M, wf)
     # sum_w (l - m)^2 - (sum_w (l - m))^2 / n_w for every row m of the table (a constant per row cancels)
-    cost = float(lw @ lc) - 2.0 * (M @ lw) + M2 @ wf - (s_l - Mw) ** 2 / nw
+    cost = float(lw @ lc) - 2.0 * _matvec(M, lw) + _matvec(M2, wf) - (s_l - Mw) ** 2 / nw
     return tab["rows"], np.maximum(cost, 0.0)
+
+
+def _matvec(M, v) -> np.ndarray:
+    """``M @ v`` without BLAS: a (31, n) table times a vector is microseconds of work, but OpenBLAS runs a
+    product of that size on its threads, and on a busy machine waiting for them cost 10 ms a call
+    (measured, 2 cores: ``_masked_costs`` took 2.4 of 8.2 s of three SKIPP'D estimates)."""
+    return np.einsum("ij,j->i", M, v)
 
 
 @dataclass
@@ -621,6 +628,7 @@ def ransac(
     exhaustive: bool = True,
     start_rows=None,
     uncertainty: bool = True,
+    every_row: bool = False,
 ) -> RansacResult:
     """Separate clear-sky samples (inliers) from clouds and obstacles.
 
@@ -656,6 +664,9 @@ def ransac(
     start_rows : sequence of int, optional
         Grid indices to start the refinement from (the basins another sample set of the same sky
         found) instead of searching every T; the first pass is then evaluated at those T only.
+    every_row : bool
+        The exhaustive search's first pass at every T of the grid (the reference), not coarse to fine
+        (:func:`_coarse_to_fine_rows`: the same basins for a fraction of the rows).
     uncertainty : bool
         Give the final fit its jackknife and split-half sigma; without, only its T and Gauss-Newton
         sigma (an ensemble member whose sigma may not be reported: :func:`complete_uncertainty`).
@@ -668,7 +679,7 @@ def ransac(
         rows = np.asarray(list(start_rows), dtype=np.intp)
         starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows, peaks=False)
     elif exhaustive and n >= 2 * _MIN_SET:
-        starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma)
+        starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma, exhaustive=every_row)
     else:
         rival = float("nan")
         best, it, required = _ransac_hypotheses(tab, l, theta, gamma, confidence, max_iterations, batch, seed)
@@ -795,7 +806,7 @@ def _window_offsets(u) -> np.ndarray:
     """For each row of ``u`` (G, n): the mean of the members of its densest window of width twice the
     first-pass luminance tolerance (the first of the densest windows starting at a member)."""
     G, n = u.shape
-    us = np.sort(u, axis=1)
+    us = _sorted_rows(u)
     ends = us + u.dtype.type(2 * LUMINANCE_TOLERANCE[1])
     end = np.empty((G, n), dtype=np.intp)
     for r in range(G):  # the end of every member's window, row by row (a sorted row: fast)
@@ -808,6 +819,24 @@ def _window_offsets(u) -> np.ndarray:
     edges = np.stack([rows * n + j, rows * n + j + c], axis=1).ravel()
     flat = np.append(us.ravel(), us.dtype.type(0)).astype(np.float64)
     return (np.add.reduceat(flat, np.minimum(edges, G * n))[0::2] / np.maximum(c, 1)).astype(u.dtype)
+
+
+def _sorted_rows(u) -> np.ndarray:
+    """``np.sort(u, axis=1)`` for rows that change little from one to the next (ln Y less the model at
+    neighbouring T): each row is sorted starting from the previous row's order, and a stable sort
+    (timsort) of nearly sorted values merges a few runs. The same values, 3x faster on 121 x 2000."""
+    G, n = u.shape
+    us = np.empty_like(u)
+    if G == 0:
+        return us
+    p = np.argsort(u[0], kind="stable")
+    u[0].take(p, out=us[0])
+    for r in range(1, G):
+        v = u[r].take(p)
+        q = v.argsort(kind="stable")
+        p = p.take(q)
+        v.take(q, out=us[r])
+    return us
 
 
 def _row_medians(v, mask) -> np.ndarray:
@@ -823,26 +852,87 @@ def _row_medians(v, mask) -> np.ndarray:
     return np.where((k > 0) & np.isfinite(med), med, 0.0)
 
 
-def _grid_hypotheses(tab, l, theta, gamma):
-    """The first pass (:func:`_first_pass`) at every T of the grid; the best of each basin of its count
+def _grid_hypotheses(tab, l, theta, gamma, *, exhaustive: bool = False):
+    """The first pass (:func:`_first_pass`) over the T grid, coarse to fine (:func:`_coarse_to_fine_rows`;
+    every row with ``exhaustive``, its reference); the best of each basin of its count
     (:func:`_basin_peaks`) start the refinement.
 
     Returns ([(grid index, inliers)] best first, grid rows searched, grid rows searched, the rival basin's
     count over the best's (:func:`_rival`))."""
-    return _first_pass(tab, l, theta, gamma, np.arange(len(tab["grid"])), peaks=True)
+    G = len(tab["grid"])
+    if exhaustive:
+        inl, score = _first_pass_rows(tab, l, theta, gamma, np.arange(G))
+        key = _first_pass_key(inl, score)
+        searched = G
+    else:
+        key, inl, searched = _coarse_to_fine_rows(tab, l, theta, gamma)
+    return [(int(g), inl[g].copy()) for g in _basin_peaks(key)], searched, searched, _rival(key)
+
+
+FIRST_PASS_STEP = 2
+"""The first pass evaluates every 2nd T of the grid, then every other T next to one whose count
+reaches :data:`FIRST_PASS_REFINE` of the best (:func:`_coarse_to_fine_rows`)."""
+
+FIRST_PASS_REFINE = 0.4
+"""A T of the grid the coarse first pass skipped is evaluated when a neighbour's count is at least this
+fraction of the best: every basin that can be refined (:data:`CANDIDATE_FRACTION`) or can run the
+ensemble (``ensemble.ENSEMBLE_RIVAL``, 0.5) is then searched row by row, as the exhaustive pass does,
+unless the count jumps by more than a tenth of the best between neighbouring T (2 % apart; measured
+on the real captures and the bench skies: the same basins, the same consensus)."""
+
+
+def _first_pass_key(inl, score) -> np.ndarray:
+    """Most inliers win, the truncated cost (scaled below 0.5) breaks ties; -inf where not evaluated (NaN score)."""
+    done = np.isfinite(score)
+    top = float(score[done].max()) if done.any() else 0.0
+    key = np.full(len(score), -np.inf)
+    key[done] = inl[done].sum(axis=1) - 0.5 * score[done] / (top + 1e-300)
+    return key
+
+
+def _coarse_to_fine_rows(tab, l, theta, gamma):
+    """The first pass at every :data:`FIRST_PASS_STEP`-th T of the grid and the last, then (repeated until
+    none is left) at every skipped T next to an evaluated one whose key is at least
+    :data:`FIRST_PASS_REFINE` of the best: (key per row, -inf where skipped; inliers (G, n); rows evaluated).
+    Every row a basin peak of :func:`_basin_peaks` can take is then evaluated, and its neighbours
+    within :data:`BASIN_ROWS`: the same peaks as the exhaustive pass (``_grid_hypotheses(exhaustive=True)``)
+    except where a skipped row's count exceeds both neighbours' by more than a tenth of the best."""
+    G = len(tab["grid"])
+    inl = np.zeros((G, len(l)), dtype=bool)
+    score = np.full(G, np.nan)
+    todo = coarse_rows(G, FIRST_PASS_STEP)
+    while todo.size:
+        inl[todo], score[todo] = _first_pass_rows(tab, l, theta, gamma, todo)
+        key = _first_pass_key(inl, score)
+        high = key >= FIRST_PASS_REFINE * max(float(key.max()), 0.0)
+        near = np.zeros(G, dtype=bool)
+        for d in range(1, FIRST_PASS_STEP):
+            near[d:] |= high[:-d]
+            near[:-d] |= high[d:]
+        todo = np.flatnonzero(near & ~np.isfinite(score))
+    return key, inl, int(np.isfinite(score).sum())
 
 
 def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
-    """For each grid T of ``rows`` the densest luminance window (width twice the tolerance) of ln Y -
-    model, then the chromaticity test of its samples with their median chromaticity offset; the most
-    inliers win, the truncated cost breaks ties. In float32 (counts are decided here, not the fit).
+    """:func:`_first_pass_rows` at ``rows`` (the grid indices to start from).
 
     Returns ([(grid index, inliers)]: the basin peaks best first, or every row when not ``peaks``;
     rows searched; rows searched; :func:`_rival` of the count, NaN when not ``peaks``)."""
+    inl, score = _first_pass_rows(tab, l, theta, gamma, rows)
+    G = len(rows)
+    if not peaks:
+        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
+    key = _first_pass_key(inl, score)
+    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G, _rival(key)
+
+
+def _first_pass_rows(tab, l, theta, gamma, rows):
+    """For each grid T of ``rows`` the densest luminance window (width twice the tolerance) of ln Y -
+    model, then the chromaticity test of its samples with their median chromaticity offset: (inliers
+    (G, n), truncated cost (G,)). In float32 (counts are decided here, not the fit)."""
     f32 = np.float32
     u = _log_model32(tab["grid"][rows], theta, gamma)
     np.subtract(l.astype(f32)[None, :], u, out=u)  # (G, n): ln Y - model
-    G = u.shape[0]
     tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
     d = u - _window_offsets(u)[:, None]
     np.abs(d, out=d)
@@ -868,10 +958,7 @@ def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
         d0 += d1
         np.minimum(d0, f32(tolC * tolC), out=d0)
         score = score + d0.sum(axis=1, dtype=np.float64) * (tolL / tolC) ** 2
-    if not peaks:
-        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
-    key = inl.sum(axis=1) - 0.5 * score / (score.max() + 1e-300)
-    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G, _rival(key)
+    return inl, score
 
 
 def _perez32(coeffs, sec, g32, cg2) -> np.ndarray:
