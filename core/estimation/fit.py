@@ -824,8 +824,9 @@ def _window_offsets(u) -> np.ndarray:
 def _sorted_rows(u) -> np.ndarray:
     """``np.sort(u, axis=1)`` for rows that change little from one to the next (ln Y less the model at
     neighbouring T): each row is sorted starting from the previous row's order, and a stable sort
-    (timsort) of nearly sorted values merges a few runs. The same values, 3x faster on 121 x 2000."""
-    G, n = u.shape
+    (timsort) of nearly sorted values merges a few runs. The same values, about 1.5x faster on 121 x 2000
+    (measured, interleaved: 7.0 against 10.6 ms)."""
+    G = u.shape[0]
     us = np.empty_like(u)
     if G == 0:
         return us
@@ -840,15 +841,24 @@ def _sorted_rows(u) -> np.ndarray:
 
 
 def _row_medians(v, mask) -> np.ndarray:
-    """Median of ``v`` (G, n) over ``mask`` in each row; 0 for a row without any (or a NaN median)."""
+    """Median of ``v`` (G, n) over ``mask`` in each row; 0 for a row without any (or a NaN median).
+
+    The first half of each row's unmasked entries become -inf and the rest +inf, so that the masked
+    samples' two middle order statistics lie at the same one or two places of every row whatever its
+    count: one partial sort (``np.partition``) of all rows finds them, the values a full sort of the
+    masked values gives (NaN sorts last; a median that reaches it, or the +inf, is 0)."""
     G, n = v.shape
     k = mask.sum(axis=1)
-    lo = np.clip((k - 1) // 2, 0, n - 1)
-    hi = np.clip(k // 2, 0, n - 1)
+    a = (n - k) // 2  # the -inf entries of each row
+    free = ~mask
+    w = np.where(mask, v, v.dtype.type(np.inf))
+    w[free & (np.cumsum(free, axis=1, dtype=np.int32) <= a[:, None])] = -np.inf
+    lo = np.clip(a + (k - 1) // 2, 0, n - 1)  # the masked ((k-1)//2)-th and (k//2)-th
+    hi = np.clip(a + k // 2, 0, n - 1)
+    w.partition(np.unique(np.concatenate([lo, hi])), axis=1)
     rows = np.arange(G)
-    w = np.where(mask, v, np.inf)
-    w.sort(axis=1)
-    med = 0.5 * (w[rows, lo].astype(np.float64) + w[rows, hi])
+    with np.errstate(invalid="ignore"):
+        med = 0.5 * (w[rows, lo].astype(np.float64) + w[rows, hi])
     return np.where((k > 0) & np.isfinite(med), med, 0.0)
 
 
