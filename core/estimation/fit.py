@@ -569,7 +569,9 @@ class RansacResult:
         the grid index it started from, its refined T and its samples within the first-pass thresholds.
     rival : float
         The exhaustive first pass's count of the strongest other basin over the best's (0: one basin;
-        NaN: the T grid was not searched exhaustively), whatever :data:`CANDIDATE_FRACTION` keeps.
+        NaN: the T grid was not searched exhaustively), whatever :data:`CANDIDATE_FRACTION` keeps. A
+        rival below :data:`FIRST_PASS_REFINE` is searched on the coarse first pass's rows only (it may
+        then read lower than a pass over every T would; from 0.5, where it runs the ensemble, the same).
     tables : dict
         The model tables of the search (:func:`complete_uncertainty` reuses them).
     """

@@ -1,0 +1,216 @@
+"""The estimator's fast paths (issue 22) against their slow references: the coarse-to-fine first pass of
+the consensus against the exhaustive one, its partial-sort medians and incremental sorts against full
+sorts, and a grey sky refused from member 0 alone against the same sky refused after the whole ensemble.
+No timings here (the speed is measured by ``python -m benchmarks estimate``)."""
+
+import math
+import re
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from core.errors import KasumiEstimationError
+from core.estimation import EstimateOptions, estimate_turbidity
+from core.estimation import ensemble as ensemble_module
+from core.estimation import fit as F
+from core.estimation.checks import is_grey
+from core.estimation.ensemble import ENSEMBLE_RIVAL
+from core.estimation.fit import chroma_model, log_luminance_model, ransac
+from core.estimation.sampling import dome_directions
+from core.io.images import rgb_to_XYZ_matrix
+from core.sky import angle_between
+
+XYZ_TO_RGB = np.linalg.inv(rgb_to_XYZ_matrix("sRGB"))
+
+
+def sorted_median(v, mask):
+    """The medians by a full sort of each row (the implementation the partial sort replaced)."""
+    G, n = v.shape
+    k = mask.sum(axis=1)
+    lo, hi = np.clip((k - 1) // 2, 0, n - 1), np.clip(k // 2, 0, n - 1)
+    w = np.where(mask, v, np.inf)
+    w.sort(axis=1)
+    med = 0.5 * (w[np.arange(G), lo].astype(np.float64) + w[np.arange(G), hi])
+    return np.where((k > 0) & np.isfinite(med), med, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    G=st.integers(1, 6),
+    n=st.integers(1, 50),
+    nan=st.floats(0.0, 0.5),
+    keep=st.floats(0.0, 1.0),
+    coarse=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_property_partial_sort_medians_are_the_sorted_medians(G, n, nan, keep, coarse, seed):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(G, n)).astype(np.float32)
+    if coarse:
+        v = np.round(v, 1)  # ties
+    v[rng.random((G, n)) < nan] = np.nan  # the model has no colour there
+    mask = rng.random((G, n)) < keep
+    assert np.array_equal(F._row_medians(v, mask), sorted_median(v, mask))
+
+
+@settings(max_examples=100, deadline=None)
+@given(G=st.integers(0, 8), n=st.integers(1, 80), drift=st.floats(0.0, 2.0), seed=st.integers(0, 2**32 - 1))
+def test_property_incremental_row_sort_is_the_sort(G, n, drift, seed):
+    rng = np.random.default_rng(seed)
+    base = rng.normal(size=n)
+    u = (base[None, :] + drift * rng.normal(size=(G, n)).cumsum(axis=0)).astype(np.float32)
+    assert np.array_equal(F._sorted_rows(u), np.sort(u, axis=1))
+
+
+def sky_samples(T, sun_zenith, clouds, second, seed, n=1500):
+    """ln Y and chromaticity of a Preetham sky of ``T`` at dome samples with 1 % noise, a fraction
+    ``clouds`` of them bright grey clouds and a fraction ``second`` a sky of another T (a rival basin)."""
+    rng = np.random.default_rng(seed)
+    z, a = dome_directions(n, math.radians(80), seed % 7)
+    g = angle_between(z, a, sun_zenith, 0.4)
+    keep = g > math.radians(10)
+    z, a, g = z[keep], a[keep], g[keep]
+    l = log_luminance_model(T, z, g) + 0.01 * rng.standard_normal(len(z))
+    c = chroma_model(T, z, g, sun_zenith, XYZ_TO_RGB) + np.array([0.05, -0.1])
+    other = rng.random(len(z)) < second
+    T2 = T * 2.2 if T < 8 else T / 2.2
+    l[other] = log_luminance_model(T2, z[other], g[other]) + 0.01 * rng.standard_normal(other.sum())
+    c[other] = chroma_model(T2, z[other], g[other], sun_zenith, XYZ_TO_RGB)[:] + np.array([0.05, -0.1])
+    cloud = rng.random(len(z)) < clouds
+    l[cloud] += np.log(rng.uniform(1.3, 3.0, cloud.sum()))
+    c[cloud] = 0.0
+    return l, c, z, g
+
+
+def first_passes(l, c, z, g, sz):
+    lo, hi = 1.65, 20.0
+    grid = F.turbidity_grid(lo, hi, 121)
+    tab = F._ransac_tables(np.asarray(l, float), c, z, g, sz, grid, XYZ_TO_RGB, True)
+    every = F._grid_hypotheses(tab, l, z, g, exhaustive=True)
+    fast = F._grid_hypotheses(tab, l, z, g)
+    return every, fast
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    T=st.floats(1.8, 15.0),
+    sun_zen=st.floats(10.0, 80.0),
+    clouds=st.floats(0.0, 0.6),
+    second=st.sampled_from([0.0, 0.2, 0.45]),
+    seed=st.integers(0, 10**6),
+)
+def test_property_coarse_to_fine_first_pass_finds_the_exhaustive_basins(T, sun_zen, clouds, second, seed):
+    """The same basin peaks, with the same first-pass inliers, and the same rival as the first pass at
+    every T of the grid; fewer rows searched."""
+    sz = math.radians(sun_zen)
+    l, c, z, g = sky_samples(T, sz, clouds, second, seed)
+    every, fast = first_passes(l, c, z, g, sz)
+    assert [p for p, _ in fast[0]] == [p for p, _ in every[0]]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(fast[0], every[0], strict=True))
+    assert_same_rival(fast[3], every[3])
+    assert every[1] == 121 and fast[1] < 121
+
+
+def assert_same_rival(fast, every):
+    """The rival basin's count, as the exhaustive pass finds it where it can run the ensemble (>= 0.5);
+    a weaker one is searched on the coarse rows only, and stays below 0.5 (the same decision)."""
+    if every >= ENSEMBLE_RIVAL or fast >= ENSEMBLE_RIVAL:
+        assert fast == pytest.approx(every, abs=1e-3)
+    else:
+        assert fast < ENSEMBLE_RIVAL
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_coarse_to_fine_consensus_is_the_exhaustive_consensus(seed):
+    """The whole consensus from either first pass: the same inliers and the same final fit."""
+    sz = math.radians(45)
+    l, c, z, g = sky_samples(3.0, sz, 0.35, 0.3, seed)
+    a = ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB, every_row=True)
+    b = ransac(l, c, z, g, sz, 1.65, 20.0, xyz_to_rgb=XYZ_TO_RGB)
+    assert np.array_equal(a.inliers, b.inliers) and a.candidates == b.candidates
+    assert b.fit.turbidity == a.fit.turbidity and b.fit.sigma == a.fit.sigma
+    assert b.iterations < a.iterations == 121  # rows searched
+
+
+def test_coarse_to_fine_on_the_photo_every_member(monkeypatch):
+    """On the SKIPP'D photo (five members, basins four to ten rows apart): every member's
+    coarse-to-fine first pass finds the exhaustive pass's basins and rival."""
+    from pathlib import Path
+
+    photo = Path(__file__).resolve().parents[1] / "sample_scenes" / "sky_photos" / "stanford_skippd_20170520080000.jpg"
+    seen = []
+    real = F._grid_hypotheses
+
+    def both(tab, l, theta, gamma, exhaustive=False):
+        every = real(tab, l, theta, gamma, exhaustive=True)
+        fast = real(tab, l, theta, gamma)
+        seen.append((every, fast))
+        return fast
+
+    monkeypatch.setattr(F, "_grid_hypotheses", both)
+    estimate_turbidity(str(photo), EstimateOptions(sun_pixel=(354, 681)))
+    assert len(seen) == 5
+    for every, fast in seen:
+        assert [p for p, _ in fast[0]] == [p for p, _ in every[0]]
+        assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(fast[0], every[0], strict=True))
+        assert_same_rival(fast[3], every[3])
+        assert fast[1] < every[1]
+
+
+@settings(max_examples=300, deadline=None)
+@given(photo=st.floats(-1.0, 3.0), model=st.floats(-1.0, 3.0), margin=st.floats(0.05, 1.0))
+def test_property_an_early_grey_sky_is_grey(photo, model, margin):
+    """A sky grey with the thresholds tightened is grey with the thresholds themselves: a refusal from
+    member 0 alone is one the acceptance stage makes of member 0."""
+    if is_grey(photo, model, margin=margin):
+        assert is_grey(photo, model)
+
+
+def words(message):
+    return re.sub(r"-?\d+(\.\d+)?", "#", message)
+
+
+def refusal(path, **kw):
+    with pytest.raises(KasumiEstimationError) as exc:
+        estimate_turbidity(path, EstimateOptions(projection="equirectangular", **kw))
+    return str(exc.value)
+
+
+@pytest.mark.hdri
+@pytest.mark.parametrize("name", ["city", "night"])
+def test_grey_sky_refused_from_member_0_as_after_the_ensemble(name, monkeypatch):
+    """bpy's overcast city and night skies: refused from member 0 alone (the perturbed members do not
+    run) with the words, and exit code, of the refusal after all five members (the figures are then
+    member 0's, not the median member's)."""
+    from hdri import hdri_path
+
+    path = str(hdri_path(name))
+    members = []
+    real = ensemble_module._run_member
+
+    def counted(run, member):
+        members.append(member)
+        return real(run, member)
+
+    monkeypatch.setattr(ensemble_module, "_run_member", counted)
+    early = refusal(path)
+    assert members == [0]
+    monkeypatch.setattr(ensemble_module, "will_be_grey", lambda run: False)  # the full path
+    members.clear()
+    full = refusal(path)
+    assert members == [0, 1, 2, 3, 4]
+    assert "grey" in early and words(early) == words(full)
+
+
+@pytest.mark.hdri
+def test_clear_skies_are_not_grey_early(monkeypatch):
+    """The margin (``checks.EARLY_GREY_MARGIN``): bpy's sunset (five members) keeps its ensemble."""
+    from hdri import hdri_path
+
+    members = []
+    real = ensemble_module._run_member
+    monkeypatch.setattr(ensemble_module, "_run_member", lambda run, m: members.append(m) or real(run, m))
+    r = estimate_turbidity(str(hdri_path("sunset")), EstimateOptions(projection="equirectangular"))
+    assert members == [0, 1, 2, 3, 4] and len(r["ensemble_turbidities"]) == 5
