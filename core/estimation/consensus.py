@@ -4,8 +4,8 @@ Stage 5: colour and consensus
 
 - :func:`stage_colour`: refuse a sky without a luminance gradient; whether chromaticity can tell
   clouds from sky; the RGB <- XYZ matrix.
-- :func:`stage_consensus`: RANSAC on luminance and chromaticity ratios (an exhaustive search over the
-  T grid, the best consensus of each basin refined and the one holding the most samples kept) and the
+- :func:`stage_consensus`: RANSAC on luminance and chromaticity ratios (a deterministic search over the
+  T grid, coarse to fine, the best consensus of each basin refined and the one holding the most samples kept) and the
   Levenberg-Marquardt fit on its inliers (Eq. 1).
 - :func:`sample_blocks`: the spatial blocks of the uncertainty's split estimate.
 - :func:`xyz_to_rgb_matrix`: the XYZ -> RGB matrix of a colourspace, inverted once.

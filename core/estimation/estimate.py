@@ -23,10 +23,11 @@ new one (:func:`dataclasses.replace`), composed by :func:`estimate_turbidity`:
   disc in the photo), and the model's valid T range for this sun;
 - ensemble (:mod:`.ensemble`): samples spread over the dome (:mod:`.samples`: excluding the
   horizon, the aureole, saturated, invalid, dark and out-of-circle pixels) -> consensus on
-  luminance and chromaticity ratios (:mod:`.consensus`: an exhaustive search over the T grid, the
+  luminance and chromaticity ratios (:mod:`.consensus`: a deterministic search over the T grid, coarse to fine, the
   best consensus of each basin refined and the one holding the most samples kept) ->
   Levenberg-Marquardt on the inliers (Eq. 1), all repeated for
-  :data:`~.state.ENSEMBLE_SIZE` perturbed sample sets (the median is reported);
+  :data:`~.state.ENSEMBLE_SIZE` perturbed sample sets (the median is reported) unless the consensus
+  has one basin or the sky is grey (refused from the photo as given: :func:`.checks.will_be_grey`);
 - accept (:mod:`.accept`, :mod:`.checks`): acceptance checks and the 1-sigma uncertainty
   (:mod:`.uncertainty`: fit, perturbation spread, and for a perspective view the parts of the
   frame, its zenith trend and the clear sky its consensus left out); then no answer at a bound
