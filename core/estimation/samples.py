@@ -5,7 +5,7 @@ Stage 4: samples
 - :func:`stage_samples`: candidate directions over the dome (the lattice turned with the sun and the
   ensemble member) -> the usable sky samples (:func:`core.estimation.sampling.gather_samples`),
   excluding the horizon, the aureole (widened around a clipped sun), saturated, invalid, dark and
-  out-of-circle pixels.
+  out-of-circle pixels; read once per member for every sky model fitted (:attr:`.state.Run.member_samples`).
 """
 
 from __future__ import annotations
@@ -79,6 +79,8 @@ def stage_samples(run: Run) -> Run:
     from .sampling import dome_directions, gather_samples
 
     run.report(0.4, "sampling the sky")
+    if run.member in run.member_samples:  # this member's samples, read for another sky model
+        return replace(run, **run.member_samples[run.member])
     cam, opts = run.camera, run.opts
     assert cam is not None  # stage_camera ran
     excl = _sun_exclusion(run)
@@ -101,6 +103,6 @@ def stage_samples(run: Run) -> Run:
             f"only {n_use} of {len(zen)} sky samples are usable ({detail}): the sky is saturated, black, "
             "outside the image circle or hidden; check the exposure and --center/--radius"
         )
-    return replace(
-        run, samples=S, exclusion=excl, max_zenith=max_zen, candidates=len(zen), used_arrays=usable_arrays(S)
-    )
+    found = dict(samples=S, exclusion=excl, max_zenith=max_zen, candidates=len(zen), used_arrays=usable_arrays(S))
+    run.member_samples[run.member] = found  # the samples do not depend on the sky model
+    return replace(run, **found)

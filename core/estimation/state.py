@@ -83,6 +83,9 @@ class Run:
     ensemble: tuple[float, ...] = ()  # T of every member that gave an estimate
     used_arrays: tuple[np.ndarray, ...] | None = None  # usable_arrays(samples), once the samples are final
     stage_times: tuple[tuple[str, float], ...] = ()  # (stage name, seconds) of the stages run so far
+    # the samples stage's result per ensemble member, shared by every state of one estimate (every sky
+    # model of --sky-model auto reads the same samples): filled by stage_samples
+    member_samples: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False, compare=False)
 
     def with_warnings(self, *messages: str) -> Run:
         """This state with ``messages`` added to its warnings."""
