@@ -679,7 +679,7 @@ def ransac(
     n = len(l)
     if start_rows is not None and n >= 2 * _MIN_SET:
         rows = np.asarray(list(start_rows), dtype=np.intp)
-        starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows, peaks=False)
+        starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows)
     elif exhaustive and n >= 2 * _MIN_SET:
         starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma, exhaustive=every_row)
     else:
@@ -865,7 +865,7 @@ def _row_medians(v, mask) -> np.ndarray:
 
 
 def _grid_hypotheses(tab, l, theta, gamma, *, exhaustive: bool = False):
-    """The first pass (:func:`_first_pass`) over the T grid, coarse to fine (:func:`_coarse_to_fine_rows`;
+    """The first pass (:func:`_first_pass_rows`) over the T grid, coarse to fine (:func:`_coarse_to_fine_rows`;
     every row with ``exhaustive``, its reference); the best of each basin of its count
     (:func:`_basin_peaks`) start the refinement.
 
@@ -894,7 +894,8 @@ on the real captures and the bench skies: the same basins, the same consensus)."
 
 
 def _first_pass_key(inl, score) -> np.ndarray:
-    """Most inliers win, the truncated cost (scaled below 0.5) breaks ties; -inf where not evaluated (NaN score)."""
+    """Most inliers win, the truncated cost (scaled below 0.5 by the largest of the rows evaluated) breaks
+    ties; -inf where not evaluated (NaN score)."""
     done = np.isfinite(score)
     top = float(score[done].max()) if done.any() else 0.0
     key = np.full(len(score), -np.inf)
@@ -925,17 +926,13 @@ def _coarse_to_fine_rows(tab, l, theta, gamma):
     return key, inl, int(np.isfinite(score).sum())
 
 
-def _first_pass(tab, l, theta, gamma, rows, *, peaks: bool):
-    """:func:`_first_pass_rows` at ``rows`` (the grid indices to start from).
+def _first_pass(tab, l, theta, gamma, rows):
+    """:func:`_first_pass_rows` at ``rows`` (the grid indices to start from, ``ransac(start_rows=...)``).
 
-    Returns ([(grid index, inliers)]: the basin peaks best first, or every row when not ``peaks``;
-    rows searched; rows searched; :func:`_rival` of the count, NaN when not ``peaks``)."""
-    inl, score = _first_pass_rows(tab, l, theta, gamma, rows)
+    Returns ([(grid index, inliers)] of every row; rows searched; rows searched; NaN: no rival searched)."""
+    inl, _ = _first_pass_rows(tab, l, theta, gamma, rows)
     G = len(rows)
-    if not peaks:
-        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
-    key = _first_pass_key(inl, score)
-    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G, _rival(key)
+    return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
 
 
 def _first_pass_rows(tab, l, theta, gamma, rows):
