@@ -893,10 +893,10 @@ unless the count jumps by more than a tenth of the best between neighbouring T (
 on the real captures and the bench skies: the same basins, the same consensus)."""
 
 
-def _first_pass_key(inl, score) -> np.ndarray:
+def _first_pass_key(inl, score, done=None) -> np.ndarray:
     """Most inliers win, the truncated cost (scaled below 0.5 by the largest of the rows evaluated) breaks
-    ties; -inf where not evaluated (NaN score)."""
-    done = np.isfinite(score)
+    ties; -inf at the rows not ``done`` (default: every row)."""
+    done = np.ones(len(score), dtype=bool) if done is None else done
     top = float(score[done].max()) if done.any() else 0.0
     key = np.full(len(score), -np.inf)
     key[done] = inl[done].sum(axis=1) - 0.5 * score[done] / (top + 1e-300)
@@ -907,23 +907,28 @@ def _coarse_to_fine_rows(tab, l, theta, gamma):
     """The first pass at every :data:`FIRST_PASS_STEP`-th T of the grid and the last, then (repeated until
     none is left) at every skipped T next to an evaluated one whose key is at least
     :data:`FIRST_PASS_REFINE` of the best: (key per row, -inf where skipped; inliers (G, n); rows evaluated).
-    Every row a basin peak of :func:`_basin_peaks` can take is then evaluated, and its neighbours
-    within :data:`BASIN_ROWS`: the same peaks as the exhaustive pass (``_grid_hypotheses(exhaustive=True)``)
-    except where a skipped row's count exceeds both neighbours' by more than a tenth of the best."""
+
+    A skipped row lies between two evaluated ones below that fraction of the best; unless the count jumps
+    by more than a tenth of the best from both neighbours, no basin peak that is refined
+    (:data:`CANDIDATE_FRACTION`) or runs the ensemble (0.5) lies there, nor does any row that would beat one
+    within :data:`BASIN_ROWS`: the same peaks as the pass over every row
+    (``_grid_hypotheses(exhaustive=True)``)."""
     G = len(tab["grid"])
     inl = np.zeros((G, len(l)), dtype=bool)
-    score = np.full(G, np.nan)
+    score = np.zeros(G)
+    done = np.zeros(G, dtype=bool)
     todo = coarse_rows(G, FIRST_PASS_STEP)
     while todo.size:
         inl[todo], score[todo] = _first_pass_rows(tab, l, theta, gamma, todo)
-        key = _first_pass_key(inl, score)
+        done[todo] = True
+        key = _first_pass_key(inl, score, done)
         high = key >= FIRST_PASS_REFINE * max(float(key.max()), 0.0)
         near = np.zeros(G, dtype=bool)
         for d in range(1, FIRST_PASS_STEP):
             near[d:] |= high[:-d]
             near[:-d] |= high[d:]
-        todo = np.flatnonzero(near & ~np.isfinite(score))
-    return key, inl, int(np.isfinite(score).sum())
+        todo = np.flatnonzero(near & ~done)
+    return key, inl, int(done.sum())
 
 
 def _first_pass(tab, l, theta, gamma, rows):
