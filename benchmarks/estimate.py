@@ -17,9 +17,14 @@ against the turbidity error. Writes ``bench_estimate.csv`` and
 The baseline is the default configuration (2000 samples, 1000 iterations),
 measured in the same run.
 
-:func:`single_estimates`: one estimate per file, decode included, against
-OpenCV's plain full decode (``cv2.imread``) of the same file in the same run,
-on the real photos that ship (sample_scenes/sky_photos) and the bpy HDRIs.
+:func:`single_estimates`: warm estimates of each file, decode included, against
+OpenCV's plain full decode (``cv2.imread``) of the same file, interleaved round by
+round in the same run (min and median of ``--rounds``, default 5; ``bench_single.csv``),
+on the real captures (sample_scenes/sky_photos, with the sun pixel their metadata gives,
+and every bpy HDRI) and the bench skies saved as EXR and JPEG, for each ``--sky-models``.
+``--against CHECKOUT`` times another checkout's estimator in the same process, interleaved
+the same way (a before/after table); ``--record``/``--compare`` keep and compare every
+file's T and sigma (or refusal): |dT| in sigma units, a refusal's words without its figures.
 """
 
 from __future__ import annotations
@@ -94,8 +99,8 @@ def add_parser(subparsers) -> None:
         nargs="*",
         default=None,
         metavar="PHOTO",
-        help="also time one estimate (decode included) of each photo against cv2.imread of it "
-        "(default: the shipped real photos and bpy's HDRIs; give none to skip)",
+        help="also time warm estimates (decode included) of each photo against cv2.imread of it, --rounds "
+        "rounds, and of the bench skies saved as files (default: the shipped real photos and bpy's HDRIs)",
     )
     p.add_argument("--photos-only", action="store_true", help="time the single estimates only (no sweep)")
     p.add_argument(
