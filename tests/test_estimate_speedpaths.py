@@ -77,7 +77,7 @@ def sky_samples(T, sun_zenith, clouds, second, seed, n=1500):
     other = rng.random(len(z)) < second
     T2 = T * 2.2 if T < 8 else T / 2.2
     l[other] = log_luminance_model(T2, z[other], g[other]) + 0.01 * rng.standard_normal(other.sum())
-    c[other] = chroma_model(T2, z[other], g[other], sun_zenith, XYZ_TO_RGB)[:] + np.array([0.05, -0.1])
+    c[other] = chroma_model(T2, z[other], g[other], sun_zenith, XYZ_TO_RGB) + np.array([0.05, -0.1])
     cloud = rng.random(len(z)) < clouds
     l[cloud] += np.log(rng.uniform(1.3, 3.0, cloud.sum()))
     c[cloud] = 0.0
@@ -102,8 +102,8 @@ def first_passes(l, c, z, g, sz):
     seed=st.integers(0, 10**6),
 )
 def test_property_coarse_to_fine_first_pass_finds_the_exhaustive_basins(T, sun_zen, clouds, second, seed):
-    """The same basin peaks, with the same first-pass inliers, and the same rival as the first pass at
-    every T of the grid; fewer rows searched."""
+    """The same basin peaks, with the same first-pass inliers, as the first pass at every T of the grid,
+    and the same rival where it decides the ensemble (:func:`assert_same_rival`); fewer rows searched."""
     sz = math.radians(sun_zen)
     l, c, z, g = sky_samples(T, sz, clouds, second, seed)
     every, fast = first_passes(l, c, z, g, sz)
