@@ -568,10 +568,17 @@ def _masked_costs(tab: Tables, l: F64, w: Mask | Index) -> Coarse:
     lw = lc * wf
     nw = max(float(wf.sum()), 1.0)
     s_l = float(lw.sum())
-    Mw = M @ wf
+    Mw = _matvec(M, wf)
     # sum_w (l - m)^2 - (sum_w (l - m))^2 / n_w for every row m of the table (a constant per row cancels)
-    cost = float(lw @ lc) - 2.0 * (M @ lw) + M2 @ wf - (s_l - Mw) ** 2 / nw
+    cost = float(lw @ lc) - 2.0 * _matvec(M, lw) + _matvec(M2, wf) - (s_l - Mw) ** 2 / nw
     return tab["rows"], np.maximum(cost, 0.0)
+
+
+def _matvec(M: F64, v: F64) -> F64:
+    """``M @ v`` without BLAS: a (31, n) table times a vector is microseconds of work, but OpenBLAS runs a
+    product of that size on its threads, and on a busy machine waiting for them cost 10 ms a call
+    (measured, 2 cores: ``_masked_costs`` took 2.4 of 8.2 s of three SKIPP'D estimates)."""
+    return cast("F64", np.einsum("ij,j->i", M, v))
 
 
 @dataclass
@@ -596,7 +603,9 @@ class RansacResult:
         the grid index it started from, its refined T and its samples within the first-pass thresholds.
     rival : float
         The exhaustive first pass's count of the strongest other basin over the best's (0: one basin;
-        NaN: the T grid was not searched exhaustively), whatever :data:`CANDIDATE_FRACTION` keeps.
+        NaN: the T grid was not searched exhaustively), whatever :data:`CANDIDATE_FRACTION` keeps. A
+        rival below :data:`FIRST_PASS_REFINE` is searched on the coarse first pass's rows only (it may
+        then read lower than a pass over every T would; from 0.5, where it runs the ensemble, the same).
     tables : dict
         The model tables of the search (:func:`complete_uncertainty` reuses them).
     """
@@ -655,6 +664,7 @@ def ransac(
     exhaustive: bool = True,
     start_rows: Iterable[int] | None = None,
     uncertainty: bool = True,
+    every_row: bool = False,
 ) -> RansacResult:
     """Separate clear-sky samples (inliers) from clouds and obstacles.
 
@@ -690,6 +700,9 @@ def ransac(
     start_rows : sequence of int, optional
         Grid indices to start the refinement from (the basins another sample set of the same sky
         found) instead of searching every T; the first pass is then evaluated at those T only.
+    every_row : bool
+        The exhaustive search's first pass at every T of the grid (the reference), not coarse to fine
+        (:func:`_coarse_to_fine_rows`: the same basins for a fraction of the rows).
     uncertainty : bool
         Give the final fit its jackknife and split-half sigma; without, only its T and Gauss-Newton
         sigma (an ensemble member whose sigma may not be reported: :func:`complete_uncertainty`).
@@ -700,9 +713,9 @@ def ransac(
     n = len(l)
     if start_rows is not None and n >= 2 * _MIN_SET:
         rows = np.asarray(list(start_rows), dtype=np.intp)
-        starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows, peaks=False)
+        starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows)
     elif exhaustive and n >= 2 * _MIN_SET:
-        starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma)
+        starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma, exhaustive=every_row)
     else:
         rival = float("nan")
         best, it, required = _ransac_hypotheses(tab, l, theta, gamma, confidence, max_iterations, batch, seed)
@@ -863,7 +876,7 @@ def _window_offsets(u: F32) -> F32:
     """For each row of ``u`` (G, n): the mean of the members of its densest window of width twice the
     first-pass luminance tolerance (the first of the densest windows starting at a member)."""
     G, n = u.shape
-    us = np.sort(u, axis=1)
+    us = _sorted_rows(u)
     ends = us + u.dtype.type(2 * LUMINANCE_TOLERANCE[1])
     end = np.empty((G, n), dtype=np.intp)
     for r in range(G):  # the end of every member's window, row by row (a sorted row: fast)
@@ -878,41 +891,132 @@ def _window_offsets(u: F32) -> F32:
     return cast("F32", (np.add.reduceat(flat, np.minimum(edges, G * n))[0::2] / np.maximum(c, 1)).astype(u.dtype))
 
 
+def _sorted_rows(u: F32) -> F32:
+    """``np.sort(u, axis=1)`` for rows that change little from one to the next (ln Y less the model at
+    neighbouring T): each row is sorted starting from the previous row's order, and a stable sort
+    (timsort) of nearly sorted values merges a few runs. The same values, about 1.5x faster on 121 x 2000
+    (measured, interleaved: 7.0 against 10.6 ms)."""
+    G = u.shape[0]
+    us = np.empty_like(u)
+    if G == 0:
+        return us
+    p = np.argsort(u[0], kind="stable")
+    u[0].take(p, out=us[0])
+    for r in range(1, G):
+        v = u[r].take(p)
+        q = v.argsort(kind="stable")
+        p = p.take(q)
+        v.take(q, out=us[r])
+    return us
+
+
 def _row_medians(v: F32, mask: Mask) -> F64:
-    """Median of ``v`` (G, n) over ``mask`` in each row; 0 for a row without any (or a NaN median)."""
+    """Median of ``v`` (G, n) over ``mask`` in each row; 0 for a row without any (or a NaN median).
+
+    The first half of each row's unmasked entries become -inf and the rest +inf, so that the masked
+    samples' two middle order statistics lie at the same one or two places of every row whatever its
+    count: one partial sort (``np.partition``) of all rows finds them, the values a full sort of the
+    masked values gives (NaN sorts last; a median that reaches it, or the +inf, is 0)."""
     G, n = v.shape
     k = mask.sum(axis=1)
-    lo = np.clip((k - 1) // 2, 0, n - 1)
-    hi = np.clip(k // 2, 0, n - 1)
+    a = (n - k) // 2  # the -inf entries of each row
+    free = ~mask
+    w = np.where(mask, v, v.dtype.type(np.inf))
+    w[free & (np.cumsum(free, axis=1, dtype=np.int32) <= a[:, None])] = -np.inf
+    lo = np.clip(a + (k - 1) // 2, 0, n - 1)  # the masked ((k-1)//2)-th and (k//2)-th
+    hi = np.clip(a + k // 2, 0, n - 1)
+    w.partition(np.unique(np.concatenate([lo, hi])), axis=1)
     rows = np.arange(G)
-    w = np.where(mask, v, np.inf)
-    w.sort(axis=1)
-    med = 0.5 * (w[rows, lo].astype(np.float64) + w[rows, hi])
+    with np.errstate(invalid="ignore"):
+        med = 0.5 * (w[rows, lo].astype(np.float64) + w[rows, hi])
     return np.where((k > 0) & np.isfinite(med), med, 0.0)
 
 
-def _grid_hypotheses(tab: Tables, l: F64, theta: F64, gamma: F64) -> tuple[list[Start], int, int, float]:
-    """The first pass (:func:`_first_pass`) at every T of the grid; the best of each basin of its count
+def _grid_hypotheses(
+    tab: Tables, l: F64, theta: F64, gamma: F64, *, exhaustive: bool = False
+) -> tuple[list[Start], int, int, float]:
+    """The first pass (:func:`_first_pass_rows`) over the T grid, coarse to fine (:func:`_coarse_to_fine_rows`;
+    every row with ``exhaustive``, its reference); the best of each basin of its count
     (:func:`_basin_peaks`) start the refinement.
 
     Returns ([(grid index, inliers)] best first, grid rows searched, grid rows searched, the rival basin's
     count over the best's (:func:`_rival`))."""
-    return _first_pass(tab, l, theta, gamma, np.arange(len(tab["grid"])), peaks=True)
+    G = len(tab["grid"])
+    if exhaustive:
+        inl, score = _first_pass_rows(tab, l, theta, gamma, np.arange(G))
+        key = _first_pass_key(inl, score)
+        searched = G
+    else:
+        key, inl, searched = _coarse_to_fine_rows(tab, l, theta, gamma)
+    return [(int(g), inl[g].copy()) for g in _basin_peaks(key)], searched, searched, _rival(key)
 
 
-def _first_pass(
-    tab: Tables, l: F64, theta: F64, gamma: F64, rows: Index, *, peaks: bool
-) -> tuple[list[Start], int, int, float]:
+FIRST_PASS_STEP = 2
+"""The first pass evaluates every 2nd T of the grid, then every other T next to one whose count
+reaches :data:`FIRST_PASS_REFINE` of the best (:func:`_coarse_to_fine_rows`)."""
+
+FIRST_PASS_REFINE = 0.4
+"""A T of the grid the coarse first pass skipped is evaluated when a neighbour's count is at least this
+fraction of the best: every basin that can be refined (:data:`CANDIDATE_FRACTION`) or can run the
+ensemble (``ensemble.ENSEMBLE_RIVAL``, 0.5) is then searched row by row, as the exhaustive pass does,
+unless the count jumps by more than a tenth of the best between neighbouring T (2 % apart; measured
+on the real captures and the bench skies: the same basins, the same consensus)."""
+
+
+def _first_pass_key(inl: Mask, score: F64, done: Mask | None = None) -> F64:
+    """Most inliers win, the truncated cost (scaled below 0.5 by the largest of the rows evaluated) breaks
+    ties; -inf at the rows not ``done`` (default: every row)."""
+    done = np.ones(len(score), dtype=bool) if done is None else done
+    top = float(score[done].max()) if done.any() else 0.0
+    key = np.full(len(score), -np.inf)
+    key[done] = inl[done].sum(axis=1) - 0.5 * score[done] / (top + 1e-300)
+    return key
+
+
+def _coarse_to_fine_rows(tab: Tables, l: F64, theta: F64, gamma: F64) -> tuple[F64, Mask, int]:
+    """The first pass at every :data:`FIRST_PASS_STEP`-th T of the grid and the last, then (repeated until
+    none is left) at every skipped T next to an evaluated one whose key is at least
+    :data:`FIRST_PASS_REFINE` of the best: (key per row, -inf where skipped; inliers (G, n); rows evaluated).
+
+    A skipped row lies between two evaluated ones below that fraction of the best; unless the count jumps
+    by more than a tenth of the best from both neighbours, no basin peak that is refined
+    (:data:`CANDIDATE_FRACTION`) or runs the ensemble (0.5) lies there, nor does any row that would beat one
+    within :data:`BASIN_ROWS`: the same peaks as the pass over every row
+    (``_grid_hypotheses(exhaustive=True)``)."""
+    G = len(tab["grid"])
+    inl = np.zeros((G, len(l)), dtype=bool)
+    score = np.zeros(G)
+    done = np.zeros(G, dtype=bool)
+    todo = coarse_rows(G, FIRST_PASS_STEP)
+    while todo.size:
+        inl[todo], score[todo] = _first_pass_rows(tab, l, theta, gamma, todo)
+        done[todo] = True
+        key = _first_pass_key(inl, score, done)
+        high = key >= FIRST_PASS_REFINE * max(float(key.max()), 0.0)
+        near = np.zeros(G, dtype=bool)
+        for d in range(1, FIRST_PASS_STEP):
+            near[d:] |= high[:-d]
+            near[:-d] |= high[d:]
+        todo = np.flatnonzero(near & ~done)
+    return key, inl, int(done.sum())
+
+
+def _first_pass(tab: Tables, l: F64, theta: F64, gamma: F64, rows: Index) -> tuple[list[Start], int, int, float]:
+    """:func:`_first_pass_rows` at ``rows`` (the grid indices to start from, ``ransac(start_rows=...)``).
+
+    Returns ([(grid index, inliers)] of every row; rows searched; rows searched; NaN: no rival searched)."""
+    inl, _ = _first_pass_rows(tab, l, theta, gamma, rows)
+    G = len(rows)
+    return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
+
+
+def _first_pass_rows(tab: Tables, l: F64, theta: F64, gamma: F64, rows: Index) -> tuple[Mask, F64]:
     """For each grid T of ``rows`` the densest luminance window (width twice the tolerance) of ln Y -
-    model, then the chromaticity test of its samples with their median chromaticity offset; the most
-    inliers win, the truncated cost breaks ties. In float32 (counts are decided here, not the fit).
-
-    Returns ([(grid index, inliers)]: the basin peaks best first, or every row when not ``peaks``;
-    rows searched; rows searched; :func:`_rival` of the count, NaN when not ``peaks``)."""
+    model, then the chromaticity test of its samples with their median chromaticity offset: (inliers
+    (G, n), truncated cost (G,)). In float32 (counts are decided here, not the fit)."""
     f32 = np.float32
     u = _log_model32(tab["grid"][rows], theta, gamma)
     np.subtract(l.astype(f32)[None, :], u, out=u)  # (G, n): ln Y - model
-    G = u.shape[0]
     tolL, tolC = LUMINANCE_TOLERANCE[1], CHROMA_TOLERANCE[1]
     d = u - _window_offsets(u)[:, None]
     np.abs(d, out=d)
@@ -938,10 +1042,7 @@ def _first_pass(
         d0 += d1
         np.minimum(d0, f32(tolC * tolC), out=d0)
         score = score + d0.sum(axis=1, dtype=np.float64) * (tolL / tolC) ** 2
-    if not peaks:
-        return [(int(g), inl[k].copy()) for k, g in enumerate(rows)], G, G, float("nan")
-    key = inl.sum(axis=1) - 0.5 * score / (score.max() + 1e-300)
-    return [(int(rows[g]), inl[g].copy()) for g in _basin_peaks(key)], G, G, _rival(key)
+    return inl, score
 
 
 def _perez32(coeffs: F64, sec: F32, g32: F32, cg2: F32) -> F32:
