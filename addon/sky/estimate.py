@@ -14,6 +14,10 @@ one-line message; the operators turn them into reports, the batch script
 - :func:`store_result`, :func:`store_turbidity`: write a result where the
   sidebar's T lives (the group socket when the artist keys it there).
 - :func:`diagnostics_path`: where an estimate writes its diagnostics image.
+- :func:`checked_inputs`: the sky source's file and options, checked by the
+  core's option schema exactly as the batch's and the CLI's are
+  (``EstimateOptions.check``, :func:`core.options.check_projection`), on a
+  scene that is not linked from a library.
 
 Public: the functions above.
 """
@@ -26,8 +30,9 @@ from ...core.errors import KasumiEstimationError
 from .. import compat
 from ..compositor import wiring
 from . import sky_sources
+from .jobs import refuse_linked
 
-__all__ = ["diagnostics_path", "estimate", "store_result", "store_turbidity"]
+__all__ = ["checked_inputs", "diagnostics_path", "estimate", "store_result", "store_turbidity"]
 
 
 def diagnostics_path(scene) -> str | None:
@@ -46,11 +51,35 @@ def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
     from ...core.estimation import EstimateOptions, estimate_turbidity
 
     diag = diagnostics_path(scene)
-    sky, kwargs = sky_sources.estimate_inputs(scene, diag)
-    kwargs.update(overrides or {})
-    result = estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+    sky, kwargs = checked_inputs(scene, diag, overrides)
+    try:
+        result = estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+    finally:
+        sky_sources.discard(sky)  # a packed image's temporary copy
     store_result(scene, result, diag)
     return result
+
+
+def checked_inputs(scene, diagnostics: str | None = None, overrides: dict | None = None) -> tuple[str, dict]:
+    """(image file, ``EstimateOptions`` fields) of the scene's sky source, refused in the core's words.
+
+    The scene must be local (Kasumi's results would be lost on reload of a linked one); the options
+    pass the schema's checks the batch and the CLI make, before the image is read. The file may be a
+    packed image's temporary copy: :func:`addon.sky.sky_sources.discard` it when done.
+    """
+    from ...core.estimation import EstimateOptions
+    from ...core.options import check_projection
+
+    refuse_linked(scene, "the estimate")
+    sky, kwargs = sky_sources.estimate_inputs(scene, diagnostics)
+    try:
+        kwargs.update(overrides or {})
+        check_projection(kwargs)
+        EstimateOptions(**kwargs).check()
+    except BaseException:
+        sky_sources.discard(sky)
+        raise
+    return sky, kwargs
 
 
 def store_result(scene, result: dict, diagnostics: str | None = None) -> None:

@@ -18,19 +18,81 @@ it in a worker thread and stay responsive:
 
 - :func:`run_in_foreground`: the same work synchronously (background runs:
   batch, tests), with the progress bar and the same one-line reports.
+- :func:`sidebar_words`: a core message in the sidebar's words (each
+  command-line flag of the option schema becomes the field's label), the
+  text of every report these operators make.
+- :func:`refuse_linked`: a scene linked from a library is refused before
+  anything changes (what Kasumi stored there would be lost on reload).
 
 Public: :class:`Job`, :class:`Cancelled`, :class:`ModalJobOperator`,
-:func:`one_line`, :func:`status_text`, :func:`run_in_foreground`.
+:func:`one_line`, :func:`report_line`, :func:`refuse_linked`, :func:`sidebar_words`,
+:func:`status_text`, :func:`run_in_foreground`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import re
 import threading
 
 from ...core.errors import one_line  # the one formatter of every interface (re-exported for the operators)
 
-__all__ = ["Cancelled", "Job", "ModalJobOperator", "one_line", "run_in_foreground", "status_text"]
+__all__ = [
+    "Cancelled",
+    "Job",
+    "ModalJobOperator",
+    "one_line",
+    "refuse_linked",
+    "report_line",
+    "run_in_foreground",
+    "sidebar_words",
+    "status_text",
+]
+
+_FILE_FLAGS = {"--sky": "Sky Photo", "--background": "Background Photo"}
+"""The batch's file flags (not schema options) and the sidebar fields that hold them."""
+
+
+def _labels() -> dict:
+    """Every command-line flag of the option schema -> the label of its ``scene.kasumi`` field."""
+    import bpy
+
+    from ...core import options as O
+
+    rna = (
+        bpy.types.Scene.bl_rna.properties["kasumi"].fixed_type.properties if hasattr(bpy.types.Scene, "kasumi") else {}
+    )
+    out = dict(_FILE_FLAGS)
+    for opt in O.OPTIONS:
+        prop = rna.get(opt.prop or opt.key) if rna else None
+        label = prop.name if prop is not None else (opt.label or opt.key.replace("_", " ").title())
+        out.update({flag: label for flag in opt.flags})
+    return out
+
+
+def sidebar_words(text: str) -> str:
+    """``text`` with each command-line flag replaced by its sidebar label: the core's refusal, as the batch
+    gives it, in the words of the panel (``--tilt 95: ...`` -> ``Tilt 95: ...``)."""
+    labels = _labels()
+    pattern = "|".join(re.escape(f) for f in sorted(labels, key=len, reverse=True))
+    return re.sub(rf"(?<![\w-])(?:{pattern})(?![\w-])", lambda m: labels[m.group(0)], str(text))
+
+
+def report_line(exc: BaseException) -> str:
+    """The one line an operator reports for ``exc``: :func:`one_line` in :func:`sidebar_words`."""
+    return sidebar_words(one_line(exc))
+
+
+def refuse_linked(scene, what: str = "Kasumi's changes") -> None:
+    """Raise KasumiInputError when ``scene`` is linked from a library (nothing changed yet)."""
+    from ...core.errors import KasumiInputError
+
+    lib = getattr(scene, "library", None)
+    if lib is not None:
+        raise KasumiInputError(
+            f"scene {scene.name!r} is linked from {lib.filepath!r}: {what} would be lost on reload; make it "
+            "local first (Make Local in the Outliner's right-click menu)"
+        )
 
 
 class Cancelled(Exception):
@@ -57,7 +119,7 @@ def run_in_foreground(op, context, work, failure: str):
             lambda fraction, message="": wm.progress_update(int(100 * min(max(float(fraction), 0.0), 1.0)))
         )
     except KasumiError as exc:
-        op.report({"ERROR"}, one_line(exc))
+        op.report({"ERROR"}, report_line(exc))
     except Exception as exc:
         op.report({"ERROR"}, f"{failure}: {one_line(exc)}")
     finally:
@@ -149,6 +211,6 @@ class ModalJobOperator:
             self.report({"WARNING"}, self.cancelled_report)
             return {"CANCELLED"}
         if job.error is not None:
-            self.report({"ERROR"}, one_line(job.error))
+            self.report({"ERROR"}, report_line(job.error))
             return {"CANCELLED"}
         return self.job_finished(context, job.result)

@@ -26,12 +26,25 @@ import os
 import bpy
 from bl_operators.presets import AddPresetBase
 
-from ..sky.jobs import Job, ModalJobOperator, one_line, run_in_foreground
+from ..sky.jobs import Job, ModalJobOperator, one_line, report_line, run_in_foreground
 
-__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR", "estimate_job"]
+__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR", "estimate_job", "refused_linked"]
 
 VISIBILITY_PRESET_DIR = "kasumi/visibility"
 """Visibility presets saved by the artist, under Blender's user presets folder."""
+
+
+def refused_linked(op, scene, what: str) -> bool:
+    """True (after an ERROR report) when ``scene`` is linked from a library: its changes would be lost."""
+    from ...core.errors import KasumiError
+    from ..sky.jobs import refuse_linked
+
+    try:
+        refuse_linked(scene, what)
+    except KasumiError as exc:
+        op.report({"ERROR"}, report_line(exc))
+        return True
+    return False
 
 
 class KASUMI_OT_estimate_turbidity(ModalJobOperator, bpy.types.Operator):
@@ -65,13 +78,13 @@ class KASUMI_OT_estimate_turbidity(ModalJobOperator, bpy.types.Operator):
         if bpy.app.background or context.window is None:
             return self.execute(context)
         from ...core.errors import KasumiError
-        from ..sky import estimate, sky_sources
+        from ..sky import estimate
 
-        self._diag = estimate.diagnostics_path(context.scene)
-        try:  # every input problem (no photo, a world without HDRI, no camera) is reported before starting
-            sky, kwargs = sky_sources.estimate_inputs(context.scene, self._diag)
+        try:  # every input problem (a linked scene, no photo, a bad option, no camera) is reported before starting
+            self._diag = estimate.diagnostics_path(context.scene)
+            sky, kwargs = estimate.checked_inputs(context.scene, self._diag)
         except KasumiError as exc:
-            self.report({"ERROR"}, one_line(exc))
+            self.report({"ERROR"}, report_line(exc))
             return {"CANCELLED"}
         return self.start_job(context, estimate_job(sky, kwargs))
 
@@ -82,19 +95,24 @@ class KASUMI_OT_estimate_turbidity(ModalJobOperator, bpy.types.Operator):
         try:
             store_result(context.scene, result or {}, self._diag)
         except KasumiError as exc:
-            self.report({"ERROR"}, one_line(exc))
+            self.report({"ERROR"}, report_line(exc))
             return {"CANCELLED"}
         self.report({"INFO"}, context.scene.kasumi.status)
         return {"FINISHED"}
 
 
 def estimate_job(sky: str, kwargs: dict) -> Job:
-    """The core's estimate of ``sky`` with ``EstimateOptions(**kwargs)`` as a :class:`addon.sky.jobs.Job`."""
+    """The core's estimate of ``sky`` with ``EstimateOptions(**kwargs)`` as a :class:`addon.sky.jobs.Job`
+    (a packed image's temporary copy is removed when the work ends, however it ends)."""
 
     def work(progress, cancelled):
         from ...core.estimation import EstimateOptions, estimate_turbidity
+        from ..sky.sky_sources import discard
 
-        return estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+        try:
+            return estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+        finally:
+            discard(sky)
 
     return Job(work)
 
@@ -118,7 +136,7 @@ class KASUMI_OT_setup_compositor(bpy.types.Operator):
         try:
             res = wiring.setup(context.scene)
         except KasumiError as exc:
-            self.report({"ERROR"}, one_line(exc))
+            self.report({"ERROR"}, report_line(exc))
             return {"CANCELLED"}
         except (RuntimeError, OSError) as exc:
             self.report({"ERROR"}, f"set-up failed: {one_line(exc)}")
@@ -150,13 +168,15 @@ class KASUMI_OT_remove_compositor(bpy.types.Operator):
         from ...core.errors import KasumiError
         from ..compositor import wiring
 
+        if refused_linked(self, context.scene, "the removal"):
+            return {"CANCELLED"}
         if not wiring.touched(context.scene):
             self.report({"INFO"}, "Kasumi has not changed this scene's compositor; nothing to remove")
             return {"FINISHED"}
         try:
             restored = wiring.remove(context.scene)
         except KasumiError as exc:
-            self.report({"ERROR"}, one_line(exc))
+            self.report({"ERROR"}, report_line(exc))
             return {"CANCELLED"}
         context.scene.kasumi.status = f"Removed; restored {len(restored)} setting(s)"
         self.report({"INFO"}, context.scene.kasumi.status)
@@ -171,6 +191,8 @@ class KASUMI_OT_use_standard_view(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
+        if refused_linked(self, context.scene, "the view transform"):
+            return {"CANCELLED"}
         vs = context.scene.view_settings
         old = vs.view_transform
         vs.view_transform = "Standard"
@@ -196,7 +218,8 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
             self.report({"ERROR"}, f"{path}: no diagnostics image; estimate the turbidity first")
             return {"CANCELLED"}
         img = next((im for im in bpy.data.images if bpy.path.abspath(im.filepath) == path), None)
-        if img is None:
+        created = img is None
+        if created:
             img = bpy.data.images.load(path)
             img.name = "Kasumi Diagnostics"
         else:
@@ -215,6 +238,8 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
                     area = None
         if area is not None:
             area.spaces.active.image = img
+        elif created and img.users == 0:  # nowhere to show it (background): no orphan image left behind
+            bpy.data.images.remove(img)
         self.report({"INFO"}, f"diagnostics: {path}")
         return {"FINISHED"}
 
@@ -235,6 +260,8 @@ class KASUMI_OT_visibility_class(bpy.types.Operator):
         if cls is None:
             self.report({"ERROR"}, f"no visibility class {self.name!r}")
             return {"CANCELLED"}
+        if refused_linked(self, context.scene, "the turbidity"):
+            return {"CANCELLED"}
         from ...core.errors import KasumiError
         from ...core.scattering.coefficients import turbidity_for_visibility
         from ..compat import observer_height
@@ -242,7 +269,7 @@ class KASUMI_OT_visibility_class(bpy.types.Operator):
         try:  # out of reach at this h0: say why and leave T alone
             turbidity_for_visibility(cls[3], observer_height(context.scene))
         except KasumiError as exc:
-            self.report({"ERROR"}, one_line(exc))
+            self.report({"ERROR"}, report_line(exc))
             return {"CANCELLED"}
         st = context.scene.kasumi
         st.visibility_km = cls[3]

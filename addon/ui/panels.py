@@ -31,6 +31,8 @@ __all__ = [
     "draw_estimation",
     "draw_lighting",
     "draw_main",
+    "draw_packed",
+    "draw_perspective",
     "draw_plate_source",
     "draw_sky",
     "draw_sun",
@@ -50,27 +52,52 @@ def draw_sky(layout, context) -> None:
         draw_plate_source(layout, context)
         return
     layout.prop(st, "sky_path")
+    draw_packed(layout, st.sky_image)
     col = layout.column(align=True)
     col.prop(st, "projection")
-    if st.projection == "perspective":
-        col.prop(st, "sensor_width_mm")
-        col.prop(st, "tilt")
-        col.prop(st, "roll")
-    elif st.projection != "equirectangular":
+    fisheye = st.projection not in ("perspective", "equirectangular")
+    if fisheye:
         col.prop(st, "fov")
     col.prop(st, "decode")
     if st.decode == "GAMMA":
         col.prop(st, "gamma")
-    col = layout.column(heading="Image Circle")
-    col.prop(st, "auto_circle", text="Detect")
-    if not st.auto_circle:
-        sub = col.column(align=True)
-        sub.prop(st, "center")
-        sub.prop(st, "radius")
+    if st.projection == "perspective":
+        draw_perspective(layout, context)
+    if fisheye:
+        col = layout.column(heading="Image Circle")
+        col.prop(st, "auto_circle", text="Detect")
+        if not st.auto_circle:
+            sub = col.column(align=True)
+            sub.prop(st, "center")
+            sub.prop(st, "radius")
     col = layout.column(align=True)
-    col.prop(st, "north_offset", **({"text": "Heading"} if st.projection == "perspective" else {}))
+    if st.projection != "perspective":
+        col.prop(st, "north_offset")
     col.prop(st, "mirror")
     sequence.draw(layout, context)  # the sky sequence (time-lapse) of the same camera
+
+
+def draw_packed(layout, img) -> None:
+    """A line saying the photo is read from the .blend (packed), where it is."""
+    if img is not None and img.packed_file is not None:
+        layout.label(text=f"{img.name}: packed in the .blend", icon="PACKAGE")
+
+
+def draw_perspective(layout, context) -> None:
+    """A perspective photo's lens and pose: the scene camera's (the default) or typed in."""
+    st = context.scene.kasumi
+    col = layout.column(align=True)
+    col.prop(st, "perspective_from_camera")
+    if st.perspective_from_camera:
+        cam = context.scene.camera
+        if cam is None or cam.type != "CAMERA":
+            col.label(text="No scene camera", icon="ERROR")
+        else:
+            col.label(text=f"{cam.name}: {cam.data.lens:.1f} mm, pose from its rotation", icon="CAMERA_DATA")
+        return
+    for name in ("focal_length_mm", "sensor_width_mm", "tilt", "roll"):
+        col.prop(st, name)
+    col.prop(st, "north_offset", text="Heading")
 
 
 def draw_world_source(layout, context) -> None:
@@ -85,6 +112,7 @@ def draw_world_source(layout, context) -> None:
         return
     env, mapping = found
     box.label(text=f"HDRI: {env.image.name if env.image else 'no image'}", icon="WORLD")
+    draw_packed(box, env.image)
     try:
         north = sky_sources.mapping_north(mapping)  # what Estimate will use
         box.label(text=f"North offset from Mapping: {north:.1f}°")
@@ -93,18 +121,20 @@ def draw_world_source(layout, context) -> None:
 
 
 def draw_plate_source(layout, context) -> None:
-    """The background photo and the camera that Estimate reads it with."""
+    """The background photo and the lens and pose that Estimate reads it with."""
+    from ..sky.sky_sources import background_image
+
     scene = context.scene
-    path = compat.background_photo(scene)
+    img = background_image(scene)
     box = layout.box()
-    box.label(
-        text=f"Photo: {bpy.path.basename(path) if path else 'none (Aerial Perspective panel)'}", icon="IMAGE_DATA"
-    )
-    cam = scene.camera
-    if cam is None or cam.type != "CAMERA":
-        box.label(text="No scene camera", icon="ERROR")
-        return
-    box.label(text=f"Camera {cam.name}: {cam.data.lens:.1f} mm, pose from its rotation", icon="CAMERA_DATA")
+    box.label(text=f"Photo: {img.name if img else 'none (Aerial Perspective panel)'}", icon="IMAGE_DATA")
+    draw_packed(box, img)
+    draw_perspective(layout, context)
+    st = scene.kasumi
+    col = layout.column(align=True)
+    col.prop(st, "decode")
+    if st.decode == "GAMMA":
+        col.prop(st, "gamma")
 
 
 def draw_sun(layout, context) -> None:
@@ -176,6 +206,8 @@ def draw_estimation(layout, context) -> None:
     col.prop(st, "sky_model")
     if st.sky_model != "preetham":
         col.prop(st, "ground_albedo")
+    col.prop(st, "colourspace")
+    col.prop(st, "max_pixels")
     col.prop(st, "write_diagnostics")
 
 
@@ -194,6 +226,7 @@ def draw_compositing(layout, context) -> None:
     layout.use_property_split = True
     layout.use_property_decorate = False
     layout.prop(st, "background_path")
+    draw_packed(layout, st.background_image)
     plate = compat.background_photo(scene)
     if not (st.background_path or "").strip() and plate:
         layout.label(text=f"From the camera: {bpy.path.basename(plate)}", icon="CAMERA_DATA")

@@ -20,6 +20,8 @@ Public: :data:`CLASSES`, :func:`register_properties`,
 
 from __future__ import annotations
 
+import os
+
 import bpy
 from bpy.props import (
     BoolProperty,
@@ -111,6 +113,16 @@ def _choices(key: str, labels: dict) -> list:
     return [(w, *labels.get(w, (w.title(), opt.help))) for w in opt.choices]
 
 
+SIDEBAR_HELP = {
+    "focal_length_mm": "Focal length of the lens that took the perspective photo",
+    "sensor_width_mm": "Sensor width of the camera that took the perspective photo (36 mm is full frame)",
+    "tilt_deg": "Angle of the perspective photo's optical axis above the horizon",
+    "roll_deg": "Clockwise turn of the perspective photo's camera about its optical axis",
+    "max_pixels": "Largest photo, in pixels (width times height), an estimate decodes",
+}
+"""Sidebar tooltips of schema options whose command-line help names other flags (one sentence each)."""
+
+
 def _schema(key: str, default: bool = True) -> dict:
     """Name, tooltip, default and limits of a property from the core's option schema.
 
@@ -119,10 +131,145 @@ def _schema(key: str, default: bool = True) -> dict:
     library, so register() stays cheap.
     """
     kw = _options.blender_property_kwargs(key)
+    kw["description"] = SIDEBAR_HELP.get(key, kw["description"])
     opt = _options.option(key)
     if default and opt.kind in ("choice", "str") and opt.default is not None:
         kw["default"] = opt.default
     return kw
+
+
+def _unit_schema(key: str, name: str | None = None) -> dict:
+    """:func:`_schema` (limits, default, the sidebar's tooltip), renamed when ``name`` is given."""
+    kw = _schema(key)
+    if name:
+        kw["name"] = name
+    return kw
+
+
+# ------------------------------------------------------------------ paths held by Image datablocks
+IMAGE_PATHS = {"sky_path": "sky_image", "background_path": "background_image"}
+"""Path properties held by an Image datablock (string property -> its pointer): Blender's Save As remap,
+File > External Data (Make Paths Relative/Absolute, Find Missing Files, Pack) walk datablocks only."""
+
+TEXT_PATHS = ("sequence_path", "camera_file", "diagnostics_path")
+"""Path properties that are not images (a folder or pattern, a CSV, an output): Kasumi rebases their
+``//`` form on Save As itself (:func:`_rebase_on_save`)."""
+
+
+def _resolved(path: str, library=None) -> str:
+    return os.path.normpath(os.path.abspath(bpy.path.abspath(path, library=library))) if path else ""
+
+
+def image_for_path(path: str, current=None):
+    """The Image datablock of ``path``: ``current`` when it is that file, a local image of that file, the
+    file loaded, or (no such file yet) an image that only names it, so Find Missing Files can fix it."""
+    want = _resolved(path)
+    if current is not None and current.library is None and _resolved(current.filepath) == want:
+        if current.filepath != path:
+            current.filepath = path
+        return current
+    for img in bpy.data.images:
+        if img.library is None and img.source == "FILE" and img.filepath and _resolved(img.filepath) == want:
+            return img
+    if os.path.isfile(want):
+        try:
+            return bpy.data.images.load(path, check_existing=True)
+        except RuntimeError:  # a file Blender cannot open as an image: the estimate says why
+            pass
+    img = bpy.data.images.new(bpy.path.basename(path) or "Kasumi Photo", 1, 1)
+    img.source = "FILE"
+    img.filepath = path
+    return img
+
+
+def _image_path_getter(prop: str, pointer: str):
+    def get(self) -> str:
+        img = getattr(self, pointer)
+        if img is not None:
+            return img.filepath
+        return str(self.get(prop, ""))  # a file of an older Kasumi (converted on load, see _convert_paths)
+
+    return get
+
+
+def _image_path_setter(prop: str, pointer: str):
+    def set_(self, value) -> None:
+        text = str(value).strip()
+        old = getattr(self, pointer)
+        if prop in self:
+            del self[prop]
+        new = image_for_path(text, old) if text else None
+        if new is not old:
+            setattr(self, pointer, new)
+            if old is not None and old.users == 0 and old.library is None:
+                bpy.data.images.remove(old)  # ours alone: no orphan left behind
+
+    return set_
+
+
+def _convert_paths(scene) -> None:
+    """A file of an older Kasumi: its sky and background path strings become Image datablocks."""
+    st = scene.kasumi
+    for prop in IMAGE_PATHS:
+        legacy = st.get(prop)
+        if isinstance(legacy, str):
+            setattr(st, prop, legacy)
+
+
+def _rebase(path: str, old_blend: str, new_blend: str) -> str:
+    """A ``//`` path relative to ``old_blend`` made relative to ``new_blend`` (absolute on another drive)."""
+    trailing = path.endswith(("/", "\\"))
+    absolute = os.path.normpath(os.path.join(os.path.dirname(old_blend), path[2:]))
+    try:
+        out = "//" + os.path.relpath(absolute, os.path.dirname(os.path.abspath(new_blend))).replace(os.sep, "/")
+    except ValueError:  # another drive (Windows): there is no relative path
+        out = absolute
+    return out + ("/" if trailing and not out.endswith("/") else "")
+
+
+_saved_paths: dict = {}
+"""What :func:`_rebase_on_save` changed, to restore after a Save Copy (the session keeps its own file)."""
+
+
+@bpy.app.handlers.persistent
+def _rebase_on_save(filepath="", *_args) -> None:
+    """Save As to another folder: the ``//`` text paths rebased so they still name the same files.
+
+    Written as ID properties, so no update callback runs while the file is being saved."""
+    old = bpy.data.filepath
+    _saved_paths.clear()
+    if not old or not filepath or os.path.dirname(os.path.abspath(filepath)) == os.path.dirname(old):
+        return
+    for scene in bpy.data.scenes:
+        if scene.library is not None or not hasattr(scene, "kasumi"):
+            continue
+        st = scene.kasumi
+        for prop in TEXT_PATHS:
+            path = st.get(prop)
+            if isinstance(path, str) and path.startswith("//"):
+                _saved_paths[(scene.name, prop)] = path
+                st[prop] = _rebase(path, old, filepath)
+
+
+@bpy.app.handlers.persistent
+def _after_save(filepath="", *_args) -> None:
+    """Save Copy keeps the session on its own file: the rebased paths go back."""
+    if filepath and os.path.abspath(filepath) != os.path.abspath(bpy.data.filepath or ""):
+        for (name, prop), path in _saved_paths.items():
+            scene = bpy.data.scenes.get(name)
+            if scene is not None:
+                scene.kasumi[prop] = path
+    _saved_paths.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_load(*_args) -> None:
+    for scene in bpy.data.scenes:
+        if scene.library is None and hasattr(scene, "kasumi"):
+            _convert_paths(scene)
+
+
+_HANDLERS = (("save_pre", _rebase_on_save), ("save_post", _after_save), ("load_post", _on_load))
 
 
 def camera_names() -> list:
@@ -266,8 +413,13 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         name="Sky Photo",
         subtype="FILE_PATH",
         options=PATH_OPTIONS,
-        description="Upward fisheye photo of the sky (EXR, HDR, PNG, JPEG, TIFF)",
+        get=_image_path_getter("sky_path", "sky_image"),
+        set=_image_path_setter("sky_path", "sky_image"),
+        description="Photo of the sky: an upward fisheye, a panorama or a perspective photo",
     )
+    # the image datablock behind Sky Photo: Blender's own path handling (Save As, Make Paths Relative,
+    # Find Missing Files, packing) walks datablocks, never a string property
+    sky_image: PointerProperty(type=bpy.types.Image, name="Sky Photo Image", options=set())
     # --- sky sequence (Estimate Sky Sequence, addon/sequence.py); the other fields come from the schema
     sequence_path: StringProperty(
         name="Sky Sequence",
@@ -279,6 +431,26 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     sequence_map_by: EnumProperty(items=_choices("map_by", SEQUENCE_MAP_HELP), **_schema("map_by"))
     projection: EnumProperty(items=_choices("projection", PROJECTION_HELP), **_schema("projection"))
     fov_deg: FloatProperty(**_schema("fov_deg"))
+    # --- perspective photos (Projection: Perspective, and Sky From: Background Photo)
+    perspective_from_camera: BoolProperty(
+        name="From Scene Camera",
+        default=True,
+        options=set(),
+        description="Take focal length, sensor width, tilt, roll and heading from the scene camera",
+    )
+    focal_length_mm: FloatProperty(
+        **_unit_schema("focal_length_mm"),
+        default=50.0,
+        subtype="DISTANCE_CAMERA",
+        unit="CAMERA",
+        options=set(),
+    )
+    sensor_width_mm: FloatProperty(
+        **_unit_schema("sensor_width_mm"),
+        subtype="DISTANCE_CAMERA",
+        unit="CAMERA",
+        options=set(),
+    )
     auto_circle: BoolProperty(
         name="Detect Image Circle", default=True, description="Find the image circle automatically"
     )
@@ -342,6 +514,10 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     # --- estimation --------------------------------------------------------
     samples: IntProperty(**_schema("samples"))
     seed: IntProperty(**_schema("seed"))
+    max_pixels: IntProperty(
+        **_unit_schema("max_pixels", "Largest Photo"),
+        options=set(),
+    )
     write_diagnostics: BoolProperty(
         name="Diagnostics Image", default=True, description="Write the diagnostics PNG when estimating"
     )
@@ -372,8 +548,11 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         name="Background Photo",
         subtype="FILE_PATH",
         options=PATH_OPTIONS,
+        get=_image_path_getter("background_path", "background_image"),
+        set=_image_path_setter("background_path", "background_image"),
         description="Photo the render is composited over",
     )
+    background_image: PointerProperty(type=bpy.types.Image, name="Background Photo Image", options=set())
     airlight_from: EnumProperty(
         items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_setup_input_changed, **_schema("airlight_from")
     )
@@ -538,7 +717,7 @@ def _add_unit_views(cls) -> None:
     import math
 
     for view, stored in ANGLE_VIEWS.items():
-        kw = _options.blender_property_kwargs(stored)
+        kw = _schema(stored)
         cls.__annotations__[view] = _view(
             stored,
             lambda self, d: math.radians(d),
@@ -568,8 +747,16 @@ CLASSES = (KasumiSceneSettings,)
 
 def register_properties() -> None:
     bpy.types.Scene.kasumi = PointerProperty(type=KasumiSceneSettings)
+    for event, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, event)
+        if fn not in handlers:
+            handlers.append(fn)
 
 
 def unregister_properties() -> None:
+    for event, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, event)
+        if fn in handlers:
+            handlers.remove(fn)
     if hasattr(bpy.types.Scene, "kasumi"):
         del bpy.types.Scene.kasumi

@@ -21,10 +21,14 @@ from check_io import result as _result
 from small_scene import build_test_scene
 
 __all__ = [
+    "check_blend_paths",
     "check_cancel",
     "check_date_time",
     "check_estimate_plate",
     "check_estimate_world",
+    "check_linked_scene",
+    "check_packed_images",
+    "check_perspective_parity",
     "check_plate_from_camera",
     "check_preferences",
     "check_save_world_scene",
@@ -345,3 +349,206 @@ def check_world_hdri_turns(args):
             }
         )
     _result(runs=runs)
+
+
+# ------------------------------------------------------------------ issue 18: parity and Blender data rules
+def _estimate(st):
+    """Estimate Turbidity; (error line or None, T, sigma)."""
+    st.turbidity, st.turbidity_sigma = 1.0, 0.0
+    err = _error(bpy.ops.kasumi.estimate_turbidity)
+    return {"error": err, "T": st.turbidity, "sigma": st.turbidity_sigma}
+
+
+def _plate_scene(args):
+    """The camera of the perspective plate (lens, pose, render size) and the plate as the background photo."""
+    sc = bpy.context.scene
+    st = sc.kasumi
+    st.cache_dir = os.path.join(args["cache"], "")
+    sc.render.resolution_x, sc.render.resolution_y = args["width"], args["height"]
+    sc.render.resolution_percentage = 100
+    cam = _camera(sc, rotation=[math.radians(v) for v in args["rotation_deg"]])
+    cam.data.lens = args["lens_mm"]
+    cam.data.clip_end = 1e6
+    st.background_path = args["plate"]
+    st.decode = "LINEAR"
+    st.sun_mode = "MANUAL"
+    st.sun_zenith_deg, st.sun_azimuth_deg = args["sun_zenith_deg"], args["sun_azimuth_deg"]
+    st.airlight_from, st.airlight_color = "color", (0.6, 0.65, 0.8)
+    return sc, st, cam
+
+
+def check_perspective_parity(args):
+    """The plate's own sky as a perspective photo: from the scene camera (Sky From background, and Sky Photo
+    with Projection perspective), and typed in with From Scene Camera off; the refusals' words."""
+    name, _mod = _load()
+    sources = import_module(name + ".addon.sky.sky_sources")
+    sc, st, cam = _plate_scene(args)
+    out = {"default_from_camera": st.perspective_from_camera}
+    rna = st.bl_rna.properties
+    out["units"] = {p: [rna[p].subtype, rna[p].unit] for p in ("focal_length_mm", "sensor_width_mm", "tilt", "roll")}
+    pose = sources.perspective_options(sc)
+    out["pose"] = pose
+    bpy.ops.wm.save_as_mainfile(filepath=args["blend"])  # the batch's .blend: the same camera and plate
+    runs = {}
+    st.sky_source = "background"
+    runs["background_camera"] = _estimate(st)
+    st.perspective_from_camera = False
+    st.focal_length_mm, st.sensor_width_mm = pose["focal_length_mm"], pose["sensor_width_mm"]
+    st.tilt_deg, st.roll_deg, st.north_offset_deg = pose["tilt_deg"], pose["roll_deg"], pose["north_offset_deg"]
+    runs["background_typed"] = _estimate(st)
+    st.sky_source, st.sky_path, st.projection = "photo", args["plate"], "perspective"
+    runs["photo_typed"] = _estimate(st)
+    st.perspective_from_camera = True
+    runs["photo_camera"] = _estimate(st)
+    st.focal_length_mm = 2 * pose["focal_length_mm"]  # ignored while From Scene Camera is on
+    runs["photo_camera_other_typed"] = _estimate(st)
+    out["runs"] = runs
+    st.max_pixels = 1024  # smaller than the plate: refused as the batch refuses --max-pixels 1024
+    out["max_pixels_refusal"] = _error(bpy.ops.kasumi.estimate_turbidity)
+    st.max_pixels = 100_000_000
+    st["samples"] = 60  # a value the field cannot take (written past its limits, as an old file may hold)
+    out["samples_refusal"] = _error(bpy.ops.kasumi.estimate_turbidity)
+    st.samples = 2000
+    cam.rotation_euler = (math.radians(180.0), 0.0, 0.0)  # looking straight up: the heading is undefined
+    bpy.context.view_layer.update()
+    out["straight_up_refusal"] = _error(bpy.ops.kasumi.estimate_turbidity)
+    _result(**out)
+
+
+def _orphans() -> int:
+    return int(bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True) or 0)
+
+
+def _paths(st, compat):
+    props = ("sky_path", "background_path", "sequence_path", "camera_file")
+    return {p: [getattr(st, p), compat.abspath(getattr(st, p))] for p in props}
+
+
+def check_blend_paths(args):
+    """Sky and background photos as Blender paths: Save As to another folder, Make Paths Relative/Absolute,
+    Find Missing Files, reopen; the text paths rebased on Save As; what Blender does with a plain
+    FILE_PATH scene property (measured)."""
+    name, _mod = _load()
+    compat = import_module(name + ".addon.compat")
+    d = args["dir"]
+    for sub in ("a", "b/c", "copy"):
+        os.makedirs(os.path.join(d, sub), exist_ok=True)
+    bpy.types.Scene.kasumi_probe_path = bpy.props.StringProperty(subtype="FILE_PATH")  # a plain one
+    sc = bpy.context.scene
+    st = sc.kasumi
+    st.cache_dir = os.path.join(d, "cache", "")
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(d, "a", "shot.blend"))
+    st.sky_path, st.background_path = args["sky"], args["plate"]
+    st.sequence_path, st.camera_file = "//../photos/", "//../photos/camera.csv"
+    sc.kasumi_probe_path = args["sky"]
+    out = {"set": _paths(st, compat), "images": sorted(i.name for i in bpy.data.images)}
+    bpy.ops.file.make_paths_relative()
+    out["relative"], out["probe_relative"] = _paths(st, compat), sc.kasumi_probe_path
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(d, "b", "c", "shot.blend"))
+    out["saved_as"] = _paths(st, compat)
+    sc.kasumi_probe_path = "//x.png"
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(d, "copy", "shot.blend"), copy=True)
+    out["after_copy"], out["probe_copy"] = _paths(st, compat), sc.kasumi_probe_path
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(d, "b", "c", "shot.blend"))
+    st = bpy.context.scene.kasumi
+    out["reopened"] = _paths(st, compat)
+    st.sun_mode, st.decode = "MANUAL", "LINEAR"
+    st.sun_zenith_deg, st.sun_azimuth_deg = args["sun_zenith_deg"], args["sun_azimuth_deg"]
+    out["estimate_reopened"] = _estimate(st)
+    bpy.ops.file.make_paths_absolute()
+    out["absolute"] = _paths(st, compat)
+    bpy.ops.file.make_paths_relative()
+    out["relative_again"] = _paths(st, compat)
+    bpy.ops.wm.save_mainfile()
+    os.makedirs(os.path.join(d, "moved"), exist_ok=True)
+    os.replace(args["sky"], os.path.join(d, "moved", os.path.basename(args["sky"])))
+    out["missing"] = _estimate(st)
+    bpy.ops.file.find_missing_files(directory=os.path.join(d, "moved"))
+    out["found"] = _paths(st, compat)
+    out["estimate_found"] = _estimate(st)
+    st.background_path = ""  # cleared: the image it held goes with it (no orphan)
+    out["orphans_after_clear"] = _orphans()
+    _result(**out)
+
+
+def _world_hdri(sc, pano):
+    world, _mapping = _world(sc, pano, 0.0)
+    env = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeTexEnvironment")
+    return env.image
+
+
+def _packed_folders():
+    import tempfile
+
+    return sorted(n for n in os.listdir(tempfile.gettempdir()) if n.startswith("kasumi_packed_"))
+
+
+def check_packed_images(args):
+    """A packed world HDRI, sky photo and background photo are read from the .blend with their files gone;
+    the temporary copies are removed; nothing is left orphaned."""
+    _name, _mod = _load()
+    sc, st, _cam = _plate_scene(args)
+    st.sky_path = args["sky"]
+    hdri = _world_hdri(sc, args["pano"])
+    for img in (hdri, st.sky_image, st.background_image):
+        img.pack()
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(args["cache"], "packed.blend"))
+    for path in (args["pano"], args["sky"], args["plate"]):
+        os.remove(path)
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(args["cache"], "packed.blend"))
+    st = bpy.context.scene.kasumi
+    before = _packed_folders()
+    orphans_before = _orphans()
+    runs = {}
+    for source, zenith, azimuth in (
+        ("world", args["sun_zenith_deg"], args["sun_azimuth_deg"]),
+        ("photo", args["sun_zenith_deg"], args["sun_azimuth_deg"]),
+        ("background", args["sun_zenith_deg"], args["sun_azimuth_deg"]),
+    ):
+        st.sky_source, st.projection = source, "equidistant"
+        st.sun_zenith_deg, st.sun_azimuth_deg = zenith, azimuth
+        runs[source] = _estimate(st)
+    _result(
+        runs=runs,
+        packed=[bool(i.packed_file) for i in bpy.data.images if i.users],
+        temp_left=[n for n in _packed_folders() if n not in before],
+        orphans=[orphans_before, _orphans()],
+    )
+
+
+def _linked_scene(args):
+    """A scene linked from a library .blend that Kasumi set up (camera, plate, sun given)."""
+    sc, st, _cam = _plate_scene(args)
+    sc.name = "Shot"
+    st.turbidity = 4.0
+    lib = os.path.join(args["cache"], "library.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=lib)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    with bpy.data.libraries.load(lib, link=True) as (_src, dst):
+        dst.scenes = ["Shot"]
+    return bpy.data.scenes["Shot"]
+
+
+def check_linked_scene(args):
+    """Every Kasumi operator on a scene linked from a library: refused (make it local), no orphan left."""
+    _name, _mod = _load()
+    linked = _linked_scene(args)
+    _orphans()
+    out = {"library": linked.library is not None, "ops": {}}
+    for op, kw in (
+        ("estimate_turbidity", {}),
+        ("setup_compositor", {}),
+        ("remove_compositor", {}),
+        ("visibility_class", {"name": "Light Haze"}),
+        ("use_standard_view", {}),
+        ("match_lighting", {}),
+        ("estimate_sequence", {}),
+    ):
+        n_before = {k: len(getattr(bpy.data, k)) for k in ("objects", "lights", "worlds", "images", "node_groups")}
+        with bpy.context.temp_override(scene=linked):
+            err = _error(lambda op=op, kw=kw: getattr(bpy.ops.kasumi, op)(**kw))
+        n_after = {k: len(getattr(bpy.data, k)) for k in n_before}
+        out["ops"][op] = {"error": err, "orphans": _orphans(), "new": {k: n_after[k] - n_before[k] for k in n_after}}
+    out["turbidity"] = linked.kasumi.turbidity
+    print("LINKED", out)
+    _result(**out)
