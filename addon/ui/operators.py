@@ -218,8 +218,7 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
             self.report({"ERROR"}, f"{path}: no diagnostics image; estimate the turbidity first")
             return {"CANCELLED"}
         img = next((im for im in bpy.data.images if bpy.path.abspath(im.filepath) == path), None)
-        created = img is None
-        if created:
+        if img is None:
             img = bpy.data.images.load(path)
             img.name = "Kasumi Diagnostics"
         else:
@@ -238,8 +237,8 @@ class KASUMI_OT_show_diagnostics(bpy.types.Operator):
                     area = None
         if area is not None:
             area.spaces.active.image = img
-        elif created and img.users == 0:  # nowhere to show it (background): no orphan image left behind
-            bpy.data.images.remove(img)
+        elif img.users == 0:  # nowhere to show it (background): held as an Image Editor holds it, no orphan
+            img.use_extra_user = True
         self.report({"INFO"}, f"diagnostics: {path}")
         return {"FINISHED"}
 

@@ -115,12 +115,10 @@ def _choices(key: str, labels: dict) -> list:
 
 SIDEBAR_HELP = {
     "focal_length_mm": "Focal length of the lens that took the perspective photo",
-    "sensor_width_mm": "Sensor width of the camera that took the perspective photo (36 mm is full frame)",
-    "tilt_deg": "Angle of the perspective photo's optical axis above the horizon",
-    "roll_deg": "Clockwise turn of the perspective photo's camera about its optical axis",
     "max_pixels": "Largest photo, in pixels (width times height), an estimate decodes",
 }
-"""Sidebar tooltips of schema options whose command-line help names other flags (one sentence each)."""
+"""Sidebar tooltips of the schema options the sidebar adds (their command-line help names other flags); the
+sidebar's own options keep the schema's help (tests/blender/test_extension.py holds them to it)."""
 
 
 def _schema(key: str, default: bool = True) -> dict:
@@ -173,7 +171,8 @@ def image_for_path(path: str, current=None):
             return img
     if os.path.isfile(want):
         try:
-            return bpy.data.images.load(path, check_existing=True)
+            img = bpy.data.images.load(path, check_existing=True)
+            return img if img.source == "FILE" else bpy.data.images.load(path)  # not a generated one
         except RuntimeError:  # a file Blender cannot open as an image: the estimate says why
             pass
     img = bpy.data.images.new(bpy.path.basename(path) or "Kasumi Photo", 1, 1)
@@ -419,7 +418,9 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     )
     # the image datablock behind Sky Photo: Blender's own path handling (Save As, Make Paths Relative,
     # Find Missing Files, packing) walks datablocks, never a string property
-    sky_image: PointerProperty(type=bpy.types.Image, name="Sky Photo Image", options=set())
+    sky_image: PointerProperty(
+        type=bpy.types.Image, name="Sky Photo Image", options=set(), description="The image of the Sky Photo file"
+    )
     # --- sky sequence (Estimate Sky Sequence, addon/sequence.py); the other fields come from the schema
     sequence_path: StringProperty(
         name="Sky Sequence",
@@ -552,7 +553,12 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         set=_image_path_setter("background_path", "background_image"),
         description="Photo the render is composited over",
     )
-    background_image: PointerProperty(type=bpy.types.Image, name="Background Photo Image", options=set())
+    background_image: PointerProperty(
+        type=bpy.types.Image,
+        name="Background Photo Image",
+        options=set(),
+        description="The image of the Background Photo file",
+    )
     airlight_from: EnumProperty(
         items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_setup_input_changed, **_schema("airlight_from")
     )

@@ -127,6 +127,11 @@ def test_perspective_photo_from_the_sidebar_is_the_batch_and_cli_estimate(python
     assert proc.returncode == 0, proc.stderr[-3000:]
     (line,) = lines
     assert line["turbidity"] == pytest.approx(ref["T"], abs=1e-6), (line, ref)
+    # the plate as a Sky Photo with Projection Perspective: the batch has no --focal-length, so it takes the
+    # lens and pose from the scene camera, as the sidebar's From Scene Camera does
+    proc, lines = _batch(python, *common, "--sky", plate, "--projection", "perspective", "--output", tmp_path / "p.exr")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert lines[0]["turbidity"] == pytest.approx(ref["T"], abs=1e-6), (lines, ref)
     proc, lines = _batch(
         python, *common, "--sky-from", "background", "--max-pixels", 1024, "--output", tmp_path / "no.exr"
     )
