@@ -26,7 +26,8 @@ __all__ = [
     "check_date_time",
     "check_estimate_plate",
     "check_estimate_world",
-    "check_linked_scene",
+    "check_linked_scene_operators",
+    "check_linked_world",
     "check_packed_images",
     "check_perspective_parity",
     "check_plate_from_camera",
@@ -529,7 +530,7 @@ def _linked_scene(args):
     return bpy.data.scenes["Shot"]
 
 
-def check_linked_scene(args):
+def check_linked_scene_operators(args):
     """Every Kasumi operator on a scene linked from a library: refused (make it local), no orphan left."""
     _name, _mod = _load()
     linked = _linked_scene(args)
@@ -552,3 +553,28 @@ def check_linked_scene(args):
     out["turbidity"] = linked.kasumi.turbidity
     print("LINKED", out)
     _result(**out)
+
+
+def check_linked_world(args):
+    """A local scene whose world HDRI is linked from a library whose image path is relative to that library:
+    Estimate from the World reads the file beside the library."""
+    _name, _mod = _load()
+    d = args["cache"]
+    sc = bpy.context.scene
+    _world_hdri(sc, args["pano"]).name = "Library HDRI"
+    sc.world.name = "Library World"
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(d, "lib", "library.blend"))
+    bpy.ops.file.make_paths_relative()
+    bpy.ops.wm.save_mainfile()
+    bpy.ops.wm.read_homefile(use_empty=True)
+    sc = bpy.context.scene
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(d, "shots", "deep", "shot.blend"))
+    with bpy.data.libraries.load(os.path.join(d, "lib", "library.blend"), link=True, relative=True) as (_src, dst):
+        dst.worlds = ["Library World"]
+    sc.world = bpy.data.worlds["Library World"]
+    st = sc.kasumi
+    st.cache_dir = os.path.join(d, "cache", "")
+    st.sky_source, st.sun_mode = "world", "MANUAL"
+    st.sun_zenith_deg, st.sun_azimuth_deg = args["sun_zenith_deg"], args["sun_azimuth_deg"]
+    img = bpy.data.images["Library HDRI"]
+    _result(image_path=img.filepath, linked=img.library is not None, run=_estimate(st))

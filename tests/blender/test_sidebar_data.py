@@ -208,6 +208,16 @@ def test_packed_images_are_read_from_the_blend(python, skies, tmp_path):
     assert r["orphans"] == [0, 0], r["orphans"]
 
 
+@pytest.mark.parametrize("python", LINES)
+def test_linked_world_hdri_is_read_relative_to_its_library(python, skies, tmp_path):
+    os.makedirs(tmp_path / "lib" / "hdri")
+    pano = str(shutil.copy(skies / "pano.exr", tmp_path / "lib" / "hdri" / "pano.exr"))
+    os.makedirs(tmp_path / "shots" / "deep")
+    r = run_check(python, "linked_world", _args(tmp_path, pano=pano))
+    assert r["linked"] and r["image_path"] == "//hdri/pano.exr", r  # relative to the library, not the shot
+    assert r["run"]["error"] is None and abs(r["run"]["T"] - T_TRUE) < 0.02, r["run"]
+
+
 MINE = ("estimate_turbidity", "visibility_class", "use_standard_view", "setup_compositor", "remove_compositor")
 """The operators this test holds to the rule (Match the Lighting and Estimate Sky Sequence: see the report)."""
 
@@ -215,7 +225,7 @@ MINE = ("estimate_turbidity", "visibility_class", "use_standard_view", "setup_co
 @pytest.mark.parametrize("python", LINES)
 def test_linked_scene_is_refused_without_orphans(python, tmp_path):
     plate = _plate(tmp_path / "plate.exr")
-    r = run_check(python, "linked_scene", _args(tmp_path, plate=plate))
+    r = run_check(python, "linked_scene_operators", _args(tmp_path, plate=plate))
     assert r["library"]
     for op in MINE:
         res = r["ops"][op]
