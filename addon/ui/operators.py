@@ -17,6 +17,11 @@ Kasumi operators
   view transform (Set Up never changes colour management).
 - :class:`KASUMI_OT_show_diagnostics`: the last estimate's diagnostics image
   in an Image Editor.
+
+Every operator that changes the scene refuses one linked from a library
+(:func:`refused_linked`: one line that says to make it local), before
+anything changes, and none leaves orphan data; reports are in the sidebar's
+words (:func:`addon.sky.jobs.report_line`).
 """
 
 from __future__ import annotations

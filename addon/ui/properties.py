@@ -13,9 +13,18 @@ animate, and work with auto-run scripts off); a change of camera sensitivity,
 airlight source or height mode re-wires a set-up compositor
 (:func:`_on_setup_input_changed`).
 
-Public: :data:`CLASSES`, :func:`register_properties`,
-:func:`unregister_properties` (the ``EstimateOptions`` fields of these settings:
-:func:`addon.sky.sky_sources.estimate_options_kwargs`).
+The sky and background photos are Blender paths held by Image datablocks
+(``sky_image``, ``background_image``; ``sky_path`` and ``background_path``
+read and write their path), because Blender's Save As remap, Make Paths
+Relative/Absolute, Find Missing Files and packing walk datablocks and leave a
+string property alone (measured on 4.5 and 5.3). The other paths (the sky
+sequence, the sensitivity CSV, the diagnostics image) are rebased on Save As
+by a ``save_pre`` handler (:func:`_rebase_on_save`); a file of an older Kasumi
+is converted on load.
+
+Public: :data:`CLASSES`, :data:`IMAGE_PATHS`, :data:`TEXT_PATHS`, :func:`image_for_path`,
+:func:`register_properties`, :func:`unregister_properties` (the ``EstimateOptions`` fields of these
+settings: :func:`addon.sky.sky_sources.estimate_options_kwargs`).
 """
 
 from __future__ import annotations
@@ -39,11 +48,14 @@ from ...core.errors import one_line
 __all__ = [
     "CLASSES",
     "DEFAULT_CAMERA",
+    "IMAGE_PATHS",
     "PATH_OPTIONS",
     "SKY_SOURCES",
+    "TEXT_PATHS",
     "KasumiSceneSettings",
     "camera_names",
     "clear_camera_items",
+    "image_for_path",
     "register_properties",
     "unregister_properties",
 ]
