@@ -445,6 +445,7 @@ OPTIONS: tuple[Option, ...] = (
         hi=MAX_PIXELS_MAX,
         commands=IMAGES,
         why="about 12 bytes of float32 RGB per pixel: the default 100 Mpx needs about 1.2 GB",
+        tooltip="Largest photo, in pixels (width times height), an estimate decodes",
     ),
     # --- photo input: brackets, camera response, RAW, vignetting -------------
     _o(
@@ -517,6 +518,7 @@ OPTIONS: tuple[Option, ...] = (
         label="Focal Length",
         why="every lens from phone fisheyes to long telephotos",
         projections=("perspective",),
+        tooltip="Focal length of the lens that took the perspective photo, in millimeters",
     ),
     _o(
         "aperture",
