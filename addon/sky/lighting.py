@@ -405,7 +405,9 @@ def match_lighting(scene) -> dict:
     from ...core.sky.sunlight import blender_lighting
     from ..compositor import wiring
     from . import sky_sources
+    from .jobs import refuse_linked
 
+    refuse_linked(scene, "the lighting")  # before any lamp or world is made: nothing left orphaned
     _existing_lamp()
     owner, prop = wiring.turbidity_owner(scene)
     T = float(getattr(owner, prop))

@@ -94,8 +94,10 @@ def sequence_inputs(
     """
     from ...core.estimation import EstimateOptions
     from ...core.sequence import SequenceOptions
+    from .jobs import refuse_linked
     from .sky_sources import estimate_options_kwargs
 
+    refuse_linked(scene, "the keyed turbidity")
     st = scene.kasumi
     src = source or sequence_source(st)
     kwargs = estimate_options_kwargs(st, None)

@@ -456,13 +456,11 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         default=50.0,
         subtype="DISTANCE_CAMERA",
         unit="CAMERA",
-        options=set(),
     )
     sensor_width_mm: FloatProperty(
         **_unit_schema("sensor_width_mm"),
         subtype="DISTANCE_CAMERA",
         unit="CAMERA",
-        options=set(),
     )
     auto_circle: BoolProperty(
         name="Detect Image Circle", default=True, options=set(), description="Find the image circle automatically"
@@ -532,7 +530,6 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     seed: IntProperty(**_schema("seed"))
     max_pixels: IntProperty(
         **_unit_schema("max_pixels", "Largest Photo"),
-        options=set(),
     )
     write_diagnostics: BoolProperty(
         name="Diagnostics Image", default=True, options=set(), description="Write the diagnostics PNG when estimating"

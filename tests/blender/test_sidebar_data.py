@@ -218,8 +218,16 @@ def test_linked_world_hdri_is_read_relative_to_its_library(python, skies, tmp_pa
     assert r["run"]["error"] is None and abs(r["run"]["T"] - T_TRUE) < 0.02, r["run"]
 
 
-MINE = ("estimate_turbidity", "visibility_class", "use_standard_view", "setup_compositor", "remove_compositor")
-"""The operators this test holds to the rule (Match the Lighting and Estimate Sky Sequence: see the report)."""
+MINE = (
+    "estimate_turbidity",
+    "visibility_class",
+    "use_standard_view",
+    "setup_compositor",
+    "remove_compositor",
+    "match_lighting",
+    "estimate_sequence",
+)
+"""Every Kasumi operator that changes the scene: each refuses a linked scene before it makes anything."""
 
 
 @pytest.mark.parametrize("python", LINES)
