@@ -269,3 +269,16 @@ def test_property_cached_geometry_is_the_model(T, sun_zen, seed):
         atol=1e-12,
         equal_nan=True,
     )
+
+
+@pytest.mark.parametrize("T", [2.0, 4.0, 6.0])
+def test_sun_at_the_zenith_keeps_a_tight_split_term(T):
+    """A model sky with the sun exactly overhead (near and far from the sun = high and low in the sky): the
+    lower half's fit once went to the wrong one of two coarse basins (T 15.5 for a T 4 sky), its split term to
+    5.7 and the clean sky was refused (found by hypothesis, seed-dependent). Every coarse basin is now scanned."""
+    cam = FisheyeCamera.centered(160, 160)
+    img = render_fisheye_sky(cam, T, 0.0, 0.0, luminance_scale=0.06)
+    o = EstimateOptions(sun_zenith_deg=0.0, sun_azimuth_deg=0.0, center=(cam.cx, cam.cy), radius=cam.radius)
+    r = estimate_turbidity(img, o)
+    assert r["turbidity"] == pytest.approx(T, abs=0.01 * T)
+    assert r["turbidity_sigma"] < 0.05

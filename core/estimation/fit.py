@@ -372,6 +372,28 @@ def _secondary_minimum(grid: F64, cost: F64, T: float, sigma: float, best: float
     return None
 
 
+COARSE_BASINS = 3
+"""How many of the coarse scan's local minima (lowest first) are scanned on the full grid: a narrow basin
+can fall between two coarse rows and read higher there than a shallow far one (measured: the lower half
+of a sky with the sun at the zenith, T 4 at cost 0 read 0.018 at the coarse rows beside it, and T 15.6
+0.012, so the half's fit went to 15.5 and its split term to 5.7)."""
+
+
+def _coarse_minima(cost: F64) -> list[int]:
+    """Indices of the local minima of ``cost`` (its ends included), the lowest :data:`COARSE_BASINS` first.
+
+    >>> _coarse_minima(np.array([3.0, 1.0, 2.0, 0.5, 4.0, 0.7]))
+    [3, 5, 1]
+    """
+    n = len(cost)
+    if n <= 2:
+        return [int(np.argmin(cost))]
+    left = np.r_[True, cost[1:] <= cost[:-1]]
+    right = np.r_[cost[:-1] <= cost[1:], True]
+    idx = np.flatnonzero(left & right)
+    return [int(i) for i in idx[np.argsort(cost[idx], kind="stable")][:COARSE_BASINS]]
+
+
 def _scan(
     l: F64, pts: _Points, grid: F64, table: F64 | None, cost: F64 | None, coarse: Coarse | None
 ) -> tuple[int, F64, F64, int, F64, F64]:
@@ -381,12 +403,17 @@ def _scan(
     the coarse minimum (:data:`COARSE_STEP`)."""
     if coarse is not None:
         rows, ccost = coarse
-        c = int(np.argmin(ccost))
-        a = max(int(rows[max(c - 1, 0)]) - 1, 0)
-        b = min(int(rows[min(c + 1, len(rows) - 1)]) + 1, len(grid) - 1)
-        local = pts.cost(grid[a : b + 1], l)
-        j = int(np.argmin(local))
-        return a + j, grid[a : b + 1], local, j, grid[rows], np.asarray(ccost, dtype=np.float64)
+        best: tuple[float, int, F64, F64, int] | None = None
+        for c in _coarse_minima(np.asarray(ccost, dtype=np.float64)):
+            a = max(int(rows[max(c - 1, 0)]) - 1, 0)
+            b = min(int(rows[min(c + 1, len(rows) - 1)]) + 1, len(grid) - 1)
+            local = pts.cost(grid[a : b + 1], l)
+            j = int(np.argmin(local))
+            if best is None or local[j] < best[0]:
+                best = (float(local[j]), a, grid[a : b + 1], local, j)
+        assert best is not None
+        _, a, vgrid, local, j = best
+        return a + j, vgrid, local, j, grid[rows], np.asarray(ccost, dtype=np.float64)
     if cost is not None:
         cost = np.asarray(cost, dtype=np.float64)
     elif table is None:
