@@ -185,7 +185,7 @@ def test_preetham_equivalent_turbidity():
     assert len(th) > 1000 and ga.min() >= Mo.MAPPING_SUN_EXCLUSION and th.max() <= Mo.MAPPING_ZENITH
     for T in (1.8, 3.3, 7.5):  # the mapping's least squares gives a Preetham sky its own T back
         target = F.log_luminance_model(T, th, ga) + 2.0
-        assert Mo._closest_preetham(target, th, ga, sz) == pytest.approx(T, abs=2e-3)
+        assert Mo._closest_preetham(target, sz) == pytest.approx(T, abs=2e-3)
     ts = [preetham_equivalent_turbidity(T, sz) for T in (2.0, 4.0, 6.0, 8.0, 10.0)]
     assert all(a < b for a, b in itertools.pairwise(ts))  # monotone in T
     assert all(1.7 < t < 3.2 for t in ts)  # Hosek-Wilkie's skies look clear to Preetham

@@ -171,20 +171,34 @@ def preetham_equivalent_turbidity(T: float, sun_zenith: float, albedo: float = _
     >>> round(preetham_equivalent_turbidity(2.0, np.radians(45.0)), 2)  # Hosek-Wilkie skies look clearer to Preetham
     1.92
     """
-    theta, gamma = _mapping_dome(sun_zenith)
+    theta, gamma, _, _ = _preetham_dome(float(sun_zenith))
     target = _hw.log_luminance(float(T), theta, gamma, float(sun_zenith), float(albedo))
-    return _closest_preetham(target, theta, gamma, sun_zenith)
+    return _closest_preetham(target, float(sun_zenith))
 
 
-def _closest_preetham(
-    target: NDArray[np.float64], theta: NDArray[np.float64], gamma: NDArray[np.float64], sun_zenith: float
-) -> float:
-    """The Preetham T (in its valid range for the sun) whose ln Y is closest to ``target`` up to a constant."""
+@functools.lru_cache(maxsize=8)
+def _preetham_dome(
+    sun_zenith: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(theta, gamma) of :func:`_mapping_dome`, the 400-point T grid on Preetham's valid range for the sun and
+    Preetham's ln Y there, each row less its mean: the same for every Hosek-Wilkie T mapped at this sun (an
+    estimate maps several: its fit, and each ensemble member's), so made once per sun (read-only)."""
+    theta, gamma = _mapping_dome(sun_zenith)
     # never None for a sun above the horizon, the only suns a Hosek-Wilkie sky (_hosek_range) is fitted for
     lo, hi = _preetham_range(sun_zenith)  # type: ignore[misc]
     grid = np.geomspace(lo, hi, 400)
-    u = target[None, :] - _preetham_log_luminance(grid[:, None], theta, gamma, sun_zenith, None)
-    u -= u.mean(axis=1, keepdims=True)
+    table = _preetham_log_luminance(grid[:, None], theta, gamma, sun_zenith, None)
+    table -= table.mean(axis=1, keepdims=True)
+    for a in (theta, gamma, grid, table):
+        a.flags.writeable = False
+    return theta, gamma, grid, table
+
+
+def _closest_preetham(target: NDArray[np.float64], sun_zenith: float) -> float:
+    """The Preetham T (in its valid range for the sun) whose ln Y over :func:`_preetham_dome` is closest to
+    ``target`` up to a constant."""
+    _, _, grid, table = _preetham_dome(sun_zenith)
+    u = (target - target.mean())[None, :] - table
     cost = np.sum(u * u, axis=1)
     i = int(np.argmin(cost))
     if 0 < i < len(grid) - 1:
