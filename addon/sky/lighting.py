@@ -468,8 +468,8 @@ class KASUMI_OT_match_lighting(bpy.types.Operator):
     bl_idname = "kasumi.match_lighting"
     bl_label = "Match the Lighting"
     bl_description = (
-        "Light the scene with the measured sun and sky: a Sun lamp along the estimated sun and a sky"
-        " matched to T (an HDRI world is kept)"
+        "Light the scene with the measured sun and sky: a Sun lamp along the estimated sun and a sky matched "
+        "to T, at the model's sun/sky ratio"
     )
     bl_options = {"REGISTER", "UNDO"}
 
