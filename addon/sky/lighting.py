@@ -405,7 +405,9 @@ def match_lighting(scene) -> dict:
     from ...core.sky.sunlight import blender_lighting
     from ..compositor import wiring
     from . import sky_sources
+    from .jobs import refuse_linked
 
+    refuse_linked(scene, "the lighting")  # before any lamp or world is made: nothing left orphaned
     _existing_lamp()
     owner, prop = wiring.turbidity_owner(scene)
     T = float(getattr(owner, prop))
@@ -465,6 +467,10 @@ class KASUMI_OT_match_lighting(bpy.types.Operator):
 
     bl_idname = "kasumi.match_lighting"
     bl_label = "Match the Lighting"
+    bl_description = (
+        "Light the scene with the measured sun and sky: a Sun lamp along the estimated sun and a sky matched "
+        "to T, at the model's sun/sky ratio"
+    )
     bl_options = {"REGISTER", "UNDO"}
 
     @classmethod

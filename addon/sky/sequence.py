@@ -94,8 +94,10 @@ def sequence_inputs(
     """
     from ...core.estimation import EstimateOptions
     from ...core.sequence import SequenceOptions
+    from .jobs import refuse_linked
     from .sky_sources import estimate_options_kwargs
 
+    refuse_linked(scene, "the keyed turbidity")
     st = scene.kasumi
     src = source or sequence_source(st)
     kwargs = estimate_options_kwargs(st, None)
@@ -295,6 +297,10 @@ class KASUMI_OT_estimate_sequence(ModalJobOperator, bpy.types.Operator):
 
     bl_idname = "kasumi.estimate_sequence"
     bl_label = "Estimate Sky Sequence"
+    bl_description = (
+        "Estimate T for every photo of the sky sequence, smooth it by each photo's uncertainty and key"
+        " Turbidity per frame (Esc cancels)"
+    )
     bl_options = {"REGISTER", "UNDO"}
 
     job_title = "estimating the sky sequence"

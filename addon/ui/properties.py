@@ -13,12 +13,23 @@ animate, and work with auto-run scripts off); a change of camera sensitivity,
 airlight source or height mode re-wires a set-up compositor
 (:func:`_on_setup_input_changed`).
 
-Public: :data:`CLASSES`, :func:`register_properties`,
-:func:`unregister_properties` (the ``EstimateOptions`` fields of these settings:
-:func:`addon.sky.sky_sources.estimate_options_kwargs`).
+The sky and background photos are Blender paths held by Image datablocks
+(``sky_image``, ``background_image``; ``sky_path`` and ``background_path``
+read and write their path), because Blender's Save As remap, Make Paths
+Relative/Absolute, Find Missing Files and packing walk datablocks and leave a
+string property alone (measured on 4.5 and 5.3). The other paths (the sky
+sequence, the sensitivity CSV, the diagnostics image) are rebased on Save As
+by a ``save_pre`` handler (:func:`_rebase_on_save`); a file of an older Kasumi
+is converted on load.
+
+Public: :data:`CLASSES`, :data:`IMAGE_PATHS`, :data:`TEXT_PATHS`, :func:`image_for_path`,
+:func:`register_properties`, :func:`unregister_properties` (the ``EstimateOptions`` fields of these
+settings: :func:`addon.sky.sky_sources.estimate_options_kwargs`).
 """
 
 from __future__ import annotations
+
+import os
 
 import bpy
 from bpy.props import (
@@ -37,11 +48,14 @@ from ...core.errors import one_line
 __all__ = [
     "CLASSES",
     "DEFAULT_CAMERA",
+    "IMAGE_PATHS",
     "PATH_OPTIONS",
     "SKY_SOURCES",
+    "TEXT_PATHS",
     "KasumiSceneSettings",
     "camera_names",
     "clear_camera_items",
+    "image_for_path",
     "register_properties",
     "unregister_properties",
 ]
@@ -111,18 +125,162 @@ def _choices(key: str, labels: dict) -> list:
     return [(w, *labels.get(w, (w.title(), opt.help))) for w in opt.choices]
 
 
-def _schema(key: str, default: bool = True) -> dict:
+ANIMATED = frozenset({"turbidity", "height_m", "airlight_color"})
+"""The settings that may vary over a shot, so keep Blender's keyframe dot: the ones the group's drivers read.
+Every other setting (the photo's geometry, the sun, the estimate's options) describes one photo or one run."""
+
+
+def _schema(key: str, default: bool = True, unit: str = "") -> dict:
     """Name, tooltip, default and limits of a property from the core's option schema.
 
     Enum and string options keep their default in the schema: it is passed as
-    the property default too. :mod:`core.options` imports only the standard
-    library, so register() stays cheap.
+    the property default too. Only :data:`ANIMATED` settings can be keyframed.
+    ``unit``: shown after the name ("Latitude (°)") where no unit view shows it.
+    :mod:`core.options` imports only the standard library, so register() stays cheap.
     """
     kw = _options.blender_property_kwargs(key)
     opt = _options.option(key)
     if default and opt.kind in ("choice", "str") and opt.default is not None:
         kw["default"] = opt.default
+    kw["options"] = {"ANIMATABLE"} if key in ANIMATED else set()
+    if unit:
+        kw["name"] = f"{kw['name']} ({unit})"
     return kw
+
+
+def _unit_schema(key: str, name: str | None = None) -> dict:
+    """:func:`_schema` (limits, default, the sidebar's tooltip), renamed when ``name`` is given."""
+    kw = _schema(key)
+    if name:
+        kw["name"] = name
+    return kw
+
+
+# ------------------------------------------------------------------ paths held by Image datablocks
+IMAGE_PATHS = {"sky_path": "sky_image", "background_path": "background_image"}
+"""Path properties held by an Image datablock (string property -> its pointer): Blender's Save As remap,
+File > External Data (Make Paths Relative/Absolute, Find Missing Files, Pack) walk datablocks only."""
+
+TEXT_PATHS = ("sequence_path", "camera_file", "diagnostics_path")
+"""Path properties that are not images (a folder or pattern, a CSV, an output): Kasumi rebases their
+``//`` form on Save As itself (:func:`_rebase_on_save`)."""
+
+
+def _resolved(path: str, library=None) -> str:
+    return os.path.normpath(os.path.abspath(bpy.path.abspath(path, library=library))) if path else ""
+
+
+def image_for_path(path: str, current=None):
+    """The Image datablock of ``path``: ``current`` when it is that file, a local image of that file, the
+    file loaded, or (no such file yet) an image that only names it, so Find Missing Files can fix it."""
+    want = _resolved(path)
+    if current is not None and current.library is None and _resolved(current.filepath) == want:
+        if current.filepath != path:
+            current.filepath = path
+        return current
+    for img in bpy.data.images:
+        if img.library is None and img.source == "FILE" and img.filepath and _resolved(img.filepath) == want:
+            return img
+    if os.path.isfile(want):
+        try:
+            img = bpy.data.images.load(path, check_existing=True)
+            return img if img.source == "FILE" else bpy.data.images.load(path)  # not a generated one
+        except RuntimeError:  # a file Blender cannot open as an image: the estimate says why
+            pass
+    img = bpy.data.images.new(bpy.path.basename(path) or "Kasumi Photo", 1, 1)
+    img.source = "FILE"
+    img.filepath = path
+    return img
+
+
+def _image_path_getter(prop: str, pointer: str):
+    def get(self) -> str:
+        img = getattr(self, pointer)
+        if img is not None:
+            return img.filepath
+        return str(self.get(prop, ""))  # a file of an older Kasumi (converted on load, see _convert_paths)
+
+    return get
+
+
+def _image_path_setter(prop: str, pointer: str):
+    def set_(self, value) -> None:
+        text = str(value).strip()
+        old = getattr(self, pointer)
+        if prop in self:
+            del self[prop]
+        new = image_for_path(text, old) if text else None
+        if new is not old:
+            setattr(self, pointer, new)
+            if old is not None and old.users == 0 and old.library is None:
+                bpy.data.images.remove(old)  # ours alone: no orphan left behind
+
+    return set_
+
+
+def _convert_paths(scene) -> None:
+    """A file of an older Kasumi: its sky and background path strings become Image datablocks."""
+    st = scene.kasumi
+    for prop in IMAGE_PATHS:
+        legacy = st.get(prop)
+        if isinstance(legacy, str):
+            setattr(st, prop, legacy)
+
+
+def _rebase(path: str, old_blend: str, new_blend: str) -> str:
+    """A ``//`` path relative to ``old_blend`` made relative to ``new_blend`` (absolute on another drive)."""
+    trailing = path.endswith(("/", "\\"))
+    absolute = os.path.normpath(os.path.join(os.path.dirname(old_blend), path[2:]))
+    try:
+        out = "//" + os.path.relpath(absolute, os.path.dirname(os.path.abspath(new_blend))).replace(os.sep, "/")
+    except ValueError:  # another drive (Windows): there is no relative path
+        out = absolute
+    return out + ("/" if trailing and not out.endswith("/") else "")
+
+
+_saved_paths: dict = {}
+"""What :func:`_rebase_on_save` changed, to restore after a Save Copy (the session keeps its own file)."""
+
+
+@bpy.app.handlers.persistent
+def _rebase_on_save(filepath="", *_args) -> None:
+    """Save As to another folder: the ``//`` text paths rebased so they still name the same files.
+
+    Written as ID properties, so no update callback runs while the file is being saved."""
+    old = bpy.data.filepath
+    _saved_paths.clear()
+    if not old or not filepath or os.path.dirname(os.path.abspath(filepath)) == os.path.dirname(old):
+        return
+    for scene in bpy.data.scenes:
+        if scene.library is not None or not hasattr(scene, "kasumi"):
+            continue
+        st = scene.kasumi
+        for prop in TEXT_PATHS:
+            path = st.get(prop)
+            if isinstance(path, str) and path.startswith("//"):
+                _saved_paths[(scene.name, prop)] = path
+                st[prop] = _rebase(path, old, filepath)
+
+
+@bpy.app.handlers.persistent
+def _after_save(filepath="", *_args) -> None:
+    """Save Copy keeps the session on its own file: the rebased paths go back."""
+    if filepath and os.path.abspath(filepath) != os.path.abspath(bpy.data.filepath or ""):
+        for (name, prop), path in _saved_paths.items():
+            scene = bpy.data.scenes.get(name)
+            if scene is not None:
+                scene.kasumi[prop] = path
+    _saved_paths.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_load(*_args) -> None:
+    for scene in bpy.data.scenes:
+        if scene.library is None and hasattr(scene, "kasumi"):
+            _convert_paths(scene)
+
+
+_HANDLERS = (("save_pre", _rebase_on_save), ("save_post", _after_save), ("load_post", _on_load))
 
 
 def camera_names() -> list:
@@ -266,7 +424,14 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         name="Sky Photo",
         subtype="FILE_PATH",
         options=PATH_OPTIONS,
-        description="Upward fisheye photo of the sky (EXR, HDR, PNG, JPEG, TIFF)",
+        get=_image_path_getter("sky_path", "sky_image"),
+        set=_image_path_setter("sky_path", "sky_image"),
+        description="Photo of the sky: an upward fisheye, a panorama or a perspective photo",
+    )
+    # the image datablock behind Sky Photo: Blender's own path handling (Save As, Make Paths Relative,
+    # Find Missing Files, packing) walks datablocks, never a string property
+    sky_image: PointerProperty(
+        type=bpy.types.Image, name="Sky Photo Image", options=set(), description="The image of the Sky Photo file"
     )
     # --- sky sequence (Estimate Sky Sequence, addon/sequence.py); the other fields come from the schema
     sequence_path: StringProperty(
@@ -279,8 +444,26 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     sequence_map_by: EnumProperty(items=_choices("map_by", SEQUENCE_MAP_HELP), **_schema("map_by"))
     projection: EnumProperty(items=_choices("projection", PROJECTION_HELP), **_schema("projection"))
     fov_deg: FloatProperty(**_schema("fov_deg"))
+    # --- perspective photos (Projection: Perspective, and Sky From: Background Photo)
+    perspective_from_camera: BoolProperty(
+        name="From Scene Camera",
+        default=True,
+        options=set(),
+        description="Take focal length, sensor width, tilt, roll and heading from the scene camera",
+    )
+    focal_length_mm: FloatProperty(
+        **_unit_schema("focal_length_mm"),
+        default=50.0,
+        subtype="DISTANCE_CAMERA",
+        unit="CAMERA",
+    )
+    sensor_width_mm: FloatProperty(
+        **_unit_schema("sensor_width_mm"),
+        subtype="DISTANCE_CAMERA",
+        unit="CAMERA",
+    )
     auto_circle: BoolProperty(
-        name="Detect Image Circle", default=True, description="Find the image circle automatically"
+        name="Detect Image Circle", default=True, options=set(), description="Find the image circle automatically"
     )
     center: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("center"))
     radius: FloatProperty(default=512.0, **_schema("radius"))
@@ -294,6 +477,7 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
             ("LINEAR", "Linear", "The pixel values are already linear"),
         ],
         default="SRGB",
+        options=set(),
         description="How 8/16-bit photos are turned into linear light",
     )
     gamma: FloatProperty(default=2.2, **_schema("gamma"))
@@ -309,13 +493,14 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
             ("PIXEL", "Pixel", "The sun's pixel in the photo"),
         ],
         default="IMAGE",
+        options=set(),
         description="Where the sun position comes from",
     )
     sun_zenith_deg: FloatProperty(default=45.0, **_schema("sun_zenith_deg"))
     sun_azimuth_deg: FloatProperty(default=180.0, **_schema("sun_azimuth_deg"))
     sun_pixel: FloatVectorProperty(size=2, default=(0.0, 0.0), **_schema("sun_pixel"))
-    latitude: FloatProperty(default=34.47, **_schema("latitude"))
-    longitude: FloatProperty(default=135.82, **_schema("longitude"))
+    latitude: FloatProperty(default=34.47, **_schema("latitude", unit="°"))
+    longitude: FloatProperty(default=135.82, **_schema("longitude", unit="°"))
     # validated on entry: a malformed or impossible value (2026-02-30, 25:00) is refused and the field keeps
     # its last good value (the status says why), so an estimate never meets a bad date
     date: StringProperty(
@@ -331,10 +516,11 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         description="Local time of the sky photo, HH:MM or HH:MM:SS, 24-hour (a malformed time is refused)",
     )
     utc_offset_h: FloatProperty(
-        name="UTC Offset",
+        name="UTC Offset (h)",
         default=9.0,
         min=-14.0,
         max=14.0,
+        options=set(),
         description="Time zone of the time above, hours east of UTC",
     )
     site_elevation_m: FloatProperty(**_schema("elevation_m"))
@@ -342,14 +528,18 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     # --- estimation --------------------------------------------------------
     samples: IntProperty(**_schema("samples"))
     seed: IntProperty(**_schema("seed"))
+    max_pixels: IntProperty(
+        **_unit_schema("max_pixels", "Largest Photo"),
+    )
     write_diagnostics: BoolProperty(
-        name="Diagnostics Image", default=True, description="Write the diagnostics PNG when estimating"
+        name="Diagnostics Image", default=True, options=set(), description="Write the diagnostics PNG when estimating"
     )
 
     # --- observer / camera -------------------------------------------------
     height_from_camera: BoolProperty(
         name="Height from Camera",
         default=True,
+        options=set(),
         description="Use the scene camera's world height as h0",
         update=_on_setup_input_changed,
     )
@@ -372,7 +562,15 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         name="Background Photo",
         subtype="FILE_PATH",
         options=PATH_OPTIONS,
+        get=_image_path_getter("background_path", "background_image"),
+        set=_image_path_setter("background_path", "background_image"),
         description="Photo the render is composited over",
+    )
+    background_image: PointerProperty(
+        type=bpy.types.Image,
+        name="Background Photo Image",
+        options=set(),
+        description="The image of the Background Photo file",
     )
     airlight_from: EnumProperty(
         items=_choices("airlight_from", AIRLIGHT_HELP), update=_on_setup_input_changed, **_schema("airlight_from")
@@ -383,16 +581,15 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         subtype="DIR_PATH",
         default="",
         options=PATH_OPTIONS,
-        description="Folder for this scene's cached render passes, maps and diagnostics "
-        "(empty: the Cache Folder of the add-on preferences, by default "
-        "//kasumi_cache/ next to the .blend)",
+        description="Folder for this scene's cached passes, maps and diagnostics (empty: the add-on's Cache "
+        "Folder, by default //kasumi_cache/)",
     )
 
     # --- turbidity and the last estimate -----------------------------------
     turbidity: FloatProperty(precision=3, **_schema("turbidity"))
     # one get/set property, not a second stored value: always T's visibility at the current h0
     visibility_km: FloatProperty(
-        name="Visibility",
+        name="Visibility (km)",
         get=_get_visibility,
         set=_set_visibility,
         min=0.01,
@@ -400,8 +597,8 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
         soft_max=300.0,
         precision=2,
         options=set(),
-        description="Koschmieder visibility at 550 nm (km) of this T at the observer height h0; setting it sets "
-        "T (visibility grows with altitude: what a value means depends on h0)",
+        description="Koschmieder visibility at 550 nm of this T at the observer height; setting it sets T (the "
+        "same T sees farther higher up)",
     )
     # the last estimate's results and the sidebar's status: state, not settings (never animated)
     turbidity_sigma: FloatProperty(
@@ -432,23 +629,23 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
     )
     # the last estimate's sun (Match the Lighting aims the Sun lamp along it); -1: none stored yet
     estimated_sun_zenith_deg: FloatProperty(
-        name="Estimated Sun Zenith",
+        name="Estimated Sun Zenith (°)",
         default=-1.0,
         min=-1.0,
         max=180.0,
         precision=3,
         options=set(),
-        description="Sun zenith angle (degrees) of the last estimate, which Match the Lighting aims the Sun "
-        "lamp along; -1 until an estimate has stored one",
+        description="Sun zenith angle of the last estimate, which Match the Lighting aims the Sun lamp along "
+        "(-1 until an estimate has stored one)",
     )
     estimated_sun_azimuth_deg: FloatProperty(
-        name="Estimated Sun Azimuth",
+        name="Estimated Sun Azimuth (°)",
         default=0.0,
         min=0.0,
         max=360.0,
         precision=3,
         options=set(),
-        description="Sun azimuth (degrees from north towards east) of the last estimate",
+        description="Sun azimuth of the last estimate, from north towards east",
     )
     lighting_status: StringProperty(
         name="Lighting",
@@ -470,7 +667,7 @@ class KasumiSceneSettings(bpy.types.PropertyGroup):
 
 def _generated_property(opt):
     """A property for a schema option the class above does not define by hand (same limits and tooltip)."""
-    kw = _schema(opt.key)
+    kw = _schema(opt.key, unit="mm" if opt.unit == "mm" else "")  # degrees and metres have unit views
     if opt.kind in ("float", "int") and "default" not in kw:
         kw["default"] = min(max(0, opt.lo), opt.hi)
     makers = {
@@ -479,7 +676,7 @@ def _generated_property(opt):
         "bool": lambda: BoolProperty(**kw),
         "choice": lambda: EnumProperty(items=_choices(opt.key, {}), **kw),
         "str": lambda: StringProperty(**kw),
-        "path": lambda: StringProperty(subtype="FILE_PATH", options=PATH_OPTIONS, **kw),
+        "path": lambda: StringProperty(subtype="FILE_PATH", **{**kw, "options": PATH_OPTIONS}),
         "pair": lambda: FloatVectorProperty(size=2, **kw),
         "rgb": lambda: FloatVectorProperty(size=3, **kw),
         "floats": lambda: FloatVectorProperty(size=3, **kw),
@@ -538,7 +735,7 @@ def _add_unit_views(cls) -> None:
     import math
 
     for view, stored in ANGLE_VIEWS.items():
-        kw = _options.blender_property_kwargs(stored)
+        kw = _schema(stored)
         cls.__annotations__[view] = _view(
             stored,
             lambda self, d: math.radians(d),
@@ -568,8 +765,16 @@ CLASSES = (KasumiSceneSettings,)
 
 def register_properties() -> None:
     bpy.types.Scene.kasumi = PointerProperty(type=KasumiSceneSettings)
+    for event, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, event)
+        if fn not in handlers:
+            handlers.append(fn)
 
 
 def unregister_properties() -> None:
+    for event, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, event)
+        if fn in handlers:
+            handlers.remove(fn)
     if hasattr(bpy.types.Scene, "kasumi"):
         del bpy.types.Scene.kasumi

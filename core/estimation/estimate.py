@@ -23,10 +23,11 @@ new one (:func:`dataclasses.replace`), composed by :func:`estimate_turbidity`:
   disc in the photo), and the model's valid T range for this sun;
 - ensemble (:mod:`.ensemble`): samples spread over the dome (:mod:`.samples`: excluding the
   horizon, the aureole, saturated, invalid, dark and out-of-circle pixels) -> consensus on
-  luminance and chromaticity ratios (:mod:`.consensus`: an exhaustive search over the T grid, the
+  luminance and chromaticity ratios (:mod:`.consensus`: a deterministic search over the T grid, coarse to fine, the
   best consensus of each basin refined and the one holding the most samples kept) ->
   Levenberg-Marquardt on the inliers (Eq. 1), all repeated for
-  :data:`~.state.ENSEMBLE_SIZE` perturbed sample sets (the median is reported);
+  :data:`~.state.ENSEMBLE_SIZE` perturbed sample sets (the median is reported) unless the consensus
+  has one basin or the sky is grey (refused from the photo as given: :func:`.checks.will_be_grey`);
 - accept (:mod:`.accept`, :mod:`.checks`): acceptance checks and the 1-sigma uncertainty
   (:mod:`.uncertainty`: fit, perturbation spread, and for a perspective view the parts of the
   frame, its zenith trend and the clear sky its consensus left out); then no answer at a bound
@@ -48,6 +49,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 from ..errors import KasumiError
 from .accept import stage_accept
@@ -64,7 +66,11 @@ from .sun import stage_sun
 __all__ = ["estimate_turbidity"]
 
 
-def estimate_turbidity(image_or_path, options: EstimateOptions | None = None, progress: Callable | None = None) -> dict:
+def estimate_turbidity(
+    image_or_path: object,
+    options: EstimateOptions | None = None,
+    progress: Callable[[float, str], object] | None = None,
+) -> dict[str, Any]:
     """Estimate the turbidity of the sky in a fisheye photo or panorama.
 
     Parameters
@@ -122,7 +128,7 @@ def _fit_stages(run: Run, reached: list[Run]) -> Run:
     return check_bounds(run)
 
 
-def _timed(stage: Callable, run: Run) -> Run:
+def _timed(stage: Callable[[Run], Run], run: Run) -> Run:
     """``stage(run)`` with its wall time added to ``stage_times`` (``stage_seconds`` in the result)."""
     t0 = _time.perf_counter()
     out = stage(run)

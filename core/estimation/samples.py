@@ -5,18 +5,23 @@ Stage 4: samples
 - :func:`stage_samples`: candidate directions over the dome (the lattice turned with the sun and the
   ensemble member) -> the usable sky samples (:func:`core.estimation.sampling.gather_samples`),
   excluding the horizon, the aureole (widened around a clipped sun), saturated, invalid, dark and
-  out-of-circle pixels.
+  out-of-circle pixels; read once per member for every sky model fitted (:attr:`.state.Run.member_samples`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from ..errors import KasumiEstimationError
 from .state import ENSEMBLE_SIZE, Run, member_sun, usable_arrays
+
+if TYPE_CHECKING:
+    from .sampling import Samples
+    from .state import Pixels
 
 __all__ = [
     "AUREOLE_CLIP_FACTOR",
@@ -58,7 +63,7 @@ def _sun_exclusion(run: Run) -> float:
     return excl
 
 
-def _widen_aureole(S, excl: float) -> tuple:
+def _widen_aureole(S: Samples, excl: float) -> tuple[Samples, float]:
     """The glare around a clipped sun reaches beyond the clipped pixels: (the samples with the aureole
     widened, the exclusion radius)."""
     near_sat = (S.reason == "saturated") & (S.gamma < math.radians(AUREOLE_SEARCH_DEG))
@@ -79,6 +84,8 @@ def stage_samples(run: Run) -> Run:
     from .sampling import dome_directions, gather_samples
 
     run.report(0.4, "sampling the sky")
+    if run.member in run.member_samples:  # this member's samples, read for another sky model
+        return replace(run, **run.member_samples[run.member])
     cam, opts = run.camera, run.opts
     assert cam is not None  # stage_camera ran
     excl = _sun_exclusion(run)
@@ -90,9 +97,8 @@ def stage_samples(run: Run) -> Run:
     # the lattice turns with the sun, so a rotated photo is sampled at the same sky points
     sz, sa = member_sun(run)
     az = np.mod(az + run.sun_azimuth + 2 * np.pi * run.member / ENSEMBLE_SIZE, 2 * np.pi)
-    S = gather_samples(
-        run.img, cam, zen, az, sz, sa, max_zenith=max_zen, sun_exclusion=excl, colourspace=opts.colourspace
-    )
+    img = cast("Pixels", run.img)  # stage_load ran
+    S = gather_samples(img, cam, zen, az, sz, sa, max_zenith=max_zen, sun_exclusion=excl, colourspace=opts.colourspace)
     S, excl = _widen_aureole(S, excl)
     n_use = int(S.usable.sum())
     if n_use < MIN_USABLE:
@@ -101,6 +107,8 @@ def stage_samples(run: Run) -> Run:
             f"only {n_use} of {len(zen)} sky samples are usable ({detail}): the sky is saturated, black, "
             "outside the image circle or hidden; check the exposure and --center/--radius"
         )
-    return replace(
-        run, samples=S, exclusion=excl, max_zenith=max_zen, candidates=len(zen), used_arrays=usable_arrays(S)
+    found: dict[str, Any] = dict(
+        samples=S, exclusion=excl, max_zenith=max_zen, candidates=len(zen), used_arrays=usable_arrays(S)
     )
+    run.member_samples[run.member] = found  # the samples do not depend on the sky model
+    return replace(run, **found)
