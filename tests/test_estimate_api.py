@@ -135,3 +135,36 @@ def test_projections_end_to_end_with_detected_circle(proj, fov):
         assert r["circle"]["radius"] == pytest.approx(140.0, abs=0.5)
     assert (r["circle"]["cx"], r["circle"]["cy"]) == pytest.approx((181.3, 148.6), abs=0.5)
     assert r["turbidity"] == pytest.approx(2.8, abs=0.02)
+
+
+def test_sky_profile_is_the_sky_at_the_blender_table_directions():
+    """``details``' ``sky_profile`` (what Match the Lighting fits Blender's sky to): on a Preetham model sky, the
+    luminance ratios and xy at the table's directions are the model's there (cone means of 4 deg)."""
+    import math
+
+    from core.fisheye import FisheyeCamera
+    from core.io.colour import rgb_to_XYZ_matrix
+    from core.sky.blender_sky import CHROMA_DIRECTIONS, DIRECTIONS, MIN_SUN_DISTANCE_DEG
+    from core.sky.preetham import angle_between, render_fisheye_sky, sky_xyY, xyY_to_XYZ
+
+    cam = FisheyeCamera.centered(384, 384)
+    sz, sa = math.radians(45.0), math.radians(120.0)
+    img = render_fisheye_sky(cam, 3.0, sz, sa)
+    r = estimate_turbidity(img, EstimateOptions(sun_zenith_deg=45.0, sun_azimuth_deg=120.0, details=True))
+    p = r["sky_profile"]
+    assert [tuple(d) for d in p["directions"]] == list(DIRECTIONS) and p["sun_zenith_deg"] == pytest.approx(45.0)
+    seen = [i for i, v in enumerate(p["luminance"]) if v is not None]
+    assert len(seen) >= 30
+    z = np.radians([DIRECTIONS[i][0] for i in seen])
+    a = sa + np.radians([DIRECTIONS[i][1] for i in seen])
+    far = np.degrees(angle_between(z, a, sz, sa)) >= MIN_SUN_DISTANCE_DEG
+    model = sky_xyY(3.0, z, a, sz, sa)
+    ln = np.log([p["luminance"][i] for i in seen]) - np.log(model[..., 2])
+    ln -= ln[far].mean()
+    assert np.abs(ln[far]).max() < 0.03  # within 3 % of the model's ratios, the exposure eliminated
+    xs, ys = np.array([p["x"][i] for i in seen]), np.array([p["y"][i] for i in seen])
+    # where fit_densities reads the chromaticity and the render kept the model's colour (it clips negative RGB)
+    M = np.linalg.inv(rgb_to_XYZ_matrix("sRGB"))
+    in_gamut = (xyY_to_XYZ(model) @ M.T >= 0).all(axis=-1)
+    used = far & np.isin(seen, CHROMA_DIRECTIONS) & in_gamut
+    assert used.sum() >= 6 and np.hypot(xs - model[..., 0], ys - model[..., 1])[used].max() < 0.005

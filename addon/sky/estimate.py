@@ -32,7 +32,16 @@ from ..compositor import wiring
 from . import sky_sources
 from .jobs import refuse_linked
 
-__all__ = ["checked_inputs", "diagnostics_path", "estimate", "store_result", "store_turbidity"]
+__all__ = [
+    "SKY_PROFILE_KEY",
+    "checked_inputs",
+    "diagnostics_path",
+    "estimate",
+    "sky_profile",
+    "store_result",
+    "store_sky_profile",
+    "store_turbidity",
+]
 
 
 def diagnostics_path(scene) -> str | None:
@@ -53,7 +62,8 @@ def estimate(scene, progress=None, overrides: dict | None = None) -> dict:
     diag = diagnostics_path(scene)
     sky, kwargs = checked_inputs(scene, diag, overrides)
     try:
-        result = estimate_turbidity(sky, EstimateOptions(**kwargs), progress=progress)
+        # details: the result's sky_profile, the photo's clear sky Match the Lighting fits Blender's sky to
+        result = estimate_turbidity(sky, EstimateOptions(**{**kwargs, "details": True}), progress=progress)
     finally:
         sky_sources.discard(sky)  # a packed image's temporary copy
     store_result(scene, result, diag)
@@ -96,12 +106,48 @@ def store_result(scene, result: dict, diagnostics: str | None = None) -> None:
         st.estimated_sun_zenith_deg = min(max(float(result["sun_zenith_deg"]), 0.0), 180.0)
         st.estimated_sun_azimuth_deg = float(result.get("sun_azimuth_deg") or 0.0) % 360.0
     st.diagnostics_path = diagnostics if diagnostics and os.path.isfile(diagnostics) else ""
+    store_sky_profile(st, result.get("sky_profile"), float(T))
     st.estimated = True
     st.status = (
         f"T = {float(T):.3f} ± {st.turbidity_sigma:.3f}, "
         f"{100 * st.inlier_fraction:.0f}% inliers, sun from {st.sun_source}"
     )
     store_turbidity(scene, float(T))
+
+
+SKY_PROFILE_KEY = "sky_profile"
+"""The ID property of ``scene.kasumi`` that holds the last estimate's ``sky_profile`` (JSON, with the T it was
+measured at): Match the Lighting fits Blender's physical sky to it while T and the sun are still that estimate's."""
+
+
+def store_sky_profile(settings, profile: dict | None, T: float) -> None:
+    """Keep ``profile`` (an estimate's ``sky_profile``) with its T; None forgets the last one."""
+    import json
+
+    if profile is None:
+        if SKY_PROFILE_KEY in settings:
+            del settings[SKY_PROFILE_KEY]
+        return
+    settings[SKY_PROFILE_KEY] = json.dumps({**profile, "turbidity": float(T)})
+
+
+def sky_profile(settings, T: float, sun_zenith_deg: float) -> dict | None:
+    """The stored sky profile when it was measured at this T and sun (else None: T or the sun changed since)."""
+    import json
+
+    text = settings.get(SKY_PROFILE_KEY)
+    if not text:
+        return None
+    try:
+        p = json.loads(text)
+    except ValueError:
+        return None
+    if (
+        abs(float(p.get("turbidity", -1.0)) - T) > 1e-5 * max(T, 1.0)  # T and the sun come back as float32 properties
+        or abs(float(p.get("sun_zenith_deg", -1.0)) - sun_zenith_deg) > 1e-3
+    ):
+        return None
+    return p
 
 
 def store_turbidity(scene, T: float) -> None:

@@ -203,14 +203,32 @@ def sky_texture_choice() -> str:
     return choice
 
 
-def _physical_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
-    """A MULTIPLE_SCATTERING / NISHITA texture with the densities of the measured T (the T mapping of
-    :func:`core.sky.blender_sky.densities_for_turbidity`); returns (Background strength, words, status words) --
-    the strength gives the model's sky illuminance on a horizontal plane."""
+def _densities(sky_type: str, T: float, sun: dict, profile: dict | None):
+    """(densities, what they were fitted to): to the photo's own clear sky (the estimate's ``sky_profile``,
+    :func:`core.sky.blender_sky.fit_densities`) while T and the sun are that estimate's, else the T mapping
+    (:func:`core.sky.blender_sky.densities_for_turbidity`)."""
+    from ...core.errors import KasumiEstimationError
+    from ...core.sky import blender_sky as bs
+
+    if profile is not None:
+        values = [[float("nan") if v is None else v for v in profile[k]] for k in ("luminance", "x", "y")]
+        try:
+            fit = bs.fit_densities(sky_type, 90.0 - math.degrees(sun["zenith"]), *values)
+        except KasumiEstimationError:  # too little of the photo's sky at the table's directions
+            pass
+        else:
+            return fit, "photo"
+    return bs.densities_for_turbidity(sky_type, T, sun["zenith"]), "model"
+
+
+def _physical_sky(sky, b, T: float, sun: dict, scale: float, profile: dict | None = None) -> tuple:
+    """A MULTIPLE_SCATTERING / NISHITA texture with the densities that fit the photo's sky (``profile``) or, when
+    there is none, those of the measured T (:func:`_densities`); returns (Background strength, words, status
+    words) -- the strength gives the model's sky illuminance on a horizontal plane."""
     from ...core.sky import blender_sky as bs
     from ...core.sky.sunlight import BLENDER_RENDER_UNITS_PER_LUX
 
-    fit = bs.densities_for_turbidity(sky.sky_type, T, sun["zenith"])
+    fit, against = _densities(sky.sky_type, T, sun, profile)
     elevation = math.pi / 2 - sun["zenith"]
     sky.sun_disc = False  # the lamp is the sun
     sky.sun_elevation, sky.sun_rotation = elevation, sun["world_az"]
@@ -218,13 +236,24 @@ def _physical_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
     setattr(sky, fit.density_property, fit.aerosol_density)
     e_sky = bs.sky_irradiance(sky.sky_type, math.degrees(elevation), fit.aerosol_density, fit.air_density)
     strength = scale * b.sky_illuminance_lux * BLENDER_RENDER_UNITS_PER_LUX / e_sky
+    residual = (
+        f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS (worst {100 * fit.luminance_max:.1f} %), "
+        f"xy {fit.xy_rms:.4f} RMS (worst {fit.xy_max:.4f})"
+    )
+    bound = ", a density at the table's range" if fit.at_bound else ""
+    if against == "photo":
+        words = (
+            f"sky: {SKY_LABELS[sky.sky_type]} Sky Texture fitted to the photo's clear sky at {fit.samples} "
+            f"directions, {fit.density_property.replace('_', ' ')} {fit.aerosol_density:.3f}, air density "
+            f"{fit.air_density:.3f}{bound}; {residual}; Background strength {strength:.3g}"
+        )
+        return strength, words, f"sky vs photo {100 * fit.luminance_rms:.1f} % / xy {fit.xy_rms:.4f}"
     words = (
         f"sky: {SKY_LABELS[sky.sky_type]} Sky Texture, {fit.density_property.replace('_', ' ')} "
         f"{fit.aerosol_density:.3f} (the aerosol optical depth {bs.aerosol_optical_depth(T):.3f} of T = {T:.3f}"
         + (", beyond the table's densest, which is used" if fit.at_bound else "")
         + f"), air density {fit.air_density:.3f}; against the Preetham sky of T over {fit.samples} directions: "
-        f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS (worst {100 * fit.luminance_max:.1f} %), "
-        f"xy {fit.xy_rms:.4f} RMS (worst {fit.xy_max:.4f}); Background strength {strength:.3g}"
+        f"{residual}; Background strength {strength:.3g}"
     )
     return strength, words, f"sky vs Preetham {100 * fit.luminance_rms:.1f} % / xy {fit.xy_rms:.4f}"
 
@@ -270,8 +299,13 @@ def _sky_world(scene, b, T: float, sun: dict, scale: float) -> tuple:
     bg = compat.node(nt, "ShaderNodeBackground", _BACKGROUND, (-150.0, 0.0))
     out = compat.node(nt, "ShaderNodeOutputWorld", _OUTPUT, (100.0, 0.0))
     sky.sky_type = sky_texture_choice()
-    build = _legacy_sky if sky.sky_type in ("PREETHAM", "HOSEK_WILKIE") else _physical_sky
-    strength, words, status = build(sky, b, T, sun, scale)
+    if sky.sky_type in ("PREETHAM", "HOSEK_WILKIE"):
+        strength, words, status = _legacy_sky(sky, b, T, sun, scale)
+    else:
+        from .estimate import sky_profile
+
+        profile = sky_profile(scene.kasumi, T, math.degrees(sun["zenith"]))
+        strength, words, status = _physical_sky(sky, b, T, sun, scale, profile)
     bg.inputs["Strength"].default_value = float(strength)
     compat.link(nt, sky.outputs["Color"], bg.inputs["Color"])
     compat.link(nt, bg.outputs["Background"], out.inputs["Surface"])

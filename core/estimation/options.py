@@ -59,7 +59,8 @@ class EstimateOptions:
     use_chroma : bool
         Use chromaticity to tell clouds from sky (off for grey-scale photos).
     details : bool
-        Add ``sample_points`` ([x, y, inlier] of every sample used) to the result.
+        Add ``sample_points`` ([x, y, inlier] of every sample used) and ``sky_profile`` (the clear sky at the
+        directions of Blender's sky table, :mod:`core.estimation.profile`) to the result.
     sky_model, ground_albedo : str, float
         ``--sky-model`` (``preetham``, ``hosek-wilkie`` or ``auto``) and ``--ground-albedo``
         (:mod:`core.estimation.sky_models`).

@@ -45,6 +45,9 @@ def stage_report(run: Run) -> dict[str, Any]:
     S = run.samples
     assert S is not None and run.consensus is not None and run.fit is not None  # stage_accept ran
     if run.opts.details:
+        from .profile import sky_profile
+
+        result["sky_profile"] = sky_profile(run)
         result["sample_points"] = [
             [float(x), float(y), bool(i)]
             for x, y, i in zip(S.x[run.use], S.y[run.use], run.consensus.inliers, strict=True)

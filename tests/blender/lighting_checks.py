@@ -26,6 +26,7 @@ __all__ = [
     "check_match_lighting",
     "check_match_lighting_exposure",
     "check_match_lighting_hdri",
+    "check_match_lighting_photo_sky",
     "check_match_lighting_refusals",
     "check_match_lighting_sun_position",
     "check_match_lighting_undo",
@@ -456,3 +457,42 @@ def check_match_lighting_exposure(args):
             "sky_strength": _background_node(scene.world).inputs["Strength"].default_value,
         }
     _result(**out)
+
+
+def check_match_lighting_photo_sky(args):
+    """Estimate from a sky photo in the sidebar, then Match the Lighting (Blender's sky fitted to the photo's
+    sky); then T typed by hand and Match again (the photo's sky no longer belongs to that T: the T mapping)."""
+    import json
+
+    _load()
+    scene = bpy.context.scene
+    _white_plane_scene(scene, 4)
+    st = scene.kasumi
+    st.cache_dir = args["dir"]
+    st.sky_path = args["sky"]
+    st.decode = "LINEAR"
+    st.sun_mode = "MANUAL"
+    st.sun_zenith_deg, st.sun_azimuth_deg = args["sun_zenith_deg"], args["sun_azimuth_deg"]
+    bpy.ops.kasumi.estimate_turbidity()
+    profile = json.loads(st["sky_profile"])
+    T = st.turbidity
+    ret, printed = _run_operator()
+    world = scene.world
+    sky = _sky_properties(next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"))
+    status = st.lighting_status
+    st.turbidity = T + 0.7
+    ret2, printed2 = _run_operator()
+    sky2 = _sky_properties(next(n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"))
+    _result(
+        T=T,
+        estimated_zenith=st.estimated_sun_zenith_deg,
+        profile=profile,
+        ret=ret,
+        printed=printed,
+        status=status,
+        sky=sky,
+        ret2=ret2,
+        printed2=printed2,
+        sky2=sky2,
+        version=list(bpy.app.version),
+    )

@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, run_check
+from .bpy_harness import INTERPRETERS, LINES, run_check
 
 CASES = [(3.0, 30.0, 135.0), (7.0, 65.0, 250.0), (14.0, 45.0, 10.0)]
 """(T, sun zenith, sun azimuth): clear, hazy with a low sun, and above the Sky Texture's T = 10 limit."""
@@ -295,3 +295,34 @@ def test_match_lighting_matches_the_plates_exposure(python, tmp_path):
     assert r["plain"]["energy"] == pytest.approx(b.lamp_strength, rel=1e-5)
     assert r["plain"]["sky_strength"] > 0
     assert "EXIF lacks exposure time, f-number, ISO" in r["plain"]["printed"]
+
+
+@pytest.mark.parametrize("python", LINES)
+def test_match_lighting_fits_blenders_sky_to_the_photos_sky(python, synthetic_sky, tmp_path):
+    """Issue 21: after an estimate, Blender's physical sky takes the densities that fit the photo's own clear
+    sky (the result's sky_profile) and reports that residual; once T is typed by hand, the T mapping."""
+    from core.sky.blender_sky import DENSITY_PROPERTY, densities_for_turbidity, fit_densities
+
+    r = run_check(
+        python,
+        "match_lighting_photo_sky",
+        {
+            "dir": str(tmp_path),
+            "sky": synthetic_sky["path"],
+            "sun_zenith_deg": synthetic_sky["sun_zenith_deg"],
+            "sun_azimuth_deg": synthetic_sky["sun_azimuth_deg"],
+        },
+    )
+    kind = PHYSICAL[r["version"][0]]
+    assert r["T"] == pytest.approx(synthetic_sky["turbidity"], abs=0.05)
+    p = r["profile"]
+    values = [[math.nan if v is None else v for v in p[k]] for k in ("luminance", "x", "y")]
+    assert sum(v is not None for v in p["luminance"]) >= 20 and p["sun_zenith_deg"] == pytest.approx(45.0)
+    fit = fit_densities(kind, 90.0 - p["sun_zenith_deg"], *values)
+    assert r["sky"][DENSITY_PROPERTY[kind]] == pytest.approx(fit.aerosol_density, abs=1e-4)
+    assert r["sky"]["air_density"] == pytest.approx(fit.air_density, abs=1e-4)
+    assert "fitted to the photo's clear sky" in r["printed"] and "sky vs photo" in r["status"], r["printed"]
+    assert f"luminance ratios {100 * fit.luminance_rms:.1f} % RMS" in r["printed"]
+    mapped = densities_for_turbidity(kind, r["T"] + 0.7, math.radians(r["estimated_zenith"]))
+    assert r["sky2"][DENSITY_PROPERTY[kind]] == pytest.approx(mapped.aerosol_density, abs=1e-3)
+    assert "fitted to the photo" not in r["printed2"]
