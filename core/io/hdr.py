@@ -156,7 +156,7 @@ def read_bracket(
     from .exif import read_exif
     from .files import check_readable
     from .headers import check_image_size
-    from .images import HDR_EXTENSIONS, check_jpeg_complete, imdecode
+    from .images import HDR_EXTENSIONS
     from .orientation import orient, orientation_of, swaps_axes
 
     names = [str(p) for p in paths]
@@ -183,20 +183,7 @@ def read_bracket(
             )
         if factor is None:
             factor = _reduction(head.width, head.height, work_side)
-        data = np.fromfile(str(p), dtype=np.uint8)
-        check_jpeg_complete(data, p)
-        notes: list[str] = []
-        if head.format == "jpeg" and factor > 1:
-            flag = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}[factor]
-            # the stored orientation (IMREAD_COLOR would rotate); turned below as read_image turns it
-            arr: Decoded | None = cv2.imdecode(data, flag | cv2.IMREAD_IGNORE_ORIENTATION)
-        else:
-            arr = imdecode(cv2, data, p, notes)
-        if arr is None:
-            raise KasumiInputError(
-                f"{p}: cannot decode the image (not an image, truncated or an unsupported "
-                "format); a bracket is made of 8/16-bit PNG, JPEG or TIFF photos"
-            )
+        arr = _decode_frame(cv2, p, head.format, factor)
         b = INTEGER_BITS.get(arr.dtype)
         if b is None:
             raise KasumiInputError(f"{p}: a bracket is made of 8/16-bit photos, this one is {arr.dtype}")
@@ -214,6 +201,27 @@ def read_bracket(
         exif.append(read_exif(p))
     ((W, H),) = sizes
     return Bracket(codes, names, bits_seen.pop(), (W, H), W / codes[0].shape[1], exif)
+
+
+def _decode_frame(cv2: Any, p: Path, fmt: str, factor: int) -> Decoded:
+    """One photo of a bracket decoded (a JPEG at 1/``factor`` size by libjpeg's own reduction), as stored."""
+    from .images import check_jpeg_complete, imdecode
+
+    data = np.fromfile(str(p), dtype=np.uint8)
+    check_jpeg_complete(data, p)
+    notes: list[str] = []
+    if fmt == "jpeg" and factor > 1:
+        flag = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}[factor]
+        # the stored orientation (IMREAD_COLOR would rotate); turned by the caller as read_image turns it
+        arr: Decoded | None = cv2.imdecode(data, flag | cv2.IMREAD_IGNORE_ORIENTATION)
+    else:
+        arr = imdecode(cv2, data, p, notes)
+    if arr is None:
+        raise KasumiInputError(
+            f"{p}: cannot decode the image (not an image, truncated or an unsupported "
+            "format); a bracket is made of 8/16-bit PNG, JPEG or TIFF photos"
+        )
+    return arr
 
 
 # ------------------------------------------------------------------ curves
