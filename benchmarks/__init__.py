@@ -13,7 +13,8 @@ extension zip or the wheel, and ``core/`` never imports from here.
 - :mod:`.composite`: attenuation accuracy and Eq. 2 compositing throughput.
 - :mod:`.recomposite`: the Blender side (``blender_recomposite.py`` under bpy).
 - :mod:`.sequence`: ``estimate-sequence --workers 2`` against ``--workers 1`` (frames per second).
+- :mod:`.group`: the node group's per-frame cost (F12 with it against it muted) and Set Up at 8K/4K.
 """
 
-BENCHMARKS = ("estimate", "composite", "recomposite", "sequence")
+BENCHMARKS = ("estimate", "composite", "recomposite", "sequence", "group")
 """Modules of this package that register a benchmark each."""

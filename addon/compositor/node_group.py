@@ -2,21 +2,31 @@
 The "Kasumi Aerial Perspective" compositor node group (builds nodes only)
 =========================================================================
 
-Eqs. 2-6 of the paper in plain Math nodes, driven by the group's sockets,
-per channel c of the working space, with premultiplied alpha a::
+Eqs. 2-6 of the paper in native nodes, driven by the group's sockets, with
+premultiplied alpha a::
 
-    s      = min-filtered Depth * Ray Factor * Metres per Unit      (ray length, m)
-    Gamma  = sum_k w_ck exp(-s (p_ck eR(h0) + q_ck (T - 1) eM(h0)))  (Eqs. 3, 5, 6)
+    s      = edge-filled Depth * Ray Factor * Metres per Unit          (ray length, m)
+    Gamma  = sum_k exp(-s r_ck + ln w_ck),                             (Eqs. 3, 5, 6)
+             r_ck = p_ck R eR(h0) + q_ck M (T - 1) eM(h0)
     F(th)  = 1 + A_Y(T) exp(B_Y(T) / cos th)                          (Eq. 4)
     Iinf   = Airlight * (1 + g (F(View Zenith) / F(Reference Zenith) - 1))
     Layer  = a Iinf + Gamma (I0 - a Iinf),  alpha a
-    Image  = Layer + (1 - a) Background
+    Image  = Layer over Background (premultiplied)
 
-with eR = exp(-h0 / H_R), eM = exp(-h0 / H_M), g = Airlight Gradient while
-T >= 1.7 (the Perez gradation is invalid below) and 0 otherwise. The constants
-w, p, q come from :func:`core.scattering.node_rule.node_rule` for the
-camera's sensitivity and the working space (a few scalars; within 3e-5 of the
-spectral integral); nothing that depends on T is computed in Python.
+with eR = exp(-h0 / H_R), eM = exp(-h0 / H_M) and g = Airlight Gradient
+while T >= 1.7 (the Perez gradation is invalid below) and 0 otherwise. The
+constants w, p, q come from :func:`core.scattering.node_rule.node_rule` for
+the camera's sensitivity and the working space (within 3e-5 of the spectral
+integral).
+
+What it costs per frame (issue 22, ``python -m benchmarks group``): what
+depends only on T, h0, g and the unit scale (the rates r_ck, A_Y, B_Y) is
+computed once per frame (a Translate node makes it a single value: Blender
+5.x otherwise evaluates such nodes per pixel); per pixel there are the two
+Dilate/Erode steps of the core's edge fill, exact float32 selections
+(minimum/maximum against a large offset, no blends), nine Math exponentials
+(the cheapest transcendental node; the weights folded into their exponents)
+and colour arithmetic in Mix RGB (4.x) or Vector Math (5.x) nodes.
 
 Stable sockets: keyframes and drivers address group-node inputs by index, so
 :data:`INPUTS` and :data:`OUTPUTS` only ever grow at the end (a test freezes
@@ -24,11 +34,12 @@ the present order). :func:`ensure_group` rebuilds a group in place when its
 layout version or constants differ, or when its nodes, links or interface
 were edited or deleted (:func:`structure_key`, a hash of the whole built
 structure, is stored on the group and compared); :mod:`addon.compositor.upgrade`
-moves the animation of groups made by Kasumi 0.1.0.
+moves the animation of groups made by Kasumi 0.1.0 and rebuilds groups of an
+older layout with today's sockets when a file is opened.
 
 This module builds nodes and nothing else: no scene settings, no files.
 
-Public: :data:`INPUTS`, :data:`OUTPUTS`, :data:`GROUP_VERSION`,
+Public: :data:`INPUTS`, :data:`OUTPUTS`, :data:`GROUP_VERSION`, :data:`SOCKETS_VERSION`,
 :func:`ensure_group`, :func:`group_key`, :func:`input_index`, :func:`structure_key`.
 """
 
@@ -44,6 +55,7 @@ __all__ = [
     "GROUP_VERSION",
     "INPUTS",
     "OUTPUTS",
+    "SOCKETS_VERSION",
     "Socket",
     "ensure_group",
     "group_key",
@@ -51,8 +63,13 @@ __all__ = [
     "structure_key",
 ]
 
-GROUP_VERSION = 3
-"""Layout version (0.1.0 built version 2: cached-pass images and raw weights)."""
+GROUP_VERSION = 4
+"""Layout version (0.1.0 built version 2: cached-pass images and raw weights; 3: one Math node per
+channel and term; 4: colour/vector nodes, per-term bases from T as single values)."""
+
+SOCKETS_VERSION = 3
+"""The first layout version with today's sockets: older groups are upgraded by :mod:`.upgrade`, later ones
+are rebuilt in place by :func:`ensure_group` (same sockets, so keys and drivers stay)."""
 
 
 class Socket:
@@ -135,6 +152,9 @@ FAR_DEPTH = 1e9
 
 EDGE_RADII = (1, 2)
 """Min-filter radii tried at edge pixels, smallest first (core.compositing.distance.EDGE_RADIUS = 2)."""
+
+_BIG = 1e30
+"""Larger than any depth (Blender's "no hit" is 1e10): added or subtracted to select exactly."""
 
 
 def input_index(name: str) -> int:
@@ -244,48 +264,71 @@ def _interface(g) -> None:
 
 
 class _Builder:
-    """Adds Math nodes to a group, laying them out in columns."""
+    """Adds nodes to a group, laying them out in columns; colour operations in the version's own nodes."""
 
     def __init__(self, g):
         self.g, self.nodes, self.links = g, g.nodes, g.links
         self.kind = compat.math_node()
         self.col = 0
 
-    def math(self, op, a, b=None, c=None, x=None, y=0.0):
-        n = self.nodes.new(self.kind)
-        n.operation = op
-        n.location = (x if x is not None else 200.0 * (self.col % 40) - 3000.0, y)
+    def _node(self, kind: str, y: float):
+        n = self.nodes.new(kind)
+        n.location = (200.0 * (self.col % 40) - 3000.0, y)
         self.col += 1
+        return n
+
+    def _feed(self, sock, v) -> None:
+        if isinstance(v, (int, float, tuple)):
+            sock.default_value = (*v, 1.0)[: len(sock.default_value)] if isinstance(v, tuple) else float(v)
+        else:
+            self.links.new(v, sock)
+
+    def math(self, op, a, b=None, c=None, y=0.0):
+        n = self._node(self.kind, y)
+        n.operation = op
         for i, v in enumerate((a, b, c)):
-            if v is None:
-                continue
-            if isinstance(v, (int, float)):
-                n.inputs[i].default_value = float(v)
-            else:
-                self.links.new(v, n.inputs[i])
+            if v is not None:
+                self._feed(n.inputs[i], v)
         return n.outputs[0]
 
-    def vmath(self, op, a, b=None, c=None, scale=None):
-        """A Vector Math node (5.x compositor): vectors as sockets or 3-tuples, ``scale`` for SCALE."""
-        n = self.nodes.new("ShaderNodeVectorMath")
+    def vmath(self, op, a, b=None, c=None, y=-1600.0):
+        """A Vector Math node (5.x compositor): vectors as sockets (a float becomes (v, v, v)) or 3-tuples."""
+        n = self._node("ShaderNodeVectorMath", y)
         n.operation = op
-        n.location = (200.0 * (self.col % 40) - 3000.0, -1600.0)
-        self.col += 1
         for i, v in enumerate((a, b, c)):
-            if v is None:
-                continue
-            if isinstance(v, tuple):
-                n.inputs[i].default_value = v
-            else:
-                self.links.new(v, n.inputs[i])
-        if scale is not None:
-            self.links.new(scale, n.inputs["Scale"])
+            if v is not None:
+                self._feed(n.inputs[i], v)
         return n.outputs[0]
 
-    def select(self, cond, a, b):
-        """cond ? a : b for cond in {0, 1}, exact: c a + (1 - c) b has one zero term (a blend
-        b + c (a - b) would lose a 10 m depth next to Blender's 1e10 "no hit" in float32)."""
-        return self.math("MULTIPLY_ADD", cond, a, self.math("MULTIPLY", self.math("SUBTRACT", 1.0, cond), b))
+    def mix(self, blend: str, a, b, y=-1600.0):
+        """4.x colour arithmetic: Mix RGB at factor 1 (a + b, a - b, a * b per channel, alpha of ``a``)."""
+        n = self._node("CompositorNodeMixRGB", y)
+        n.blend_type = blend
+        n.use_clamp = False
+        n.inputs[0].default_value = 1.0
+        self._feed(n.inputs[1], a)
+        self._feed(n.inputs[2], b)
+        return n.outputs[0]
+
+    def combine(self, channels, y=900.0):
+        n = self._node("CompositorNodeCombineColor", y)
+        for ch, v in zip(("Red", "Green", "Blue", "Alpha"), channels, strict=False):
+            self._feed(n.inputs[ch], v)
+        return n.outputs[0]
+
+    def single(self, values, y=1100.0) -> list:
+        """Up to four values that depend only on the group's scalar inputs, evaluated once per frame.
+
+        Blender 5.x evaluates such Math nodes per pixel when they feed a
+        per-pixel node directly (measured: 20 of them cost as much as 20 per-pixel
+        nodes); a Translate node in between makes them a compile unit of their
+        own, a single value. They travel as the channels of one colour.
+        """
+        move = self._node("CompositorNodeTranslate", y)
+        self.links.new(self.combine(values, y), move.inputs[0])
+        sep = self._node("CompositorNodeSeparateColor", y)
+        self.links.new(move.outputs[0], sep.inputs[0])
+        return [sep.outputs[ch] for ch in ("Red", "Green", "Blue", "Alpha")[: len(values)]]
 
     def erode(self, value, radius: int, y):
         n = self.nodes.new("CompositorNodeDilateErode")
@@ -300,50 +343,103 @@ class _Builder:
         return n.outputs[0]
 
 
-def _distance(b, gi, alpha):
-    """Ray length in metres with the core's edge fill (min-filtered depth at partly covered pixels)."""
+def _below(v: float) -> float:
+    """The largest float32 below ``v``: ``x > _below(v)`` is ``x >= v`` in the compositor's float32."""
+    import numpy as np
+
+    return float(np.nextafter(np.float32(v), np.float32(-np.inf)))
+
+
+def _above(v: float) -> float:
+    """The smallest float32 above ``v``: ``x < _above(v)`` is ``x <= v`` in float32."""
+    import numpy as np
+
+    return float(np.nextafter(np.float32(v), np.float32(np.inf)))
+
+
+def _distance(b, gi, alpha, metres_per_unit):
+    """The ray length s in metres, with the core's edge fill.
+
+    A partly covered pixel, or a covered one without a surface, takes the
+    smallest depth of its 3x3 window, or of its 5x5 window when the 3x3 has no
+    surface. Selections are exact in float32 (a minimum against
+    ``fill + keep * BIG`` and a maximum against ``f1 - far * BIG``, never a
+    blend that would lose a 10 m depth next to Blender's 1e10 "no hit").
+    """
     z = gi.outputs["Depth"]
-    fills = [b.erode(z, r, -1400.0 - 150.0 * r) for r in EDGE_RADII]
-    fill = fills[-1]
-    for f in reversed(fills[:-1]):  # the smallest window that found a surface wins
-        fill = b.select(b.math("LESS_THAN", f, FAR_DEPTH), f, fill)
-    need = b.math("MAXIMUM", b.math("LESS_THAN", alpha, ALPHA_FULL), b.math("GREATER_THAN", z, FAR_DEPTH - 1.0))
-    z_eff = b.select(need, b.math("MINIMUM", z, fill), z)
-    return b.math("MULTIPLY", b.math("MULTIPLY", z_eff, gi.outputs["Ray Factor"]), gi.outputs["Metres per Unit"])
+    f1, f2 = (b.erode(z, r, -1400.0 - 150.0 * r) for r in EDGE_RADII)
+    far1 = b.math("GREATER_THAN", f1, _below(FAR_DEPTH))  # the 3x3 window found no surface
+    fill = b.math("MAXIMUM", f2, b.math("MULTIPLY_ADD", far1, -_BIG, f1))
+    keep = b.math(
+        "MINIMUM",
+        b.math("GREATER_THAN", alpha, _below(ALPHA_FULL)),
+        b.math("LESS_THAN", z, _above(FAR_DEPTH - 1.0)),
+    )
+    z_eff = b.math("MINIMUM", z, b.math("MULTIPLY_ADD", keep, _BIG, fill))
+    return b.math("MULTIPLY", b.math("MULTIPLY", z_eff, gi.outputs["Ray Factor"]), metres_per_unit)
 
 
 def _amplitudes(b, gi):
-    """eR = exp(-h0/H_R) and (T - 1) exp(-h0/H_M): the only T and h0 dependence of Gamma."""
+    """eR = exp(-h0/H_R) and (T - 1) exp(-h0/H_M): the only T and h0 dependence of Gamma (single values)."""
     from ...core.scattering import constants as C
 
     h = gi.outputs["Observer Height"]
-    e_r = b.math("EXPONENT", b.math("MULTIPLY", h, -1.0 / C.RAYLEIGH_SCALE_HEIGHT_M), y=600.0)
-    e_m = b.math("EXPONENT", b.math("MULTIPLY", h, -1.0 / C.MIE_SCALE_HEIGHT_M), y=600.0)
-    return e_r, b.math("MULTIPLY", b.math("SUBTRACT", gi.outputs["Turbidity"], 1.0), e_m, y=600.0)
+    e_r = b.math("EXPONENT", b.math("MULTIPLY", h, -1.0 / C.RAYLEIGH_SCALE_HEIGHT_M, y=600.0), y=600.0)
+    e_m = b.math("EXPONENT", b.math("MULTIPLY", h, -1.0 / C.MIE_SCALE_HEIGHT_M, y=600.0), y=600.0)
+    return e_r, b.math("MULTIPLY", b.math("SUBTRACT", gi.outputs["Turbidity"], 1.0, y=600.0), e_m, y=600.0)
 
 
-def _gamma(b, rule, c: int, dist, e_r, t_m, y):
-    """Gamma_c = sum_k w_k exp(s (e_r (-R p_k) + t_m (-M q_k)))."""
+def _rates(b, rule, e_r, t_m) -> list:
+    """-r_ck = -(e_r R p_ck + t_m M q_ck) per channel c and term k, as single values (they depend on T, h0)."""
     from ...core.scattering.coefficients import rayleigh_factor
     from ...core.scattering.node_rule import mie_per_turbidity
 
     R, M = rayleigh_factor(), mie_per_turbidity()
-    gamma = None
-    for w, p, q in zip(rule.weights[c], rule.rayleigh[c], rule.mie[c], strict=False):
-        neg_rate = b.math("MULTIPLY_ADD", e_r, -R * p, b.math("MULTIPLY", t_m, -M * q, y=y), y=y)
-        e = b.math("EXPONENT", b.math("MULTIPLY", dist, neg_rate, y=y), y=y)
-        gamma = b.math("MULTIPLY", e, w, y=y) if gamma is None else b.math("MULTIPLY_ADD", e, w, gamma, y=y)
-    return gamma
+    rates = []
+    for c in range(3):
+        neg = [
+            b.math("MULTIPLY_ADD", e_r, -R * rule.rayleigh[c][k], b.math("MULTIPLY", t_m, -M * rule.mie[c][k]))
+            for k in range(rule.n_terms)
+        ]
+        rates.append(b.single(neg))
+    return rates
+
+
+def _gamma(b, rule, rates, s):
+    """Gamma_c = sum_k exp(s (-r_ck) + ln w_ck): one Math exponential per channel and term (the cheapest
+    per-pixel transcendental: measured, a Math power costs 2.6 of them, a Vector Math power per term
+    about the same as three), the weights folded into the exponent, the channels combined into a colour."""
+    chans = []
+    for c in range(3):
+        y = 1500.0 - 500.0 * c
+        g = None
+        for k, rate in enumerate(rates[c]):
+            e = b.math("EXPONENT", b.math("MULTIPLY_ADD", s, rate, math.log(rule.weights[c][k]), y=y), y=y)
+            g = e if g is None else b.math("ADD", g, e, y=y)
+        chans.append(g)
+    return b.combine(chans, y=1500.0)
 
 
 def _airlight_ratio(b, gi):
-    """1 + g (F(view) / F(reference) - 1), Eq. 4, with g = 0 below T = 1.7."""
+    """(1 + g (F(view) / F(reference) - 1), Metres per Unit): Eq. 4 with g = 0 below T = 1.7.
+
+    A_Y(T), B_Y(T), g and the unit scale depend on the sockets only: one
+    single value (:meth:`_Builder.single`).
+    """
     from ...core.sky.preetham import PEREZ_COEFFICIENTS, SAFE_MIN_TURBIDITY
 
     (a1, a0), (b1, b0) = PEREZ_COEFFICIENTS["Y"][0], PEREZ_COEFFICIENTS["Y"][1]
     T = gi.outputs["Turbidity"]
-    A = b.math("MULTIPLY_ADD", T, float(a1), float(a0), y=-900.0)
-    B = b.math("MULTIPLY_ADD", T, float(b1), float(b0), y=-900.0)
+    valid = b.math("SUBTRACT", 1.0, b.math("LESS_THAN", T, SAFE_MIN_TURBIDITY, y=-900.0), y=-900.0)
+    A, B, g, mpu = b.single(
+        [
+            b.math("MULTIPLY_ADD", T, float(a1), float(a0), y=-900.0),
+            b.math("MULTIPLY_ADD", T, float(b1), float(b0), y=-900.0),
+            b.math("MULTIPLY", gi.outputs["Airlight Gradient"], valid, y=-900.0),
+            gi.outputs["Metres per Unit"],
+        ],
+        y=-900.0,
+    )
 
     def F(theta):
         return b.math(
@@ -355,61 +451,18 @@ def _airlight_ratio(b, gi):
         )
 
     ratio = b.math("DIVIDE", F(gi.outputs["View Zenith"]), F(gi.outputs["Reference Zenith"]), y=-1000.0)
-    valid = b.math("SUBTRACT", 1.0, b.math("LESS_THAN", T, SAFE_MIN_TURBIDITY, y=-900.0), y=-900.0)
-    g = b.math("MULTIPLY", gi.outputs["Airlight Gradient"], valid, y=-900.0)
-    return b.math("MULTIPLY_ADD", g, b.math("SUBTRACT", ratio, 1.0, y=-1000.0), 1.0, y=-1000.0)
+    return b.math("MULTIPLY_ADD", g, b.math("SUBTRACT", ratio, 1.0, y=-1000.0), 1.0, y=-1000.0), mpu
 
 
-def _vector_gamma(b, rule, dist, e_r, t_m):
-    """Gamma of all three channels as one vector: sum_k w_k e^(s r_k), three terms, vector nodes (5.x)."""
-    from ...core.scattering.coefficients import rayleigh_factor
-    from ...core.scattering.node_rule import mie_per_turbidity
-
-    R, M = rayleigh_factor(), mie_per_turbidity()
-    gamma = None
-    for k in range(rule.n_terms):
-        rate = b.g.nodes.new("CompositorNodeCombineColor")
-        rate.location = (-1200.0 + 300.0 * k, 900.0)
-        for c, ch in enumerate(("Red", "Green", "Blue")):
-            neg = b.math(
-                "MULTIPLY_ADD",
-                e_r,
-                -R * rule.rayleigh[c][k],
-                b.math("MULTIPLY", t_m, -M * rule.mie[c][k], y=1100.0),
-                y=1100.0,
-            )
-            b.links.new(neg, rate.inputs[ch])
-        e = b.vmath("POWER", (math.e,) * 3, b.vmath("SCALE", rate.outputs[0], scale=dist))
-        w = tuple(rule.weights[c][k] for c in range(3))
-        gamma = b.vmath("MULTIPLY", e, w) if gamma is None else b.vmath("MULTIPLY_ADD", e, w, gamma)
-    return gamma
-
-
-def _build_vector(g, rule, b, gi, go) -> None:
-    """Blender 5.x: the per-channel work in Vector Math nodes (a third of the scalar graph's nodes)."""
-    sep = g.nodes.new("CompositorNodeSeparateColor")
-    sep.location = (-3200.0, 400.0)
-    g.links.new(gi.outputs["Image"], sep.inputs[0])
-    alpha = sep.outputs["Alpha"]
-    dist = _distance(b, gi, alpha)
-    e_r, t_m = _amplitudes(b, gi)
-    a_inf = b.vmath("SCALE", gi.outputs["Airlight"], scale=b.math("MULTIPLY", _airlight_ratio(b, gi), alpha))
-    rgb = b.vmath(
-        "MULTIPLY_ADD", _vector_gamma(b, rule, dist, e_r, t_m), b.vmath("SUBTRACT", gi.outputs["Image"], a_inf), a_inf
-    )
-    layer = g.nodes.new("CompositorNodeSetAlpha")
-    layer.location = (4400.0, 300.0)
-    layer.inputs["Type"].default_value = "Replace Alpha"
-    g.links.new(rgb, layer.inputs["Image"])
-    g.links.new(alpha, layer.inputs["Alpha"])
-    over = g.nodes.new("CompositorNodeAlphaOver")
-    over.location = (4800.0, -300.0)
-    over.inputs["Straight Alpha"].default_value = False  # the layer is premultiplied: fg + (1 - a) bg
-    g.links.new(gi.outputs["Background"], over.inputs["Background"])
-    g.links.new(layer.outputs[0], over.inputs["Foreground"])
-    g.links.new(over.outputs[0], go.inputs["Image"])
-    g.links.new(layer.outputs[0], go.inputs["Layer"])
-    g.links.new(dist, go.inputs["Distance"])
+def _layer_rgb(b, gi, gamma, k):
+    """a Iinf + Gamma (I0 - a Iinf) with a Iinf = Airlight * k (k = ratio * alpha), colour nodes."""
+    image, air = gi.outputs["Image"], gi.outputs["Airlight"]
+    if compat.IS50:
+        a_inf = b.vmath("SCALE", air, None)
+        b.links.new(k, a_inf.node.inputs["Scale"])
+        return b.vmath("MULTIPLY_ADD", gamma, b.vmath("SUBTRACT", image, a_inf), a_inf)
+    a_inf = b.mix("MULTIPLY", air, k)  # the scalar k arrives as the grey (k, k, k)
+    return b.mix("ADD", b.mix("MULTIPLY", gamma, b.mix("SUBTRACT", image, a_inf)), a_inf)
 
 
 def _build(g, rule) -> None:
@@ -421,33 +474,34 @@ def _build(g, rule) -> None:
     gi.location = (-3400.0, 0.0)
     go = g.nodes.new("NodeGroupOutput")
     go.location = (5200.0, 0.0)
-    if compat.IS50:
-        _build_vector(g, rule, b, gi, go)
-        return
-    sep = {}
-    for k, name in enumerate(("Image", "Airlight", "Background")):
-        n = g.nodes.new("CompositorNodeSeparateColor")
-        n.location = (-3200.0, 400.0 - 300.0 * k)
-        g.links.new(gi.outputs[name], n.inputs[0])
-        sep[name] = n
-    alpha = sep["Image"].outputs["Alpha"]
-    dist = _distance(b, gi, alpha)
+    sep = g.nodes.new("CompositorNodeSeparateColor")
+    sep.location = (-3200.0, 400.0)
+    g.links.new(gi.outputs["Image"], sep.inputs[0])
+    alpha = sep.outputs["Alpha"]
+    ratio, mpu = _airlight_ratio(b, gi)
+    dist = _distance(b, gi, alpha, mpu)
     e_r, t_m = _amplitudes(b, gi)
-    ratio = _airlight_ratio(b, gi)
-    one_minus_a = b.math("SUBTRACT", 1.0, alpha)
-    layer = g.nodes.new("CompositorNodeCombineColor")
-    layer.location = (4800.0, 300.0)
-    over = g.nodes.new("CompositorNodeCombineColor")
-    over.location = (4800.0, -300.0)
-    for c, ch in enumerate(("Red", "Green", "Blue")):
-        y = 1500.0 - 500.0 * c
-        a_inf = b.math("MULTIPLY", b.math("MULTIPLY", sep["Airlight"].outputs[ch], ratio, y=y), alpha, y=y)
-        gamma = _gamma(b, rule, c, dist, e_r, t_m, y)
-        out = b.math("MULTIPLY_ADD", gamma, b.math("SUBTRACT", sep["Image"].outputs[ch], a_inf, y=y), a_inf, y=y)
-        g.links.new(out, layer.inputs[ch])
-        g.links.new(b.math("MULTIPLY_ADD", sep["Background"].outputs[ch], one_minus_a, out, y=y), over.inputs[ch])
+    gamma = _gamma(b, rule, _rates(b, rule, e_r, t_m), dist)
+    rgb = _layer_rgb(b, gi, gamma, b.math("MULTIPLY", ratio, alpha))
+    layer = g.nodes.new("CompositorNodeSetAlpha")
+    layer.location = (4400.0, 300.0)
+    if hasattr(layer, "mode"):
+        layer.mode = "REPLACE_ALPHA"
+    else:
+        layer.inputs["Type"].default_value = "Replace Alpha"
+    g.links.new(rgb, layer.inputs["Image"])
     g.links.new(alpha, layer.inputs["Alpha"])
-    g.links.new(b.math("MULTIPLY_ADD", sep["Background"].outputs["Alpha"], one_minus_a, alpha), over.inputs["Alpha"])
+    over = g.nodes.new("CompositorNodeAlphaOver")  # premultiplied: fg + (1 - a) bg, alpha likewise
+    over.location = (4800.0, -300.0)
+    if compat.IS50:
+        over.inputs["Straight Alpha"].default_value = False
+        g.links.new(gi.outputs["Background"], over.inputs["Background"])
+        g.links.new(layer.outputs[0], over.inputs["Foreground"])
+    else:
+        over.use_premultiply = False
+        over.premul = 0.0
+        g.links.new(gi.outputs["Background"], over.inputs[1])
+        g.links.new(layer.outputs[0], over.inputs[2])
     g.links.new(over.outputs[0], go.inputs["Image"])
     g.links.new(layer.outputs[0], go.inputs["Layer"])
     g.links.new(dist, go.inputs["Distance"])

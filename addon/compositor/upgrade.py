@@ -20,7 +20,11 @@ that moved sockets would silently move the animation onto other inputs.
 4. removes 0.1.0's cached-pass nodes and runs Set Up (Render Layers, the new
    group in place of the old one, same node name).
 
-Public: :func:`upgrade_file`, :func:`old_groups`, :func:`remap_paths`.
+Groups with today's sockets but an older layout version (0.2's first
+builds: one Math node per channel and term) are rebuilt in place on load
+(:func:`rebuild_layouts`): same sockets, so nothing else changes.
+
+Public: :func:`upgrade_file`, :func:`old_groups`, :func:`remap_paths`, :func:`rebuild_layouts`.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from ...core.errors import one_line
 from .. import compat
 from . import node_group, wiring
 
-__all__ = ["old_groups", "remap_paths", "upgrade_file"]
+__all__ = ["old_groups", "rebuild_layouts", "remap_paths", "upgrade_file"]
 
 OLD_NODES = ("Render Passes", "Distance", "Distance Channel", "Airlight", "Background", "Over", "Frame")
 """Nodes of 0.1.0's scene tree that the new wiring replaces (names without the prefix)."""
@@ -48,8 +52,8 @@ def old_groups() -> list:
     for g in bpy.data.node_groups:
         if g.bl_idname != "CompositorNodeTree" or not g.name.startswith(compat.GROUP_NAME):
             continue
-        if g.get("kasumi_version", 0) >= node_group.GROUP_VERSION:
-            continue
+        if g.get("kasumi_version", 0) >= node_group.SOCKETS_VERSION:
+            continue  # today's sockets: a layout of another version is rebuilt in place (rebuild_layouts)
         names = [i.name for i in g.interface.items_tree if i.item_type == "SOCKET" and i.in_out == "INPUT"]
         out.append((g, names))
     return out
@@ -212,8 +216,32 @@ def _upgrade_scene(scene, groups) -> str:
     return "upgraded from Kasumi 0.1.0: " + "; ".join(notes)
 
 
+def rebuild_layouts() -> list:
+    """Rebuild in place the groups of set-up scenes that have today's sockets but another layout version
+    (a file saved by an earlier 0.2 build); returns the scene names. The sockets stay, and with them the
+    keys and drivers; the maps are not touched (the camera is not evaluated yet on load)."""
+    done = []
+    for scene in bpy.data.scenes:
+        gn = wiring.group_node(scene) if compat.SETUP_KEY in scene else None
+        tree = getattr(gn, "node_tree", None)
+        if tree is None or tree.get("kasumi_version", 0) in (0, node_group.GROUP_VERSION):
+            continue
+        if tree.get("kasumi_version", 0) < node_group.SOCKETS_VERSION:
+            continue  # 0.1.0's layout: upgrade_file's remapping
+        try:
+            group = wiring.group_for(scene)
+        except Exception as exc:
+            scene.kasumi.status = f"could not rebuild the Kasumi node group: {one_line(exc)}"
+            continue
+        if gn.node_tree != group:
+            gn.node_tree = group
+        done.append(scene.name)
+    return done
+
+
 def upgrade_file() -> list:
     """Upgrade every scene of the open file that uses an old Kasumi group; returns one note per scene."""
+    rebuild_layouts()
     groups = old_groups()
     if not groups:
         return []

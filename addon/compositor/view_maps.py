@@ -119,9 +119,47 @@ def camera_view(scene, camera=None):
     return CameraView(**camera_view_dict(scene, camera))
 
 
+MAP_KINDS = ("View", "Sky Reference", "Plate", "Reference Zenith")
+"""The prepared images of a scene (the last only as one row, Blender 5.x, airlight from the background)."""
+
+REDUCTION = 4
+"""Blender 5.x: the View map holds one sample per 4 x 4 pixels, scaled up bilinearly in the compositor."""
+
+REDUCE_FROM = (1024, 512)
+"""Renders at least this wide and high get the reduced View map: there the bilinear interpolation and
+its clamped first and last half-sample change Gamma by under 2e-4 (a 64-pixel-wide render: 4e-3)."""
+
+
+def map_layout(w: int, h: int, source: str) -> dict:
+    """Sizes of the maps for a w x h render: ``view`` (width, height), ``row`` (True: the Sky Reference
+    and Reference Zenith are one row, W x 1, of per-column values).
+
+    Only Blender 5.x scales images up as this needs (Scale node, Render Size,
+    Stretch, Extend: sample j of n lies at pixel (j + 0.5) W / n - 0.5, for
+    even n; 4.x's Scale node fades to zero at the frame's edge and 4.2 maps
+    pixels otherwise), so 4.x keeps every map at the render's size. A photo's
+    per-column sky reference is exact as a row; a sky photo's reference is
+    looked up by the nearest azimuth bin per pixel (steps, not smooth), so it
+    stays full size; the plate is the plate.
+    """
+    row = compat.IS50 and source == "background" and w % 2 == 0
+    big = w >= REDUCE_FROM[0] and h >= REDUCE_FROM[1]
+    if not (compat.IS50 and big and (row or source != "background")):
+        return {"view": (w, h), "row": row}
+    even = [2 * -(-n // (2 * REDUCTION)) for n in (w, h)]
+    return {"view": (even[0], even[1]), "row": row}
+
+
+def sample_positions(w: int, h: int, lw: int, lh: int):
+    """(columns, rows): the pixel coordinates (0 = first pixel's centre) of an lw x lh map's samples."""
+    import numpy as np
+
+    return tuple((np.arange(n, dtype=np.float64) + 0.5) * (full / n) - 0.5 for full, n in ((w, lw), (h, lh)))
+
+
 def image_names(scene) -> dict:
     """Names of the scene's prepared images (one set per scene)."""
-    return {k: f"{compat.NODE_PREFIX}{k} · {scene.name}" for k in ("View", "Sky Reference", "Plate")}
+    return {k: f"{compat.NODE_PREFIX}{k} · {scene.name}" for k in MAP_KINDS}
 
 
 def sky_options(st) -> dict:
@@ -189,7 +227,7 @@ def _fingerprint(img) -> str:
 def _hash(px) -> str:
     import hashlib
 
-    return hashlib.blake2b(px.tobytes(), digest_size=12).hexdigest()
+    return hashlib.blake2b(memoryview(px).cast("B"), digest_size=12).hexdigest()  # no copy of the pixels
 
 
 _verified: set = set()
@@ -314,7 +352,8 @@ def read_photo(path: str):
 
 
 def _reference(scene, view, plate):
-    """(ref (H, W, 3), theta_b (H, W)) of the airlight source, or None for a constant colour.
+    """(ref, theta_b) of the airlight source, or None for a constant colour: background (1, W, 3) and
+    (1, W), one per column; sky (H, W, 3) and a scalar.
 
     ``plate``: :func:`_plate`'s fitted background (read and resized once for both uses).
     """
@@ -338,12 +377,14 @@ def _reference(scene, view, plate):
         rgb, un = read_photo(sky)
         kw = {"sky": rgb, "sky_unusable": un, "sky_options": sky_options(st)}
     ref, theta_b, _notes = airlight_reference(view, st.airlight_from, **kw)
-    shape = (view.height, view.width)
-    return np.broadcast_to(ref, shape + (3,)), np.broadcast_to(theta_b, shape)
+    theta_b = np.asarray(theta_b, dtype=np.float32)
+    if st.airlight_from == "sky":
+        theta_b = np.float32(theta_b.flat[0])  # one reference zenith for the whole sky
+    return np.asarray(ref, dtype=np.float32), theta_b
 
 
 def _upload(name: str, planes, colorspace: str, key: str):
-    """Write (H, W) planes (top row first) into a float image named ``name`` (RGBA, rows bottom-up)."""
+    """Write (h, w) planes (top row first; broadcastable) into a float image ``name`` (RGBA, rows bottom-up)."""
     import numpy as np
 
     h, w = planes[0].shape
@@ -355,24 +396,55 @@ def _upload(name: str, planes, colorspace: str, key: str):
         img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
     with contextlib.suppress(TypeError):  # an OCIO config without the name: keep Blender's
         img.colorspace_settings.name = colorspace
-    rgba = np.ones((h, w, 4), np.float32)
+    rgba = np.empty((h, w, 4), np.float32)
+    rgba[..., 3] = 1.0
     for c, p in enumerate(planes):
         rgba[..., c] = p[::-1]
-    img.pixels.foreach_set(rgba.ravel())
+    flat = rgba.reshape(-1)
+    img.pixels.foreach_set(flat)
     img.update()
     img["kasumi_key"] = key
-    img["kasumi_sum"] = _hash(rgba.ravel())  # foreach_set copies the float32 values exactly
+    img["kasumi_sum"] = _hash(flat)  # foreach_set copies the float32 values exactly
+    del rgba, flat
     _verified.add((img.as_pointer(), key, img["kasumi_sum"]))
     img["kasumi_built"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
     return img
 
 
+def _colour_planes(rgb, m) -> list:
+    """The three working-space planes of linear Rec.709 ``rgb`` (..., 3): views when ``m`` is the identity."""
+    import numpy as np
+
+    if np.array_equal(m, np.eye(3, dtype=np.float32)):
+        return [rgb[..., c] for c in range(3)]
+    return [rgb @ m[c] for c in range(3)]
+
+
+def _view_planes(view, layout, ref) -> list:
+    """R = ray length factor, G = view zenith, B = reference zenith at the View map's samples."""
+    import numpy as np
+
+    from ...core.compositing.camera_view import ray_length_factor, view_directions
+    from ...core.sky.preetham import HORIZON_CLAMP
+
+    lw, lh = layout["view"]
+    at = None if (lw, lh) == (view.width, view.height) else sample_positions(view.width, view.height, lw, lh)
+    zen = view_directions(view, np.float32, at=at)[0]
+    np.minimum(zen, np.float32(HORIZON_CLAMP), out=zen)
+    if ref is None or layout["row"]:
+        theta_b = zen  # colour: unused; background: the Reference Zenith row
+    else:
+        theta_b = np.broadcast_to(np.minimum(ref[1], np.float32(HORIZON_CLAMP)), zen.shape)
+    return [ray_length_factor(view, at=at), zen, theta_b]
+
+
 def prepare(scene, camera=None, *, force: bool = False) -> dict:
-    """Make the scene's View, Sky Reference and (if needed) Plate images current.
+    """Make the scene's maps current: View, and as the inputs ask Sky Reference, Reference Zenith, Plate.
 
     ``camera``: the evaluated camera object (frame handlers pass it); returns
-    ``{"View": image, "Sky Reference": image or None, "Plate": image or None}``.
-    Raises KasumiInputError before touching anything when a photo cannot be used.
+    ``{kind: image or None}`` for :data:`MAP_KINDS`. Sizes follow
+    :func:`map_layout`. Raises KasumiInputError before touching anything when
+    a photo cannot be used.
     """
     import numpy as np
 
@@ -381,35 +453,36 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     names = image_names(scene)
     camera = camera or evaluated_camera(scene)
     key = maps_key(scene, camera)
-    view_img = bpy.data.images.get(names["View"])
-    out = {
-        "View": view_img,
-        "Sky Reference": bpy.data.images.get(names["Sky Reference"]),
-        "Plate": bpy.data.images.get(names["Plate"]),
-    }
+    out = {k: bpy.data.images.get(n) for k, n in names.items()}
+    view_img = out["View"]
     if not force and view_img is not None and view_img.get("kasumi_key") == key and len(view_img.pixels):
         return out
-    from ...core.compositing.airlight import cached_view_directions as _directions
-    from ...core.compositing.camera_view import ray_length_factor
-
     view = camera_view(scene, camera)
     plate = _plate(scene, view)
     ref = _reference(scene, view, plate)
-    zen = np.minimum(_directions(view)[0], np.float32(HORIZON_CLAMP))
-    theta_b = np.minimum(ref[1], HORIZON_CLAMP).astype(np.float32) if ref is not None else zen
-    out["View"] = _upload(names["View"], [ray_length_factor(view), zen, theta_b], "Non-Color", key)
+    layout = map_layout(view.width, view.height, scene.kasumi.airlight_from)
+    out["View"] = _upload(names["View"], _view_planes(view, layout, ref), "Non-Color", key)
     # Blender takes a generated float image as scene-linear whatever its tag, so the colours go in
     # converted from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the
     # identity before) and tagged Non-Color: the values are final, and Blender 5.x then skips a per-run
     # colour conversion that cost 0.2 s per 1080p image
     m = np.asarray(compat.working_space_matrix(), dtype=np.float32)
-    for name, src in (("Sky Reference", ref), ("Plate", plate)):
-        if src is not None:
-            rgb = src[0][..., :3] @ m.T
-            out[name] = _upload(names[name], [rgb[..., c] for c in range(3)], "Non-Color", key)
-        elif out[name] is not None:  # no longer an input (plate cleared, airlight a color): never left stale
-            bpy.data.images.remove(out[name])
-            out[name] = None
+    shape = (view.height, view.width)
+    sky_ref = None
+    if ref is not None:
+        sky_ref = ref[0] if layout["row"] or ref[0].shape[0] > 1 else np.broadcast_to(ref[0], shape + (3,))
+    zen_row = np.minimum(ref[1], np.float32(HORIZON_CLAMP)) if ref is not None and layout["row"] else None
+    sources = {
+        "Sky Reference": None if sky_ref is None else _colour_planes(sky_ref, m),
+        "Plate": None if plate is None else _colour_planes(plate[0], m),
+        "Reference Zenith": None if zen_row is None else [zen_row] * 3,
+    }
+    for kind, planes in sources.items():
+        if planes is not None:
+            out[kind] = _upload(names[kind], planes, "Non-Color", key)
+        elif out[kind] is not None:  # no longer an input (plate cleared, airlight a color): never left stale
+            bpy.data.images.remove(out[kind])
+            out[kind] = None
     return out
 
 

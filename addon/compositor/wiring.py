@@ -608,25 +608,78 @@ def _image_node(nt, role: str, name: str, image, target, location):
     return n
 
 
+def _scaled(nt, role: str, image_node, location):
+    """Blender 5.x: the map scaled to the render (Scale: Render Size, Stretch, bilinear, Extend), a Kasumi
+    node of ``role``; 4.x (maps at the render's size): the map itself. See view_maps.map_layout."""
+    if not compat.IS50:
+        return image_node.outputs["Image"]
+    n = _kasumi_node(nt, "CompositorNodeScale", role, role.replace("_", " ").title(), location)
+    for name, value in (
+        ("Type", "Render Size"),
+        ("Frame Type", "Stretch"),
+        ("Interpolation", "Bilinear"),
+        ("Extension X", "Extend"),
+        ("Extension Y", "Extend"),
+    ):
+        if n.inputs[name].default_value != value:
+            n.inputs[name].default_value = value
+    compat.link(nt, image_node.outputs["Image"], n.inputs[0])
+    return n.outputs[0]
+
+
+def _unlink_kasumi(nt, sock) -> None:
+    for lk in list(sock.links):
+        if is_kasumi(lk.from_node):
+            nt.links.remove(lk)
+
+
+def _drop(nt, role: str) -> None:
+    n = next((x for x in nt.nodes if x.get(MARK) == role), None)
+    if n is not None:
+        nt.nodes.remove(n)
+
+
+def _map_channels(nt, role: str, name: str, image, location):
+    """Kasumi's Image node of ``image`` (scaled to the render on 5.x) and its Separate Color, or None."""
+    x, y = location
+    node = _image_node(nt, role, name, image, None, (x - 500.0, y))
+    if node is None:
+        _drop(nt, role + "_scale")
+        _drop(nt, role + "_channels")
+        return None
+    sep = _kasumi_node(nt, "CompositorNodeSeparateColor", role + "_channels", name + " Channels", (x, y))
+    compat.link(nt, _scaled(nt, role + "_scale", node, (x - 250.0, y)), sep.inputs[0])
+    return sep
+
+
 def _wire_maps(scene, nt, gn, maps) -> None:
-    """Kasumi's map nodes (View, its channels, Plate, Sky Reference) into the group's inputs."""
+    """Kasumi's map nodes (View, Reference Zenith, Plate, Sky Reference, with their Scale and channel
+    nodes) into the group's inputs."""
     x, y = gn.location.x - 500.0, gn.location.y - 300.0
-    view = _image_node(nt, "view", "View", maps["View"], None, (x - 250.0, y))
-    sep = _kasumi_node(nt, "CompositorNodeSeparateColor", "view_channels", "View Channels", (x, y))
-    compat.link(nt, view.outputs["Image"], sep.inputs[0])
     colour = scene.kasumi.airlight_from == "color"
-    compat.link(nt, sep.outputs["Red"], gn.inputs["Ray Factor"])
-    for ch, name in (("Green", "View Zenith"), ("Blue", "Reference Zenith")):
+    view = _map_channels(nt, "view", "View", maps["View"], (x, y))
+    row = _map_channels(nt, "reference_zenith", "Reference Zenith", maps.get("Reference Zenith"), (x, y - 750.0))
+    compat.link(nt, view.outputs["Red"], gn.inputs["Ray Factor"])
+    zeniths = (("View Zenith", view.outputs["Green"]), ("Reference Zenith", (row or view).outputs[_ZEN[row is None]]))
+    for name, src in zeniths:
         if colour:  # no Eq. 4 gradient: the zeniths stay constants, so the ratio is one value, not a map
-            for lk in list(gn.inputs[name].links):
-                if is_kasumi(lk.from_node):
-                    nt.links.remove(lk)
+            _unlink_kasumi(nt, gn.inputs[name])
         else:
-            compat.link(nt, sep.outputs[ch], gn.inputs[name])
+            compat.link(nt, src, gn.inputs[name])
     _image_node(nt, "plate", "Plate", maps["Plate"], gn.inputs["Background"], (x, y - 250.0))
-    sky = None if colour else maps["Sky Reference"]
-    _image_node(nt, "sky_reference", "Sky Reference", sky, gn.inputs["Airlight"], (x, y - 500.0))
+    sky = _image_node(
+        nt, "sky_reference", "Sky Reference", None if colour else maps["Sky Reference"], None, (x - 250.0, y - 500.0)
+    )
+    if sky is None:
+        _unlink_kasumi(nt, gn.inputs["Airlight"])
+        _drop(nt, "sky_reference_scale")
+    else:
+        compat.link(nt, _scaled(nt, "sky_reference_scale", sky, (x, y - 500.0)), gn.inputs["Airlight"])
     gn.inputs["Airlight Gradient"].default_value = 0.0 if colour else 1.0
+
+
+_ZEN = {True: "Blue", False: "Red"}
+"""The channel holding the reference zenith: the View map's Blue (True), or the Reference Zenith row's Red."""
 
 
 def _place(nt, gn, rl, where, rec) -> None:

@@ -108,8 +108,7 @@ def cached_view_directions(view: CameraView) -> tuple[np.ndarray, np.ndarray]:
     key = view.to_json()
     hit = _DIRECTIONS_CACHE.get(key)
     if hit is None:
-        zen, az = view_directions(view)
-        hit = (zen.astype(np.float32), az.astype(np.float32))
+        hit = view_directions(view, np.float32)
         if len(_DIRECTIONS_CACHE) > 4:
             _DIRECTIONS_CACHE.clear()
         _DIRECTIONS_CACHE[key] = hit

@@ -61,7 +61,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from numpy.typing import DTypeLike
+    from numpy.typing import ArrayLike, DTypeLike
 
 from ..errors import KasumiInputError
 
@@ -225,8 +225,14 @@ def _is_matrix(m: object) -> bool:
     return bool(a.ndim == 2)
 
 
-def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
+def camera_rays(
+    view: CameraView, rows: slice | None = None, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Camera-space ray coordinates (x, y) on the plane z = -1 (float64).
+
+    ``at``: (columns, rows) as fractional pixel indices (0 = the centre of the
+    first pixel) instead of every pixel's centre, e.g. the sample positions of
+    a reduced map.
 
     Returns
     -------
@@ -237,15 +243,22 @@ def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[np.ndarray
     """
     f = view.focal_px()
     cx, cy = view.principal_point()
-    x = (np.arange(view.width, dtype=np.float64) - cx) / f
-    y = (cy - np.arange(view.height, dtype=np.float64)) / f
+    if at is not None:
+        cols, rws = (np.asarray(a, dtype=np.float64) for a in at)
+    else:
+        cols, rws = np.arange(view.width, dtype=np.float64), np.arange(view.height, dtype=np.float64)
+    x = (cols - cx) / f
+    y = (cy - rws) / f
     if rows is not None:
         y = y[rows]
     return x, y
 
 
-def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> np.ndarray:
-    """sqrt(1 + x^2 + y^2) per pixel: radial distance per unit planar depth.
+def ray_length_factor(
+    view: CameraView, dtype: DTypeLike = np.float32, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> np.ndarray:
+    """sqrt(1 + x^2 + y^2) per pixel (or at the ``at`` positions of :func:`camera_rays`): radial
+    distance per unit planar depth, computed in ``dtype``.
 
     Examples
     --------
@@ -253,8 +266,9 @@ def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> np.nda
     >>> np.round(ray_length_factor(v).astype(float), 4).tolist()  # 90 degree horizontal FOV
     [[1.2019, 1.0, 1.2019]]
     """
-    x, y = camera_rays(view)
-    return np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2).astype(dtype)
+    x, y = camera_rays(view, at=at)
+    out = np.add.outer((y * y).astype(dtype), (x * x + 1.0).astype(dtype))
+    return np.sqrt(out, out=out)
 
 
 def world_directions(view: CameraView) -> np.ndarray:
@@ -266,8 +280,15 @@ def world_directions(view: CameraView) -> np.ndarray:
     return d
 
 
-def view_directions(view: CameraView) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel zenith angle and azimuth (radians) of the camera rays.
+def view_directions(
+    view: CameraView, dtype: DTypeLike = np.float64, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel zenith angle and azimuth (radians) of the camera rays, in ``dtype``.
+
+    The ray through (x, y) is R (x, y, -1), so each world component is a sum
+    of a column term and a row term: three (H, W) planes, no (H, W, 3) array
+    of unit vectors (float32 at 8K: several times faster than the float64
+    vectors). ``at``: the sample positions of :func:`camera_rays`.
 
     Returns
     -------
@@ -282,9 +303,21 @@ def view_directions(view: CameraView) -> tuple[np.ndarray, np.ndarray]:
     >>> round(float(np.degrees(z[1, 1])), 6), round(float(np.degrees(a[1, 1])), 6)
     (90.0, 0.0)
     """
-    d = world_directions(view)
-    zen = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
-    az = np.mod(np.arctan2(d[..., 0], d[..., 1]), 2 * np.pi)
+    x, y = camera_rays(view, at=at)
+    r = view.rotation()
+
+    def comp(i: int) -> np.ndarray:
+        return np.add.outer((r[i, 1] * y - r[i, 2]).astype(dtype), (r[i, 0] * x).astype(dtype))
+
+    dx, dy, zen = comp(0), comp(1), comp(2)
+    norm = np.hypot(dx, dy)
+    np.hypot(norm, zen, out=norm)
+    zen /= norm
+    del norm
+    np.clip(zen, -1.0, 1.0, out=zen)
+    np.arccos(zen, out=zen)
+    az = np.arctan2(dx, dy, out=dx)
+    az[az < 0] += az.dtype.type(2 * np.pi)
     return zen, az
 
 

@@ -94,6 +94,7 @@ def check_own_file_save(args):
         size=os.path.getsize(blend),
         blend=blend,
         maps=maps,
+        blender=list(bpy.app.version),
         text=text.as_string() if text else None,
         live_paths=live_paths,
         reopened_paths=sorted(v.targets[0].data_path for v in _variables(mod, sc)),

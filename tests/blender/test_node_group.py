@@ -185,7 +185,7 @@ def test_a_010_file_upgrades_with_its_keys_and_drivers(python, tmp_path):
     """The .blend saved by Kasumi 0.1.0: keys on Turbidity (inputs[3]) and a driver on Airlight (inputs[2])."""
     assert FIXTURE_010.is_file()
     r = run_check(python, "upgrade_010", {"cache": str(tmp_path), "blend": str(FIXTURE_010)})
-    assert r["version"] == 3 and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
+    assert r["version"] == 4 and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
     assert r["render_layers"], "the upgraded tree renders from Render Layers"
     t_keys = [k for k in r["keys"] if k["path"].endswith(f"inputs[{STABLE_INPUTS.index('Turbidity')}].default_value")]
     assert len(t_keys) == 1 and [p[1] for p in t_keys[0]["points"]] == [2.0, 4.0, 8.0]
@@ -304,7 +304,7 @@ def test_refusals_and_warnings(python, tmp_path):
 def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
     """Rebuilding today's group in place keeps its sockets (same identifiers, same order) and their keys."""
     r = run_check(python, "rebuild_keeps_keys", {"cache": str(tmp_path)})
-    assert r["version"] == 3 and r["same_identifiers"] and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
+    assert r["version"] == 4 and r["same_identifiers"] and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
     idx = STABLE_INPUTS.index("Airlight Gradient")
     assert f'nodes["Kasumi Aerial Perspective"].inputs[{idx}].default_value' in r["curves"]
     assert 0.0 < r["value"] < 1.0, "the key still animates the socket after the rebuild"

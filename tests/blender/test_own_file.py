@@ -52,8 +52,16 @@ def test_saved_file_renders_the_same_reopened_and_without_kasumi(python, source,
     first = _rgba(r["before"])
     assert first[..., 3].mean() > 0.5 and np.isfinite(first).all()
     assert _mean_diff(r["before"], r["reopened"]) <= MEAN_TOLERANCE
-    expected = {"View", "Plate"} | ({"Sky Reference"} if source != "color" else set())
-    assert {n.split(" · ")[0].removeprefix("Kasumi ") for n in r["maps"]} == expected, r["maps"]
+    row = source == "background" and r["blender"][0] >= 5  # per-column maps as one row (5.x scales them up)
+    expected = (
+        {"View", "Plate"}
+        | ({"Sky Reference"} if source != "color" else set())
+        | ({"Reference Zenith"} if row else set())
+    )
+    sizes = {n.split(" · ")[0].removeprefix("Kasumi "): size for n, (_s, _p, size) in r["maps"].items()}
+    assert set(sizes) == expected, r["maps"]
+    if row:
+        assert sizes["Sky Reference"] == sizes["Reference Zenith"] == [sizes["Plate"][0], 1], r["maps"]
     assert all(packed for _source, packed, _size in r["maps"].values()), r["maps"]
     assert r["text"] and "camera 'Cam'" in r["text"] and f"airlight from {source}" in r["text"], r["text"]
     assert r["reopened_paths"] == r["live_paths"]  # with Kasumi the drivers read the live settings again
