@@ -44,22 +44,35 @@ PIXEL_INPUTS = ("Image", "Depth", "Airlight", "Background", "Ray Factor", "View 
 """Group inputs that carry an image (per pixel) once the group is wired."""
 
 
-def _stats(times) -> dict:
-    return {"min_s": min(times), "median_s": statistics.median(times), "n": len(times)}
+def _stats(times, cpu) -> dict:
+    return {
+        "min_s": min(times),
+        "median_s": statistics.median(times),
+        "cpu_min_s": min(cpu),
+        "cpu_median_s": statistics.median(cpu),
+        "n": len(times),
+    }
 
 
 def _interleaved(fns: dict, rounds: int) -> dict:
-    """Each of ``fns`` (name -> callable) once per round, the order rotating; one warm-up call each first."""
+    """Each of ``fns`` (name -> callable) once per round, the order rotating; one warm-up call each first.
+
+    Wall seconds and this process's CPU seconds (all its threads): on a shared,
+    loaded machine the wall time of a frame swells with the other jobs, its CPU
+    time much less.
+    """
     names = list(fns)
     for n in names:
         fns[n]()
     times = {n: [] for n in names}
+    cpu = {n: [] for n in names}
     for r in range(rounds):
         for n in names[r % len(names) :] + names[: r % len(names)]:
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             fns[n]()
             times[n].append(time.perf_counter() - t0)
-    return {n: _stats(t) for n, t in times.items()}
+            cpu[n].append(time.process_time() - c0)
+    return {n: _stats(times[n], cpu[n]) for n in names}
 
 
 def _rss_mb() -> float:
@@ -271,6 +284,7 @@ def job_setup(args) -> dict:
     t0 = time.perf_counter()
     bpy.ops.wm.save_as_mainfile(filepath=saved, compress=False)
     save_s = time.perf_counter() - t0
+    rss2 = _rss_mb()
     maps = {
         k: list(img.size) if img is not None else None
         for k, img in ((k, bpy.data.images.get(n)) for k, n in mod.addon.compositor.view_maps.image_names(sc).items())
@@ -284,6 +298,7 @@ def job_setup(args) -> dict:
         "save_s": save_s,
         "rss_before_mb": rss0,
         "rss_peak_mb": rss1,
+        "rss_peak_with_save_mb": rss2,
         "blend_bare_mb": os.path.getsize(bare) / 2**20,
         "blend_setup_mb": os.path.getsize(saved) / 2**20,
         "maps": maps,

@@ -17,7 +17,7 @@ what they hold), measured in subprocesses of the given bpy interpreters
    edge fill, the exponentials, every per-pixel node), each interleaved with
    the full group.
 4. **Set Up** at ``--setup-sizes`` (default 7680x4320 and 3840x2160, one
-   fresh process each, airlight from a background photo of the render size):
+   fresh process each, airlight from a grainy background photo of the render size):
    seconds, peak resident memory (``ru_maxrss``: C allocations included), and
    the saved .blend without and with Kasumi's maps.
 
@@ -97,6 +97,27 @@ def _sizes(text: str) -> list:
     return out
 
 
+def grainy_plate(out: Path, width: int, height: int) -> str:
+    """A plate with a photo's grain (8-bit PNG, a gradient plus +-4 levels of noise): the saved .blend
+    then grows as it would with a real photo (a smooth gradient compresses to nothing)."""
+    import cv2
+    import numpy as np
+
+    path = out / f"grainy_{width}x{height}.png"
+    if not path.is_file():
+        out.mkdir(parents=True, exist_ok=True)
+        rng = np.random.default_rng(22)
+        rows = []
+        for y0 in range(0, height, 512):  # in bands: an 8K float frame at once is 400 MB
+            yy, xx = np.mgrid[y0 : min(height, y0 + 512), 0:width].astype(np.float32)
+            base = np.stack([0.55 - 0.2 * yy / height, 0.35 + 0.3 * yy / height, 0.25 + 0.3 * xx / width], -1)
+            noise = rng.integers(-4, 5, size=base.shape)
+            rows.append(np.clip(np.rint(base * 255) + noise, 0, 255).astype(np.uint8))
+        if not cv2.imwrite(str(path), np.concatenate(rows)):
+            raise KasumiInputError(f"{path}: could not write the plate")
+    return str(path)
+
+
 def _cost_rows(res: dict) -> list:
     rows = []
     for s in res["sources"]:
@@ -111,12 +132,18 @@ def _cost_rows(res: dict) -> list:
                 "f12_muted_median_s": f["muted"]["median_s"],
                 "cost_min_s": f["group"]["min_s"] - f["muted"]["min_s"],
                 "cost_median_s": f["group"]["median_s"] - f["muted"]["median_s"],
+                "cost_cpu_min_s": f["group"]["cpu_min_s"] - f["muted"]["cpu_min_s"],
+                "cost_cpu_median_s": f["group"]["cpu_median_s"] - f["muted"]["cpu_median_s"],
+                "f12_muted_cpu_median_s": f["muted"]["cpu_median_s"],
                 "comp_group_min_s": c["group"]["min_s"],
                 "comp_group_median_s": c["group"]["median_s"],
                 "comp_stock_min_s": c["stock"]["min_s"],
                 "comp_stock_median_s": c["stock"]["median_s"],
                 "comp_ratio_min": c["group"]["min_s"] / c["stock"]["min_s"],
                 "comp_ratio_median": c["group"]["median_s"] / c["stock"]["median_s"],
+                "comp_group_cpu_median_s": c["group"]["cpu_median_s"],
+                "comp_stock_cpu_median_s": c["stock"]["cpu_median_s"],
+                "comp_ratio_cpu_median": c["group"]["cpu_median_s"] / c["stock"]["cpu_median_s"],
                 "rounds": f["group"]["n"],
                 "group_nodes": s["group_nodes"],
             }
@@ -125,6 +152,8 @@ def _cost_rows(res: dict) -> list:
             rows[-1].update(
                 before_cost_min_s=f["before"]["min_s"] - f["muted"]["min_s"],
                 before_cost_median_s=f["before"]["median_s"] - f["muted"]["median_s"],
+                before_cost_cpu_median_s=f["before"]["cpu_median_s"] - f["muted"]["cpu_median_s"],
+                before_comp_ratio_cpu_median=c["before"]["cpu_median_s"] / c["stock"]["cpu_median_s"],
                 before_comp_ratio_min=c["before"]["min_s"] / c["stock"]["min_s"],
                 before_comp_ratio_median=c["before"]["median_s"] / c["stock"]["median_s"],
                 before_nodes=s["before_nodes"],
@@ -208,10 +237,11 @@ def run(args) -> dict:
                             "group_median_s": a["group"]["median_s"],
                             "without_median_s": a["without"]["median_s"],
                             "saved_median_s": a["group"]["median_s"] - a["without"]["median_s"],
+                            "saved_cpu_median_s": a["group"]["cpu_median_s"] - a["without"]["cpu_median_s"],
                         }
                     )
         for w, h in sizes:
-            plate = make_inputs(out, w, h, 1024)
+            plate = {"background": grainy_plate(out, w, h), "sky": inputs["sky"]}
             r = _blender(py, {"job": "setup", "out": str(out), "width": w, "height": h, "samples": 1, **plate}, 1800)
             res["setup"].append({k: v for k, v in r.items() if k != "maps"} | {"maps": json.dumps(r["maps"])})
     _write_csv(out / "group_cost.csv", res["cost"])
@@ -238,11 +268,20 @@ def summary(res: dict) -> str:
                 f"{r['comp_stock_min_s']:>7.3f} / {r['comp_stock_median_s']:<6.3f} "
                 f"{r['comp_ratio_min']:>4.1f} / {r['comp_ratio_median']:<4.1f}x  ({r['rounds']} rounds)"
             )
+            lines.append(
+                f"{'':<8} {'  CPU s':<10} {'':>16} {'':>16} {'':>7}   {r['cost_cpu_median_s']:<+6.3f} "
+                f"{'':>7}   {r['comp_group_cpu_median_s']:<6.3f} {'':>7}   {r['comp_stock_cpu_median_s']:<6.3f} "
+                f"{'':>4}   {r['comp_ratio_cpu_median']:<4.1f}x  (median CPU seconds of the process)"
+            )
             if "before_cost_min_s" in r:
                 lines.append(
                     f"{'':<8} {'  before':<10} {'':>16} {'':>16} {r['before_cost_min_s']:>+7.3f} / "
                     f"{r['before_cost_median_s']:<+6.3f} {'':>16} {'':>16} {r['before_comp_ratio_min']:>4.1f} / "
                     f"{r['before_comp_ratio_median']:<4.1f}x  ({r['before_nodes']} nodes, now {r['group_nodes']})"
+                )
+                lines.append(
+                    f"{'':<8} {'  before CPU':<10} {'':>16} {'':>16} {'':>7}   {r['before_cost_cpu_median_s']:<+6.3f} "
+                    f"{'':>16} {'':>16} {'':>4}   {r['before_comp_ratio_cpu_median']:<4.1f}x"
                 )
     if res["ablation"]:
         lines.append(
@@ -255,13 +294,14 @@ def summary(res: dict) -> str:
             )
     if res["setup"]:
         lines.append(
-            f"\n{'blender':<8} {'size':>10} {'Set Up s':>9} {'RSS before':>11} {'RSS peak':>9} "
+            f"\n{'blender':<8} {'size':>10} {'Set Up s':>9} {'RSS before':>11} {'RSS peak (with save)':>9} "
             f"{'.blend bare':>12} {'with maps':>10} {'growth':>8}  maps"
         )
         for s in res["setup"]:
             lines.append(
                 f"{s['blender']:<8} {s['width']:>5}x{s['height']:<5} {s['setup_s']:>8.2f} "
-                f"{s['rss_before_mb']:>9.0f}MB {s['rss_peak_mb']:>7.0f}MB {s['blend_bare_mb']:>10.1f}MB "
+                f"{s['rss_before_mb']:>9.0f}MB {s['rss_peak_mb']:>7.0f}MB ({s['rss_peak_with_save_mb']:.0f}) "
+                f"{s['blend_bare_mb']:>10.1f}MB "
                 f"{s['blend_setup_mb']:>8.1f}MB {s['blend_setup_mb'] - s['blend_bare_mb']:>6.1f}MB  {s['maps']}"
             )
     lines.append(f"wrote CSV and PNG to {res['out']}")

@@ -244,7 +244,7 @@ def sky_reference_from_background(
             "no clear sky found above the skyline in the background photo; "
             "use --airlight-from sky (fisheye photo) or --airlight-from color R G B"
         )
-    _refuse_flat_grey(img, np.isfinite(y) & (y > 0))
+    _refuse_flat_grey(img, np.isfinite(y) & (y > 0), y)
     ends = count[cols] - margin
     for k in range(band):
         rows = ends - band + k
@@ -264,18 +264,24 @@ FLAT_GREY_SPREAD = 0.02
 """A plate whose luminance varies by less than this (relative standard deviation) over the whole frame is flat."""
 
 
-def _refuse_flat_grey(img: np.ndarray, ok: np.ndarray) -> None:
+def _refuse_flat_grey(img: np.ndarray, ok: np.ndarray, lum: np.ndarray) -> None:
     """A uniform neutral plate (one grey from top to bottom: a backdrop, a placeholder, fog) shows no sky.
 
     The whole frame, not its top: a hazy or overcast sky above a skyline is grey and flat too, and it is the
-    airlight such a photo shows; a plate without a skyline has no sky to take it from."""
-    px = img[..., :3][ok].astype(np.float64)
-    if px.shape[0] < 16:
+    airlight such a photo shows; a plate without a skyline has no sky to take it from. ``lum``: the
+    plate's Rec.709 luminance. Sums in float64 over the usable pixels, without copying them (an 8K plate
+    would need 1.2 GB of float64 copies)."""
+    n = int(np.count_nonzero(ok))
+    if n < 16:
         return
-    lum = px @ _REC709_Y
-    spread = float(np.std(lum) / max(float(np.mean(lum)), 1e-30))
-    mean = px.mean(axis=0)
-    blueness = float(np.log(max(mean[2], 1e-30) / max(mean[0], 1e-30)))
+
+    def mean(a: np.ndarray) -> float:
+        return float(np.sum(a, where=ok, dtype=np.float64)) / n
+
+    m_lum = mean(lum)
+    var = max(float(np.sum(np.square(lum, dtype=np.float64), where=ok)) / n - m_lum * m_lum, 0.0)
+    spread = float(np.sqrt(var) / max(m_lum, 1e-30))
+    blueness = float(np.log(max(mean(img[..., 2]), 1e-30) / max(mean(img[..., 0]), 1e-30)))
     if abs(blueness) < FLAT_GREY_BLUENESS and spread < FLAT_GREY_SPREAD:
         raise KasumiEstimationError(
             f"no clear sky in the background photo: it is one flat grey from top to bottom (ln B/R = "

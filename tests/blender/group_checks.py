@@ -27,6 +27,7 @@ __all__ = [
     "check_eevee",
     "check_gamma_nodes",
     "check_rebuild_keeps_keys",
+    "check_reduced_maps",
     "check_refusals",
     "check_scene_edit",
     "check_setup_remove",
@@ -426,6 +427,50 @@ def _try(mod, sc):
     except Exception as exc:
         return {"error": str(exc), "type": type(exc).__name__, "set_up": "kasumi_setup" in sc}
     return {"warnings": res["warnings"], "set_up": "kasumi_setup" in sc}
+
+
+def check_reduced_maps(args):
+    """A render large enough for the reduced View map (5.x): the frame, its passes and view, the map sizes,
+    and a group of the previous layout version rebuilt on load with its key on a socket kept."""
+    _name, mod, pipeline = _load()
+    sc = build_test_scene(args["width"], args["height"], 1)
+    st = sc.kasumi
+    st.cache_dir = os.path.join(args["cache"], "cache", "")
+    st.background_path = args["background"]
+    st.airlight_from = args["airlight_from"]
+    st.airlight_color = (0.55, 0.62, 0.8)
+    st.turbidity = args["turbidity"]
+    mod.addon.compositor.wiring.setup(sc)
+    out = pipeline.render_frame(sc, os.path.join(args["cache"], "reduced.exr"))["output"]
+    passes, view = _passes_and_view(sc, pipeline, args["cache"], "reduced")
+    sizes = {k: list(img.size) for k, img in _maps(mod, sc).items()}
+    gn = mod.addon.compositor.wiring.group_node(sc)
+    gn.inputs["Airlight Gradient"].keyframe_insert("default_value", frame=1)
+    g = gn.node_tree
+    g["kasumi_version"] = 3  # as a file of the previous layout version is read
+    g.nodes.remove(next(n for n in g.nodes if n.bl_idname == "CompositorNodeDilateErode"))
+    blend = os.path.join(args["cache"], "old_layout.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    bpy.ops.wm.open_mainfile(filepath=blend)  # load_post rebuilds the layout in place
+    sc = bpy.context.scene
+    gn = mod.addon.compositor.wiring.group_node(sc)
+    g = gn.node_tree
+    _result(
+        output=out,
+        passes=passes,
+        view=view,
+        height_m=mod.addon.compat.observer_height(sc),
+        sizes=sizes,
+        blender=list(bpy.app.version),
+        reloaded_version=g.get("kasumi_version"),
+        reloaded_intact=g.get("kasumi_structure") == mod.addon.compositor.node_group.structure_key(g),
+        reloaded_curves=[fc.data_path for fc in mod.addon.compat.fcurves_of(gn.id_data)],
+    )
+
+
+def _maps(mod, sc):
+    names = mod.addon.compositor.view_maps.image_names(sc)
+    return {k: bpy.data.images[n] for k, n in names.items() if n in bpy.data.images}
 
 
 def check_rebuild_keeps_keys(args):

@@ -310,6 +310,40 @@ def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
     assert 0.0 < r["value"] < 1.0, "the key still animates the socket after the rebuild"
 
 
+@pytest.mark.parametrize("source", ["color", "background"])
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_reduced_maps_match_the_core(python, source, tmp_path):
+    """1280x720: Blender 5.x stores the View map at 1/4 and the per-column sky reference as one row, scaled
+    up in the compositor; the frame stays within 1e-3 of `kasumi composite` (4.x: maps at full size).
+    A group of the previous layout (version 3, a node deleted) is rebuilt when the file is opened."""
+    from core.io.images import write_exr
+
+    w, h = 1280, 720
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    bg = np.stack([0.2 + 0.3 * xx / w, 0.4 + 0.2 * yy / h, 0.6 - 0.2 * xx / w], axis=-1).astype(np.float32)
+    write_exr(tmp_path / "plate.exr", bg)
+    T = 6.0
+    args = {"cache": str(tmp_path), "background": str(tmp_path / "plate.exr"), "width": w, "height": h}
+    r = run_check(python, "reduced_maps", {**args, "airlight_from": source, "turbidity": T})
+    if r["blender"][0] >= 5:
+        assert r["sizes"]["View"] == [w // 4, h // 4], r["sizes"]
+        if source == "background":
+            assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w, 1], r["sizes"]
+    else:
+        assert r["sizes"]["View"] == [w, h], r["sizes"]
+    cmd = [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--turbidity", str(T)]
+    cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(tmp_path / "plate.exr")]
+    cmd += ["--airlight-from", source] + (["--airlight-color", "0.55", "0.62", "0.8"] if source == "color" else [])
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "core.exr")], cwd=str(ROOT), capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    err = np.abs(_rgba(r["output"])[0] - _rgba(tmp_path / "core.exr")[0])
+    print(f"{source}: max |blender - kasumi composite| = {err.max():.2e}, mean {err.mean():.1e}, maps {r['sizes']}")
+    assert err.max() <= 1e-3
+    assert r["reloaded_version"] == 4 and r["reloaded_intact"], "the old layout is rebuilt on load"
+    idx = STABLE_INPUTS.index("Airlight Gradient")
+    assert f'nodes["Kasumi Aerial Perspective"].inputs[{idx}].default_value' in r["reloaded_curves"]
+
+
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_visibility_sets_turbidity_and_presets_round_trip(python, tmp_path):
     from core.scattering.coefficients import turbidity_for_visibility
