@@ -248,6 +248,8 @@ def forget_verified() -> None:
 
 
 def _pixels_match(img) -> bool:
+    if str(img.get("kasumi_sum", "")).startswith(_FILE_SUM):  # the photo itself: Blender reloads it
+        return img.packed_file is not None or os.path.isfile(abspath(img.filepath))
     mark = (img.as_pointer(), img.get("kasumi_key"), img.get("kasumi_sum"))
     if mark in _verified:
         return True
@@ -298,7 +300,8 @@ def intact(scene) -> bool:
 def pack(scene) -> list:
     """Pack the scene's maps into the .blend where their pixels changed since the last pack; returns names.
 
-    Each map goes in as a ZIP-compressed 32-bit float RGB EXR (lossless: the
+    A plate that is the photo itself (:func:`plate_file`) goes in as its file;
+    each other map as a ZIP-compressed 32-bit float RGB EXR (lossless: the
     reloaded pixels hash the same; about a fifth of Blender's own uncompressed
     RGBA packing of a generated image) and becomes a packed file image.
     """
@@ -306,7 +309,11 @@ def pack(scene) -> list:
     for img in (bpy.data.images.get(n) for n in image_names(scene).values()):
         if img is None or (img.packed_file is not None and img.get("kasumi_packed") == img.get("kasumi_sum")):
             continue
-        _pack_exr(img)
+        if str(img.get("kasumi_sum", "")).startswith(_FILE_SUM):
+            img.pack()  # the photo file as it is (a few MB), not a float copy
+            img["kasumi_packed"] = img["kasumi_sum"]
+        else:
+            _pack_exr(img)
         done.append(img.name)
     return done
 
@@ -444,6 +451,57 @@ def _view_planes(view, layout, ref) -> list:
     return [ray_length_factor(view, at=at), zen, theta_b]
 
 
+PLATE_FILE_TYPES = (".png", ".jpg", ".jpeg")
+"""Photos Blender decodes as the core does (measured on 4.5 and 5.3: 8- and 16-bit PNG, JPEG within
+2.4e-5): at the render's size the Plate is the photo itself, a file image (packed on save), not a float
+copy (an 8K float copy: 530 MB in memory and about 300 MB in the .blend)."""
+
+_FILE_SUM = "file:"
+"""``kasumi_sum`` prefix of a plate that is the photo file: its stamp, not a hash of pixels."""
+
+
+def plate_file(path: str, w: int, h: int):
+    """The photo at ``path`` as a Blender file image when it can be the plate as it is (a type of
+    :data:`PLATE_FILE_TYPES`, exactly w x h), else None. Loaded apart from the scene's Plate map."""
+    if not path or os.path.splitext(path)[1].lower() not in PLATE_FILE_TYPES or not os.path.isfile(path):
+        return None
+    try:
+        img = bpy.data.images.load(path, check_existing=False)
+    except RuntimeError:
+        return None
+    if tuple(img.size) != (w, h) or img.is_float:
+        bpy.data.images.remove(img)
+        return None
+    return img
+
+
+def _same_plate_file(img, path: str, w: int, h: int):
+    """The scene's Plate map when it already is the file image of this photo, unchanged on disk (a moving
+    camera re-prepares the maps every frame: the photo is not loaded again)."""
+    if img is None or not str(img.get("kasumi_sum", "")).startswith(_FILE_SUM) or not path:
+        return None
+    stamp = _file_stamp(path)
+    same = stamp is not None and img["kasumi_sum"] == f"{_FILE_SUM}{stamp[0]}:{stamp[1]}"
+    same = same and abspath(img.filepath) == os.path.abspath(path) and tuple(img.size) == (w, h)
+    return img if same else None
+
+
+def _upload_plate_file(name: str, img, path: str, key: str):
+    """The file image ``img`` of the photo becomes the scene's Plate map (the previous one removed)."""
+    old = bpy.data.images.get(name)
+    if old is not None and old != img:
+        bpy.data.images.remove(old)
+    img.name = name
+    with contextlib.suppress(TypeError):
+        img.colorspace_settings.name = "sRGB"
+    img.alpha_mode = "NONE"  # a photo's alpha is not the plate's coverage: opaque, as the float copy was
+    stamp = _file_stamp(path)
+    img["kasumi_key"] = key
+    img["kasumi_sum"] = f"{_FILE_SUM}{stamp[0]}:{stamp[1]}" if stamp else _FILE_SUM
+    img["kasumi_built"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+    return img
+
+
 def prepare(scene, camera=None, *, force: bool = False) -> dict:
     """Make the scene's maps current: View, and as the inputs ask Sky Reference, Reference Zenith, Plate.
 
@@ -464,8 +522,18 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     if not force and view_img is not None and view_img.get("kasumi_key") == key and len(view_img.pixels):
         return out
     view = camera_view(scene, camera)
-    plate = _plate(scene, view)
-    ref = _reference(scene, view, plate)
+    photo = compat.background_photo(scene)
+    as_file = _same_plate_file(out["Plate"], photo, view.width, view.height)
+    fresh = as_file is None
+    as_file = as_file or plate_file(photo, view.width, view.height)
+    source = scene.kasumi.airlight_from
+    try:  # the decoded photo only where the core needs it: the float plate, the sky above the skyline
+        plate = _plate(scene, view) if as_file is None or source == "background" else None
+        ref = _reference(scene, view, plate)
+    except BaseException:
+        if as_file is not None and fresh:
+            bpy.data.images.remove(as_file)
+        raise
     layout = map_layout(view.width, view.height, scene.kasumi.airlight_from)
     out["View"] = _upload(names["View"], _view_planes(view, layout, ref), "Non-Color", key)
     # Blender takes a generated float image as scene-linear whatever its tag, so the colours go in
@@ -480,10 +548,14 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     zen_row = np.minimum(ref[1], np.float32(HORIZON_CLAMP)) if ref is not None and layout["row"] else None
     sources = {
         "Sky Reference": None if sky_ref is None else _colour_planes(sky_ref, m),
-        "Plate": None if plate is None else _colour_planes(plate[0], m),
+        "Plate": None if plate is None or as_file is not None else _colour_planes(plate[0], m),
         "Reference Zenith": None if zen_row is None else [zen_row] * 3,
     }
+    if as_file is not None:
+        out["Plate"] = _upload_plate_file(names["Plate"], as_file, photo, key)
     for kind, planes in sources.items():
+        if kind == "Plate" and as_file is not None:
+            continue
         if planes is not None:
             out[kind] = _upload(names[kind], planes, "Non-Color", key)
         elif out[kind] is not None:  # no longer an input (plate cleared, airlight a color): never left stale

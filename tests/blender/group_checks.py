@@ -444,6 +444,7 @@ def check_reduced_maps(args):
     out = pipeline.render_frame(sc, os.path.join(args["cache"], "reduced.exr"))["output"]
     passes, view = _passes_and_view(sc, pipeline, args["cache"], "reduced")
     sizes = {k: list(img.size) for k, img in _maps(mod, sc).items()}
+    plate_is_file = not _maps(mod, sc)["Plate"].is_float
     gn = mod.addon.compositor.wiring.group_node(sc)
     gn.inputs["Airlight Gradient"].keyframe_insert("default_value", frame=1)
     g = gn.node_tree
@@ -461,6 +462,7 @@ def check_reduced_maps(args):
         view=view,
         height_m=mod.addon.compat.observer_height(sc),
         sizes=sizes,
+        plate_is_file=plate_is_file,
         blender=list(bpy.app.version),
         reloaded_version=g.get("kasumi_version"),
         reloaded_intact=g.get("kasumi_structure") == mod.addon.compositor.node_group.structure_key(g),

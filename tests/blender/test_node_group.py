@@ -310,7 +310,7 @@ def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
     assert 0.0 < r["value"] < 1.0, "the key still animates the socket after the rebuild"
 
 
-@pytest.mark.parametrize("source", ["color", "background"])
+@pytest.mark.parametrize("source", ["color", "background", "background-png"])
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_reduced_maps_match_the_core(python, source, tmp_path):
     """1280x720: Blender 5.x stores the View map at 1/4 and the per-column sky reference as one row, scaled
@@ -321,10 +321,20 @@ def test_reduced_maps_match_the_core(python, source, tmp_path):
     w, h = 1280, 720
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     bg = np.stack([0.2 + 0.3 * xx / w, 0.4 + 0.2 * yy / h, 0.6 - 0.2 * xx / w], axis=-1).astype(np.float32)
-    write_exr(tmp_path / "plate.exr", bg)
+    png = source.endswith("-png")  # a photo Blender decodes as the core does: the Plate is the file itself
+    source = source.removesuffix("-png")
+    if png:
+        import cv2
+
+        enc = np.where(bg <= 0.0031308, 12.92 * bg, 1.055 * bg ** (1 / 2.4) - 0.055)
+        cv2.imwrite(str(tmp_path / "plate.png"), np.round(enc[..., ::-1] * 255).astype(np.uint8))
+    else:
+        write_exr(tmp_path / "plate.exr", bg)
+    plate = tmp_path / ("plate.png" if png else "plate.exr")
     T = 6.0
-    args = {"cache": str(tmp_path), "background": str(tmp_path / "plate.exr"), "width": w, "height": h}
+    args = {"cache": str(tmp_path), "background": str(plate), "width": w, "height": h}
     r = run_check(python, "reduced_maps", {**args, "airlight_from": source, "turbidity": T})
+    assert r["plate_is_file"] == png, "a PNG of the render's size is the plate as it is, not a float copy"
     if r["blender"][0] >= 5:
         assert r["sizes"]["View"] == [w // 4, h // 4], r["sizes"]
         if source == "background":
@@ -332,7 +342,7 @@ def test_reduced_maps_match_the_core(python, source, tmp_path):
     else:
         assert r["sizes"]["View"] == [w, h], r["sizes"]
     cmd = [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--turbidity", str(T)]
-    cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(tmp_path / "plate.exr")]
+    cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(plate)]
     cmd += ["--airlight-from", source] + (["--airlight-color", "0.55", "0.62", "0.8"] if source == "color" else [])
     proc = subprocess.run(cmd + ["--out", str(tmp_path / "core.exr")], cwd=str(ROOT), capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
