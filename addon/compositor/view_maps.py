@@ -430,20 +430,25 @@ def _colour_planes(rgb, m) -> list:
 
     if np.array_equal(m, np.eye(3, dtype=np.float32)):
         return [rgb[..., c] for c in range(3)]
-    return [rgb @ m[c] for c in range(3)]
+    return [rgb[..., 0] * m[c, 0] + rgb[..., 1] * m[c, 1] + rgb[..., 2] * m[c, 2] for c in range(3)]  # no matmul:
+    # numpy 1.26's (H, W, 3) @ (3,) is 40x slower than these plane sums
 
 
 def _view_planes(view, layout, ref) -> list:
     """R = ray length factor, G = view zenith, B = reference zenith at the View map's samples."""
     import numpy as np
 
-    from ...core.compositing.camera_view import ray_length_factor, view_directions
+    from ...core.compositing.airlight import cached_view_zenith
+    from ...core.compositing.camera_view import ray_length_factor, view_zenith
     from ...core.sky.preetham import HORIZON_CLAMP
 
     lw, lh = layout["view"]
     at = None if (lw, lh) == (view.width, view.height) else sample_positions(view.width, view.height, lw, lh)
-    zen = view_directions(view, np.float32, at=at)[0]
-    np.minimum(zen, np.float32(HORIZON_CLAMP), out=zen)
+    if at is None:  # the airlight's own (cached) zenith at full size
+        zen = np.minimum(cached_view_zenith(view), np.float32(HORIZON_CLAMP))
+    else:
+        zen = view_zenith(view, np.float32, at=at)
+        np.minimum(zen, np.float32(HORIZON_CLAMP), out=zen)
     if ref is None or layout["row"]:
         theta_b = zen  # colour: unused; background: the Reference Zenith row
     else:
