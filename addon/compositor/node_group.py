@@ -26,7 +26,9 @@ computed once per frame (a Translate node makes it a single value: Blender
 Dilate/Erode steps of the core's edge fill, exact float32 selections
 (minimum/maximum against a large offset, no blends), nine Math exponentials
 (the cheapest transcendental node; the weights folded into their exponents)
-and colour arithmetic in Mix RGB (4.x) or Vector Math (5.x) nodes.
+and Eq. 2 in Math nodes per channel (4.x, which fuses them into one pixel
+operation; its Mix RGB, Set Alpha and Alpha Over nodes cost more) or Vector
+Math, Set Alpha and Alpha Over nodes (5.x).
 
 Stable sockets: keyframes and drivers address group-node inputs by index, so
 :data:`INPUTS` and :data:`OUTPUTS` only ever grow at the end (a test freezes
@@ -300,16 +302,6 @@ class _Builder:
                 self._feed(n.inputs[i], v)
         return n.outputs[0]
 
-    def mix(self, blend: str, a, b, y=-1600.0):
-        """4.x colour arithmetic: Mix RGB at factor 1 (a + b, a - b, a * b per channel, alpha of ``a``)."""
-        n = self._node("CompositorNodeMixRGB", y)
-        n.blend_type = blend
-        n.use_clamp = False
-        n.inputs[0].default_value = 1.0
-        self._feed(n.inputs[1], a)
-        self._feed(n.inputs[2], b)
-        return n.outputs[0]
-
     def combine(self, channels, y=900.0):
         n = self._node("CompositorNodeCombineColor", y)
         for ch, v in zip(("Red", "Green", "Blue", "Alpha"), channels, strict=False):
@@ -417,7 +409,7 @@ def _gamma(b, rule, rates, s):
             e = b.math("EXPONENT", b.math("MULTIPLY_ADD", s, rate, math.log(rule.weights[c][k]), y=y), y=y)
             g = e if g is None else b.math("ADD", g, e, y=y)
         chans.append(g)
-    return b.combine(chans, y=1500.0)
+    return b.combine(chans, y=1500.0) if compat.IS50 else chans
 
 
 def _airlight_ratio(b, gi):
@@ -455,14 +447,35 @@ def _airlight_ratio(b, gi):
 
 
 def _layer_rgb(b, gi, gamma, k):
-    """a Iinf + Gamma (I0 - a Iinf) with a Iinf = Airlight * k (k = ratio * alpha), colour nodes."""
+    """5.x: a Iinf + Gamma (I0 - a Iinf) with a Iinf = Airlight * k (k = ratio * alpha), Vector Math."""
     image, air = gi.outputs["Image"], gi.outputs["Airlight"]
-    if compat.IS50:
-        a_inf = b.vmath("SCALE", air, None)
-        b.links.new(k, a_inf.node.inputs["Scale"])
-        return b.vmath("MULTIPLY_ADD", gamma, b.vmath("SUBTRACT", image, a_inf), a_inf)
-    a_inf = b.mix("MULTIPLY", air, k)  # the scalar k arrives as the grey (k, k, k)
-    return b.mix("ADD", b.mix("MULTIPLY", gamma, b.mix("SUBTRACT", image, a_inf)), a_inf)
+    a_inf = b.vmath("SCALE", air, None)
+    b.links.new(k, a_inf.node.inputs["Scale"])
+    return b.vmath("MULTIPLY_ADD", gamma, b.vmath("SUBTRACT", image, a_inf), a_inf)
+
+
+def _compose_scalar(g, b, gi, go, sep, gamma, k) -> None:
+    """4.x: Eq. 2 and the premultiplied over per channel in Math nodes, which 4.x fuses into one pixel
+    operation (measured: 20 chained Math nodes cost as much as one; a Mix RGB, Set Alpha or Alpha Over
+    node costs far more), the channels combined at the end."""
+    chans = {}
+    for name in ("Airlight", "Background"):
+        n = g.nodes.new("CompositorNodeSeparateColor")
+        n.location = (-3200.0, 100.0 if name == "Airlight" else -200.0)
+        g.links.new(gi.outputs[name], n.inputs[0])
+        chans[name] = n
+    alpha = sep.outputs["Alpha"]
+    one_minus_a = b.math("SUBTRACT", 1.0, alpha)
+    layer, over = [], []
+    for c, ch in enumerate(("Red", "Green", "Blue")):
+        y = 1500.0 - 500.0 * c
+        a_inf = b.math("MULTIPLY", chans["Airlight"].outputs[ch], k, y=y)
+        out = b.math("MULTIPLY_ADD", gamma[c], b.math("SUBTRACT", sep.outputs[ch], a_inf, y=y), a_inf, y=y)
+        layer.append(out)
+        over.append(b.math("MULTIPLY_ADD", chans["Background"].outputs[ch], one_minus_a, out, y=y))
+    over_a = b.math("MULTIPLY_ADD", chans["Background"].outputs["Alpha"], one_minus_a, alpha)
+    g.links.new(b.combine([*layer, alpha], y=300.0), go.inputs["Layer"])
+    g.links.new(b.combine([*over, over_a], y=-300.0), go.inputs["Image"])
 
 
 def _build(g, rule) -> None:
@@ -482,29 +495,23 @@ def _build(g, rule) -> None:
     dist = _distance(b, gi, alpha, mpu)
     e_r, t_m = _amplitudes(b, gi)
     gamma = _gamma(b, rule, _rates(b, rule, e_r, t_m), dist)
-    rgb = _layer_rgb(b, gi, gamma, b.math("MULTIPLY", ratio, alpha))
+    k = b.math("MULTIPLY", ratio, alpha)
+    g.links.new(dist, go.inputs["Distance"])
+    if not compat.IS50:
+        _compose_scalar(g, b, gi, go, sep, gamma, k)
+        return
     layer = g.nodes.new("CompositorNodeSetAlpha")
     layer.location = (4400.0, 300.0)
-    if hasattr(layer, "mode"):
-        layer.mode = "REPLACE_ALPHA"
-    else:
-        layer.inputs["Type"].default_value = "Replace Alpha"
-    g.links.new(rgb, layer.inputs["Image"])
+    layer.inputs["Type"].default_value = "Replace Alpha"
+    g.links.new(_layer_rgb(b, gi, gamma, k), layer.inputs["Image"])
     g.links.new(alpha, layer.inputs["Alpha"])
     over = g.nodes.new("CompositorNodeAlphaOver")  # premultiplied: fg + (1 - a) bg, alpha likewise
     over.location = (4800.0, -300.0)
-    if compat.IS50:
-        over.inputs["Straight Alpha"].default_value = False
-        g.links.new(gi.outputs["Background"], over.inputs["Background"])
-        g.links.new(layer.outputs[0], over.inputs["Foreground"])
-    else:
-        over.use_premultiply = False
-        over.premul = 0.0
-        g.links.new(gi.outputs["Background"], over.inputs[1])
-        g.links.new(layer.outputs[0], over.inputs[2])
+    over.inputs["Straight Alpha"].default_value = False
+    g.links.new(gi.outputs["Background"], over.inputs["Background"])
+    g.links.new(layer.outputs[0], over.inputs["Foreground"])
     g.links.new(over.outputs[0], go.inputs["Image"])
     g.links.new(layer.outputs[0], go.inputs["Layer"])
-    g.links.new(dist, go.inputs["Distance"])
 
 
 def ensure_group(rule, matrix, label: str = ""):
