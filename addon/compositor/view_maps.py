@@ -130,6 +130,11 @@ REDUCE_FROM = (1024, 512)
 its clamped first and last half-sample change Gamma by under 2e-4 (a 64-pixel-wide render: 4e-3)."""
 
 
+ROWS_FROM = (5, 1, 0)
+"""One-row maps from Blender 5.1 on (tested on 5.3): 5.0.1 rendered the frame up to 0.6 off at 1286 of
+921600 pixels with them (airlight from the background, 1280x720), so 5.0 keeps them at full size."""
+
+
 def map_layout(w: int, h: int, source: str) -> dict:
     """Sizes of the maps for a w x h render: ``view`` (width, height), ``row`` (True: the Sky Reference
     and Reference Zenith are one row, W x 1, of per-column values).
@@ -142,7 +147,7 @@ def map_layout(w: int, h: int, source: str) -> dict:
     looked up by the nearest azimuth bin per pixel (steps, not smooth), so it
     stays full size; the plate is the plate.
     """
-    row = compat.IS50 and source == "background" and w % 2 == 0
+    row = bpy.app.version >= ROWS_FROM and source == "background" and w % 2 == 0
     big = w >= REDUCE_FROM[0] and h >= REDUCE_FROM[1]
     if not (compat.IS50 and big and (row or source != "background")):
         return {"view": (w, h), "row": row}

@@ -335,11 +335,11 @@ def test_reduced_maps_match_the_core(python, source, tmp_path):
     args = {"cache": str(tmp_path), "background": str(plate), "width": w, "height": h}
     r = run_check(python, "reduced_maps", {**args, "airlight_from": source, "turbidity": T})
     assert r["plate_is_file"] == png, "a PNG of the render's size is the plate as it is, not a float copy"
-    if r["blender"][0] >= 5:
+    if r["blender"][0] >= 5 and (source == "color" or r["blender"][:2] >= [5, 1]):
         assert r["sizes"]["View"] == [w // 4, h // 4], r["sizes"]
-        if source == "background":
+        if source == "background" and r["blender"][:2] >= [5, 1]:
             assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w, 1], r["sizes"]
-    else:
+    else:  # 4.x, and 5.0 with a background photo (its one-row maps rendered wrong): full size
         assert r["sizes"]["View"] == [w, h], r["sizes"]
     cmd = [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--turbidity", str(T)]
     cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(plate)]

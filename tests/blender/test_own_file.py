@@ -52,7 +52,7 @@ def test_saved_file_renders_the_same_reopened_and_without_kasumi(python, source,
     first = _rgba(r["before"])
     assert first[..., 3].mean() > 0.5 and np.isfinite(first).all()
     assert _mean_diff(r["before"], r["reopened"]) <= MEAN_TOLERANCE
-    row = source == "background" and r["blender"][0] >= 5  # per-column maps as one row (5.x scales them up)
+    row = source == "background" and r["blender"][:2] >= [5, 1]  # per-column maps as one row (5.1+ scales them)
     expected = (
         {"View", "Plate"}
         | ({"Sky Reference"} if source != "color" else set())
