@@ -304,8 +304,9 @@ def view_directions(
     >>> round(float(np.degrees(z[1, 1])), 6), round(float(np.degrees(a[1, 1])), 6)
     (90.0, 0.0)
     """
-    zen, (dx, dy) = _zenith(view, dtype, at, keep_xy=True)
-    az = np.arctan2(dx, dy, out=dx)
+    zen, xy = _zenith(view, dtype, at, keep_xy=True)
+    assert xy is not None
+    az = np.arctan2(xy[0], xy[1], out=xy[0])
     az[az < 0] += az.dtype.type(2 * np.pi)
     return zen, az
 
@@ -321,7 +322,9 @@ def view_zenith(
     return _zenith(view, dtype, at, keep_xy=False)[0]
 
 
-def _zenith(view: CameraView, dtype: DTypeLike, at, keep_xy: bool):
+def _zenith(
+    view: CameraView, dtype: DTypeLike, at: tuple[ArrayLike, ArrayLike] | None, keep_xy: bool
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
     x, y = camera_rays(view, at=at)
     r = view.rotation()
 
