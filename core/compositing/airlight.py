@@ -46,12 +46,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from ..errors import KasumiEstimationError, KasumiInputError
-from .camera_view import CameraView, view_directions
+from .camera_view import CameraView, view_directions, view_zenith
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -79,6 +79,15 @@ HORIZON_MARGIN_RAD = math.radians(0.3)
 _REC709_Y = np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
+def _luminance(img: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Rec.709 Y of an (H, W, >=3) float32 image, summed plane by plane (numpy 1.26's matmul with an inner
+    dimension of 3 took 31 s for a 4K frame here; this takes 0.8 s and gives the same float32 values)."""
+    y = img[..., 0] * _REC709_Y[0]
+    y += img[..., 1] * _REC709_Y[1]
+    y += img[..., 2] * _REC709_Y[2]
+    return cast("NDArray[np.float32]", y)
+
+
 def check_airlight_color(color: object) -> tuple[float, ...] | None:
     """A constant airlight colour as ``--airlight-color`` takes it: three finite numbers in [0, 1e6].
 
@@ -100,6 +109,7 @@ def check_airlight_color(color: object) -> tuple[float, ...] | None:
 
 
 _DIRECTIONS_CACHE: dict[str, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}
+_ZENITH_CACHE: dict[str, NDArray[np.float32]] = {}
 
 
 def cached_view_directions(view: CameraView) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -108,11 +118,24 @@ def cached_view_directions(view: CameraView) -> tuple[NDArray[np.float32], NDArr
     key = view.to_json()
     hit = _DIRECTIONS_CACHE.get(key)
     if hit is None:
-        zen, az = view_directions(view)
-        hit = (zen.astype(np.float32), az.astype(np.float32))
+        hit = view_directions(view, np.float32)
         if len(_DIRECTIONS_CACHE) > 4:
             _DIRECTIONS_CACHE.clear()
         _DIRECTIONS_CACHE[key] = hit
+        _ZENITH_CACHE[key] = hit[0]
+    return hit
+
+
+def cached_view_zenith(view: CameraView) -> NDArray[np.float32]:
+    """The zenith of :func:`cached_view_directions` alone (what a background photo's sky reference needs:
+    no azimuth, half the time)."""
+    key = view.to_json()
+    hit = _ZENITH_CACHE.get(key)
+    if hit is None:
+        hit = _DIRECTIONS_CACHE[key][0] if key in _DIRECTIONS_CACHE else view_zenith(view, np.float32)
+        if len(_ZENITH_CACHE) > 4:
+            _ZENITH_CACHE.clear()
+        _ZENITH_CACHE[key] = hit
     return hit
 
 
@@ -210,8 +233,8 @@ def sky_reference_from_background(
     h, w = img.shape[:2]
     if (view.width, view.height) != (w, h):
         raise KasumiInputError(f"the view is {view.width}x{view.height} but the background is {w}x{h}")
-    zen, _ = cached_view_directions(view)
-    y = img[..., :3] @ _REC709_Y
+    zen = cached_view_zenith(view)
+    y = _luminance(img)
     ok = (zen < (np.pi / 2 - HORIZON_MARGIN_RAD)) & np.isfinite(y) & (y > 0)
     if unusable is not None:
         ok &= ~np.asarray(unusable, dtype=bool)
@@ -232,10 +255,13 @@ def sky_reference_from_background(
             bright = np.nanpercentile(ytop, 90) if np.isfinite(ytop).any() else np.nan
         with np.errstate(invalid="ignore", divide="ignore"):
             ytop = np.where(ytop >= 0.4 * bright, ytop, np.nan)
-            rel = y / ytop[None, :]
-            step = np.ones_like(y)
-            step[1:] = y[1:] / np.maximum(y[:-1], 1e-30)
-            skylike = ok & (rel >= 0.5) & (rel <= 2.0) & (step >= 0.8) & (step <= 1.25)
+            tmp = y / ytop[None, :]  # relative to the column's top; one float plane at a time (8K: 133 MB each)
+            skylike = ok & (tmp >= 0.5) & (tmp <= 2.0)
+            np.maximum(y[:-1], 1e-30, out=tmp[1:])
+            np.divide(y[1:], tmp[1:], out=tmp[1:])  # the step from the row above (the first row: 1)
+            tmp[0] = 1.0
+            skylike &= (tmp >= 0.8) & (tmp <= 1.25)
+            del tmp
     run = np.logical_and.accumulate(skylike, axis=0)
     count = run.sum(axis=0)
     margin = max(2, h // 200)
@@ -249,7 +275,7 @@ def sky_reference_from_background(
             "no clear sky found above the skyline in the background photo; "
             "use --airlight-from sky (fisheye photo) or --airlight-from color R G B"
         )
-    _refuse_flat_grey(img, np.isfinite(y) & (y > 0))
+    _refuse_flat_grey(img, np.isfinite(y) & (y > 0), y)
     ends = count[cols] - margin
     for k in range(band):
         rows = ends - band + k
@@ -269,18 +295,24 @@ FLAT_GREY_SPREAD = 0.02
 """A plate whose luminance varies by less than this (relative standard deviation) over the whole frame is flat."""
 
 
-def _refuse_flat_grey(img: NDArray[np.float32], ok: NDArray[np.bool_]) -> None:
+def _refuse_flat_grey(img: NDArray[np.float32], ok: NDArray[np.bool_], lum: NDArray[np.float32]) -> None:
     """A uniform neutral plate (one grey from top to bottom: a backdrop, a placeholder, fog) shows no sky.
 
     The whole frame, not its top: a hazy or overcast sky above a skyline is grey and flat too, and it is the
-    airlight such a photo shows; a plate without a skyline has no sky to take it from."""
-    px = img[..., :3][ok].astype(np.float64)
-    if px.shape[0] < 16:
+    airlight such a photo shows; a plate without a skyline has no sky to take it from. ``lum``: the
+    plate's Rec.709 luminance. Sums in float64 over the usable pixels, without copying them (an 8K plate
+    would need 1.2 GB of float64 copies)."""
+    n = int(np.count_nonzero(ok))
+    if n < 16:
         return
-    lum = px @ _REC709_Y
-    spread = float(np.std(lum) / max(float(np.mean(lum)), 1e-30))
-    mean = px.mean(axis=0)
-    blueness = float(np.log(max(mean[2], 1e-30) / max(mean[0], 1e-30)))
+
+    def mean(a: NDArray[np.float32]) -> float:
+        return float(np.sum(a, where=ok, dtype=np.float64)) / n
+
+    m_lum = mean(lum)
+    var = max(float(np.sum(np.square(lum, dtype=np.float64), where=ok)) / n - m_lum * m_lum, 0.0)
+    spread = float(np.sqrt(var) / max(m_lum, 1e-30))
+    blueness = float(np.log(max(mean(img[..., 2]), 1e-30) / max(mean(img[..., 0]), 1e-30)))
     if abs(blueness) < FLAT_GREY_BLUENESS and spread < FLAT_GREY_SPREAD:
         raise KasumiEstimationError(
             f"no clear sky in the background photo: it is one flat grey from top to bottom (ln B/R = "
@@ -476,7 +508,7 @@ def airlight_map(
             raise KasumiInputError("--airlight-from color needs --airlight-color R G B (linear values)")
         rgb = np.asarray(check_airlight_color(color), dtype=np.float64)
         return rgb.astype(np.float32), {"source": "color", "mean": rgb.tolist(), "gradient": False, "notes": notes}
-    zen, _az = cached_view_directions(view)
+    zen = cached_view_zenith(view)
     ref, theta_b, ref_notes = airlight_reference(
         view,
         source,
@@ -532,7 +564,6 @@ def airlight_reference(
     Blender node group does the same from an image of ``ref`` and ``theta_b``.
     """
     notes: list[str] = []
-    zen, az = cached_view_directions(view)
     if source == "background":
         if background is None:
             raise KasumiInputError("--airlight-from background needs the background photo")
@@ -559,6 +590,7 @@ def airlight_reference(
         exposure = float(opts.get("exposure", 1.0))
         if not (math.isfinite(exposure) and exposure > 0):
             raise KasumiInputError("sky option exposure must be a positive number")
+        zen, az = cached_view_directions(view)
         n = azs.size
         k = np.rint(az.astype(np.float64) / (2 * np.pi) * n).astype(np.int64) % n
         ref = colours[k] * exposure

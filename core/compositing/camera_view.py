@@ -56,12 +56,12 @@ import math
 import os
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 if TYPE_CHECKING:
-    from numpy.typing import DTypeLike, NDArray
+    from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from ..errors import KasumiInputError
 
@@ -72,6 +72,7 @@ __all__ = [
     "perspective_pose",
     "ray_length_factor",
     "view_directions",
+    "view_zenith",
     "world_directions",
 ]
 
@@ -226,8 +227,14 @@ def _is_matrix(m: object) -> bool:
     return bool(a.ndim == 2)
 
 
-def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def camera_rays(
+    view: CameraView, rows: slice | None = None, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Camera-space ray coordinates (x, y) on the plane z = -1 (float64).
+
+    ``at``: (columns, rows) as fractional pixel indices (0 = the centre of the
+    first pixel) instead of every pixel's centre, e.g. the sample positions of
+    a reduced map.
 
     Returns
     -------
@@ -238,15 +245,22 @@ def camera_rays(view: CameraView, rows: slice | None = None) -> tuple[NDArray[np
     """
     f = view.focal_px()
     cx, cy = view.principal_point()
-    x = (np.arange(view.width, dtype=np.float64) - cx) / f
-    y = (cy - np.arange(view.height, dtype=np.float64)) / f
+    if at is not None:
+        cols, rws = (np.asarray(a, dtype=np.float64) for a in at)
+    else:
+        cols, rws = np.arange(view.width, dtype=np.float64), np.arange(view.height, dtype=np.float64)
+    x = (cols - cx) / f
+    y = (cy - rws) / f
     if rows is not None:
         y = y[rows]
     return x, y
 
 
-def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> NDArray[np.floating[Any]]:
-    """sqrt(1 + x^2 + y^2) per pixel: radial distance per unit planar depth.
+def ray_length_factor(
+    view: CameraView, dtype: DTypeLike = np.float32, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> NDArray[np.floating[Any]]:
+    """sqrt(1 + x^2 + y^2) per pixel (or at the ``at`` positions of :func:`camera_rays`): radial
+    distance per unit planar depth, computed in ``dtype``.
 
     Examples
     --------
@@ -254,8 +268,9 @@ def ray_length_factor(view: CameraView, dtype: DTypeLike = np.float32) -> NDArra
     >>> np.round(ray_length_factor(v).astype(float), 4).tolist()  # 90 degree horizontal FOV
     [[1.2019, 1.0, 1.2019]]
     """
-    x, y = camera_rays(view)
-    return np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2).astype(dtype)
+    x, y = camera_rays(view, at=at)
+    out = np.add.outer((y * y).astype(dtype), (x * x + 1.0).astype(dtype))
+    return cast("NDArray[np.floating[Any]]", np.sqrt(out, out=out))
 
 
 def world_directions(view: CameraView) -> NDArray[np.float64]:
@@ -267,8 +282,15 @@ def world_directions(view: CameraView) -> NDArray[np.float64]:
     return d
 
 
-def view_directions(view: CameraView) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per-pixel zenith angle and azimuth (radians) of the camera rays.
+def view_directions(
+    view: CameraView, dtype: DTypeLike = np.float64, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]]]:
+    """Per-pixel zenith angle and azimuth (radians) of the camera rays, in ``dtype``.
+
+    The ray through (x, y) is R (x, y, -1), so each world component is a sum
+    of a column term and a row term: three (H, W) planes, no (H, W, 3) array
+    of unit vectors (float32 at 8K: several times faster than the float64
+    vectors). ``at``: the sample positions of :func:`camera_rays`.
 
     Returns
     -------
@@ -283,10 +305,47 @@ def view_directions(view: CameraView) -> tuple[NDArray[np.float64], NDArray[np.f
     >>> round(float(np.degrees(z[1, 1])), 6), round(float(np.degrees(a[1, 1])), 6)
     (90.0, 0.0)
     """
-    d = world_directions(view)
-    zen = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
-    az = np.mod(np.arctan2(d[..., 0], d[..., 1]), 2 * np.pi)
+    zen, xy = _zenith(view, dtype, at, keep_xy=True)
+    assert xy is not None
+    az = np.arctan2(xy[0], xy[1], out=xy[0])
+    az[az < 0] += az.dtype.type(2 * np.pi)
     return zen, az
+
+
+def view_zenith(
+    view: CameraView, dtype: DTypeLike = np.float64, *, at: tuple[ArrayLike, ArrayLike] | None = None
+) -> NDArray[np.floating[Any]]:
+    """The zenith angle of :func:`view_directions` alone (no arctan2: half the time at 8K).
+
+    >>> round(float(np.degrees(view_zenith(CameraView(width=3, height=3))[1, 1])), 6)
+    90.0
+    """
+    return _zenith(view, dtype, at, keep_xy=False)[0]
+
+
+def _zenith(
+    view: CameraView, dtype: DTypeLike, at: tuple[ArrayLike, ArrayLike] | None, keep_xy: bool
+) -> tuple[NDArray[np.floating[Any]], tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]]] | None]:
+    x, y = camera_rays(view, at=at)
+    r = view.rotation()
+
+    def comp(i: int) -> NDArray[np.floating[Any]]:
+        return cast(
+            "NDArray[np.floating[Any]]",
+            np.add.outer((r[i, 1] * y - r[i, 2]).astype(dtype), (r[i, 0] * x).astype(dtype)),
+        )
+
+    zen = comp(2)
+    norm = np.square(zen)
+    for i in (0, 1):
+        d = comp(i)
+        norm += np.square(d, out=d)
+    np.sqrt(norm, out=norm)
+    zen /= norm
+    del norm
+    np.clip(zen, -1.0, 1.0, out=zen)
+    np.arccos(zen, out=zen)
+    return zen, ((comp(0), comp(1)) if keep_xy else None)
 
 
 def perspective_pose(view: CameraView) -> dict[str, float]:

@@ -185,7 +185,7 @@ def test_a_010_file_upgrades_with_its_keys_and_drivers(python, tmp_path):
     """The .blend saved by Kasumi 0.1.0: keys on Turbidity (inputs[3]) and a driver on Airlight (inputs[2])."""
     assert FIXTURE_010.is_file()
     r = run_check(python, "upgrade_010", {"cache": str(tmp_path), "blend": str(FIXTURE_010)})
-    assert r["version"] == 3 and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
+    assert r["version"] == 4 and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
     assert r["render_layers"], "the upgraded tree renders from Render Layers"
     t_keys = [k for k in r["keys"] if k["path"].endswith(f"inputs[{STABLE_INPUTS.index('Turbidity')}].default_value")]
     assert len(t_keys) == 1 and [p[1] for p in t_keys[0]["points"]] == [2.0, 4.0, 8.0]
@@ -279,7 +279,7 @@ def test_shadow_catcher_and_holdout(python, plate, tmp_path):
 
 
 def test_eevee_renders_through_the_group(plate, tmp_path):
-    """EEVEE (software GL here: ~50 s, so on one Blender only) matches `kasumi composite` like Cycles."""
+    """EEVEE (software GL here, one sample, on one Blender only) matches `kasumi composite` like Cycles."""
     python = INTERPRETERS[0].values[0]
     T = 5.0
     r = run_check(python, "eevee", {"cache": str(tmp_path), "background": str(plate), "turbidity": T}, timeout=600)
@@ -304,10 +304,54 @@ def test_refusals_and_warnings(python, tmp_path):
 def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
     """Rebuilding today's group in place keeps its sockets (same identifiers, same order) and their keys."""
     r = run_check(python, "rebuild_keeps_keys", {"cache": str(tmp_path)})
-    assert r["version"] == 3 and r["same_identifiers"] and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
+    assert r["version"] == 4 and r["same_identifiers"] and r["inputs"][: len(STABLE_INPUTS)] == STABLE_INPUTS
     idx = STABLE_INPUTS.index("Airlight Gradient")
     assert f'nodes["Kasumi Aerial Perspective"].inputs[{idx}].default_value' in r["curves"]
     assert 0.0 < r["value"] < 1.0, "the key still animates the socket after the rebuild"
+
+
+@pytest.mark.parametrize("source", ["color", "background", "background-png"])
+@pytest.mark.parametrize("python", INTERPRETERS)
+def test_reduced_maps_match_the_core(python, source, tmp_path):
+    """1280x720: Blender 5.x stores the View map at 1/4 and the per-column sky reference as one row, scaled
+    up in the compositor; the frame stays within 1e-3 of `kasumi composite` (4.x: maps at full size).
+    A group of the previous layout (version 3, a node deleted) is rebuilt when the file is opened."""
+    from core.io.images import write_exr
+
+    w, h = 1280, 720
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    bg = np.stack([0.2 + 0.3 * xx / w, 0.4 + 0.2 * yy / h, 0.6 - 0.2 * xx / w], axis=-1).astype(np.float32)
+    png = source.endswith("-png")  # a photo Blender decodes as the core does: the Plate is the file itself
+    source = source.removesuffix("-png")
+    if png:
+        import cv2
+
+        enc = np.where(bg <= 0.0031308, 12.92 * bg, 1.055 * bg ** (1 / 2.4) - 0.055)
+        cv2.imwrite(str(tmp_path / "plate.png"), np.round(enc[..., ::-1] * 255).astype(np.uint8))
+    else:
+        write_exr(tmp_path / "plate.exr", bg)
+    plate = tmp_path / ("plate.png" if png else "plate.exr")
+    T = 6.0
+    args = {"cache": str(tmp_path), "background": str(plate), "width": w, "height": h}
+    r = run_check(python, "reduced_maps", {**args, "airlight_from": source, "turbidity": T})
+    assert r["plate_is_file"] == png, "a PNG of the render's size is the plate as it is, not a float copy"
+    if r["blender"][0] >= 5 and (source == "color" or r["blender"][:2] >= [5, 1]):
+        assert r["sizes"]["View"] == [w // 4, h // 4], r["sizes"]
+        if source == "background" and r["blender"][:2] >= [5, 1]:
+            assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w, 1], r["sizes"]
+    else:  # 4.x, and 5.0 with a background photo (its one-row maps rendered wrong): full size
+        assert r["sizes"]["View"] == [w, h], r["sizes"]
+    cmd = [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--turbidity", str(T)]
+    cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(plate)]
+    cmd += ["--airlight-from", source] + (["--airlight-color", "0.55", "0.62", "0.8"] if source == "color" else [])
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "core.exr")], cwd=str(ROOT), capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    err = np.abs(_rgba(r["output"])[0] - _rgba(tmp_path / "core.exr")[0])
+    print(f"{source}: max |blender - kasumi composite| = {err.max():.2e}, mean {err.mean():.1e}, maps {r['sizes']}")
+    assert err.max() <= 1e-3
+    assert r["reloaded_version"] == 4 and r["reloaded_intact"], "the old layout is rebuilt on load"
+    idx = STABLE_INPUTS.index("Airlight Gradient")
+    assert f'nodes["Kasumi Aerial Perspective"].inputs[{idx}].default_value' in r["reloaded_curves"]
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
