@@ -204,10 +204,14 @@ def test_auto_refuses_what_preetham_refuses():
 
 
 ZENITH_BANDS_DEG = [(0, 30), (30, 45), (45, 60), (60, 70), (70, 80)]
+BPY_SKY_HDRIS = ["city", "courtyard", "forest", "interior", "night", "studio", "sunrise", "sunset"]
 
 
-def _band_turbidities(pano, r) -> list:
-    """T of the estimate's clear-sky samples in each zenith band, fitted alone with the kept model."""
+def _part_turbidities(pano, r) -> dict:
+    """T of the estimate's clear-sky samples in each part of the sky, fitted alone with the kept model, read
+    from the panorama here (not from the estimator's samples): {"bands": the zenith bands, "zenith halves":
+    above / below the samples' median zenith, "sides": either side of the sun's vertical, "sun": towards /
+    away from the sun}; a part with under 15 clear samples is left out."""
     import cv2
 
     from core.fisheye import EquirectCamera
@@ -220,17 +224,30 @@ def _band_turbidities(pano, r) -> list:
     Y = cv2.remap(lum, x.astype(np.float32)[None], y.astype(np.float32)[None], cv2.INTER_LINEAR)[0]
     sz, sa = math.radians(r["sun_zenith_deg"]), math.radians(r["sun_azimuth_deg"])
     ga = angle_between(zen, az, sz, sa)
-    out = []
-    with F.sky_scope(SKY_MODELS[r["sky_model"]].bind(sz, 0.3)):
-        for a, b in ZENITH_BANDS_DEG:
-            m = inl & (zen >= math.radians(a)) & (zen < math.radians(b)) & (Y > 0)
-            out.append(F.fit_lm(np.log(Y[m]), zen[m], ga[m], *r["turbidity_range"], quick=True).turbidity)
+    rel = np.mod(az - sa, 2 * math.pi)
+    towards = np.cos(rel) > 0
+    med = np.median(zen[inl])
+    parts = {
+        "bands": [(zen >= math.radians(a)) & (zen < math.radians(b)) for a, b in ZENITH_BANDS_DEG],
+        "zenith halves": [zen <= med, zen > med],
+        "sides": [rel < math.pi, rel >= math.pi],
+        "sun": [towards, ~towards],
+    }
+    out = {}
+    with F.sky_scope(SKY_MODELS[r["sky_model"]].bind(sz, r.get("ground_albedo", 0.3))):
+        for family, masks in parts.items():
+            ms = [inl & m & (Y > 0) for m in masks]
+            out[family] = [
+                F.fit_lm(np.log(Y[m]), zen[m], ga[m], *r["turbidity_range"], quick=True).turbidity
+                for m in ms
+                if m.sum() >= 15
+            ]
     return out
 
 
 def test_auto_on_the_sunset_hdri():
     """The bpy sunset (sun 3.7 deg above the horizon): measured, auto keeps Preetham (residual 0.076 against
-    Hosek-Wilkie's 0.094; T 2.43 +- 0.235 against 8.9 +- 0.75), its zenith bands inside 2 sigma; both
+    Hosek-Wilkie's 0.094; T 2.43 +- 0.235 against 8.9 +- 4.1), its zenith bands inside 2 sigma; both
     models' attenuation turbidity agree within that sigma."""
     from hdri import load
 
@@ -238,7 +255,50 @@ def test_auto_on_the_sunset_hdri():
     r = estimate_turbidity(pano, EstimateOptions(projection="equirectangular", sky_model="auto", details=True))
     m = r["models"]
     assert r["sky_model"] == min(m, key=lambda k: m[k]["residual"])
-    bands = _band_turbidities(pano, r)
-    assert max(bands) - min(bands) <= 2 * r["turbidity_sigma"], (bands, r["turbidity_sigma"])
+    bands = _part_turbidities(pano, r)["bands"]
+    assert len(bands) == 5 and max(bands) - min(bands) <= 2 * r["turbidity_sigma"], (bands, r["turbidity_sigma"])
     att = [v["attenuation_turbidity"] for v in m.values()]
     assert max(att) - min(att) <= r["turbidity_sigma"], att
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 21's number is not reached: Preetham's zenith halves of the sunset give T 2.17 | 2.64 (0-44 | "
+    "44-80 deg, jackknife 0.07 | 0.05), so an honest sigma is >= 0.235; Hosek-Wilkie's bands span T 1-9.2",
+)
+def test_sunset_sigma_reaches_the_issue_number():
+    """Issue 21: the bpy sunset with --sky-model auto, sigma <= 0.2 with its zenith-band spread inside 2 sigma."""
+    from hdri import load
+
+    pano = load("sunset")
+    r = estimate_turbidity(pano, EstimateOptions(projection="equirectangular", sky_model="auto", details=True))
+    bands = _part_turbidities(pano, r)["bands"]
+    assert r["turbidity_sigma"] <= 0.2 and max(bands) - min(bands) <= 2 * r["turbidity_sigma"]
+
+
+@pytest.mark.parametrize("sky_model", ["preetham", "auto"])
+def test_sigma_covers_the_parts_of_every_accepted_bpy_hdri(sky_model):
+    """Issue 21: sigma is honest, the spread of T between independent parts of the sky (the zenith bands, the
+    zenith halves, the halves either side of the sun's vertical and towards / away from it) inside 2 sigma on
+    every bpy HDRI that is not refused (sunrise and sunset; measured, sunrise's bands 2.44 (0-30 deg) to 1.92
+    with sigma 0.026 before the bands entered it, 0.26 now). The parts are fitted here from the panorama."""
+    from hdri import load
+
+    from core.errors import KasumiEstimationError
+
+    accepted = []
+    for name in BPY_SKY_HDRIS:
+        pano = load(name)
+        try:
+            r = estimate_turbidity(
+                pano, EstimateOptions(projection="equirectangular", sky_model=sky_model, details=True)
+            )
+        except KasumiEstimationError:
+            continue
+        accepted.append(name)
+        parts = r["sigma_parts"]
+        assert r["turbidity_sigma"] >= parts["consistency"] >= max(parts["sky_parts"], parts["split_halves"])
+        for family, ts in _part_turbidities(pano, r).items():
+            assert len(ts) >= 2, (name, family)
+            assert max(ts) - min(ts) <= 2 * r["turbidity_sigma"], (name, family, ts, r["turbidity_sigma"])
+    assert {"sunrise", "sunset"} <= set(accepted), accepted

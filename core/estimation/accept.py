@@ -3,8 +3,8 @@ Stage 7: accept
 ===============
 
 - :func:`stage_accept`: the acceptance checks (:mod:`.checks`), the final fit and its 1-sigma
-  uncertainty (fit, perturbation spread, the sun disc, a perspective view's terms:
-  :mod:`.uncertainty`) and the warnings about the fit.
+  uncertainty (fit, the parts of the sky, perturbation spread, the sun disc, a perspective view's terms:
+  :mod:`.uncertainty`, itemised in ``sigma_parts``) and the warnings about the fit.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, cast
 
 from .checks import check_clear_fraction, check_colour_match
 from .state import Run, frozen_mapping
-from .uncertainty import perturbation_sigma, sun_disc_sigma, view_sigma
+from .uncertainty import perturbation_sigma, sigma_parts, sky_parts_sigma, sun_disc_sigma, view_sigma
 
 if TYPE_CHECKING:
     from .fit import FitResult
@@ -30,15 +30,17 @@ def stage_accept(run: Run) -> Run:
     check_clear_fraction(run)
     l, th, _, az, _ = run.used()
     assert run.consensus is not None  # check_clear_fraction passed: a consensus with a fit
-    fit, extra = sun_disc_sigma(
-        cast("FitResult", run.consensus.fit), run.sun_extra, l, th, az, run.consensus.inliers, *run.t_range
-    )
+    fit = cast("FitResult", run.consensus.fit)
+    parts, part_ts = sky_parts_sigma(run, fit)
+    fit = dataclasses.replace(fit, sigma=max(fit.sigma, parts))  # one consistency term: the largest
+    fit, extra = sun_disc_sigma(fit, run.sun_extra, l, th, az, run.consensus.inliers, *run.t_range)
     if len(run.ensemble) >= 2:
         fit = dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, perturbation_sigma(run.ensemble))))
     sv, view_terms = view_sigma(run, fit)
     if sv is not None:
         fit = dataclasses.replace(fit, sigma=float(math.hypot(fit.sigma, sv)))
         extra = {**extra, **view_terms, "sigma_view": sv}
+    extra["sigma_parts"] = sigma_parts(cast("FitResult", run.consensus.fit), parts, part_ts, extra, run.ensemble)
     run = replace(run, fit=fit, sun_extra=frozen_mapping(extra))
     mismatch, colour_warnings = check_colour_match(run)
     run = replace(run, colour_mismatch=mismatch).with_warnings(*colour_warnings)

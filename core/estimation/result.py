@@ -57,6 +57,7 @@ def stage_report(run: Run) -> dict[str, Any]:
         "sigma_view_trend",
         "sigma_view_parts",
         "sigma_view_unexplained",
+        "sigma_parts",
     ):
         if k in run.sun_extra:
             result[k] = run.sun_extra[k]

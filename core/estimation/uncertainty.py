@@ -2,6 +2,10 @@
 The uncertainty's extra terms
 =============================
 
+- :func:`sky_parts_sigma`: for a dome (fisheye, panorama), half the largest spread of T between the parts of
+  one partition of the clear sky: the zenith bands (:data:`ZENITH_BANDS_DEG`) and the azimuth halves
+  (either side of the sun's vertical; towards and away from the sun).
+- :func:`sigma_parts`: the terms of ``turbidity_sigma`` and how they combine (the JSON's ``sigma_parts``).
 - :func:`sun_disc_sigma`: the change of T with the sun at the photo's disc (``sigma_sun``).
 - :func:`perturbation_sigma`: the spread of the ensemble's T (``sigma_perturbation``).
 - :func:`view_sigma`: for a perspective view, how far T of a narrow patch of sky may be from the
@@ -24,7 +28,84 @@ if TYPE_CHECKING:
     from .fit import FitResult
     from .state import F64, Mask
 
-__all__ = ["VIEW_TREND_MIN_SEPARATION_DEG", "perturbation_sigma", "sun_disc_sigma", "view_sigma"]
+__all__ = [
+    "VIEW_TREND_MIN_SEPARATION_DEG",
+    "ZENITH_BANDS_DEG",
+    "perturbation_sigma",
+    "sigma_parts",
+    "sky_parts_sigma",
+    "sun_disc_sigma",
+    "view_sigma",
+]
+
+ZENITH_BANDS_DEG = ((0.0, 30.0), (30.0, 45.0), (45.0, 60.0), (60.0, 70.0), (70.0, 80.0))
+"""The zenith bands of :func:`sky_parts_sigma` (degrees; issue 21's bands, equal enough in clear samples on a
+panorama; a band beyond the photo's ``max_zenith`` has no samples and drops out)."""
+
+MIN_PART = MIN_INLIERS // 2
+"""A part of the sky is fitted alone only with at least this many clear samples (as a view's parts)."""
+
+
+def sky_parts_sigma(run: Run, fit: FitResult) -> tuple[float, dict[str, dict[str, float]]]:
+    """For a dome (fisheye, panorama): (half the largest spread of T within one partition of the clear sky,
+    the parts' T); (0, {}) for a perspective view, whose parts :func:`view_sigma` covers.
+
+    The partitions: the zenith bands of :data:`ZENITH_BANDS_DEG`, the halves either side of the sun's vertical
+    (left, right: the model is symmetric about it) and the halves towards and away from the sun (the sun's
+    azimuth +- 90 deg). Each part with :data:`MIN_PART` clear samples is fitted alone (its own exposure, the
+    quick fit). It is the fit's split-half term (``sigma_split``: halves by zenith and by angle from the sun,
+    at their medians) over the partitions issue 21 names: a median split can fall where the halves agree
+    while the bands do not (bpy's sunrise: zenith halves 2.03 | 2.05, its bands 2.44 (0-30 deg) to 1.92).
+    Half the spread, as the split term: each part's T within this much of the middle of the parts."""
+    from .fit import fit_lm
+
+    assert run.camera is not None and run.consensus is not None  # stage_accept
+    if run.camera.projection == "perspective":
+        return 0.0, {}
+    inl = run.consensus.inliers
+    l, th, ga, az, _ = run.used()
+    rel = np.mod(az - run.sun_azimuth, 2.0 * math.pi)
+    sunward = (rel < 0.5 * math.pi) | (rel >= 1.5 * math.pi)
+    partitions = {
+        "zenith_bands": {f"{a:g}-{b:g}": (th >= math.radians(a)) & (th < math.radians(b)) for a, b in ZENITH_BANDS_DEG},
+        "azimuth_sides": {"left": rel < math.pi, "right": rel >= math.pi},
+        "azimuth_sun": {"towards": sunward, "away": ~sunward},
+    }
+    worst, parts = 0.0, {}
+    for family, masks in partitions.items():
+        ts = {}
+        for name, part in masks.items():
+            m = inl & part
+            if m.sum() >= MIN_PART:
+                ts[name] = float(fit_lm(l[m], th[m], ga[m], *run.t_range, quick=True).turbidity)
+        parts[family] = ts
+        if len(ts) >= 2:
+            worst = max(worst, 0.5 * (max(ts.values()) - min(ts.values())))
+    return float(min(worst, run.t_range[1] - run.t_range[0])), parts
+
+
+def sigma_parts(
+    fit: FitResult, parts: float, part_ts: Mapping[str, Any], extras: Mapping[str, Any], ensemble: Sequence[float]
+) -> dict[str, Any]:
+    """The terms of ``turbidity_sigma`` (the JSON's ``sigma_parts``): ``statistical`` (the larger of the
+    Gauss-Newton and spatial-jackknife errors), ``split_halves`` (``sigma_split``), ``sky_parts``
+    (:func:`sky_parts_sigma`, its parts' T in ``parts``), ``consistency`` (the largest of those three: they
+    measure one thing, how far T of part of the sky may be from the whole's, so they are not added), ``sun``,
+    ``perturbation``, ``view`` (0 where absent) and ``combined``: how ``turbidity_sigma`` is made of them."""
+    stat = float(np.nanmax([fit.sigma_gauss_newton, fit.sigma_jackknife]))
+    split = 0.0 if math.isnan(fit.sigma_split) else float(fit.sigma_split)
+    out = {
+        "statistical": stat,
+        "split_halves": split,
+        "sky_parts": float(parts),
+        "consistency": max(stat, split, float(parts)),
+        "sun": float(extras.get("sigma_sun", 0.0)),
+        "perturbation": perturbation_sigma(ensemble) if len(ensemble) >= 2 else 0.0,
+        "view": float(extras.get("sigma_view", 0.0)),
+        "parts": {k: dict(v) for k, v in part_ts.items()},
+    }
+    out["combined"] = "hypot(consistency, sun, perturbation, view)"
+    return out
 
 
 def sun_disc_sigma(
