@@ -66,7 +66,7 @@ def main() -> int:
     bands = ", ".join(f"{a:g}–{b:g}" for a, b in ZENITH_BANDS_DEG)
     print(
         f"| sky | model | T | σ | statistical | split halves | sky parts | zenith bands {bands} ° | band spread | "
-        "left / right of the sun | towards / away from the sun | residual |"
+        "azimuth from the sun 0–180° / 180–360° | towards / away from the sun | residual |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, path, opts in (*_photos(), *_hdris()):

@@ -46,17 +46,18 @@ MIN_PART = MIN_INLIERS // 2
 """A part of the sky is fitted alone only with at least this many clear samples (as a view's parts)."""
 
 
-def sky_parts_sigma(run: Run, fit: FitResult) -> tuple[float, dict[str, dict[str, float]]]:
+def sky_parts_sigma(run: Run) -> tuple[float, dict[str, dict[str, float]]]:
     """For a dome (fisheye, panorama): (half the largest spread of T within one partition of the clear sky,
     the parts' T); (0, {}) for a perspective view, whose parts :func:`view_sigma` covers.
 
     The partitions: the zenith bands of :data:`ZENITH_BANDS_DEG`, the halves either side of the sun's vertical
-    (left, right: the model is symmetric about it) and the halves towards and away from the sun (the sun's
-    azimuth +- 90 deg). Each part with :data:`MIN_PART` clear samples is fitted alone (its own exposure, the
-    quick fit). It is the fit's split-half term (``sigma_split``: halves by zenith and by angle from the sun,
-    at their medians) over the partitions issue 21 names: a median split can fall where the halves agree
-    while the bands do not (bpy's sunrise: zenith halves 2.03 | 2.05, its bands 2.44 (0-30 deg) to 1.92).
-    Half the spread, as the split term: each part's T within this much of the middle of the parts."""
+    (azimuth from the sun 0-180 and 180-360 deg: the model is symmetric about it) and the halves towards and
+    away from the sun (the sun's azimuth +- 90 deg). Each part with :data:`MIN_PART` clear samples is fitted
+    alone (its own exposure, the quick fit). It is the fit's split-half term (``sigma_split``: halves by zenith
+    and by angle from the sun, at their medians) over the partitions issue 21 names: a median split can fall
+    where the halves agree while the bands do not (bpy's sunrise: zenith halves 2.03 | 2.05, its bands 2.44
+    (0-30 deg) to 1.92). Half the spread, as the split term: each part's T within this much of the middle of
+    its partition."""
     from .fit import fit_lm
 
     assert run.camera is not None and run.consensus is not None  # stage_accept
@@ -68,7 +69,7 @@ def sky_parts_sigma(run: Run, fit: FitResult) -> tuple[float, dict[str, dict[str
     sunward = (rel < 0.5 * math.pi) | (rel >= 1.5 * math.pi)
     partitions = {
         "zenith_bands": {f"{a:g}-{b:g}": (th >= math.radians(a)) & (th < math.radians(b)) for a, b in ZENITH_BANDS_DEG},
-        "azimuth_sides": {"left": rel < math.pi, "right": rel >= math.pi},
+        "azimuth_sides": {"0-180": rel < math.pi, "180-360": rel >= math.pi},
         "azimuth_sun": {"towards": sunward, "away": ~sunward},
     }
     worst, parts = 0.0, {}
