@@ -58,13 +58,13 @@ def sky_parts_sigma(run: Run) -> tuple[float, dict[str, dict[str, float]]]:
     where the halves agree while the bands do not (bpy's sunrise: zenith halves 2.03 | 2.05, its bands 2.44
     (0-30 deg) to 1.92). Half the spread, as the split term: each part's T within this much of the middle of
     its partition."""
-    from .fit import fit_lm
+    from .fit import coarse_rows, fit_lm, log_luminance_model, turbidity_grid
 
     assert run.camera is not None and run.consensus is not None  # stage_accept
     if run.camera.projection == "perspective":
         return 0.0, {}
     inl = run.consensus.inliers
-    l, th, ga, az, _ = run.used()
+    l, th, ga, az = (v[inl] for v in run.used()[:4])
     rel = np.mod(az - run.sun_azimuth, 2.0 * math.pi)
     sunward = (rel < 0.5 * math.pi) | (rel >= 1.5 * math.pi)
     partitions = {
@@ -72,17 +72,23 @@ def sky_parts_sigma(run: Run) -> tuple[float, dict[str, dict[str, float]]]:
         "azimuth_sides": {"0-180": rel < math.pi, "180-360": rel >= math.pi},
         "azimuth_sun": {"towards": sunward, "away": ~sunward},
     }
+    lo, hi = run.t_range
+    grid = turbidity_grid(lo, hi)
+    rows = coarse_rows(len(grid))
+    table = l[None, :] - log_luminance_model(grid[rows, None], th, ga)  # once for every part's coarse scan
     worst, parts = 0.0, {}
     for family, masks in partitions.items():
         ts = {}
-        for name, part in masks.items():
-            m = inl & part
+        for name, m in masks.items():
             if m.sum() >= MIN_PART:
-                ts[name] = float(fit_lm(l[m], th[m], ga[m], *run.t_range, quick=True).turbidity)
+                u = table[:, m]
+                cost = np.sum((u - u.mean(axis=1, keepdims=True)) ** 2, axis=1)
+                fit = fit_lm(l[m], th[m], ga[m], lo, hi, grid=grid, coarse=(rows, cost), quick=True)
+                ts[name] = float(fit.turbidity)
         parts[family] = ts
         if len(ts) >= 2:
             worst = max(worst, 0.5 * (max(ts.values()) - min(ts.values())))
-    return float(min(worst, run.t_range[1] - run.t_range[0])), parts
+    return float(min(worst, hi - lo)), parts
 
 
 def sigma_parts(
