@@ -247,7 +247,7 @@ def _part_turbidities(pano, r) -> dict:
 
 def test_auto_on_the_sunset_hdri():
     """The bpy sunset (sun 3.7 deg above the horizon): measured, auto keeps Preetham (residual 0.076 against
-    Hosek-Wilkie's 0.094; T 2.43 +- 0.235 against 8.9 +- 4.1), its zenith bands inside 2 sigma; both
+    Hosek-Wilkie's 0.094; T 2.43 +- 0.235 against 8.9 +- 0.85), its zenith bands inside 2 sigma; both
     models' attenuation turbidity agree within that sigma."""
     from hdri import load
 
@@ -302,3 +302,19 @@ def test_sigma_covers_the_parts_of_every_accepted_bpy_hdri(sky_model):
             assert len(ts) >= 2, (name, family)
             assert max(ts) - min(ts) <= 2 * r["turbidity_sigma"], (name, family, ts, r["turbidity_sigma"])
     assert {"sunrise", "sunset"} <= set(accepted), accepted
+
+
+def test_a_part_of_the_sky_keeps_the_whole_sky_basin():
+    """sky_parts_sigma's T of a part: the minimum of its cost downhill from the whole sky's T, the parabola in ln T
+    through it exact for a cost quadratic in ln T; a deeper minimum in another basin is not taken."""
+    from types import SimpleNamespace
+
+    from core.estimation.uncertainty import _basin_turbidity
+
+    grid = F.turbidity_grid(1.65, 20.0)
+    x = np.log(grid)
+    near, far = (x - math.log(3.0)) ** 2, (x - math.log(12.0)) ** 2 - 0.5
+    cost = np.minimum(near, far)  # the deeper minimum at T 12
+    assert _basin_turbidity(grid, cost, SimpleNamespace(turbidity=2.5)) == pytest.approx(3.0, rel=1e-9)
+    assert _basin_turbidity(grid, cost, SimpleNamespace(turbidity=10.0)) == pytest.approx(12.0, rel=1e-9)
+    assert _basin_turbidity(grid, -x, SimpleNamespace(turbidity=4.0)) == grid[-1]  # falling to the bound

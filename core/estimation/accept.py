@@ -31,7 +31,7 @@ def stage_accept(run: Run) -> Run:
     l, th, _, az, _ = run.used()
     assert run.consensus is not None  # check_clear_fraction passed: a consensus with a fit
     fit = cast("FitResult", run.consensus.fit)
-    parts, part_ts = sky_parts_sigma(run)
+    parts, part_ts = sky_parts_sigma(run, fit)
     fit = dataclasses.replace(fit, sigma=max(fit.sigma, parts))  # one consistency term: the largest
     fit, extra = sun_disc_sigma(fit, run.sun_extra, l, th, az, run.consensus.inliers, *run.t_range)
     if len(run.ensemble) >= 2:

@@ -46,7 +46,7 @@ MIN_PART = MIN_INLIERS // 2
 """A part of the sky is fitted alone only with at least this many clear samples (as a view's parts)."""
 
 
-def sky_parts_sigma(run: Run) -> tuple[float, dict[str, dict[str, float]]]:
+def sky_parts_sigma(run: Run, fit: FitResult) -> tuple[float, dict[str, dict[str, float]]]:
     """For a dome (fisheye, panorama): (half the largest spread of T within one partition of the clear sky,
     the parts' T); (0, {}) for a perspective view, whose parts :func:`view_sigma` covers.
 
@@ -57,8 +57,10 @@ def sky_parts_sigma(run: Run) -> tuple[float, dict[str, dict[str, float]]]:
     and by angle from the sun, at their medians) over the partitions issue 21 names: a median split can fall
     where the halves agree while the bands do not (bpy's sunrise: zenith halves 2.03 | 2.05, its bands 2.44
     (0-30 deg) to 1.92). Half the spread, as the split term: each part's T within this much of the middle of
-    its partition."""
-    from .fit import coarse_rows, fit_lm, log_luminance_model, turbidity_grid
+    its partition. A part's T is the minimum of its cost in the whole sky's basin (:func:`_basin_turbidity`):
+    a narrow part can have a second minimum far off (a sun at the zenith, T 5: the 70-80 deg band's cost is as
+    low at T 12), an ambiguity of that part, not a disagreement of the sky."""
+    from .fit import log_luminance_model, turbidity_grid
 
     assert run.camera is not None and run.consensus is not None  # stage_accept
     if run.camera.projection == "perspective":
@@ -74,21 +76,34 @@ def sky_parts_sigma(run: Run) -> tuple[float, dict[str, dict[str, float]]]:
     }
     lo, hi = run.t_range
     grid = turbidity_grid(lo, hi)
-    rows = coarse_rows(len(grid))
-    table = l[None, :] - log_luminance_model(grid[rows, None], th, ga)  # once for every part's coarse scan
+    resid = l[None, :] - log_luminance_model(grid[:, None], th, ga)  # the model over the T grid, once
     worst, parts = 0.0, {}
     for family, masks in partitions.items():
         ts = {}
         for name, m in masks.items():
             if m.sum() >= MIN_PART:
-                u = table[:, m]
-                cost = np.sum((u - u.mean(axis=1, keepdims=True)) ** 2, axis=1)
-                fit = fit_lm(l[m], th[m], ga[m], lo, hi, grid=grid, coarse=(rows, cost), quick=True)
-                ts[name] = float(fit.turbidity)
+                u = resid[:, m]
+                ts[name] = _basin_turbidity(grid, np.sum((u - u.mean(axis=1, keepdims=True)) ** 2, axis=1), fit)
         parts[family] = ts
         if len(ts) >= 2:
             worst = max(worst, 0.5 * (max(ts.values()) - min(ts.values())))
     return float(min(worst, hi - lo)), parts
+
+
+def _basin_turbidity(grid: F64, cost: F64, fit: FitResult) -> float:
+    """T at the minimum of ``cost`` (over ``grid``) reached downhill from the grid point nearest the whole sky's
+    T, refined by the parabola in ln T through it and its neighbours (a bound when the cost falls to it)."""
+    i = int(np.argmin(np.abs(grid - fit.turbidity)))
+    step = -1 if i > 0 and cost[i - 1] < cost[i] else 1
+    while 0 <= i + step < len(grid) and cost[i + step] < cost[i]:
+        i += step
+    if i == 0 or i == len(grid) - 1:
+        return float(grid[i])
+    x = np.log(grid[i - 1 : i + 2])
+    a, b, _ = np.polyfit(x - x[1], cost[i - 1 : i + 2], 2)
+    if a <= 0:
+        return float(grid[i])
+    return float(np.exp(x[1] + float(np.clip(-b / (2 * a), x[0] - x[1], x[2] - x[1]))))
 
 
 def sigma_parts(
