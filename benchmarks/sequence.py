@@ -2,14 +2,22 @@
 ``./dev.sh bench sequence``: ``estimate-sequence --workers 2`` against ``--workers 1``
 =====================================================================================
 
-Writes a 24-photo all-sky sequence (tests/sequence_skies.py, 512 px JPEGs with EXIF times, every 15 minutes
-from 09:00), runs ``kasumi estimate-sequence`` on it with ``--workers 1`` and ``--workers 2`` (each ``--repeat``
-times, alternating, in fresh processes, so start-up and process forking are counted), checks that the two give
-the same JSON values, and prints and writes ``sequence_workers.csv`` under ``--out`` (default
-``out/bench/sequence``): one row per run with workers, seconds, frames per second and the load average before
-and after. The issue's target: ``--workers 2`` at >= 1.7x the frames per second of ``--workers 1`` on a 2-core
-machine that is otherwise idle; the load average says whether it was. Both run with the committed colour tables
-(``core/data/colour_tables.json``), as the extension and the farm's workers do.
+Runs ``kasumi estimate-sequence`` on a 24-photo all-sky sequence (tests/sequence_skies.py: JPEGs with EXIF
+times, every 15 minutes from 09:00, 1536 px by default, the size of the shipped UCEEB photo; the shipped
+SKIPP'D photo is 2048 px) with ``--workers 1`` and ``--workers 2``, each as the user runs it: a fresh
+``python -m core`` process timed from its start to its exit (interpreter, imports, reading the inputs, the
+pool, smoothing and the JSON all counted). One untimed run of each first (disk cache, ``.pyc``), then
+``--repeat`` rounds, each running both, the order alternating from round to round. It checks that the two
+give the same JSON values and prints and writes ``sequence_workers.csv`` under ``--out`` (default
+``out/bench/sequence``): one row per run with the whole command's seconds and frames per second, the
+sequence's own ``seconds`` (from the JSON: from the estimate's start, after the interpreter and the
+imports), the load average before and after, and ``others_cores``: the CPU the rest of the machine used
+during the run (``/proc/stat`` busy time less this run's own), in cores. The summary gives min and median.
+
+The issue's target: ``--workers 2`` at >= 1.7x the frames per second of ``--workers 1`` on a 2-core machine
+that is otherwise idle; ``others_cores`` near 0 says it was. The sequence is written once per frame count
+and size under ``OUT/skies-N-SIZE`` and reused (a 2048 px sequence takes minutes to render). Both run with
+the committed colour tables (``core/data/colour_tables.json``), as the extension and the farm's workers do.
 """
 
 from __future__ import annotations
@@ -17,9 +25,10 @@ from __future__ import annotations
 import csv
 import json
 import os
+import resource
+import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -27,6 +36,9 @@ from typing import Any
 __all__ = ["add_parser", "run", "summary"]
 
 ROOT = Path(__file__).resolve().parent.parent
+GEO = ["--lat", "35.68", "--lon", "139.77", "--utc-offset", "9"]
+SKIES_VERSION = 1
+"""Bumped when the sequence written changes (a cached one of another version is written again)."""
 
 
 def add_parser(subparsers) -> None:
@@ -37,35 +49,73 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--out", default="out/bench/sequence", metavar="DIR", help="folder for the CSV (created)")
     p.add_argument("--frames", type=int, default=24, help="photos in the sequence (default 24)")
-    p.add_argument("--size", type=int, default=512, help="photo size in pixels (default 512)")
-    p.add_argument("--repeat", type=int, default=2, help="runs of each --workers (default 2)")
+    p.add_argument("--size", type=int, default=1536, help="photo size in pixels (default 1536)")
+    p.add_argument("--repeat", type=int, default=5, help="timed rounds, each running both (default 5)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run, summary=summary)
 
 
-def _run(pattern: str, workers: int) -> tuple[float, list[dict[str, Any]]]:
+def _busy_s() -> float:
+    """Seconds of CPU the whole machine has been busy (all cores; /proc/stat), NaN where there is none."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return float("nan")
+    return (sum(v[:8]) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")  # less idle and iowait
+
+
+def _children_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(pattern: str, workers: int) -> dict[str, Any]:
+    """One whole ``estimate-sequence`` command: its seconds, the JSON's, the machine's other load, the values."""
     from core.errors import KasumiEstimationError
 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "core", "estimate-sequence", pattern, "--json", "--workers", str(workers)]
-    cmd += ["--lat", "35.68", "--lon", "139.77", "--utc-offset", "9"]
+    cmd = [sys.executable, "-m", "core", "estimate-sequence", pattern, "--json", "--workers", str(workers), *GEO]
+    load, busy, own = os.getloadavg()[0], _busy_s(), _children_s()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     seconds = time.perf_counter() - t0
+    busy, own = _busy_s() - busy, _children_s() - own
     if proc.returncode != 0:
         raise KasumiEstimationError(f"estimate-sequence failed (exit {proc.returncode}): {proc.stderr.strip()[-500:]}")
-    frames = [{k: v for k, v in f.items() if k != "seconds"} for f in json.loads(proc.stdout)["frames"]]
-    return seconds, frames
+    result = json.loads(proc.stdout)
+    return {
+        "seconds": seconds,
+        "inproc_seconds": float(result["seconds"]),
+        "load1_before": load,
+        "load1_after": os.getloadavg()[0],
+        "own_cpu_s": own,
+        "others_cores": max(0.0, busy - own) / seconds,
+        "values": [{k: v for k, v in f.items() if k != "seconds"} for f in result["frames"]],
+    }
 
 
-def _sequence(folder: str, frames: int, size: int) -> str:
-    """The test suite's synthetic all-sky sequence, every 15 minutes from 09:00 (all in daylight)."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    import sequence_skies
+def _sequence(out: Path, frames: int, size: int) -> str:
+    """The test suite's synthetic all-sky sequence, every 15 minutes from 09:00 (all in daylight), written once."""
+    folder = out / f"skies-{frames}-{size}"
+    stamp = folder / "made.json"
+    want = {"frames": frames, "size": size, "version": SKIES_VERSION}
+    try:
+        made = json.loads(stamp.read_text())
+    except (OSError, ValueError):
+        made = None
+    if made != want:
+        sys.path.insert(0, str(ROOT / "tests"))
+        import sequence_skies
 
-    sequence_skies.STEP_S = 900
-    sequence_skies.make_sequence(folder, n=frames, size=size, refused=(), wrong=())
-    return os.path.join(folder, "sky_####.jpg")
+        folder.mkdir(parents=True, exist_ok=True)
+        for old in folder.glob("sky_*.jpg"):
+            old.unlink()
+        print(f"writing {frames} photos of {size} px to {folder} (once) ...", file=sys.stderr, flush=True)
+        sequence_skies.STEP_S = 900
+        sequence_skies.make_sequence(folder, n=frames, size=size, refused=(), wrong=())
+        stamp.write_text(json.dumps(want))
+    return str(folder / "sky_####.jpg")
 
 
 def run(args) -> dict[str, Any]:
@@ -78,23 +128,24 @@ def run(args) -> dict[str, Any]:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise KasumiInputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    pattern = _sequence(out, args.frames, args.size)
+    values = {w: _run(pattern, w)["values"] for w in (1, 2)}  # untimed: disk cache and .pyc warm for both
     rows: list[dict[str, Any]] = []
-    values: dict[int, list[dict[str, Any]]] = {}
-    with tempfile.TemporaryDirectory(prefix="kasumi-bench-") as d:
-        pattern = _sequence(d, args.frames, args.size)
-        for rep in range(args.repeat):
-            for workers in (1, 2):
-                before = os.getloadavg()
-                seconds, frames = _run(pattern, workers)
-                after = os.getloadavg()
-                values.setdefault(workers, frames)
-                rows.append({
-                    "workers": workers, "repeat": rep, "frames": args.frames, "size_px": args.size,
-                    "seconds": round(seconds, 3), "frames_per_s": round(args.frames / seconds, 3),
-                    "load1_before": before[0], "load1_after": after[0], "cpus": os.cpu_count(),
-                })  # fmt: skip
-                print(", ".join(f"{k} {v}" for k, v in rows[-1].items()), file=sys.stderr, flush=True)
-    best = {w: max(r["frames_per_s"] for r in rows if r["workers"] == w) for w in (1, 2)}
+    for rep in range(args.repeat):
+        for workers in (1, 2) if rep % 2 == 0 else (2, 1):
+            r = _run(pattern, workers)
+            if r.pop("values") != values[workers]:
+                raise KasumiEstimationError(f"--workers {workers} gave other values from one run to the next")
+            rows.append({
+                "workers": workers, "round": rep, "frames": args.frames, "size_px": args.size,
+                "seconds": round(r["seconds"], 3), "frames_per_s": round(args.frames / r["seconds"], 3),
+                "inproc_seconds": round(r["inproc_seconds"], 3),
+                "inproc_frames_per_s": round(args.frames / r["inproc_seconds"], 3),
+                "load1_before": r["load1_before"], "load1_after": r["load1_after"],
+                "own_cpu_s": round(r["own_cpu_s"], 3), "others_cores": round(r["others_cores"], 3),
+                "cpus": os.cpu_count(),
+            })  # fmt: skip
+            print(", ".join(f"{k} {v}" for k, v in rows[-1].items()), file=sys.stderr, flush=True)
     path = out / "sequence_workers.csv"
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -102,18 +153,40 @@ def run(args) -> dict[str, Any]:
         w.writerows(rows)
     if values[1] != values[2]:
         raise KasumiEstimationError(f"--workers 2 gave other values than --workers 1 (the runs: {path})")
-    return {"runs": rows, "speedup": best[2] / best[1], "identical": True, "outputs": [str(path)]}
+    return {"runs": rows, **_stats(rows), "identical": True, "outputs": [str(path)]}
+
+
+def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Min and median seconds of each arm (whole command and in-process) and the speed-ups they give."""
+    st: dict[str, Any] = {}
+    for key in ("seconds", "inproc_seconds"):
+        for w in (1, 2):
+            xs = [r[key] for r in rows if r["workers"] == w]
+            st[f"{key}_min_{w}"], st[f"{key}_median_{w}"] = min(xs), statistics.median(xs)
+        for how in ("min", "median"):
+            st[f"speedup_{key}_{how}"] = st[f"{key}_{how}_1"] / st[f"{key}_{how}_2"]
+    st["others_cores_max"] = max(r["others_cores"] for r in rows)
+    st["load1_max"] = max(max(r["load1_before"], r["load1_after"]) for r in rows)
+    return st
 
 
 def summary(result: dict[str, Any]) -> str:
-    lines = [f"{'workers':>7} {'repeat':>6} {'seconds':>8} {'frames/s':>9} {'load1 before':>12} {'after':>6}"]
+    lines = [f"{'workers':>7} {'round':>5} {'seconds':>8} {'frames/s':>9} {'in-proc s':>9} {'load1':>11} {'others':>7}"]
     for r in result["runs"]:
         lines.append(
-            f"{r['workers']:7d} {r['repeat']:6d} {r['seconds']:8.2f} {r['frames_per_s']:9.3f}"
-            f" {r['load1_before']:12.2f} {r['load1_after']:6.2f}"
+            f"{r['workers']:7d} {r['round']:5d} {r['seconds']:8.2f} {r['frames_per_s']:9.2f}"
+            f" {r['inproc_seconds']:9.2f} {r['load1_before']:5.2f}-{r['load1_after']:<5.2f} {r['others_cores']:7.2f}"
+        )
+    n = result["runs"][0]["frames"]
+    for key, what in (("seconds", "whole command"), ("inproc_seconds", "in-process (JSON seconds)")):
+        lines.append(
+            f"{what}: --workers 1 min {result[f'{key}_min_1']:.2f} s ({n / result[f'{key}_min_1']:.2f} frames/s), "
+            f"median {result[f'{key}_median_1']:.2f} s; --workers 2 min {result[f'{key}_min_2']:.2f} s "
+            f"({n / result[f'{key}_min_2']:.2f} frames/s), median {result[f'{key}_median_2']:.2f} s; speed-up "
+            f"{result[f'speedup_{key}_min']:.2f}x (min) {result[f'speedup_{key}_median']:.2f}x (median)"
         )
     lines.append(
-        f"--workers 2: {result['speedup']:.2f}x the frames per second of --workers 1 (best runs); "
-        f"values identical: {result['identical']}; wrote {', '.join(result['outputs'])}"
+        f"the rest of the machine used up to {result['others_cores_max']:.2f} cores during a run (load average up "
+        f"to {result['load1_max']:.2f}); values identical: {result['identical']}; wrote {', '.join(result['outputs'])}"
     )
     return "\n".join(lines)

@@ -17,6 +17,7 @@ import itertools
 import json
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -418,3 +419,145 @@ def test_cli_options_are_the_schemas():
     defaults = SequenceOptions()
     for key in ("map_by", "start_frame", "fps", "smoothing", "outlier_sigma"):
         assert getattr(defaults, key) == O.option(key).default
+
+
+# ------------------------------------------------------------------ the workers
+GEO_OPTIONS = EstimateOptions(latitude=LAT, longitude=LON)
+
+
+def _values(r):
+    """A result's frames without their timings (what --workers must give bit for bit)."""
+    return [{k: v for k, v in f.to_dict().items() if k != "seconds"} for f in r.frames]
+
+
+@pytest.fixture(scope="module")
+def one_process(sky_sequence):
+    folder, _ = sky_sequence
+    return estimate_sequence(
+        folder / "sky_####.jpg", GEO_OPTIONS, SequenceOptions(utc_offset_h=UTC_OFFSET_H), workers=1
+    )
+
+
+def _with_workers(sky_sequence, workers, **kw):
+    folder, _ = sky_sequence
+    seq = SequenceOptions(utc_offset_h=UTC_OFFSET_H)
+    return estimate_sequence(folder / "sky_####.jpg", GEO_OPTIONS, seq, workers=workers, **kw)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and the fork server: Linux")
+def test_the_cli_forks_its_workers_from_one_thread_and_a_threaded_caller_uses_the_fork_server(
+    sky_sequence, one_process
+):
+    import subprocess
+    import threading
+
+    from core.sequence import pool
+
+    probe = (
+        "import core.cli.main, sys; from core.cli.main import build_parser; build_parser()\n"
+        "from core.sequence.pool import start_workers, threads_running\n"
+        "with start_workers(2) as w: print(w.start_method, threads_running())"
+    )
+    env = {**os.environ, "PYTHONPATH": os.path.dirname(os.path.dirname(os.path.abspath(__file__)))}
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.pop(name, None)  # as a user's shell has them: the CLI pins them itself
+    p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0 and p.stdout.split() == ["fork", "1"], (p.stdout, p.stderr)
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert pool.threads_running() >= 2
+        with pool.start_workers(2) as w:
+            assert w.start_method == "forkserver", "never a fork of a process that runs threads"
+            r = _with_workers(sky_sequence, w)
+    finally:
+        stop.set()
+        t.join()
+    assert _values(r) == _values(one_process), "the fork server's workers give the same values bit for bit"
+
+
+def test_a_worker_that_never_starts_leaves_every_photo_to_this_process(sky_sequence, one_process):
+    """Dynamic hand-out: a worker that is late (here: stopped before it could take a photo) takes none."""
+    import signal
+
+    from core.sequence import pool
+
+    seen = []
+    with pool.start_workers(2) as w:
+        os.kill(w._procs[0].pid, signal.SIGSTOP)
+        r = _with_workers(sky_sequence, w, progress=lambda f, m: seen.append(m))
+    assert _values(r) == _values(one_process)
+    assert len(seen) == 10 and seen[-1].startswith("photo 10/10"), seen
+
+
+def test_the_photos_of_a_worker_that_dies_are_estimated_here(sky_sequence, one_process):
+    import signal
+
+    from core.sequence import pool
+
+    seen = []
+    with pool.start_workers(2) as w:
+        pid = w._procs[0].pid
+
+        def progress(fraction, message):
+            if not seen:
+                os.kill(pid, signal.SIGKILL)  # after the first photo: it may have taken one and not answered
+            seen.append(message)
+
+        r = _with_workers(sky_sequence, w, progress=progress)
+    assert _values(r) == _values(one_process)
+    assert len(seen) == 10, "each photo once"
+
+
+def test_workers_two_and_three_give_the_same_values_in_order(sky_sequence, one_process):
+    for n in (2, 3):
+        r = _with_workers(sky_sequence, n)
+        assert _values(r) == _values(one_process), n
+        assert [f.frame for f in r.frames] == list(range(1, 11))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups and SIGSTOP")
+def test_ctrl_c_at_the_terminal_stops_every_process_and_prints_one_line(tmp_path):
+    """A terminal's Ctrl-C goes to the whole process group, the workers too: they ignore it (no traceback of
+    theirs), the command exits 130 with one line, ends them (none left over) and keeps whole records only."""
+    import signal
+    import subprocess
+    import time
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for n in (8, 16, 24):  # more photos where a loaded machine let the run finish before it was stopped
+        folder, rec = tmp_path / f"sky{n}", tmp_path / f"rec{n}"
+        make_sequence(folder, n=n, size=160, refused=(), wrong=())
+        args = [sys.executable, "-m", "core", "estimate-sequence", str(folder / "sky_####.jpg"), "--lat", str(LAT)]
+        args += ["--lon", str(LON), "--utc-offset", str(UTC_OFFSET_H), "--json", "--workers", "2"]
+        args += ["--frame-dir", str(rec)]
+        previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # not inherited as ignored
+        try:
+            proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    env={**os.environ, "PYTHONPATH": root}, start_new_session=True)  # fmt: skip
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        t0 = time.monotonic()
+        while not (rec.is_dir() and any(f.endswith(".json") for f in os.listdir(rec))) and time.monotonic() - t0 < 120:
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGSTOP)  # the whole group waits while Ctrl-C is queued for every process
+        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGCONT)
+        out, err = proc.communicate(timeout=120)
+        if proc.returncode != 0:
+            break
+    assert proc.returncode == 130 and out == "" and err.strip() == "kasumi: interrupted", (proc.returncode, err)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 10:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("a worker outlived the interrupted command")
+    kept = sorted(os.listdir(rec))
+    assert kept and len(kept) < n and all(k.endswith(".json") and not k.startswith(".") for k in kept), kept
+    for k in kept:
+        json.loads((rec / k).read_text())

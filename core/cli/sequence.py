@@ -21,9 +21,10 @@ when the estimator refused every photo; 130 interrupted (Ctrl-C: photos finished
 far stay in ``--frame-dir``, and a rerun with it estimates only the others).
 
 ``--workers N`` (default: the machine's cores) estimates N photos at a time,
-one process each, each pinned to one thread; ``--workers 1`` is one process
-and one thread; every N gives the same values bit for bit, in the photos'
-order. On a terminal, stderr shows one progress line.
+one process each (this one and N - 1 workers it starts before it reads its
+inputs), each pinned to one thread; ``--workers 1`` is one process and one
+thread; every N gives the same values bit for bit, in the photos' order. On a
+terminal, stderr shows one progress line.
 
 - :func:`add_parser`, :func:`run`, :func:`summary`.
 """
@@ -119,21 +120,23 @@ def options_from_args(args: argparse.Namespace) -> tuple[EstimateOptions, Sequen
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from ..sequence import estimate_sequence
-    from ..sequence.pool import default_workers
+    from ..sequence.pool import default_workers, start_workers
 
-    opts, seq = options_from_args(args)
-    opts.diagnostics = None  # --diagnostics is the sequence's plot
-    workers = args.workers or default_workers()
-    return estimate_sequence(
-        args.source,
-        opts,
-        seq,
-        diagnostics=args.diagnostics,
-        progress=_progress(),
-        workers=workers,
-        frame_dir=args.frame_dir,
-    ).to_dict()
+    # the other workers start first: they import the estimator while this process imports it and checks the inputs
+    with start_workers(args.workers or default_workers()) as workers:
+        from ..sequence import estimate_sequence
+
+        opts, seq = options_from_args(args)
+        opts.diagnostics = None  # --diagnostics is the sequence's plot
+        return estimate_sequence(
+            args.source,
+            opts,
+            seq,
+            diagnostics=args.diagnostics,
+            progress=_progress(),
+            workers=workers,
+            frame_dir=args.frame_dir,
+        ).to_dict()
 
 
 def summary(r: dict[str, Any]) -> str:

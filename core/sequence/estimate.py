@@ -28,10 +28,14 @@ import math
 import os
 import time as _time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from ..errors import KasumiEstimationError, KasumiInputError, one_line
 from . import frames as _frames
 from .smooth import DEFAULT_OUTLIER_SIGMA, DEFAULT_SPAN, SIGMA_MODEL, smooth_sequence
+
+if TYPE_CHECKING:
+    from .pool import Workers
 
 __all__ = [
     "FILTER_NAME",
@@ -325,7 +329,8 @@ def _load_records(plan: _Plan, options, todo, frame_dir, raw: list) -> dict:
 
 def _estimate_all(plan: _Plan, options, progress, cancel, workers=None, frame_dir=None) -> list:
     """Every keyed photo's record dict, by index: from ``frame_dir``'s valid records, else estimated (and recorded)
-    in this process (``workers`` None or 1) or in a pool of ``workers`` processes."""
+    in this process (``workers`` None or 1) or in it and ``workers - 1`` worker processes (an int, or
+    :class:`.pool.Workers` already started)."""
     from . import records
 
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
@@ -344,9 +349,9 @@ def _estimate_all(plan: _Plan, options, progress, cancel, workers=None, frame_di
             progress(count["done"] / len(todo), f"photo {count['done']}/{len(todo)} {name}: {_said(r)}")
 
     if workers is not None:
-        from .pool import estimate_photos, pin_threads
+        from .pool import Workers, estimate_photos, pin_threads
 
-        if workers > 1 and len(left) > 1:
+        if (isinstance(workers, Workers) or workers > 1) and len(left) > 1:
             estimate_photos(
                 [(i, plan.photos[i].path, plan.times[i]) for i in left], options, workers, done=done, cancel=cancel
             )
@@ -479,7 +484,7 @@ def estimate_sequence(
     diagnostics=None,
     progress: Callable | None = None,
     cancel: Callable | None = None,
-    workers: int | None = None,
+    workers: int | Workers | None = None,
     frame_dir=None,
 ) -> SequenceResult:
     """T for every photo of a sky sequence, smoothed with each photo's sigma (see :mod:`core.sequence.smooth`).
@@ -497,10 +502,11 @@ def estimate_sequence(
     progress : callable(fraction, message), optional
     cancel : callable() -> bool, optional
         Checked before each photo; True raises :class:`SequenceCancelled`.
-    workers : int, optional
+    workers : int or core.sequence.pool.Workers, optional
         None (default): the photos one after another in this process, as ever. 1: the same with one BLAS
-        and OpenCV thread; N > 1: N photos at a time in worker processes (:mod:`core.sequence.pool`), the
-        same values bit for bit as 1.
+        and OpenCV thread; N > 1: N photos at a time, in this process and N - 1 worker processes
+        (:mod:`core.sequence.pool`), the same values bit for bit as 1; or workers started earlier
+        (:func:`core.sequence.pool.start_workers`, which the CLI calls before it reads its inputs).
     frame_dir : str or Path, optional
         One JSON record per photo, written as each is done (:mod:`core.sequence.records`); photos whose
         record is there and valid are not estimated again (an interrupted run resumes).
