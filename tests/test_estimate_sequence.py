@@ -7,7 +7,11 @@
   DateTimeOriginal, times in file names, frames in order or by time, duplicates and frames out of range;
 - the proof: a 10-photo synthetic all-sky sequence, T ramping 2 -> 4 with the sun moving, one overcast photo
   (refused) and one rendered at T = 7 (an outlier): every key within the estimator's own accuracy, both bad
-  photos bridged and marked, through the API and ``kasumi estimate-sequence`` (exit codes, JSON, plot).
+  photos bridged and marked, through the API and ``kasumi estimate-sequence`` (exit codes, JSON, plot);
+- the workers (``--workers N``, core/sequence/pool.py): the CLI forks them from one thread and a caller that
+  runs threads gets the fork server's; a worker that never starts, dies, or cannot be started leaves its photos
+  to this process; 2 and 3 workers give the values of 1 bit for bit, in order; a terminal's Ctrl-C (the whole
+  process group) exits 130 with one line, no worker left and whole records only.
 """
 
 from __future__ import annotations
@@ -561,3 +565,26 @@ def test_ctrl_c_at_the_terminal_stops_every_process_and_prints_one_line(tmp_path
     assert kept and len(kept) < n and all(k.endswith(".json") and not k.startswith(".") for k in kept), kept
     for k in kept:
         json.loads((rec / k).read_text())
+
+
+def test_when_no_worker_can_start_this_process_estimates_every_photo(sky_sequence, one_process, monkeypatch):
+    import multiprocessing
+
+    from core.sequence import pool
+
+    real = multiprocessing.get_context("spawn")
+
+    class NoProcesses:  # a process limit reached: fork fails with EAGAIN
+        Value, Pipe = real.Value, real.Pipe
+
+        def get_start_method(self):
+            return "fork"
+
+        def Process(self, *a, **k):  # (multiprocessing's name)
+            raise BlockingIOError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(pool, "_context", NoProcesses)
+    with pool.start_workers(2) as w:
+        assert w._procs == []
+        r = _with_workers(sky_sequence, w)
+    assert _values(r) == _values(one_process)

@@ -207,10 +207,10 @@ class Workers:
             self._start(ctx)
 
     def _start(self, ctx: Any) -> None:
-        self._counter = ctx.Value("l", 0)
         block = hasattr(signal, "pthread_sigmask")
         old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if block else None
         try:
+            self._counter = ctx.Value("l", 0)
             for _ in range(self.n - 1):
                 mine, theirs = ctx.Pipe(duplex=True)
                 p = ctx.Process(target=_serve, args=(theirs, self._counter), daemon=True, name="kasumi-sequence")
@@ -218,6 +218,8 @@ class Workers:
                 theirs.close()
                 self._procs.append(p)
                 self._conns.append(mine)
+        except OSError:  # no process could be started (a limit): the workers that did start, or this one alone
+            pass
         except BaseException:
             self.close()
             raise
