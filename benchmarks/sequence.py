@@ -141,7 +141,7 @@ def run(args) -> dict[str, Any]:
                 "seconds": round(r["seconds"], 3), "frames_per_s": round(args.frames / r["seconds"], 3),
                 "inproc_seconds": round(r["inproc_seconds"], 3),
                 "inproc_frames_per_s": round(args.frames / r["inproc_seconds"], 3),
-                "load1_before": r["load1_before"], "load1_after": r["load1_after"],
+                "load1_before": round(r["load1_before"], 2), "load1_after": round(r["load1_after"], 2),
                 "own_cpu_s": round(r["own_cpu_s"], 3), "others_cores": round(r["others_cores"], 3),
                 "cpus": os.cpu_count(),
             })  # fmt: skip
@@ -156,15 +156,25 @@ def run(args) -> dict[str, Any]:
     return {"runs": rows, **_stats(rows), "identical": True, "outputs": [str(path)]}
 
 
+QUIET_CORES = 0.1
+"""A run is *quiet* when the rest of the machine used at most this many cores during it (``others_cores``)."""
+
+
 def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Min and median seconds of each arm (whole command and in-process) and the speed-ups they give."""
+    """Min and median seconds of each arm (whole command and in-process) and the speed-ups they give, over every
+    run and over the quiet runs (``quiet_*``, when each arm has one)."""
     st: dict[str, Any] = {}
-    for key in ("seconds", "inproc_seconds"):
-        for w in (1, 2):
-            xs = [r[key] for r in rows if r["workers"] == w]
-            st[f"{key}_min_{w}"], st[f"{key}_median_{w}"] = min(xs), statistics.median(xs)
-        for how in ("min", "median"):
-            st[f"speedup_{key}_{how}"] = st[f"{key}_{how}_1"] / st[f"{key}_{how}_2"]
+    quiet = [r for r in rows if r["others_cores"] <= QUIET_CORES]
+    for prefix, runs in (("", rows), ("quiet_", quiet)):
+        if {r["workers"] for r in runs} != {1, 2}:
+            continue
+        for key in ("seconds", "inproc_seconds"):
+            for w in (1, 2):
+                xs = [r[key] for r in runs if r["workers"] == w]
+                st[f"{prefix}{key}_min_{w}"], st[f"{prefix}{key}_median_{w}"] = min(xs), statistics.median(xs)
+                st[f"{prefix}runs_{w}"] = len(xs)
+            for how in ("min", "median"):
+                st[f"{prefix}speedup_{key}_{how}"] = st[f"{prefix}{key}_{how}_1"] / st[f"{prefix}{key}_{how}_2"]
     st["others_cores_max"] = max(r["others_cores"] for r in rows)
     st["load1_max"] = max(max(r["load1_before"], r["load1_after"]) for r in rows)
     return st
@@ -178,13 +188,20 @@ def summary(result: dict[str, Any]) -> str:
             f" {r['inproc_seconds']:9.2f} {r['load1_before']:5.2f}-{r['load1_after']:<5.2f} {r['others_cores']:7.2f}"
         )
     n = result["runs"][0]["frames"]
-    for key, what in (("seconds", "whole command"), ("inproc_seconds", "in-process (JSON seconds)")):
-        lines.append(
-            f"{what}: --workers 1 min {result[f'{key}_min_1']:.2f} s ({n / result[f'{key}_min_1']:.2f} frames/s), "
-            f"median {result[f'{key}_median_1']:.2f} s; --workers 2 min {result[f'{key}_min_2']:.2f} s "
-            f"({n / result[f'{key}_min_2']:.2f} frames/s), median {result[f'{key}_median_2']:.2f} s; speed-up "
-            f"{result[f'speedup_{key}_min']:.2f}x (min) {result[f'speedup_{key}_median']:.2f}x (median)"
-        )
+    for prefix, which in (("", "all runs"), ("quiet_", f"quiet runs, others <= {QUIET_CORES:g} cores")):
+        if f"{prefix}runs_1" not in result:
+            lines.append(f"{which}: none of each --workers")
+            continue
+        lines.append(f"{which} ({result[f'{prefix}runs_1']} + {result[f'{prefix}runs_2']}):")
+        for key, what in (("seconds", "whole command"), ("inproc_seconds", "in-process (JSON seconds)")):
+            k = prefix + key
+            lines.append(
+                f"  {what}: --workers 1 min {result[f'{k}_min_1']:.2f} s ({n / result[f'{k}_min_1']:.2f} frames/s), "
+                f"median {result[f'{k}_median_1']:.2f} s; --workers 2 min {result[f'{k}_min_2']:.2f} s "
+                f"({n / result[f'{k}_min_2']:.2f} frames/s), median {result[f'{k}_median_2']:.2f} s; speed-up "
+                f"{result[f'{prefix}speedup_{key}_min']:.2f}x (min) {result[f'{prefix}speedup_{key}_median']:.2f}x "
+                "(median)"
+            )
     lines.append(
         f"the rest of the machine used up to {result['others_cores_max']:.2f} cores during a run (load average up "
         f"to {result['load1_max']:.2f}); values identical: {result['identical']}; wrote {', '.join(result['outputs'])}"
