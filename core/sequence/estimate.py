@@ -45,6 +45,8 @@ if TYPE_CHECKING:
     Progress = Callable[[float, str], object]  # progress(fraction, message)
     Record = dict[str, Any]  # one photo's estimate (:func:`estimate_photo`), as a --frame-dir JSON holds it
 
+    from .pool import Workers
+
 __all__ = [
     "FILTER_NAME",
     "STATUSES",
@@ -348,11 +350,12 @@ def _estimate_all(
     options: EstimateOptions,
     progress: Progress | None,
     cancel: Callable[[], bool] | None,
-    workers: int | None = None,
+    workers: int | Workers | None = None,
     frame_dir: PathArg | None = None,
 ) -> list[Record | None]:
     """Every keyed photo's record dict, by index: from ``frame_dir``'s valid records, else estimated (and recorded)
-    in this process (``workers`` None or 1) or in a pool of ``workers`` processes."""
+    in this process (``workers`` None or 1) or in it and ``workers - 1`` worker processes (an int, or
+    :class:`.pool.Workers` already started)."""
     from . import records
 
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
@@ -371,9 +374,9 @@ def _estimate_all(
             progress(count["done"] / len(todo), f"photo {count['done']}/{len(todo)} {name}: {_said(r)}")
 
     if workers is not None:
-        from .pool import estimate_photos, pin_threads
+        from .pool import Workers, estimate_photos, pin_threads
 
-        if workers > 1 and len(left) > 1:
+        if (isinstance(workers, Workers) or workers > 1) and len(left) > 1:
             estimate_photos(
                 [(i, plan.photos[i].path, plan.times[i]) for i in left], options, workers, done=done, cancel=cancel
             )
@@ -512,7 +515,7 @@ def estimate_sequence(
     diagnostics: str | None = None,
     progress: Progress | None = None,
     cancel: Callable[[], bool] | None = None,
-    workers: int | None = None,
+    workers: int | Workers | None = None,
     frame_dir: PathArg | None = None,
 ) -> SequenceResult:
     """T for every photo of a sky sequence, smoothed with each photo's sigma (see :mod:`core.sequence.smooth`).
@@ -530,10 +533,11 @@ def estimate_sequence(
     progress : callable(fraction, message), optional
     cancel : callable() -> bool, optional
         Checked before each photo; True raises :class:`SequenceCancelled`.
-    workers : int, optional
+    workers : int or core.sequence.pool.Workers, optional
         None (default): the photos one after another in this process, as ever. 1: the same with one BLAS
-        and OpenCV thread; N > 1: N photos at a time in worker processes (:mod:`core.sequence.pool`), the
-        same values bit for bit as 1.
+        and OpenCV thread; N > 1: N photos at a time, in this process and N - 1 worker processes
+        (:mod:`core.sequence.pool`), the same values bit for bit as 1; or workers started earlier
+        (:func:`core.sequence.pool.start_workers`, which the CLI calls before it reads its inputs).
     frame_dir : str or Path, optional
         One JSON record per photo, written as each is done (:mod:`core.sequence.records`); photos whose
         record is there and valid are not estimated again (an interrupted run resumes).
