@@ -222,6 +222,7 @@ def check_scene(scene) -> None:
             "(Make Local in the Outliner's right-click menu)"
         )
     view_maps.camera_view_dict(scene)  # a perspective scene camera
+    check_observer_height(scene)
     r = scene.render
     if r.use_border and r.use_crop_to_border:
         raise KasumiInputError(
@@ -229,6 +230,28 @@ def check_scene(scene) -> None:
             "frame; turn Crop off (a render region alone is fine)"
         )
     render_layer(scene)
+
+
+def observer_height_problem(scene) -> str:
+    """Why h0 (the camera's height, or Observer Height) is outside the core's range, or "" when it is inside."""
+    from ...core import options as O
+
+    h = compat.observer_height(scene)
+    try:
+        O.check_value(O.option("height_m"), h)
+    except Exception:
+        whose = (
+            "the camera's height" if scene.kasumi.height_from_camera and scene.camera is not None else "Observer Height"
+        )
+        return f"{whose} {h:g} m (the observer height h0) is outside [{O.HEIGHT_MIN_M:g}, {O.HEIGHT_MAX_M:g}] m"
+    return ""
+
+
+def check_observer_height(scene) -> None:
+    """The batch's refusal of an h0 outside the core's range, in the sidebar's words."""
+    problem = observer_height_problem(scene)
+    if problem:
+        raise KasumiInputError(f"{problem}; turn off Height from Camera and type an Observer Height")
 
 
 def colour_warning(scene) -> str:

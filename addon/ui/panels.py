@@ -166,11 +166,15 @@ def draw_atmosphere(layout, context) -> None:
     layout.prop(owner, prop, text="Turbidity")
     if owner is not st:
         layout.label(text="T is animated on the node's Turbidity socket", icon="DECORATE_KEYFRAME")
-    row = layout.row(align=True)
-    row.prop(st, "visibility_km")
-    row.menu("KASUMI_MT_visibility_presets", text="", icon="PRESET")
-    row.operator("kasumi.visibility_preset_add", text="", icon="ADD")
-    layout.label(text=f"Visibility at h0 = {compat.observer_height(scene):.0f} m (550 nm)")
+    height_problem = wiring.observer_height_problem(scene)
+    if height_problem:  # no visibility to show (never "0.0 km"): say why
+        layout.label(text=f"No visibility: {height_problem}", icon="ERROR")
+    else:
+        row = layout.row(align=True)
+        row.prop(st, "visibility_km")
+        row.menu("KASUMI_MT_visibility_presets", text="", icon="PRESET")
+        row.operator("kasumi.visibility_preset_add", text="", icon="ADD")
+        layout.label(text=f"Visibility at h0 = {compat.observer_height(scene):.0f} m (550 nm)")
     g = wiring.gamma_preview(scene, 1000.0)
     if g is not None:  # what T does to an object 1 km away: the share of its light that arrives
         layout.label(text=f"Γ at 1 km: R {g[0]:.3f}  G {g[1]:.3f}  B {g[2]:.3f}")

@@ -241,6 +241,34 @@ def check_panels(args):
     )
 
 
+def check_high_camera(args):
+    """A camera above the model's heights: the sidebar says why it shows no visibility, Set Up refuses."""
+    _name, mod = _load()
+    sc = bpy.context.scene
+    sc.render.resolution_x, sc.render.resolution_y = 64, 36
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    sc.kasumi.airlight_from = "color"
+    out = {}
+    for height in (12000.0, 40.0):
+        cam.location = (0.0, 0.0, height)
+        bpy.context.view_layer.update()
+        log = []
+        mod.addon.ui.panels.draw_atmosphere(RecordingLayout(log), FakeContext(sc))
+        error = None
+        try:
+            bpy.ops.kasumi.setup_compositor()
+        except RuntimeError as exc:
+            error = str(exc)
+        out[str(int(height))] = {
+            "labels": [kw["text"] for k, kw in log if k == "label"],
+            "props": [kw["prop"] for k, kw in log if k == "prop"],
+            "setup_error": error,
+        }
+    _result(**out)
+
+
 # ---------------------------------------------------------------- estimate
 def check_estimate(args):
     _name, _mod = _load()

@@ -84,3 +84,15 @@ def test_only_what_varies_over_a_shot_can_be_keyframed(words):
     assert animatable <= ANIMATED, sorted(animatable - ANIMATED)
     assert "turbidity" in animatable
     assert not [p["id"] for p in words["groups"]["preferences"] if p["animatable"]]
+
+
+@pytest.mark.parametrize("python", LINES)
+def test_a_camera_above_the_model_shows_why_and_set_up_refuses(python):
+    """Issue 18: a camera 12 km up was shown as "Visibility 0.0 km" and Set Up accepted it (the batch refuses)."""
+    r = run_check(python, "high_camera")
+    high, low = r["12000"], r["40"]
+    assert "visibility_km" not in high["props"] and "visibility_km" in low["props"]
+    why = [t for t in high["labels"] if t.startswith("No visibility:")]
+    assert why and "the camera's height 12000 m" in why[0] and "outside [-500, 9000] m" in why[0], high["labels"]
+    assert high["setup_error"] and "12000 m" in high["setup_error"] and "Height from Camera" in high["setup_error"]
+    assert "--" not in high["setup_error"] and low["setup_error"] is None, (high, low)
