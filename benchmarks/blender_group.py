@@ -38,6 +38,7 @@ sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "sample_scenes")
 
 import bpy
 import devload
+from blender_recomposite import stock_comp  # the same stock Mist comp both benchmarks time
 from small_scene import build_test_scene
 
 PIXEL_INPUTS = ("Image", "Depth", "Airlight", "Background", "Ray Factor", "View Zenith", "Reference Zenith")
@@ -94,26 +95,6 @@ def _scene(args):
     st.sky_path = args["sky"]
     st.airlight_color = (0.6, 0.66, 0.8)
     return sc
-
-
-def _stock_comp(nt, compat, image_out, mist_out):
-    """The stock haze comp an artist builds by hand: Mist -> Map Range -> Mix(image, fog colour)."""
-    mr = nt.nodes.new("CompositorNodeMapRange" if not compat.IS50 else "ShaderNodeMapRange")
-    nt.links.new(mist_out, mr.inputs[0])
-    mr.inputs[1].default_value, mr.inputs[2].default_value = 0.0, 1.0
-    mr.inputs[3].default_value, mr.inputs[4].default_value = 0.0, 0.8
-    if compat.IS50:
-        mix = nt.nodes.new("ShaderNodeMix")
-        mix.data_type = "RGBA"
-        nt.links.new(mr.outputs[0], mix.inputs["Factor"])
-        nt.links.new(image_out, mix.inputs[6])
-        mix.inputs[7].default_value = (0.6, 0.66, 0.8, 1.0)
-        return mix.outputs[2]
-    mix = nt.nodes.new("CompositorNodeMixRGB")
-    nt.links.new(mr.outputs[0], mix.inputs[0])
-    nt.links.new(image_out, mix.inputs[1])
-    mix.inputs[2].default_value = (0.6, 0.66, 0.8, 1.0)
-    return mix.outputs[0]
 
 
 def _outputs(nt):
@@ -236,7 +217,7 @@ def _cost_source(args, mod, pipeline, sc, source) -> dict:
     nt = compat.compositor_tree(sc)
     with pipeline.cached_passes(sc, passes) as cache:  # the Render Layers node muted: render() only composites
         targets = _outputs(nt)
-        stock = _stock_comp(nt, compat, cache.node.outputs["Combined"], cache.node.outputs["Mist"])
+        stock = stock_comp(nt, compat, cache.node.outputs["Combined"], cache.node.outputs["Mist"])
         kasumi_src = targets[0].links[0].from_socket
 
         def comp_stock():

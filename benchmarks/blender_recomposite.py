@@ -73,7 +73,7 @@ def _estimate_timing(args, st, est):
     }
 
 
-def _stock_comp(nt, compat, image_out, mist_out):
+def stock_comp(nt, compat, image_out, mist_out):
     """The stock haze comp an artist builds by hand: Mist -> Map Range -> Mix(image, fog colour)."""
     mr = nt.nodes.new("CompositorNodeMapRange" if not compat.IS50 else "ShaderNodeMapRange")
     nt.links.new(mist_out, mr.inputs[0])
@@ -119,7 +119,7 @@ def _compositor_rows(sc, mod, pipeline, passes, out, repeat):
             bpy.ops.render.render(write_still=False)
 
         rows.append({"case": "kasumi_group_compositor", **_median_times(group_run, repeat)})
-        stock = _stock_comp(nt, compat, cache.node.outputs["Combined"], cache.node.outputs["Mist"])
+        stock = stock_comp(nt, compat, cache.node.outputs["Combined"], cache.node.outputs["Mist"])
         old = _swap_output(nt, targets, stock)
         rows.append(
             {
