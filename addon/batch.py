@@ -93,8 +93,9 @@ A Python signal handler cannot run while Cycles renders (C code), and an
 exception raised from Cycles' Python callbacks only printed a traceback. So
 the batch script installs its own SIGINT handler for the run, and a watcher
 thread woken by the signal (``signal.set_wakeup_fd``; Cycles releases the
-GIL while it renders): the first Ctrl-C is recorded and the run stops after
-the render in progress at the latest (the frame's pass render or one
+GIL while it renders): the first Ctrl-C is recorded, said at once on stderr
+(``kasumi batch: Ctrl-C: stopping after the render in progress (Ctrl-C again
+stops at once)``), and the run stops after the render in progress at the latest (the frame's pass render or one
 composite), removes the private cache and any temporary output, prints
 ``kasumi batch: interrupted`` and exits 130; outputs of frames already
 finished stay, complete. A second Ctrl-C exits 130 at once (``os._exit``

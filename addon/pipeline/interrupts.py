@@ -5,11 +5,11 @@ Ctrl-C during a batch run: stop after the render in progress, leave nothing half
 A Python signal handler cannot run while Cycles renders (C code), so
 :class:`Interrupts` installs its own SIGINT handler for the run and a watcher
 thread woken by the signal (``signal.set_wakeup_fd``; Cycles releases the GIL
-while it renders). The first Ctrl-C is recorded and raises
+while it renders). The first Ctrl-C is recorded, said on stderr (:data:`STOPPING`) and raises
 :class:`Interrupted` at the next :meth:`Interrupts.check` (between renders);
 the second removes the temporary files and exits 130 at once.
 
-Public: :class:`Interrupts`, :class:`Interrupted`, :func:`purge_session_tempdir`.
+Public: :data:`STOPPING`, :class:`Interrupts`, :class:`Interrupted`, :func:`purge_session_tempdir`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,10 @@ import threading
 
 from .common import EXIT_INTERRUPTED
 
-__all__ = ["Interrupted", "Interrupts", "purge_session_tempdir"]
+__all__ = ["STOPPING", "Interrupted", "Interrupts", "purge_session_tempdir"]
+
+STOPPING = "kasumi batch: Ctrl-C: stopping after the render in progress (Ctrl-C again stops at once)"
+"""The line the first Ctrl-C prints on stderr, before the run's last line ``kasumi batch: interrupted``."""
 
 
 class Interrupted(Exception):
@@ -85,6 +88,9 @@ class Interrupts:
 
     def _hit(self) -> None:
         self.count += 1
+        if self.count == 1:  # said at once (the watcher thread runs while Cycles renders): the TD sees it was heard
+            sys.stderr.write(f"{STOPPING}\n")
+            sys.stderr.flush()
         if self.count >= 2:
             self.exit_now()
 

@@ -606,8 +606,69 @@ def check_install_refused(args):
     )
 
 
+def _serve() -> None:
+    """``bpy_checks.py --serve``: run checks one after another in this one bpy process (bpy_harness.BpyServer).
+
+    Each request is one JSON line on stdin: ``{"check", "args", "out", "err"}``. While the check runs, file
+    descriptors 1 and 2 (Python's and Blender's own prints) go to the files ``out`` and ``err``; then the
+    working folder, the environment and ``sys.path`` are put back, factory settings are read (which unregisters
+    Kasumi: the next check enables it again, as a session that turns the add-on off and on does), and one line
+    ``{"rc": 0 | 1}`` goes to the harness on the original stdout (1 also when the check left a property on
+    ``bpy.types.Scene`` that factory settings do not remove). Between checks both descriptors point at
+    /dev/null, so nothing else reaches the harness's pipe. A check that fails (rc 1) ends the process after its
+    answer: the next check gets a fresh one.
+    """
+    import traceback
+
+    proto = os.fdopen(os.dup(1), "w", buffering=1)
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    cwd, env, path = os.getcwd(), dict(os.environ), list(sys.path)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene_props = set(dir(bpy.types.Scene))
+    for line in sys.stdin:
+        req = json.loads(line)
+        out = os.open(req["out"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        err = os.open(req["err"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.dup2(out, 1)
+        os.dup2(err, 2)
+        rc = 0
+        try:
+            globals()["check_" + req["check"]](req["args"])
+        except BaseException:
+            traceback.print_exc()
+            rc = 1
+        try:
+            os.chdir(cwd)
+            os.environ.clear()
+            os.environ.update(env)
+            sys.path[:] = path
+            bpy.ops.wm.read_factory_settings(use_empty=True)
+            left = sorted(set(dir(bpy.types.Scene)) ^ scene_props)
+            if left:  # registered by the check (or left by Kasumi's unregister): the next check would see it
+                raise RuntimeError(f"bpy.types.Scene differs from a fresh process's after the check: {left}")
+        except BaseException:
+            traceback.print_exc()
+            rc = 1
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        os.close(out)
+        os.close(err)
+        proto.write(json.dumps({"rc": rc}) + "\n")
+        if rc:
+            break
+    proto.flush()
+    _purge_session_tempdir()
+    os._exit(0)
+
+
 if __name__ == "__main__":
     # os._exit on every path: a pip-bpy process can hang in its normal interpreter exit
+    if sys.argv[1:2] == ["--serve"]:
+        _serve()
     try:
         check = sys.argv[1]
         arguments = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}

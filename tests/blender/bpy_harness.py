@@ -10,6 +10,7 @@ clean-room tests need ``$KASUMI_CLEAN311_PYTHON`` and ``$KASUMI_CLEAN313_PYTHON`
 
 from __future__ import annotations
 
+import atexit
 import functools
 import json
 import os
@@ -86,20 +87,119 @@ versions (the node group, the compositor wiring, the sky texture, panels, regist
 packed maps) is tested on all of :data:`INTERPRETERS` (docs/testing.md, "Which Blender runs what")."""
 
 
-def run_check(
-    python: str, check: str, args: dict | None = None, *, env: dict | None = None, timeout: float = BPY_TIMEOUT_S
-) -> dict:
-    """Run one check of bpy_checks.py and return its RESULT dict."""
-    if not _has_bpy(python):
-        if REQUIRE_ALL:
-            pytest.fail(f"{python} has no bpy module (KASUMI_REQUIRE_ALL_BLENDERS=1)")
-        pytest.skip(f"{python} has no bpy module")
+FRESH = frozenset(
+    {"register", "schema_properties", "save_scene", "save_world_scene", "own_file_plain", "cancel",
+     "estimate_installed", "install_refused"}
+)  # fmt: skip
+"""Checks that always get a bpy process of their own: what they test is the process's start (what registration
+imports, the RNA as first built), a Blender where Kasumi was never enabled, a worker thread, or a clean room's
+installed zip. Every other check runs in a :class:`BpyServer`, unless ``KASUMI_BPY_FRESH=1`` (one process per
+check, as before: to tell a check's own failure from one left behind by the check before it)."""
+
+ALWAYS_FRESH = os.environ.get("KASUMI_BPY_FRESH") == "1"
+
+SERVER_CHECKS = 40
+"""Checks one server runs before it is replaced (bounds what a long-lived bpy process accumulates)."""
+
+
+class BpyServer:
+    """One bpy process that runs checks one after another (``bpy_checks.py --serve``).
+
+    A bpy process takes 1-3 s to start and import Kasumi's dependencies before a check does anything; the
+    Blender suite runs about 300 checks. Each check's stdout and stderr go to files of their own; between checks
+    the server reads factory settings, so every check starts from the empty scene it would get in a fresh
+    process, with Kasumi registered again by the check itself. A failed check, a timeout or a dead process
+    retires the server; the next check starts another.
+    """
+
+    def __init__(self, python: str) -> None:
+        import tempfile
+
+        self.dir = tempfile.mkdtemp(prefix="kasumi_bpy_server_")
+        self.log = os.path.join(self.dir, "server.log")
+        self.count = 0
+        with open(self.log, "wb") as log:
+            self.proc = subprocess.Popen(
+                [python, str(CHECKS), "--serve"],
+                cwd=str(ROOT),
+                env={**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")},
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=log,
+            )
+
+    def run(self, check: str, args: dict, timeout: float) -> tuple[int | None, str, str]:
+        """``(rc, stdout, stderr)`` of one check; rc None: the process died or timed out (then it is killed)."""
+        import select
+
+        n = self.count = self.count + 1
+        out, err = os.path.join(self.dir, f"{n}.out"), os.path.join(self.dir, f"{n}.err")
+        req = json.dumps({"check": check, "args": args, "out": out, "err": err}) + "\n"
+        rc = None
+        try:
+            assert self.proc.stdin is not None and self.proc.stdout is not None
+            self.proc.stdin.write(req.encode())
+            self.proc.stdin.flush()
+            ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
+            line = self.proc.stdout.readline() if ready else b""
+            if line:
+                rc = int(json.loads(line)["rc"])
+        except (OSError, ValueError):
+            rc = None
+        texts = []
+        for path in (out, err):
+            try:
+                with open(path, encoding="utf-8", errors="replace") as f:
+                    texts.append(f.read())
+                os.unlink(path)
+            except OSError:
+                texts.append("")
+        if rc is None:
+            with open(self.log, encoding="utf-8", errors="replace") as f:
+                texts[1] += "\n[bpy server log]\n" + f.read()[-3000:]
+        return rc, texts[0], texts[1]
+
+    def close(self) -> None:
+        import shutil
+
+        try:
+            if self.proc.stdin:
+                self.proc.stdin.close()
+            self.proc.wait(timeout=20)
+        except (OSError, subprocess.TimeoutExpired):
+            self.proc.kill()
+            self.proc.wait()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+_SERVERS: dict[str, BpyServer] = {}
+
+
+@atexit.register
+def _close_servers() -> None:
+    while _SERVERS:
+        _SERVERS.popitem()[1].close()
+
+
+def _in_server(python: str, check: str, args: dict, timeout: float) -> tuple[int | None, str, str]:
+    server = _SERVERS.get(python)
+    if server is None or server.proc.poll() is not None:
+        server = _SERVERS[python] = BpyServer(python)
+    rc, out, err = server.run(check, args, timeout)
+    if rc != 0 or server.count >= SERVER_CHECKS:
+        if rc is None:
+            server.proc.kill()
+        _SERVERS.pop(python).close()
+    return rc, out, err
+
+
+def _fresh(python: str, check: str, args: dict, env: dict | None, timeout: float) -> tuple[int | None, str, str]:
     e = dict(os.environ)
     e.setdefault("PYTHONPATH", "")
     e.update(env or {})
     try:
         proc = subprocess.run(
-            [python, str(CHECKS), check, json.dumps(args or {})],
+            [python, str(CHECKS), check, json.dumps(args)],
             cwd=str(ROOT),
             env=e,
             capture_output=True,
@@ -107,8 +207,30 @@ def run_check(
             timeout=timeout,
         )
     except subprocess.TimeoutExpired as exc:
-        pytest.fail(f"bpy check {check} timed out after {timeout} s; output tail: {str(exc.stdout)[-2000:]}")
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
-    if proc.returncode != 0 or not lines:
-        pytest.fail(f"bpy check {check} failed (exit {proc.returncode}):\n{proc.stderr[-4000:]}\n{proc.stdout[-1500:]}")
+        return None, str(exc.stdout or ""), str(exc.stderr or "")
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def run_check(
+    python: str, check: str, args: dict | None = None, *, env: dict | None = None, timeout: float = BPY_TIMEOUT_S
+) -> dict:
+    """Run one check of bpy_checks.py and return its RESULT dict.
+
+    In a :class:`BpyServer` of that interpreter, unless the check is in :data:`FRESH`, ``env`` sets variables
+    for it (only a process of its own can have them from its start) or ``KASUMI_BPY_FRESH=1``.
+    """
+    if not _has_bpy(python):
+        if REQUIRE_ALL:
+            pytest.fail(f"{python} has no bpy module (KASUMI_REQUIRE_ALL_BLENDERS=1)")
+        pytest.skip(f"{python} has no bpy module")
+    if env or check in FRESH or ALWAYS_FRESH:
+        rc, out, err = _fresh(python, check, args or {}, env, timeout)
+    else:
+        rc, out, err = _in_server(python, check, args or {}, timeout)
+    if rc is None:
+        pytest.fail(f"bpy check {check} timed out after {timeout} s or its process died; output tail: {out[-2000:]}"
+                    f"\n{err[-3000:]}")  # fmt: skip
+    lines = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
+    if rc != 0 or not lines:
+        pytest.fail(f"bpy check {check} failed (exit {rc}):\n{err[-4000:]}\n{out[-1500:]}")
     return json.loads(lines[-1][len("RESULT ") :])

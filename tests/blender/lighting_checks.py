@@ -394,23 +394,33 @@ def _fake_sun_position():
     SunPosProperties = type("SunPosProperties", (bpy.types.PropertyGroup,), {"__annotations__": fields})
     bpy.utils.register_class(SunPosProperties)
     bpy.types.Scene.sun_pos_properties = bpy.props.PointerProperty(type=SunPosProperties)
+    return SunPosProperties
+
+
+def _drop_fake_sun_position(cls) -> None:
+    """Unregister :func:`_fake_sun_position`'s settings: a bpy server's next check must not find the add-on."""
+    del bpy.types.Scene.sun_pos_properties
+    bpy.utils.unregister_class(cls)
 
 
 def check_match_lighting_sun_position(args):
     """No estimate: the sun comes from the Sun Position add-on's place and time, north from its North Offset."""
     _load()
-    _fake_sun_position()
-    scene = bpy.context.scene
-    sp = scene.sun_pos_properties
-    for k, v in args["sun_position"].items():
-        setattr(sp, k, v)
-    scene.kasumi.turbidity = args["turbidity"]
-    ret, printed = _run_operator()
-    lamp = bpy.data.objects["Kasumi Sun"]
-    from mathutils import Vector
+    cls = _fake_sun_position()
+    try:
+        scene = bpy.context.scene
+        sp = scene.sun_pos_properties
+        for k, v in args["sun_position"].items():
+            setattr(sp, k, v)
+        scene.kasumi.turbidity = args["turbidity"]
+        ret, printed = _run_operator()
+        lamp = bpy.data.objects["Kasumi Sun"]
+        from mathutils import Vector
 
-    towards_sun = list(-(lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, -1.0))).normalized())
-    sky = next(n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky")
+        towards_sun = list(-(lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, -1.0))).normalized())
+        sky = next(n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky")
+    finally:
+        _drop_fake_sun_position(cls)
     _result(ret=ret, printed=printed, towards_sun=towards_sun, sky=_sky_properties(sky))
 
 

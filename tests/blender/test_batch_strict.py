@@ -78,6 +78,10 @@ def _batch(python, *args, env=None, timeout=300):
     return proc, [json.loads(ln) for ln in proc.stdout.splitlines() if ln.strip()]
 
 
+STOPPING = "kasumi batch: Ctrl-C: stopping after the render in progress (Ctrl-C again stops at once)"
+"""What the batch says at the first Ctrl-C (docs/cli.md, exit codes)."""
+
+
 def _kasumi_lines(stderr: str) -> list:
     """Kasumi's own stderr lines (Blender's render log is there too)."""
     return [ln for ln in stderr.splitlines() if ln.startswith("kasumi")]
@@ -516,8 +520,9 @@ stats line "Sample N/M", N >= 1) and when a render ends (Blender 5.x prints no r
 
 
 def _interrupt(python, scenes, blend, out, tmpdir, signals: int):
-    """Start a slow batch render, send SIGINT once Cycles samples (each further one after a further sample);
-    returns (proc, stdout, stderr, whether a render ended after the first signal)."""
+    """Start a slow batch render, send SIGINT once Cycles samples (a further one once the batch said it heard the
+    first, so the two cannot merge into one); returns (proc, stdout, stderr, whether a render ended after the
+    first signal)."""
     proc = subprocess.Popen(
         [
             python,
@@ -541,7 +546,7 @@ def _interrupt(python, scenes, blend, out, tmpdir, signals: int):
         env={**os.environ, "TMPDIR": str(tmpdir)},
     )
     err, sampling, signalled, closed = [], threading.Event(), threading.Event(), threading.Event()
-    ended_after_signal = threading.Event()
+    ended_after_signal, heard = threading.Event(), threading.Event()
 
     def drain():
         try:
@@ -549,21 +554,24 @@ def _interrupt(python, scenes, blend, out, tmpdir, signals: int):
                 err.append(ln)
                 if ln.startswith("TEST: sampling"):
                     sampling.set()
+                elif ln.rstrip("\n") == STOPPING:
+                    heard.set()
                 elif ln.startswith("TEST: render ends") and signalled.is_set():
                     ended_after_signal.set()
         finally:  # the process ended: nothing more to wait for
             closed.set()
             sampling.set()
+            heard.set()
 
     reader = threading.Thread(target=drain, daemon=True)
     reader.start()
     try:
         for i in range(signals):
-            # the first: Cycles is sampling; a further one: Cycles sampled again after the last signal,
-            # so the signals cannot merge into one
-            sampling.wait(120)
-            assert sampling.is_set() and not closed.is_set(), f"no sample before signal {i + 1}: " + "".join(err[-20:])
-            sampling.clear()
+            # the first: Cycles is sampling; a further one: the batch said it heard the first
+            event = heard if i else sampling
+            event.wait(120)
+            what = "answer" if i else "sample"
+            assert event.is_set() and not closed.is_set(), f"no {what} before signal {i + 1}: " + "".join(err[-20:])
             proc.send_signal(signal.SIGINT)
             signalled.set()
         out_text = proc.stdout.read()
@@ -579,7 +587,7 @@ def _assert_interrupted_cleanly(proc, stdout, stderr, out, tmpdir):
     assert proc.returncode == 130, stderr[-3000:]
     assert stdout == ""
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
-    assert _kasumi_lines(stderr) == ["kasumi batch: interrupted"]
+    assert _kasumi_lines(stderr) == [STOPPING, "kasumi batch: interrupted"], "said at the first Ctrl-C, then at the end"
     assert os.listdir(out.parent) == [], "no output, no partial file, no private cache"
     assert [p for p in os.listdir(tmpdir) if not p.startswith("kasumi_ext_")] == [], "temp folders left"
 
