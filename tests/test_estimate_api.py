@@ -90,6 +90,9 @@ def test_bench_estimate_smoke(tmp_path, capsys):
             "1",
             "--out",
             str(tmp_path),
+            "--photos",  # none given: only the bench skies as files, not the shipped photos and HDRIs (40 s)
+            "--rounds",
+            "1",
         ]
     )
     out = capsys.readouterr().out
@@ -99,6 +102,9 @@ def test_bench_estimate_smoke(tmp_path, capsys):
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 and float(rows[0]["median_ms"]) > 0
     assert float(rows[1]["median_abs_dT"]) < 0.05
+    with open(tmp_path / "bench_single.csv", newline="") as fh:
+        single = list(csv.DictReader(fh))
+    assert single and all(float(r["turbidity"]) == pytest.approx(3.0, abs=0.05) for r in single), single
     import cv2
 
     assert cv2.imread(str(tmp_path / "bench_estimate.png")) is not None
