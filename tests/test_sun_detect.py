@@ -14,11 +14,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -104,23 +102,33 @@ def _srgb8(linear: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="session")
-def nishita_renders(tmp_path_factory):
-    """EXR paths and truths of the Nishita skies (rendered once per session)."""
-    if importlib.util.find_spec("bpy") is None:
-        pytest.skip("the bpy module is not installed in this interpreter")
-    out = tmp_path_factory.mktemp("sun_nishita")
-    script = out / "render.py"
-    script.write_text(RENDER_SCRIPT)
+def nishita_renders(sky_cache, sky_renderer):
+    """EXR paths and truths of the Nishita skies: rendered once by the sky renderer's bpy into the sky cache,
+    under a hash of the script, the cases and the bpy version (both Python lines and later runs share them)."""
+    import hashlib
+    import os
+
+    from skyrender import _locked
+
     cases = [dict(elevation=e, azimuth=a, size=s, disc=True) for e, a, s in CASES]
     cases.append(dict(elevation=NO_DISC_CASE[0], azimuth=NO_DISC_CASE[1], size=0.545, disc=False))
-    try:
-        proc = subprocess.run(
-            [sys.executable, str(script), str(out), str(SIZE), "16", json.dumps(cases)],
-            capture_output=True, text=True, timeout=240,
-        )  # fmt: skip
-    except subprocess.TimeoutExpired:
-        pytest.fail("the bpy render subprocess timed out (240 s)")
-    assert "KASUMI_RENDER_OK" in proc.stdout, proc.stdout[-2000:] + proc.stderr[-2000:]
+    argv = [str(SIZE), "16", json.dumps(cases)]
+    blob = json.dumps({"script": RENDER_SCRIPT, "argv": argv, "bpy": sky_renderer["bpy_version"]}).encode()
+    out = sky_cache / f"sun_nishita_{hashlib.sha256(blob).hexdigest()[:20]}"
+    with _locked(sky_cache):
+        if not out.is_dir():
+            tmp = sky_cache / f".{out.name}.{os.getpid()}"
+            tmp.mkdir()
+            (tmp / "render.py").write_text(RENDER_SCRIPT)
+            try:
+                proc = subprocess.run(
+                    [sky_renderer["python"], str(tmp / "render.py"), str(tmp), *argv],
+                    capture_output=True, text=True, timeout=240,
+                )  # fmt: skip
+            except subprocess.TimeoutExpired:
+                pytest.fail("the bpy render subprocess timed out (240 s)")
+            assert "KASUMI_RENDER_OK" in proc.stdout, proc.stdout[-2000:] + proc.stderr[-2000:]
+            tmp.rename(out)  # whole or not at all: a killed render leaves only the dot folder
     return out, cases
 
 

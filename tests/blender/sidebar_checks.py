@@ -469,6 +469,7 @@ def check_blend_paths(args):
     out["estimate_found"] = _estimate(st)
     st.background_path = ""  # cleared: the image it held goes with it (no orphan)
     out["orphans_after_clear"] = _orphans()
+    del bpy.types.Scene.kasumi_probe_path  # registered here: a bpy server's next check must not see it
     _result(**out)
 
 
