@@ -327,6 +327,7 @@ def _read(path):
 
 @pytest.mark.bpy
 @pytest.mark.slow
+@pytest.mark.single_line  # the job's steps are Kasumi's own; the batch it equals runs on 5.3 in tests/blender
 def test_the_whole_job_runs_and_equals_the_batch(tmp_path, scene, extension_zip):
     if not OPENJD.exists():
         pytest.skip("openjd-cli is not installed (pip install 'kasumi[farm]'; ./dev.sh setup installs it)")

@@ -48,7 +48,7 @@ def scenes(tmp_path_factory):
         "blend_nocam": str(d / "nocam.blend"),
         "blend_other": str(d / "other.blend"),
         "blend_slow": str(d / "slow.blend"),
-        "slow_samples": 150,
+        "slow_samples": 50,
         "blend_slower": str(d / "slower.blend"),
         "slower_samples": 4000,
     }

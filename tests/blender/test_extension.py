@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, LINES, ROOT, run_check
+from .bpy_harness import INTERPRETERS, LINES, ROOT, run_check, run_core
 
 pytestmark = pytest.mark.bpy
 
@@ -84,11 +84,8 @@ def _read_rgb(path):
 
 
 def _core_composite(r, T, background, airlight_args, out):
-    proc = subprocess.run(
+    proc = run_core(
         [
-            sys.executable,
-            "-m",
-            "core",
             "composite",
             "--render",
             r["passes"],
@@ -104,11 +101,7 @@ def _core_composite(r, T, background, airlight_args, out):
             "--out",
             str(out),
             "--json",
-        ],
-        cwd=str(ROOT),
-        capture_output=True,
-        text=True,
-        timeout=120,
+        ]
     )
     assert proc.returncode == 0, proc.stderr
     return _read_rgb(out)

@@ -7,14 +7,12 @@ passes, or with the core's Gamma directly.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, ROOT, run_check
+from .bpy_harness import INTERPRETERS, ROOT, run_check, run_core
 
 FIXTURE_010 = ROOT / "tests" / "data" / "blender" / "kasumi_010_keyed.blend"
 
@@ -45,9 +43,6 @@ def _rgba(path):
 
 def _composite(passes, view, T, h0, out, background=None, airlight=(0.55, 0.62, 0.8)):
     cmd = [
-        sys.executable,
-        "-m",
-        "core",
         "composite",
         "--render",
         passes,
@@ -66,7 +61,7 @@ def _composite(passes, view, T, h0, out, background=None, airlight=(0.55, 0.62, 
     ]
     if background:
         cmd += ["--background", str(background)]
-    proc = subprocess.run(cmd, cwd=str(ROOT), capture_output=True, text=True, timeout=120)
+    proc = run_core(cmd)
     assert proc.returncode == 0, proc.stderr
     return _rgba(out)[0]
 
@@ -341,10 +336,10 @@ def test_reduced_maps_match_the_core(python, source, tmp_path):
             assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w, 1], r["sizes"]
     else:  # 4.x, and 5.0 with a background photo (its one-row maps rendered wrong): full size
         assert r["sizes"]["View"] == [w, h], r["sizes"]
-    cmd = [sys.executable, "-m", "core", "composite", "--render", r["passes"], "--turbidity", str(T)]
+    cmd = ["composite", "--render", r["passes"], "--turbidity", str(T)]
     cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(plate)]
     cmd += ["--airlight-from", source] + (["--airlight-color", "0.55", "0.62", "0.8"] if source == "color" else [])
-    proc = subprocess.run(cmd + ["--out", str(tmp_path / "core.exr")], cwd=str(ROOT), capture_output=True, text=True)
+    proc = run_core(cmd + ["--out", str(tmp_path / "core.exr")])
     assert proc.returncode == 0, proc.stderr
     err = np.abs(_rgba(r["output"])[0] - _rgba(tmp_path / "core.exr")[0])
     print(f"{source}: max |blender - kasumi composite| = {err.max():.2e}, mean {err.mean():.1e}, maps {r['sizes']}")

@@ -19,7 +19,7 @@ import os
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, run_check
+from .bpy_harness import INTERPRETERS, run_check, run_core
 
 SUN_ZENITH, SUN_AZIMUTH, T_TRUE = 40.0, 135.0, 3.0
 
@@ -215,18 +215,11 @@ def test_world_hdri_from_bpy_turned_by_a_mapping_node(python, tmp_path):
     """A real capture (bpy's CC0 `sunrise` studio light, linear HDR) as the world: Estimate from the World gives
     the CLI's T for the file, the same T turned by 90 degrees, and a sun that turns with the Mapping node."""
     import json
-    import subprocess
-    import sys
 
     from tests.hdri import hdri_path
 
     pano = hdri_path("sunrise")
-    cli = subprocess.run(
-        [sys.executable, "-m", "core", "estimate", str(pano), "--projection", "equirectangular", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    cli = run_core(["estimate", str(pano), "--projection", "equirectangular", "--json"])
     assert cli.returncode == 0, cli.stderr
     ref = json.loads(cli.stdout)
     r = run_check(python, "world_hdri_turns", {"pano": str(pano), "cache": str(tmp_path), "turns_deg": [0.0, 90.0]})

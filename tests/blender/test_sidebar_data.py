@@ -20,16 +20,12 @@ import math
 import os
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, ROOT, run_check
+from .bpy_harness import LINES, ROOT, run_check, run_core
 from .test_sidebar import SUN_AZIMUTH, SUN_ZENITH, T_TRUE, _euler_matrix, _sky_rgb
-
-LINES = [p for p in INTERPRETERS if p.id in ("bpy45", "bpy53")]
-"""The two Python lines of Blender (3.11: 4.2-5.0; 3.13: 5.1-5.3)."""
 
 W, H, LENS, ROT = 480, 270, 20.0, (102.0, -3.0, -150.0)
 """The plate: about 12 degrees up, rolled, a 20 mm lens on a 36 mm sensor."""
@@ -91,12 +87,12 @@ def _batch(python, *args):
 
 
 def _cli_estimate(plate, pose):
-    argv = [sys.executable, "-m", "core", "estimate", plate, "--projection", "perspective", "--linear", "--json"]
+    argv = ["estimate", plate, "--projection", "perspective", "--linear", "--json"]
     argv += ["--focal-length", repr(pose["focal_length_mm"]), "--sensor-width", repr(pose["sensor_width_mm"])]
     argv += ["--tilt", repr(pose["tilt_deg"]), "--roll", repr(pose["roll_deg"])]
     argv += ["--north-offset", repr(pose["north_offset_deg"])]
     argv += ["--sun-zenith", repr(SUN_ZENITH), "--sun-azimuth", repr(SUN_AZIMUTH)]
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=180, cwd=str(ROOT))
+    proc = run_core(argv)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
