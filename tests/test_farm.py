@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.core_cli import run_core
+
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 OPENJD = Path(PY).with_name("openjd")
@@ -196,9 +198,10 @@ def extension_zip(tmp_path_factory):
 
 
 def _bundle(out_dir, scene, sky, output, *extra, zip_path):
-    return _kasumi("farm", "bundle", out_dir, "--blend", scene["blend"], *(["--sky", sky] if sky else []),
-                   "--background", scene["bg"], "--output", output, "--blender", PY, "--extension-zip", zip_path,
-                   *extra)  # fmt: skip
+    """``kasumi farm bundle``, in this process (it only writes the bundle's files)."""
+    return run_core(["farm", "bundle", out_dir, "--blend", scene["blend"], *(["--sky", sky] if sky else []),
+                     "--background", scene["bg"], "--output", output, "--blender", PY, "--extension-zip", zip_path,
+                     *extra])  # fmt: skip
 
 
 def _openjd(*args, timeout=900):

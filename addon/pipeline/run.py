@@ -37,9 +37,15 @@ def _argv() -> list[str]:
     argv = sys.argv
     if "--" in argv:
         return argv[argv.index("--") + 1 :]
-    import bpy
-
-    if bpy.app.background and getattr(bpy.app, "binary_path", "") and os.path.basename(argv[0]).startswith("blender"):
+    # Blender's binary imports bpy before it runs a --python script; under a plain Python (pip bpy) it is not
+    # imported yet, and importing it here (0.7 s) would only delay the option checks that come before it
+    bpy = sys.modules.get("bpy")
+    if (
+        bpy is not None
+        and bpy.app.background
+        and getattr(bpy.app, "binary_path", "")
+        and os.path.basename(argv[0]).startswith("blender")
+    ):
         return []  # inside Blender without "--": no options
     return argv[1:]
 

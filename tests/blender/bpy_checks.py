@@ -606,6 +606,25 @@ def check_install_refused(args):
     )
 
 
+# ---------------------------------------------------------------- the harness itself (test_harness.py)
+def check_harness_pid(args):
+    """This process's id and whether Kasumi's scene settings are registered (a bpy server's checks share it)."""
+    _result(pid=os.getpid(), registered=hasattr(bpy.types.Scene, "kasumi"), cwd=os.getcwd())
+    if args.get("chdir"):
+        os.chdir(args["chdir"])  # the server puts the working folder back for the next check
+
+
+def check_harness_fail(args):
+    """A check that fails: the server answers rc 1 and ends."""
+    raise AssertionError("harness_fail: failed on purpose")
+
+
+def check_harness_leak(args):
+    """A check that leaves a property on bpy.types.Scene: the server reports it and ends."""
+    bpy.types.Scene.kasumi_leak_probe = bpy.props.IntProperty()
+    _result(pid=os.getpid())
+
+
 def _serve() -> None:
     """``bpy_checks.py --serve``: run checks one after another in this one bpy process (bpy_harness.BpyServer).
 

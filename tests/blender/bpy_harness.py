@@ -234,19 +234,3 @@ def run_check(
     if rc != 0 or not lines:
         pytest.fail(f"bpy check {check} failed (exit {rc}):\n{err[-4000:]}\n{out[-1500:]}")
     return json.loads(lines[-1][len("RESULT ") :])
-
-
-def run_core(args: list) -> subprocess.CompletedProcess:
-    """``python -m core ARGS`` run in this process (:func:`core.cli.main.main`, which in-process callers may use):
-    the reference a Blender check is compared with, without a second interpreter importing numpy, OpenCV and the
-    core again (about 1 s a call). Returns what :func:`subprocess.run` would, stdout and stderr as text."""
-    import contextlib
-    import io
-
-    from core.cli.main import main
-
-    argv = [str(a) for a in args]
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    return subprocess.CompletedProcess(["python", "-m", "core", *argv], rc, out.getvalue(), err.getvalue())

@@ -13,7 +13,9 @@ import sys
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, LINES, ROOT, run_check, run_core
+from tests.core_cli import run_core
+
+from .bpy_harness import INTERPRETERS, LINES, ROOT, run_check
 
 pytestmark = pytest.mark.bpy
 

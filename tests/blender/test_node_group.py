@@ -12,7 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, ROOT, run_check, run_core
+from tests.core_cli import run_core
+
+from .bpy_harness import INTERPRETERS, ROOT, run_check
 
 FIXTURE_010 = ROOT / "tests" / "data" / "blender" / "kasumi_010_keyed.blend"
 
@@ -306,11 +308,13 @@ def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
 
 
 @pytest.mark.parametrize("source", ["color", "background", "background-png"])
-@pytest.mark.parametrize("python", INTERPRETERS)
+@pytest.mark.parametrize("python", [p for p in INTERPRETERS if p.id != "bpy42"])
 def test_reduced_maps_match_the_core(python, source, tmp_path):
     """1280x720: Blender 5.x stores the View map at 1/4 and the per-column sky reference as one row, scaled
     up in the compositor; the frame stays within 1e-3 of `kasumi composite` (4.x: maps at full size).
-    A group of the previous layout (version 3, a node deleted) is rebuilt when the file is opened."""
+    A group of the previous layout (version 3, a node deleted) is rebuilt when the file is opened.
+    Not on 4.2: its maps are full size as on 4.5, the same code on the same Python; the 4.2 compositor's frame is
+    compared with `kasumi composite` for every source in test_extension.py."""
     from core.io.images import write_exr
 
     w, h = 1280, 720

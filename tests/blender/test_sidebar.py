@@ -19,7 +19,9 @@ import os
 import numpy as np
 import pytest
 
-from .bpy_harness import INTERPRETERS, run_check, run_core
+from tests.core_cli import run_core
+
+from .bpy_harness import INTERPRETERS, run_check
 
 SUN_ZENITH, SUN_AZIMUTH, T_TRUE = 40.0, 135.0, 3.0
 

@@ -24,7 +24,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from .bpy_harness import LINES, ROOT, run_check, run_core
+from tests.core_cli import run_core
+
+from .bpy_harness import LINES, ROOT, run_check
 from .test_sidebar import SUN_AZIMUTH, SUN_ZENITH, T_TRUE, _euler_matrix, _sky_rgb
 
 W, H, LENS, ROT = 480, 270, 20.0, (102.0, -3.0, -150.0)
