@@ -128,6 +128,15 @@ lint() {
   .venv-lint/bin/ruff format --check "${paths[@]}" || rc=1
   echo "== mypy core (pyproject.toml [tool.mypy])" >&2
   .venv-lint/bin/mypy --python-executable .venv/bin/python core || mypy_rc=$?
+  # the add-on as Blender imports it (kasumi/addon beside kasumi/core, as addon/devload.py stages it), so its
+  # relative imports of the core resolve; addon/extension_init.py is kasumi/__init__.py there
+  echo "== mypy kasumi.addon (the add-on at its boundary with the core; layout staged in .cache/mypy-addon)" >&2
+  local stage=.cache/mypy-addon/kasumi
+  mkdir -p "$stage"
+  ln -sfn ../../../addon "$stage/addon"; ln -sfn ../../../core "$stage/core"
+  ln -sfn ../../../addon/extension_init.py "$stage/__init__.py"
+  MYPYPATH=.cache/mypy-addon .venv-lint/bin/mypy --python-executable .venv/bin/python -p kasumi.addon \
+    --exclude 'extension_init\.py$' || { local r=$?; [ "$mypy_rc" != 0 ] || mypy_rc=$r; }
   if [ "$mypy_rc" = 1 ] && [ "$MYPY_GATES" != 1 ]; then
     echo "note: mypy's findings above are a report, not a failure, until MYPY_GATES=1 in dev.sh" >&2
   elif [ "$mypy_rc" != 0 ]; then rc=1; fi

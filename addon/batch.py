@@ -136,6 +136,8 @@ def _pipeline(module: str):
         root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "pipeline")
         init = os.path.join(root, "__init__.py")
         spec = importlib.util.spec_from_file_location(PIPELINE_ALIAS, init, submodule_search_locations=[root])
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot load {init} as a package")
         pkg = importlib.util.module_from_spec(spec)
         sys.modules[PIPELINE_ALIAS] = pkg
         try:

@@ -181,6 +181,8 @@ def _remove_fcurves(id_data, data_path: str) -> None:
 def _copy_keys(scene, path: str, prop: str) -> None:
     """Keys of the setting ``path`` (``kasumi.x`` or ``kasumi.x[i]``) copied onto the custom property."""
     m = re.fullmatch(r"(.+?)(?:\[(\d+)\])?", path)
+    if m is None:  # the pattern matches every string; this keeps the type checker's None out
+        return
     base, index = m.group(1), int(m.group(2) or 0)
     src = next((fc for fc in compat.fcurves_of(scene) if fc.data_path == base and fc.array_index == index), None)
     if src is None or not len(src.keyframe_points):

@@ -59,7 +59,7 @@ def old_groups() -> list:
     return out
 
 
-def remap_paths(tree, node_names, old_names) -> tuple[int, list]:
+def remap_paths(tree, node_names, old_names) -> tuple[list, list]:
     """Rewrite animation paths of ``node_names`` in ``tree`` from old to new input indices.
 
     Returns (the curves kept, names of the removed curves' sockets).
@@ -143,7 +143,7 @@ def _paste_curve(tree, copy) -> None:
     """Write a :func:`_copy_curve` copy back (onto the rebuilt sockets)."""
     m = _PATH.match(copy["path"])
     node = tree.nodes.get(m.group(1)) if m else None
-    if node is None:
+    if m is None or node is None:
         return
     sock, prop = node.inputs[int(m.group(2))], m.group(3).lstrip(".")
     index = copy["index"] if sock.bl_rna.properties[prop].is_array else -1
@@ -224,7 +224,7 @@ def rebuild_layouts() -> list:
     for scene in bpy.data.scenes:
         gn = wiring.group_node(scene) if compat.SETUP_KEY in scene else None
         tree = getattr(gn, "node_tree", None)
-        if tree is None or tree.get("kasumi_version", 0) in (0, node_group.GROUP_VERSION):
+        if gn is None or tree is None or tree.get("kasumi_version", 0) in (0, node_group.GROUP_VERSION):
             continue
         if tree.get("kasumi_version", 0) < node_group.SOCKETS_VERSION:
             continue  # 0.1.0's layout: upgrade_file's remapping

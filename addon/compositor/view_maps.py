@@ -395,10 +395,10 @@ def _reference(scene, view, plate):
         rgb, un = read_photo(sky)
         kw = {"sky": rgb, "sky_unusable": un, "sky_options": sky_options(st)}
     ref, theta_b, _notes = airlight_reference(view, st.airlight_from, **kw)
-    theta_b = np.asarray(theta_b, dtype=np.float32)
+    theta = np.asarray(theta_b, dtype=np.float32)
     if st.airlight_from == "sky":
-        theta_b = np.float32(theta_b.flat[0])  # one reference zenith for the whole sky
-    return np.asarray(ref, dtype=np.float32), theta_b
+        return np.asarray(ref, dtype=np.float32), np.float32(theta.flat[0])  # one reference zenith for the whole sky
+    return np.asarray(ref, dtype=np.float32), theta
 
 
 def _upload(name: str, planes, colorspace: str, key: str):

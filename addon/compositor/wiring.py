@@ -709,7 +709,7 @@ def _place(nt, gn, rl, where, rec) -> None:
     """Put the group where :func:`plan` said: on the artist's link(s), or before the final output."""
     if where["mode"] == "keep":
         return
-    src = _socket(nt, *where["source"], True) if where["source"] else None
+    src = _socket(nt, where["source"][0], where["source"][1], True) if where["source"] else None
     if src is not None:
         gn.location = (src.node.location.x + 300.0, src.node.location.y)
         compat.link(nt, src, gn.inputs["Image"])
@@ -752,7 +752,7 @@ def _wire(scene, nt, layer, group, maps, rec, where):
 
 # ------------------------------------------------------------------ set up / remove
 def _enable(scene, rec, layer) -> list:
-    changes = []
+    changes: list[str] = []
     vl = f'view_layers["{bpy.utils.escape_identifier(layer.name)}"]'
     _change(scene, rec, changes, vl, "use_pass_z", True, f"View layer {layer.name}: Z pass")
     _change(scene, rec, changes, "render", "film_transparent", True, "Film > Transparent")

@@ -55,6 +55,8 @@ def core_module(module: str = "options"):
                 "extension or of a Kasumi checkout"
             )
         spec = importlib.util.spec_from_file_location(CORE_ALIAS, init, submodule_search_locations=[root])
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot load {init} as a package")
         pkg = importlib.util.module_from_spec(spec)
         sys.modules[CORE_ALIAS] = pkg
         try:

@@ -62,6 +62,8 @@ def _load_repository_copy():
             "(Edit > Preferences > Get Extensions > Install from Disk) and run again"
         )
     spec = importlib.util.spec_from_file_location("kasumi_devload", path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot load {path}")
     devload = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(devload)
     return devload.load(devload.stage())

@@ -31,6 +31,7 @@ import os
 import re
 import sys
 import time
+from typing import Any
 
 import bpy
 
@@ -65,7 +66,7 @@ def render_passes(scene) -> str:
     path = compat.cache_paths(scene)["render"]
     tmp = partial_path(path)
     remove_file(tmp)
-    saved = []
+    saved: list = []
     r = scene.render
     try:
         layer = wiring.render_layer(scene)
@@ -103,7 +104,10 @@ class cached_passes:
     """
 
     def __init__(self, scene, path: str):
-        self.scene, self.path, self.moved, self.muted, self.node = scene, path, [], [], None
+        self.scene, self.path = scene, path
+        self.node: Any = None
+        self.moved: list = []
+        self.muted: list = []
 
     def __enter__(self):
         nt = compat.compositor_tree(self.scene)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from typing import Any
 
 from .common import core_module, one_line
 from .extension import ensure_kasumi
@@ -170,7 +171,8 @@ def prepare(a, interrupts, overrides):
     interrupts.temp.append(cache)
     if a.max_pixels is not None:
         # the background (and sky) photos too, not only the estimate's sky
-        importlib.import_module(addon + ".compositor.view_maps").max_pixels = a.max_pixels
+        view_maps: Any = importlib.import_module(addon + ".compositor.view_maps")
+        view_maps.max_pixels = a.max_pixels
     st = scene.kasumi
     # the cache first: option changes below may update an already set-up
     # .blend's nodes, and must not write into the folder next to that .blend

@@ -34,8 +34,10 @@ from __future__ import annotations
 import contextlib
 import re
 import threading
+from typing import TYPE_CHECKING, Any
 
-from ...core.errors import one_line  # the one formatter of every interface (re-exported for the operators)
+# one_line: the one formatter of every interface (re-exported for the operators)
+from ...core.errors import KasumiError, one_line
 
 __all__ = [
     "Cancelled",
@@ -133,7 +135,8 @@ class Job:
     def __init__(self, work, failure: str = "estimation failed"):
         self.work, self.failure = work, failure
         self.fraction, self.message = 0.0, "starting"
-        self.result = self.error = None
+        self.result: Any = None
+        self.error: KasumiError | None = None
         self.cancel_requested = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
 
@@ -181,6 +184,12 @@ class ModalJobOperator:
     _job = None
     _timer = None
 
+    if TYPE_CHECKING:  # what the operator class brings (bpy.types.Operator and the operator itself)
+
+        def report(self, type: set[str], message: str) -> None: ...
+
+        def job_finished(self, context: Any, result: Any) -> set[str]: ...
+
     def start_job(self, context, job: Job) -> set:
         self._job = job.start()
         wm = context.window_manager
@@ -192,6 +201,8 @@ class ModalJobOperator:
 
     def modal(self, context, event):
         job = self._job
+        if job is None:  # no job started (modal without start_job)
+            return {"CANCELLED"}
         if event.type == "ESC" and event.value == "PRESS":
             job.cancel()
         elif event.type != "TIMER":

@@ -230,7 +230,8 @@ def estimate_and_key(scene, source=None, overrides=None, seq_overrides=None, pro
 
 def _spans(frames) -> str:
     """``1-3, 7`` of sorted frame numbers."""
-    out, run = [], []
+    out: list[str] = []
+    run: list[int] = []
     for f in sorted(frames):
         if run and f != run[-1] + 1:
             out.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else f"{run[0]}")

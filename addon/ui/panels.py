@@ -338,10 +338,9 @@ def _panel(base, idname, label, draw_fn, parent, closed):
             "bl_options": {"DEFAULT_CLOSED"} if closed else set(),
             "draw": lambda self, context: draw_fn(self.layout, context),
             "__doc__": f"Kasumi: {label}",
+            **({"bl_parent_id": parent} if parent is not None else {}),
         },
     )
-    if parent is not None:
-        cls.bl_parent_id = parent
     return cls
 
 
