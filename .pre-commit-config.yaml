@@ -26,3 +26,11 @@ repos:
         files: ^core/.*\.py$
         pass_filenames: false
         require_serial: true
+      # mypy over the add-on at its boundary with the core (staged as Blender imports it: ./dev.sh mypy-addon)
+      - id: mypy-addon
+        name: mypy kasumi.addon
+        entry: ./dev.sh mypy-addon
+        language: system
+        files: ^(addon|core)/.*\.py$
+        pass_filenames: false
+        require_serial: true

@@ -6,7 +6,7 @@
 #                           4.2/4.5/5.0/5.3, clean-room installs of the built extension on both lines
 #   ./dev.sh test --quick   the core suite on one line (.venv), without the Blender-side and slow tests
 #   ./dev.sh test FILE...   only those files (pytest ARGS too), in only the venvs they need
-#   ./dev.sh lint           ruff check, ruff format --check and mypy (pinned in requirements/lint.txt)
+#   ./dev.sh lint           ruff check, ruff format --check and mypy over core/ and the add-on (requirements/lint.txt)
 #   ./dev.sh build [ARGS]   the installable extension zips (per platform and Blender line) in dist/
 #   ./dev.sh bench NAME     a benchmark (benchmarks/): estimate | composite | recomposite | sequence
 #   ./dev.sh kasumi ARGS    the kasumi CLI inside .venv
@@ -128,20 +128,24 @@ lint() {
   .venv-lint/bin/ruff format --check "${paths[@]}" || rc=1
   echo "== mypy core (pyproject.toml [tool.mypy])" >&2
   .venv-lint/bin/mypy --python-executable .venv/bin/python core || mypy_rc=$?
-  # the add-on as Blender imports it (kasumi/addon beside kasumi/core, as addon/devload.py stages it), so its
-  # relative imports of the core resolve; addon/extension_init.py is kasumi/__init__.py there
   echo "== mypy kasumi.addon (the add-on at its boundary with the core; layout staged in .cache/mypy-addon)" >&2
-  local stage=.cache/mypy-addon/kasumi
-  mkdir -p "$stage"
-  ln -sfn ../../../addon "$stage/addon"; ln -sfn ../../../core "$stage/core"
-  ln -sfn ../../../addon/extension_init.py "$stage/__init__.py"
-  MYPYPATH=.cache/mypy-addon .venv-lint/bin/mypy --python-executable .venv/bin/python -p kasumi.addon \
-    --exclude 'extension_init\.py$' || { local r=$?; [ "$mypy_rc" != 0 ] || mypy_rc=$r; }
+  mypy_addon || { local r=$?; [ "$mypy_rc" != 0 ] || mypy_rc=$r; }
   if [ "$mypy_rc" = 1 ] && [ "$MYPY_GATES" != 1 ]; then
     echo "note: mypy's findings above are a report, not a failure, until MYPY_GATES=1 in dev.sh" >&2
   elif [ "$mypy_rc" != 0 ]; then rc=1; fi
   if [ "$rc" != 0 ]; then echo "error: lint failed (see above)" >&2; fi
   return "$rc"
+}
+
+# mypy_addon: mypy over the add-on as Blender imports it (kasumi/addon beside kasumi/core, as addon/devload.py
+# stages it), so its relative imports of the core resolve; addon/extension_init.py is kasumi/__init__.py there.
+mypy_addon() {
+  local stage=.cache/mypy-addon/kasumi
+  mkdir -p "$stage"
+  ln -sfn ../../../addon "$stage/addon"; ln -sfn ../../../core "$stage/core"
+  ln -sfn ../../../addon/extension_init.py "$stage/__init__.py"
+  MYPYPATH=.cache/mypy-addon .venv-lint/bin/mypy --python-executable .venv/bin/python -p kasumi.addon \
+    --exclude 'extension_init\.py$'
 }
 
 # pytest_in VENV ARGS: pytest in that venv, on JOBS xdist workers unless ARGS choose (-n / -p no:xdist).
@@ -222,6 +226,7 @@ case "$cmd" in
   demo)  setup; exec .venv/bin/python sample_scenes/main_job.py "$@" ;;
   test)  run_tests "$@" ;;
   lint)  lint ;;
+  mypy-addon) mypy_addon ;;  # lint's add-on half alone (the pre-commit hook)
   build) setup; WANT=.venv-bpy53 setup_one; export_interpreters; exec .venv/bin/python tools/build_extension.py "$@" ;;
   bench) setup; exec .venv/bin/python -m benchmarks "$@" ;;
   kasumi) setup; exec .venv/bin/kasumi "$@" ;;
