@@ -608,8 +608,13 @@ def check_install_refused(args):
 
 # ---------------------------------------------------------------- the harness itself (test_harness.py)
 def check_harness_pid(args):
-    """This process's id and whether Kasumi's scene settings are registered (a bpy server's checks share it)."""
-    _result(pid=os.getpid(), registered=hasattr(bpy.types.Scene, "kasumi"), cwd=os.getcwd())
+    """This process's id and whether Kasumi's scene settings are registered (a bpy server's checks share it);
+    with ``load``: the Kasumi load_kasumi enables (its module and files)."""
+    out = {"pid": os.getpid(), "registered": hasattr(bpy.types.Scene, "kasumi"), "cwd": os.getcwd()}
+    if args.get("load"):
+        name, mod = load_kasumi()
+        out.update(module=name, file=os.path.realpath(mod.__file__), user=os.environ.get("BLENDER_USER_RESOURCES"))
+    _result(**out)
     if args.get("chdir"):
         os.chdir(args["chdir"])  # the server puts the working folder back for the next check
 

@@ -102,11 +102,53 @@ SERVER_CHECKS = 40
 """Checks one server runs before it is replaced (bounds what a long-lived bpy process accumulates)."""
 
 
+@functools.cache
+def _line(python: str) -> str:
+    """The extension zip's line for an interpreter: blender5 for Python 3.13 (Blender 5.1+), else blender4."""
+    out = subprocess.run([python, "-c", "import sys; print(sys.version_info[1])"], capture_output=True, text=True)
+    return "blender5" if out.stdout.strip() == "13" else "blender4"
+
+
+_SCRATCH: list[str] = []
+
+
+def _scratch(prefix: str) -> str:
+    import tempfile
+
+    d = tempfile.mkdtemp(prefix=prefix)
+    _SCRATCH.append(d)
+    return d
+
+
+@functools.cache
+def built_zip(line: str) -> str:
+    """The extension zip of the checkout for ``line`` (tools/build_extension.py, once per pytest process)."""
+    out = _scratch("kasumi_test_zip_")
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "build_extension.py"), "--platform", "linux-x64", "--line", line,
+         "--output-dir", out, "--json"],
+        capture_output=True, text=True, timeout=600, cwd=str(ROOT),
+    )  # fmt: skip
+    if proc.returncode != 0:
+        pytest.fail(f"build_extension.py --line {line} failed:\n{proc.stderr[-3000:]}")
+    return json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1])["zip"]
+
+
+@functools.cache
+def _user_resources(python: str) -> str:
+    """The Blender user folder of an interpreter's servers: the zip is installed there by the first check."""
+    return _scratch("kasumi_user_")
+
+
 class BpyServer:
     """One bpy process that runs checks one after another (``bpy_checks.py --serve``).
 
     A bpy process takes 1-3 s to start and import Kasumi's dependencies before a check does anything; the
-    Blender suite runs about 300 checks. Each check's stdout and stderr go to files of their own; between checks
+    Blender suite runs about 300 checks. A server's checks use Kasumi as an artist has it: the checkout's
+    extension zip for the interpreter's line, installed into a user folder of the server's own
+    (``BLENDER_USER_RESOURCES``; check_io.load_kasumi).
+
+    Each check's stdout and stderr go to files of their own; between checks
     the server reads factory settings, so every check starts from the empty scene it would get in a fresh
     process, with Kasumi registered again by the check itself. A failed check, a timeout or a dead process
     retires the server; the next check starts another.
@@ -122,7 +164,12 @@ class BpyServer:
             self.proc = subprocess.Popen(
                 [python, str(CHECKS), "--serve"],
                 cwd=str(ROOT),
-                env={**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")},
+                env={
+                    **os.environ,
+                    "PYTHONPATH": os.environ.get("PYTHONPATH", ""),
+                    "BLENDER_USER_RESOURCES": _user_resources(python),
+                    "KASUMI_TEST_ZIP": built_zip(_line(python)),
+                },
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=log,
@@ -175,10 +222,18 @@ class BpyServer:
 _SERVERS: dict[str, BpyServer] = {}
 
 
-@atexit.register
 def _close_servers() -> None:
     while _SERVERS:
         _SERVERS.popitem()[1].close()
+
+
+@atexit.register
+def _at_exit() -> None:
+    import shutil
+
+    _close_servers()
+    while _SCRATCH:
+        shutil.rmtree(_SCRATCH.pop(), ignore_errors=True)
 
 
 def _in_server(python: str, check: str, args: dict, timeout: float) -> tuple[int | None, str, str]:

@@ -3,13 +3,16 @@ What every Blender-side check module shares (imported by bpy_checks.py and its *
 ==========================================================================================
 
 - :func:`result`: print the check's one ``RESULT {json}`` line for the pytest side.
-- :func:`load_kasumi`: factory settings, then the repository's Kasumi enabled as a local
-  extension (:mod:`addon.devload`); returns ``(module name, module)``.
+- :func:`load_kasumi`: factory settings, then Kasumi enabled: the built extension zip
+  ``$KASUMI_TEST_ZIP`` installed into ``$BLENDER_USER_RESOURCES`` as an artist installs it (a bpy
+  server's checks: bpy_harness.py), else the repository's Kasumi as a local extension
+  (:mod:`addon.devload`); returns ``(module name, module)``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 import bpy
@@ -23,6 +26,24 @@ def result(**kw) -> None:
     sys.stdout.flush()
 
 
+INSTALLED = "bl_ext.user_default.kasumi"
+"""The module of the zip installed from Get Extensions > Install from Disk into the user repository."""
+
+
 def load_kasumi():
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    return devload.load(devload.stage())
+    zip_path = os.environ.get("KASUMI_TEST_ZIP")
+    if not zip_path:
+        return devload.load(devload.stage())
+    import addon_utils
+
+    if INSTALLED not in {m.__name__ for m in addon_utils.modules(refresh=True)}:  # once per user folder
+        bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=False)
+    mod = addon_utils.enable(INSTALLED, default_set=True, handle_error=_raise)
+    if mod is None:
+        raise RuntimeError(f"could not enable {INSTALLED} installed from {zip_path}")
+    return INSTALLED, mod
+
+
+def _raise(exc):
+    raise exc

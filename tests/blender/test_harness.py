@@ -3,10 +3,12 @@ their own, and a check that fails or leaves something registered ends its server
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from . import bpy_harness
-from .bpy_harness import run_check
+from .bpy_harness import INTERPRETERS, ROOT, run_check
 
 
 @pytest.fixture
@@ -27,6 +29,16 @@ def test_checks_share_a_server_that_resets_between_them(python, tmp_path):
     assert not second["registered"], "factory settings between checks: Kasumi is not registered"
     alone = run_check(python, "harness_pid", env={"KASUMI_HARNESS_PROBE": "1"})
     assert alone["pid"] != first["pid"], "a check with its own environment gets a process of its own"
+
+
+@pytest.mark.parametrize("interpreter", [p for p in INTERPRETERS if p.id in ("bpy45", "bpy53")])
+def test_a_servers_checks_use_the_installed_zip(interpreter):
+    """The checks run the extension as an artist installs it (the checkout's zip for that Blender line, in a user
+    folder of the server's own), not the checkout's files: a file the zip lacks fails them."""
+    r = run_check(interpreter, "harness_pid", {"load": True})
+    assert r["module"] == "bl_ext.user_default.kasumi", r
+    assert r["file"].startswith(os.path.realpath(r["user"]) + os.sep), r
+    assert not r["file"].startswith(str(ROOT) + os.sep), "the checkout's own files, not the installed zip's"
 
 
 def test_a_failed_check_fails_its_test_and_ends_its_server(python):
