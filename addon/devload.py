@@ -15,7 +15,7 @@ This module must not import anything from the package: batch.py and the tests
 import it by file path before the package exists.
 
 Public: :data:`PACKAGE_ID`, :data:`DEV_REPO_MODULE`, :func:`repo_root`,
-:func:`stage`, :func:`load`.
+:func:`stage`, :func:`load`, :func:`enable`.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import os
 import shutil
 import tempfile
 
-__all__ = ["DEV_REPO_MODULE", "PACKAGE_ID", "load", "repo_root", "stage"]
+__all__ = ["DEV_REPO_MODULE", "PACKAGE_ID", "enable", "load", "repo_root", "stage"]
 
 PACKAGE_ID = "kasumi"
 """The manifest's ``id``: the package is ``bl_ext.<repository module>.kasumi``."""
@@ -89,7 +89,6 @@ def load(directory: str, module: str = DEV_REPO_MODULE):
 
     Returns ``(module_name, module)``.
     """
-    import addon_utils
     import bpy
 
     repos = bpy.context.preferences.extensions.repos
@@ -99,10 +98,18 @@ def load(directory: str, module: str = DEV_REPO_MODULE):
     elif os.path.abspath(repo.custom_directory) != os.path.abspath(directory):
         repo.use_custom_directory = True
         repo.custom_directory = directory
-    name = f"bl_ext.{module}.{PACKAGE_ID}"
+    return enable(f"bl_ext.{module}.{PACKAGE_ID}", directory)
+
+
+def enable(name: str, where: str):
+    """Enable the add-on module ``name`` (found in ``where``, for the error); returns ``(name, module)``.
+
+    Raises what its registration raised, or RuntimeError when Blender enabled nothing."""
+    import addon_utils
+
     mod = addon_utils.enable(name, default_set=True, handle_error=_raise)
     if mod is None:
-        raise RuntimeError(f"could not enable {name} from {directory}")
+        raise RuntimeError(f"could not enable {name} from {where}")
     return name, mod
 
 

@@ -39,11 +39,4 @@ def load_kasumi():
 
     if INSTALLED not in {m.__name__ for m in addon_utils.modules(refresh=True)}:  # once per user folder
         bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=False)
-    mod = addon_utils.enable(INSTALLED, default_set=True, handle_error=_raise)
-    if mod is None:
-        raise RuntimeError(f"could not enable {INSTALLED} installed from {zip_path}")
-    return INSTALLED, mod
-
-
-def _raise(exc):
-    raise exc
+    return devload.enable(INSTALLED, zip_path)
