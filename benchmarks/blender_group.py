@@ -38,7 +38,7 @@ sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "sample_scenes")
 
 import bpy
 import devload
-from blender_recomposite import stock_comp  # the same stock Mist comp both benchmarks time
+from blender_recomposite import run_script, stock_comp  # the same stock Mist comp both benchmarks time
 from small_scene import build_test_scene
 
 PIXEL_INPUTS = ("Image", "Depth", "Airlight", "Background", "Ray Factor", "View Zenith", "Reference Zenith")
@@ -293,15 +293,4 @@ def main(args):
 
 
 if __name__ == "__main__":
-    # os._exit on every path: a pip-bpy process can hang in its normal interpreter exit
-    try:
-        main(json.loads(sys.argv[1]))
-    except BaseException:
-        import traceback
-
-        traceback.print_exc()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(1)
-    sys.stdout.flush()
-    os._exit(0)
+    run_script(main)

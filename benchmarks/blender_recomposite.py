@@ -199,8 +199,9 @@ def main(args):
     sys.stdout.flush()
 
 
-if __name__ == "__main__":
-    # os._exit on every path: a pip-bpy process can hang in its normal interpreter exit
+def run_script(main) -> None:
+    """``main(json.loads(argv[1]))``, then ``os._exit`` on every path: a pip-bpy process can hang in its normal
+    interpreter exit (both Blender benchmark scripts end this way)."""
     try:
         main(json.loads(sys.argv[1]))
     except BaseException:
@@ -212,3 +213,7 @@ if __name__ == "__main__":
         os._exit(1)
     sys.stdout.flush()
     os._exit(0)
+
+
+if __name__ == "__main__":
+    run_script(main)
