@@ -174,3 +174,22 @@ def test_real_fisheye_photo_airlight():
     mean = np.array(info["mean"])
     assert np.all(np.isfinite(mean)) and np.all(mean > 0)
     assert mean[2] >= mean[0]  # near-horizon daylight sky in Prague: not red
+
+
+def test_top_run_is_the_running_and_of_each_column():
+    """_top_run (one argmin) against the running logical AND it replaced, on random masks (all-True,
+    all-False and single-row columns included)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from hypothesis.extra.numpy import arrays
+
+    from core.compositing.airlight import _top_run
+
+    @settings(max_examples=200, deadline=None)
+    @given(arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12))))
+    def check(mask):
+        want = np.logical_and.accumulate(mask, axis=0).sum(axis=0)
+        assert _top_run(mask).tolist() == want.tolist()
+
+    check()
+    assert _top_run(np.ones((5, 3), bool)).tolist() == [5, 5, 5]

@@ -541,3 +541,22 @@ def test_deep_exr_and_deferred_height_jpeg_are_unsupported(tmp_path):
     dnl.write_bytes(jpeg(64, 0))
     with pytest.raises(KasumiInputError, match="deferred to a DNL marker is not supported"):
         read_image(dnl)
+
+
+def test_headers_give_png_bit_depth_and_jpeg_precision(tmp_path):
+    """ImageHeader.bits: PNG's IHDR bit depth and JPEG's SOF precision, as the files were written (the
+    add-on uses them to take an 8-bit photo as the plate without decoding it)."""
+    import cv2
+
+    from core.io.headers import read_header
+
+    img = np.zeros((6, 10, 3), np.uint8)
+    cv2.imwrite(str(tmp_path / "a.png"), img)
+    cv2.imwrite(str(tmp_path / "b.png"), img.astype(np.uint16) * 257)
+    cv2.imwrite(str(tmp_path / "c.jpg"), img)
+    got = {
+        n: (h.format, h.width, h.height, h.bits)
+        for n in ("a.png", "b.png", "c.jpg")
+        for h in [read_header(tmp_path / n)]
+    }
+    assert got == {"a.png": ("png", 10, 6, 8), "b.png": ("png", 10, 6, 16), "c.jpg": ("jpeg", 10, 6, 8)}

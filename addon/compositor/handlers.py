@@ -98,6 +98,9 @@ def ensure_current(scene, camera=None) -> tuple:
     camera = camera or view_maps.evaluated_camera(scene)
     verdict, detail = view_maps.state(scene, camera)
     if verdict == "current":
+        if not wiring.scales_current(scene):  # a 4.x map a frame handler rebuilt at another size
+            wiring.refresh(scene, camera)
+            return "rebuilt", ""
         return "ok", ""
     if verdict == "unusable":
         return _failure(scene, camera, one_line(detail))
@@ -116,7 +119,7 @@ def _update(scene, camera=None) -> None:
             return
         view_maps.prepare(scene, camera)
         gn = wiring.group_node(scene)
-        if not wiring.height_driver_current(scene, gn):
+        if not (wiring.height_driver_current(scene, gn) and wiring.scales_current(scene)):
             wiring.refresh(scene, camera)
     except KasumiInputError as exc:
         scene.kasumi.status = _failure(scene, camera, one_line(exc))[1]

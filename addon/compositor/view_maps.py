@@ -123,7 +123,7 @@ MAP_KINDS = ("View", "Sky Reference", "Plate", "Reference Zenith")
 """The prepared images of a scene (the last only as one row, Blender 5.x, airlight from the background)."""
 
 REDUCTION = 4
-"""Blender 5.x: the View map holds one sample per 4 x 4 pixels, scaled up bilinearly in the compositor."""
+"""The View map holds one sample per 4 x 4 pixels, scaled up bilinearly in the compositor."""
 
 REDUCE_FROM = (1024, 512)
 """Renders at least this wide and high get the reduced View map: there the bilinear interpolation and
@@ -134,32 +134,83 @@ ROWS_FROM = (5, 1, 0)
 """One-row maps from Blender 5.1 on (tested on 5.3): 5.0.1 rendered the frame up to 0.6 off at 1286 of
 921600 pixels with them (airlight from the background, 1280x720), so 5.0 keeps them at full size."""
 
+PADDED_4X = ((4, 2), (4, 4), (4, 5))
+"""Blender 4.x series whose Scale node was measured (pip bpy 4.2.0, 4.4.0 and 4.5.15): a map padded with one
+sample beyond the frame on every side and scaled by a constant factor (Relative) about the frame's centre
+renders exactly (bilinear between real samples, no fade at the edge). 4.3.0 clamps the first two pixels at
+its left and bottom edges instead (the padding unread there), so 4.3 keeps full-size maps."""
+
+CORNER_SAMPLES = ((4, 2),)
+"""Series whose Scale node puts sample j of a map scaled by s at pixel j s (4.2); later ones put it at
+(j + 0.5) s - 0.5, as 5.x's Stretch does."""
+
+ROW_STEP = 64
+"""Blender 4.x: a one-row map (values per column) is stored as ceil(H / 64) + 2 identical rows (and one
+padding column each side), scaled by (1, 64): every pixel reads between identical rows."""
+
 
 def map_layout(w: int, h: int, source: str) -> dict:
-    """Sizes of the maps for a w x h render: ``view`` (width, height), ``row`` (True: the Sky Reference
-    and Reference Zenith are one row, W x 1, of per-column values).
+    """Sizes of the maps for a w x h render: ``view`` (width, height of the samples inside the frame),
+    ``row`` (True: the Sky Reference and Reference Zenith are one row of per-column values), ``pad``
+    (samples stored beyond the frame on each side), ``scale`` (the View map's scale factor; None: stored
+    at the render's size) and ``corner`` (:data:`CORNER_SAMPLES`).
 
-    Only Blender 5.x scales images up as this needs (Scale node, Render Size,
+    Blender 5.x scales its maps to the render (Scale node, Render Size,
     Stretch, Extend: sample j of n lies at pixel (j + 0.5) W / n - 0.5, for
-    even n; 4.x's Scale node fades to zero at the frame's edge and 4.2 maps
-    pixels otherwise), so 4.x keeps every map at the render's size. A photo's
-    per-column sky reference is exact as a row; a sky photo's reference is
-    looked up by the nearest azimuth bin per pixel (steps, not smooth), so it
-    stays full size; the plate is the plate.
+    even n). 4.x's Stretch fades to zero at the frame's edge, so a 4.x map
+    (:data:`PADDED_4X`; w and h multiples of 4) holds one sample more on
+    every side and is scaled by a constant factor about the centre
+    (:data:`ROW_STEP` for the rows). A photo's per-column sky reference is
+    exact as a row; a sky photo's reference is looked up by the nearest
+    azimuth bin per pixel (steps, not smooth), so it stays full size; the
+    plate is the plate.
     """
-    row = bpy.app.version >= ROWS_FROM and source == "background" and w % 2 == 0
     big = w >= REDUCE_FROM[0] and h >= REDUCE_FROM[1]
-    if not (compat.IS50 and big and (row or source != "background")):
-        return {"view": (w, h), "row": row}
+    full = {"view": (w, h), "row": False, "pad": 0, "scale": None, "corner": False}
+    if not compat.IS50:
+        series = tuple(bpy.app.version[:2])
+        if series not in PADDED_4X or not big or w % REDUCTION or h % REDUCTION:
+            return full
+        row = source == "background"
+        corner = series in CORNER_SAMPLES
+        return {"view": (w // REDUCTION, h // REDUCTION), "row": row, "pad": 1, "scale": REDUCTION, "corner": corner}
+    row = bpy.app.version >= ROWS_FROM and source == "background" and w % 2 == 0
+    if not (big and (row or source != "background")):
+        return {**full, "row": row}
     even = [2 * -(-n // (2 * REDUCTION)) for n in (w, h)]
-    return {"view": (even[0], even[1]), "row": row}
+    return {**full, "view": (even[0], even[1]), "row": row, "scale": REDUCTION}
 
 
-def sample_positions(w: int, h: int, lw: int, lh: int):
-    """(columns, rows): the pixel coordinates (0 = first pixel's centre) of an lw x lh map's samples."""
+def sample_positions(w: int, h: int, lw: int, lh: int, pad: int = 0, corner: bool = False):
+    """(columns, rows): the pixel coordinates (0 = first pixel's centre) of an lw x lh map's samples, with
+    ``pad`` more beyond each edge (:func:`map_layout`)."""
     import numpy as np
 
-    return tuple((np.arange(n, dtype=np.float64) + 0.5) * (full / n) - 0.5 for full, n in ((w, lw), (h, lh)))
+    return tuple(
+        (j * (full / n)) if corner else (j + 0.5) * (full / n) - 0.5
+        for full, n in ((w, lw), (h, lh))
+        for j in (np.arange(-pad, n + pad, dtype=np.float64),)
+    )
+
+
+SCALE_PROP = "kasumi_scale"
+"""Custom property of a padded Blender 4.x map: the (x, y) factor of its Scale node (Relative)."""
+
+
+def map_scale(img):
+    """The (x, y) factor a padded 4.x map is scaled by (:data:`SCALE_PROP`), or None (render size)."""
+    v = img.get(SCALE_PROP) if img is not None else None
+    return None if v is None else (float(v[0]), float(v[1]))
+
+
+def padded_row(values, layout: dict, height: int):
+    """A one-row map's (1, W, ...) values as the image rows stored (:data:`ROW_STEP` on 4.x; as is on 5.x)."""
+    import numpy as np
+
+    if not layout["pad"]:
+        return values
+    v = np.concatenate([values[:, :1], values, values[:, -1:]], axis=1)
+    return np.broadcast_to(v, (-(-height // ROW_STEP) + 2,) + v.shape[1:])
 
 
 def image_names(scene) -> dict:
@@ -207,11 +258,16 @@ def key_parts(scene, camera=None) -> dict:
     st = scene.kasumi
     bg, sky = compat.background_photo(scene), abspath(st.sky_path)
     inputs = {"background": bg, "airlight_from": st.airlight_from, "space": compat.working_space_name()}
+    cam_part = _camera_part(scene, camera)
+    if "width" in cam_part:  # padded 4.x maps are not what 5.x scales up: a file opened in another series rebuilds
+        layout = map_layout(cam_part["width"], cam_part["height"], st.airlight_from)
+        if layout["pad"]:
+            inputs["layout"] = {k: layout[k] for k in ("view", "row", "pad", "corner")}
     stamps = {"background": _file_stamp(bg) if bg else None}
     if st.airlight_from == "sky":
         inputs["sky"] = [sky, sky_options(st)]
         stamps["sky"] = _file_stamp(sky) if sky else None
-    return {"camera": _camera_part(scene, camera), "inputs": inputs, "stamps": stamps}
+    return {"camera": cam_part, "inputs": inputs, "stamps": stamps}
 
 
 def maps_key(scene, camera=None) -> str:
@@ -401,8 +457,9 @@ def _reference(scene, view, plate):
     return np.asarray(ref, dtype=np.float32), theta
 
 
-def _upload(name: str, planes, colorspace: str, key: str):
-    """Write (h, w) planes (top row first; broadcastable) into a float image ``name`` (RGBA, rows bottom-up)."""
+def _upload(name: str, planes, colorspace: str, key: str, scale=None):
+    """Write (h, w) planes (top row first; broadcastable) into a float image ``name`` (RGBA, rows bottom-up);
+    ``scale``: the (x, y) factor a Blender 4.x Scale node applies to this padded map (``kasumi_scale``)."""
     import numpy as np
 
     h, w = planes[0].shape
@@ -422,6 +479,10 @@ def _upload(name: str, planes, colorspace: str, key: str):
     img.pixels.foreach_set(flat)
     img.update()
     img["kasumi_key"] = key
+    if scale is not None:
+        img[SCALE_PROP] = [float(v) for v in scale]
+    elif SCALE_PROP in img:
+        del img[SCALE_PROP]
     img["kasumi_sum"] = _hash(flat)  # foreach_set copies the float32 values exactly
     del rgba, flat
     _verified.add((img.as_pointer(), key, img["kasumi_sum"]))
@@ -448,7 +509,8 @@ def _view_planes(view, layout, ref) -> list:
     from ...core.sky.preetham import HORIZON_CLAMP
 
     lw, lh = layout["view"]
-    at = None if (lw, lh) == (view.width, view.height) else sample_positions(view.width, view.height, lw, lh)
+    full = (lw, lh) == (view.width, view.height) and not layout["pad"]
+    at = None if full else sample_positions(view.width, view.height, lw, lh, layout["pad"], layout["corner"])
     if at is None:  # the airlight's own (cached) zenith at full size
         zen = np.minimum(cached_view_zenith(view), np.float32(HORIZON_CLAMP))
     else:
@@ -471,18 +533,39 @@ _FILE_SUM = "file:"
 
 
 def plate_file(path: str, w: int, h: int):
-    """The photo at ``path`` as a Blender file image when it can be the plate as it is (a type of
-    :data:`PLATE_FILE_TYPES`, exactly w x h), else None. Loaded apart from the scene's Plate map."""
+    """The photo at ``path`` as a Blender file image when it can be the plate as it is, else None: a type of
+    :data:`PLATE_FILE_TYPES`, 8 bits, exactly w x h and upright (Blender ignores EXIF orientation), all read
+    from the header, so Set Up does not make Blender decode it (the render does). Loaded apart from the
+    scene's Plate map."""
+    from ...core.errors import KasumiInputError
+    from ...core.io.headers import read_header
+    from ...core.io.orientation import orientation_of
+
     if not path or os.path.splitext(path)[1].lower() not in PLATE_FILE_TYPES or not os.path.isfile(path):
+        return None
+    try:
+        head = read_header(path)
+        upright = head.format != "jpeg" or orientation_of(path) == 1
+    except (KasumiInputError, OSError):
+        return None
+    if head.format not in ("png", "jpeg") or (head.width, head.height) != (w, h) or head.bits != 8 or not upright:
         return None
     try:
         img = bpy.data.images.load(path, check_existing=False)
     except RuntimeError:
         return None
-    if tuple(img.size) != (w, h) or img.is_float:
-        bpy.data.images.remove(img)
-        return None
+    _plate_settings(img)  # before anything decodes it: a colour space set later frees and decodes it again
     return img
+
+
+def _plate_settings(img) -> None:
+    """sRGB, and opaque (a photo's alpha is not the plate's coverage, as the float copy was); each set only
+    when it differs, since setting either frees the decoded pixels (a 4K PNG: 0.17 s to decode again)."""
+    if img.colorspace_settings.name != "sRGB":
+        with contextlib.suppress(TypeError):
+            img.colorspace_settings.name = "sRGB"
+    if img.alpha_mode != "NONE":
+        img.alpha_mode = "NONE"
 
 
 def _same_plate_file(img, path: str, w: int, h: int):
@@ -502,9 +585,7 @@ def _upload_plate_file(name: str, img, path: str, key: str):
     if old is not None and old != img:
         bpy.data.images.remove(old)
     img.name = name
-    with contextlib.suppress(TypeError):
-        img.colorspace_settings.name = "sRGB"
-    img.alpha_mode = "NONE"  # a photo's alpha is not the plate's coverage: opaque, as the float copy was
+    _plate_settings(img)
     stamp = _file_stamp(path)
     img["kasumi_key"] = key
     img["kasumi_sum"] = f"{_FILE_SUM}{stamp[0]}:{stamp[1]}" if stamp else _FILE_SUM
@@ -545,7 +626,9 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
             bpy.data.images.remove(as_file)
         raise
     layout = map_layout(view.width, view.height, scene.kasumi.airlight_from)
-    out["View"] = _upload(names["View"], _view_planes(view, layout, ref), "Non-Color", key)
+    pad = layout["pad"]
+    view_scale = (layout["scale"],) * 2 if pad else None
+    out["View"] = _upload(names["View"], _view_planes(view, layout, ref), "Non-Color", key, view_scale)
     # Blender takes a generated float image as scene-linear whatever its tag, so the colours go in
     # converted from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the
     # identity before) and tagged Non-Color: the values are final, and Blender 5.x then skips a per-run
@@ -555,7 +638,11 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     sky_ref = None
     if ref is not None:
         sky_ref = ref[0] if layout["row"] or ref[0].shape[0] > 1 else np.broadcast_to(ref[0], shape + (3,))
-    zen_row = np.minimum(ref[1], np.float32(HORIZON_CLAMP)) if ref is not None and layout["row"] else None
+        sky_ref = padded_row(sky_ref, layout, view.height) if layout["row"] else sky_ref
+    zen_row = None
+    if ref is not None and layout["row"]:
+        zen_row = padded_row(np.minimum(ref[1], np.float32(HORIZON_CLAMP)), layout, view.height)
+    row_scale = (1, ROW_STEP) if pad and layout["row"] else None
     sources = {
         "Sky Reference": None if sky_ref is None else _colour_planes(sky_ref, m),
         "Plate": None if plate is None or as_file is not None else _colour_planes(plate[0], m),
@@ -567,7 +654,7 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
         if kind == "Plate" and as_file is not None:
             continue
         if planes is not None:
-            out[kind] = _upload(names[kind], planes, "Non-Color", key)
+            out[kind] = _upload(names[kind], planes, "Non-Color", key, row_scale if kind != "Plate" else None)
         elif out[kind] is not None:  # no longer an input (plate cleared, airlight a color): never left stale
             bpy.data.images.remove(out[kind])
             out[kind] = None

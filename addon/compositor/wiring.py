@@ -632,11 +632,22 @@ def _image_node(nt, role: str, name: str, image, target, location):
 
 
 def _scaled(nt, role: str, image_node, location):
-    """Blender 5.x: the map scaled to the render (Scale: Render Size, Stretch, bilinear, Extend), a Kasumi
-    node of ``role``; 4.x (maps at the render's size): the map itself. See view_maps.map_layout."""
-    if not compat.IS50:
+    """The map scaled to the render, through a Kasumi Scale node of ``role``: Blender 5.x (Render Size,
+    Stretch, bilinear, Extend); a padded 4.x map (Relative, by its ``kasumi_scale``); a 4.x map at the
+    render's size: the map itself. See view_maps.map_layout."""
+    factor = view_maps.map_scale(image_node.image)
+    if not compat.IS50 and factor is None:
+        _drop(nt, role)
         return image_node.outputs["Image"]
     n = _kasumi_node(nt, "CompositorNodeScale", role, role.replace("_", " ").title(), location)
+    if not compat.IS50:
+        if n.space != "RELATIVE":
+            n.space = "RELATIVE"
+        for sock, value in zip((n.inputs[1], n.inputs[2]), factor, strict=True):
+            if sock.default_value != value:
+                sock.default_value = value
+        compat.link(nt, image_node.outputs["Image"], n.inputs[0])
+        return n.outputs[0]
     for name, value in (
         ("Type", "Render Size"),
         ("Frame Type", "Stretch"),
@@ -648,6 +659,30 @@ def _scaled(nt, role: str, image_node, location):
             n.inputs[name].default_value = value
     compat.link(nt, image_node.outputs["Image"], n.inputs[0])
     return n.outputs[0]
+
+
+def scales_current(scene) -> bool:
+    """Whether every Kasumi Scale node of a Blender 4.x tree scales its map by the map's own factor (a map
+    rebuilt at another size by a frame handler asks for :func:`refresh`); always True on 5.x."""
+    if compat.IS50:
+        return True
+    nt = compat.compositor_tree(scene, create=False)
+    if nt is None:
+        return True
+    for n in nt.nodes:
+        role = n.get(MARK, "")
+        if not role.endswith("_scale"):
+            continue
+        src = next((lk.from_node for lk in n.inputs[0].links), None)
+        factor = view_maps.map_scale(getattr(src, "image", None))
+        if factor is None or tuple(float(s.default_value) for s in (n.inputs[1], n.inputs[2])) != factor:
+            return False
+    for n in nt.nodes:  # a padded map fed straight in (no Scale node yet)
+        role = n.get(MARK, "")
+        padded = n.bl_idname == "CompositorNodeImage" and view_maps.map_scale(n.image) is not None
+        if padded and not any(lk.to_node.get(MARK) == role + "_scale" for lk in n.outputs["Image"].links):
+            return False
+    return True
 
 
 def _unlink_kasumi(nt, sock) -> None:

@@ -126,6 +126,8 @@ class ImageHeader:
         The largest pixel block a decoder allocates (the image, a part, a TIFF tile or strip).
     parts : int
         Parts of an OpenEXR file (1 otherwise).
+    bits : int
+        Bits per sample the header gives (PNG's bit depth, JPEG's precision; 0: not read).
     """
 
     format: str
@@ -135,6 +137,7 @@ class ImageHeader:
     values: int = 0
     buffer_pixels: int = 0
     parts: int = 1
+    bits: int = 0
 
     @property
     def pixels(self) -> int:
@@ -178,11 +181,14 @@ def _header(
     values: int | None = None,
     buffer_pixels: int | None = None,
     parts: int = 1,
+    bits: int = 0,
 ) -> ImageHeader:
     if w <= 0 or h <= 0:
         raise _Corrupt(f"image size {w}x{h}")
     values = w * h * channels if values is None else values
-    return ImageHeader(fmt, int(w), int(h), int(channels), int(values), int(buffer_pixels or w * h), int(parts))
+    return ImageHeader(
+        fmt, int(w), int(h), int(channels), int(values), int(buffer_pixels or w * h), int(parts), int(bits)
+    )
 
 
 # ------------------------------------------------------------------ formats
@@ -191,8 +197,8 @@ def _png(r: _Reader) -> ImageHeader:
     length, kind = struct.unpack(">I4s", r.at(8, 8))
     if kind != b"IHDR" or length != 13:
         raise _Corrupt("no IHDR chunk")
-    w, h, _bits, colour = struct.unpack(">IIBB", r.at(16, 10))
-    return _header("png", w, h, {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(colour, 4))
+    w, h, bits, colour = struct.unpack(">IIBB", r.at(16, 10))
+    return _header("png", w, h, {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(colour, 4), bits=bits)
 
 
 _SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
@@ -219,10 +225,10 @@ def _jpeg(r: _Reader) -> ImageHeader:
             raise _Corrupt("no frame header (SOF) before the image data")
         (length,) = struct.unpack(">H", r.at(pos, 2))
         if marker in _SOF:
-            _precision, h, w, comps = struct.unpack(">BHHB", r.at(pos + 2, 6))
+            precision, h, w, comps = struct.unpack(">BHHB", r.at(pos + 2, 6))
             if h == 0:
                 raise _Unsupported("a JPEG whose height is deferred to a DNL marker is not supported; re-save it")
-            return _header("jpeg", w, h, max(comps, 1))
+            return _header("jpeg", w, h, max(comps, 1), bits=precision)
         if length < 2:
             raise _Corrupt("segment length")
         pos += length

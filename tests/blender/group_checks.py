@@ -447,7 +447,9 @@ def check_reduced_maps(args):
     out = pipeline.render_frame(sc, os.path.join(args["cache"], "reduced.exr"))["output"]
     passes, view = _passes_and_view(sc, pipeline, args["cache"], "reduced")
     sizes = {k: list(img.size) for k, img in _maps(mod, sc).items()}
+    scales = {k: mod.addon.compositor.view_maps.map_scale(img) for k, img in _maps(mod, sc).items()}
     plate_is_file = not _maps(mod, sc)["Plate"].is_float
+    resized = _resized_maps(mod, sc)
     gn = mod.addon.compositor.wiring.group_node(sc)
     gn.inputs["Airlight Gradient"].keyframe_insert("default_value", frame=1)
     g = gn.node_tree
@@ -465,12 +467,32 @@ def check_reduced_maps(args):
         view=view,
         height_m=mod.addon.compat.observer_height(sc),
         sizes=sizes,
+        scales={k: None if v is None else list(v) for k, v in scales.items()},
+        resized=resized,
         plate_is_file=plate_is_file,
         blender=list(bpy.app.version),
         reloaded_version=g.get("kasumi_version"),
         reloaded_intact=g.get("kasumi_structure") == mod.addon.compositor.node_group.structure_key(g),
         reloaded_curves=[fc.data_path for fc in mod.addon.compat.fcurves_of(gn.id_data)],
     )
+
+
+def _resized_maps(mod, sc):
+    """The render made smaller than the reduced maps' size, then a frame change (whose handler rebuilds the maps
+    alone): the maps' sizes, whether the Scale nodes agree before and after the next render's check; the size
+    is put back (and its maps rebuilt) afterwards."""
+    wiring, handlers = mod.addon.compositor.wiring, mod.addon.compositor.handlers
+    w, h = sc.render.resolution_x, sc.render.resolution_y
+    sc.render.resolution_x, sc.render.resolution_y = w // 2, h // 2
+    sc.frame_set(sc.frame_current)
+    out = {"sizes": {k: list(img.size) for k, img in _maps(mod, sc).items()}, "current": wiring.scales_current(sc)}
+    out["verdict"] = handlers.ensure_current(sc)[0]
+    out["current_after"] = wiring.scales_current(sc)
+    nt = mod.addon.compat.compositor_tree(sc)
+    out["scale_nodes"] = sorted(n.get(wiring.MARK) for n in nt.nodes if n.bl_idname == "CompositorNodeScale")
+    sc.render.resolution_x, sc.render.resolution_y = w, h
+    handlers.ensure_current(sc)
+    return out
 
 
 def _maps(mod, sc):

@@ -308,13 +308,13 @@ def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
 
 
 @pytest.mark.parametrize("source", ["color", "background", "background-png"])
-@pytest.mark.parametrize("python", [p for p in INTERPRETERS if p.id != "bpy42"])
+@pytest.mark.parametrize("python", INTERPRETERS)
 def test_reduced_maps_match_the_core(python, source, tmp_path):
-    """1280x720: Blender 5.x stores the View map at 1/4 and the per-column sky reference as one row, scaled
-    up in the compositor; the frame stays within 1e-3 of `kasumi composite` (4.x: maps at full size).
-    A group of the previous layout (version 3, a node deleted) is rebuilt when the file is opened.
-    Not on 4.2: its maps are full size as on 4.5, the same code on the same Python; the 4.2 compositor's frame is
-    compared with `kasumi composite` for every source in test_extension.py."""
+    """1280x720: the View map is stored at 1/4 and the per-column sky reference as one row, scaled up in the
+    compositor; the frame stays within 1e-3 of `kasumi composite`. Blender 5.x scales with Render Size /
+    Stretch; 4.2 and 4.5 store one sample more beyond each edge and scale by a constant factor (their
+    Stretch fades at the frame's edge, and 4.2 places samples at j s). A group of the previous layout
+    (version 3, a node deleted) is rebuilt when the file is opened."""
     from core.io.images import write_exr
 
     w, h = 1280, 720
@@ -334,12 +334,22 @@ def test_reduced_maps_match_the_core(python, source, tmp_path):
     args = {"cache": str(tmp_path), "background": str(plate), "width": w, "height": h}
     r = run_check(python, "reduced_maps", {**args, "airlight_from": source, "turbidity": T})
     assert r["plate_is_file"] == png, "a PNG of the render's size is the plate as it is, not a float copy"
-    if r["blender"][0] >= 5 and (source == "color" or r["blender"][:2] >= [5, 1]):
+    if r["blender"][0] < 5:  # padded: one sample beyond each edge; rows as ceil(h / 64) + 2 identical rows
+        assert r["sizes"]["View"] == [w // 4 + 2, h // 4 + 2], r["sizes"]
+        if source == "background":
+            assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w + 2, -(-h // 64) + 2]
+        assert r["scales"]["View"] == [4.0, 4.0], r["scales"]
+    elif source == "color" or r["blender"][:2] >= [5, 1]:
         assert r["sizes"]["View"] == [w // 4, h // 4], r["sizes"]
         if source == "background" and r["blender"][:2] >= [5, 1]:
             assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w, 1], r["sizes"]
-    else:  # 4.x, and 5.0 with a background photo (its one-row maps rendered wrong): full size
+    else:  # 5.0 with a background photo (its one-row maps rendered wrong): full size
         assert r["sizes"]["View"] == [w, h], r["sizes"]
+    small = r["resized"]  # 640x360, below the reduced size: rebuilt by the frame handler at full size
+    assert small["sizes"]["View"] == [w // 2, h // 2], small
+    assert small["current_after"] and small["verdict"] in ("ok", "rebuilt"), small
+    if r["blender"][0] < 5:  # no Scale node left scaling a full-size map by 4
+        assert small["scale_nodes"] == [], small
     cmd = ["composite", "--render", r["passes"], "--turbidity", str(T)]
     cmd += ["--height", str(r["height_m"]), "--view", r["view"], "--background", str(plate)]
     cmd += ["--airlight-from", source] + (["--airlight-color", "0.55", "0.62", "0.8"] if source == "color" else [])
