@@ -12,6 +12,7 @@ it imports only ``bpy`` (and ``mathutils``). What differs between Blender
   ``scene.compositing_node_group`` (5.x).
 - :func:`working_space_matrix`: Rec.709 -> the scene-linear working space.
 - :func:`node`, :func:`link`: find-or-create a named node, relink a socket.
+- :func:`run_steps`: a stepped job's generator (``addon.sky.jobs.SteppedJob``) run to its end at once.
 - Names shared by several modules: :data:`GROUP_NAME`, :data:`NODE_PREFIX`,
   :data:`SETUP_KEY`.
 - The scene's files and folders: :func:`abspath`, :func:`cache_paths` (the
@@ -23,6 +24,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Generator
+from typing import Any
 
 import bpy
 
@@ -44,6 +47,7 @@ __all__ = [
     "observer_height",
     "preferences",
     "resolution",
+    "run_steps",
     "working_space_matrix",
     "working_space_name",
 ]
@@ -231,3 +235,15 @@ def cache_paths(scene) -> dict:
     """Files of the scene's cache: the passes (several T of one frame) and their camera view JSON."""
     d = _cache_dir(scene)
     return {"dir": d, "render": os.path.join(d, "passes.exr"), "view": os.path.join(d, "camera_view.json")}
+
+
+def run_steps(steps: Generator[tuple[float, str], None, Any], progress: Any = None) -> Any:
+    """A :class:`SteppedJob` generator run to its end at once (scripts, background runs); ``progress(fraction,
+    message)`` at each step. Returns what the generator returns."""
+    while True:
+        try:
+            fraction, message = next(steps)
+        except StopIteration as stop:
+            return stop.value
+        if progress is not None:
+            progress(fraction, message)

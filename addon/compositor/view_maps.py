@@ -30,7 +30,7 @@ with the scene as it is now (the evaluated camera), and
 
 Public: :func:`camera_view_dict`, :func:`camera_view`, :func:`evaluated_camera`,
 :func:`maps_key`, :func:`key_parts`, :func:`stored_key`, :func:`state`,
-:func:`intact`, :func:`forget_verified`, :func:`prepare`, :func:`pack`,
+:func:`intact`, :func:`forget_verified`, :func:`prepare`, :func:`prepare_steps`, :func:`pack`,
 :func:`image_names`, :func:`read_photo`.
 """
 
@@ -60,6 +60,7 @@ __all__ = [
     "max_pixels",
     "pack",
     "prepare",
+    "prepare_steps",
     "read_photo",
     "sky_options",
     "state",
@@ -599,8 +600,15 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     ``camera``: the evaluated camera object (frame handlers pass it); returns
     ``{kind: image or None}`` for :data:`MAP_KINDS`. Sizes follow
     :func:`map_layout`. Raises KasumiInputError before touching anything when
-    a photo cannot be used.
+    a photo cannot be used. :func:`prepare_steps` is the same in steps.
     """
+    return compat.run_steps(prepare_steps(scene, camera, force=force))
+
+
+def prepare_steps(scene, camera=None, *, force: bool = False):
+    """:func:`prepare` as a generator of ``(fraction, message)`` (``addon.sky.jobs.SteppedJob``): it reads the
+    photos and computes between its yields and writes the maps after the last; closed at a yield (a cancel),
+    it leaves the images as they were."""
     import numpy as np
 
     from ...core.sky.preetham import HORIZON_CLAMP
@@ -619,16 +627,21 @@ def prepare(scene, camera=None, *, force: bool = False) -> dict:
     as_file = as_file or plate_file(photo, view.width, view.height)
     source = scene.kasumi.airlight_from
     try:  # the decoded photo only where the core needs it: the float plate, the sky above the skyline
+        yield 0.1, "reading the background photo"
         plate = _plate(scene, view) if as_file is None or source == "background" else None
+        yield 0.35, "finding the sky reference"
         ref = _reference(scene, view, plate)
-    except BaseException:
+        layout = map_layout(view.width, view.height, scene.kasumi.airlight_from)
+        yield 0.6, "computing the view map"
+        view_planes = _view_planes(view, layout, ref)
+        yield 0.85, "storing the maps"
+    except BaseException:  # an error, or GeneratorExit: the cancel of a stepped job
         if as_file is not None and fresh:
             bpy.data.images.remove(as_file)
         raise
-    layout = map_layout(view.width, view.height, scene.kasumi.airlight_from)
     pad = layout["pad"]
     view_scale = (layout["scale"],) * 2 if pad else None
-    out["View"] = _upload(names["View"], _view_planes(view, layout, ref), "Non-Color", key, view_scale)
+    out["View"] = _upload(names["View"], view_planes, "Non-Color", key, view_scale)
     # Blender takes a generated float image as scene-linear whatever its tag, so the colours go in
     # converted from the core's linear Rec.709 to the working space (ACEScg, Rec.2020 on 5.x; the
     # identity before) and tagged Non-Color: the values are final, and Blender 5.x then skips a per-run

@@ -82,6 +82,7 @@ __all__ = [
     "remove",
     "render_layer",
     "setup",
+    "setup_steps",
     "touched",
     "turbidity_owner",
 ]
@@ -819,12 +820,18 @@ def setup(scene) -> dict:
 
     Idempotent; raises KasumiInputError before changing anything when the
     scene, the photos or the artist's compositor cannot be used (:func:`plan`).
-    Never renders.
+    Never renders. :func:`setup_steps` is the same in steps.
     """
+    return compat.run_steps(setup_steps(scene))
+
+
+def setup_steps(scene):
+    """:func:`setup` as a generator of ``(fraction, message)`` (``addon.sky.jobs.SteppedJob``): the checks and
+    the maps' computation come before its last yield, every change to the scene after it."""
     check_scene(scene)
     layer = render_layer(scene)
     where = plan(scene, layer)
-    maps = view_maps.prepare(scene, force=True)  # photo errors come first
+    maps = yield from view_maps.prepare_steps(scene, force=True)  # photo errors come first
     rec = _record(scene)
     if "Viewer Node" not in bpy.data.images and "viewer image" not in rec["created"]:
         rec["created"].append("viewer image")  # Blender makes it for the Viewer node Set Up adds

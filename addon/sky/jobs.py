@@ -12,9 +12,16 @@ it in a worker thread and stay responsive:
   applied to the scene by the job: the operator applies it once the job is
   done, and not at all after Esc, so a cancelled job leaves everything as it
   was.
+- :class:`SteppedJob`: the same interface for work that reads or changes
+  Blender data (Set Up, Match the Lighting), which must stay on the main
+  thread: a generator run one step per timer tick. It yields
+  ``(fraction, message)`` between steps and changes Blender data only after its
+  last yield, so a cancel (between steps) leaves everything as it was.
 - :class:`ModalJobOperator`: the modal half every such operator shares
   (timer, progress bar, status text, Esc), calling the operator's
   ``job_finished(context, result)`` with the result.
+- :func:`progress_bar`: the one way Kasumi drives the window manager's
+  progress bar (:func:`record_progress` lets a test see every call).
 
 - :func:`run_in_foreground`: the same work synchronously (background runs:
   batch, tests), with the progress bar and the same one-line reports.
@@ -24,7 +31,8 @@ it in a worker thread and stay responsive:
 - :func:`refuse_linked`: a scene linked from a library is refused before
   anything changes (what Kasumi stored there would be lost on reload).
 
-Public: :class:`Job`, :class:`Cancelled`, :class:`ModalJobOperator`,
+Public: :class:`Job`, :class:`SteppedJob`, :class:`Cancelled`, :class:`ModalJobOperator`,
+:func:`progress_bar`, :func:`record_progress`,
 :func:`one_line`, :func:`report_line`, :func:`refuse_linked`, :func:`sidebar_words`,
 :func:`status_text`, :func:`run_in_foreground`.
 """
@@ -34,19 +42,25 @@ from __future__ import annotations
 import contextlib
 import re
 import threading
+from collections.abc import Generator, Iterator
 from typing import TYPE_CHECKING, Any
 
 # one_line: the one formatter of every interface (re-exported for the operators)
 from ...core.errors import KasumiError, one_line
+from ..compat import run_steps
 
 __all__ = [
     "Cancelled",
     "Job",
     "ModalJobOperator",
+    "SteppedJob",
     "one_line",
+    "progress_bar",
+    "record_progress",
     "refuse_linked",
     "report_line",
     "run_in_foreground",
+    "run_steps",
     "sidebar_words",
     "status_text",
 ]
@@ -109,23 +123,49 @@ def status_text(context, text) -> None:
             ws.status_text_set(text)
 
 
+_recorders: list[list[tuple[str, float]]] = []
+
+
+def progress_bar(wm, stage: str, fraction: float = 0.0) -> None:
+    """The status bar's progress: ``stage`` "begin", "update" (``fraction`` of the work done, 0-1) or "end".
+
+    Every progress bar Kasumi shows goes through here (:func:`record_progress` records the calls)."""
+    if stage == "begin":
+        wm.progress_begin(0, 100)
+    elif stage == "end":
+        wm.progress_end()
+    else:
+        wm.progress_update(int(100 * min(max(float(fraction), 0.0), 1.0)))
+    for calls in _recorders:
+        calls.append((stage, float(fraction)))
+
+
+@contextlib.contextmanager
+def record_progress() -> Iterator[list[tuple[str, float]]]:
+    """``with record_progress() as calls``: every :func:`progress_bar` call meanwhile, as (stage, fraction)."""
+    calls: list[tuple[str, float]] = []
+    _recorders.append(calls)
+    try:
+        yield calls
+    finally:
+        _recorders.remove(calls)
+
+
 def run_in_foreground(op, context, work, failure: str):
     """``work(progress)`` now, with the progress bar: ``(True, result)``, or ``(False, {'CANCELLED'})`` after an
     error report (a KasumiError's own line; anything else as ``failure: ...``, never a traceback)."""
     from ...core.errors import KasumiError
 
     wm = context.window_manager
-    wm.progress_begin(0, 100)
+    progress_bar(wm, "begin")
     try:
-        return True, work(
-            lambda fraction, message="": wm.progress_update(int(100 * min(max(float(fraction), 0.0), 1.0)))
-        )
+        return True, work(lambda fraction, message="": progress_bar(wm, "update", fraction))
     except KasumiError as exc:
         op.report({"ERROR"}, report_line(exc))
     except Exception as exc:
         op.report({"ERROR"}, f"{failure}: {one_line(exc)}")
     finally:
-        wm.progress_end()
+        progress_bar(wm, "end")
     return False, {"CANCELLED"}
 
 
@@ -165,11 +205,63 @@ class Job:
         self.thread.start()
         return self
 
+    def step(self) -> None:
+        """Nothing: the thread runs by itself (:meth:`SteppedJob.step` runs one step)."""
+
     def cancel(self) -> None:
         self.cancel_requested.set()
 
     def done(self) -> bool:
         return not self.thread.is_alive()
+
+
+class SteppedJob:
+    """:class:`Job`'s interface for work on Blender's main thread: ``steps`` (a generator yielding
+    ``(fraction, message)``, returning the result) advanced by :meth:`step`, one step per timer tick.
+
+    The generator reads what it needs and computes between its yields, and changes Blender data only after
+    the last one (it may tidy up what it made in a ``finally``): :meth:`cancel` closes it at its next yield,
+    so a cancelled job changes nothing. ``cancelled()`` is True only when the cancel stopped the work."""
+
+    def __init__(self, steps: Generator[tuple[float, str], None, Any], failure: str = "failed"):
+        self._steps, self.failure = steps, failure
+        self.fraction, self.message = 0.0, "starting"
+        self.result: Any = None
+        self.error: KasumiError | None = None
+        self._cancel = self._stopped = self._done = False
+
+    def start(self) -> SteppedJob:
+        return self
+
+    def step(self) -> None:
+        """Run the next step (or stop the work when a cancel came first)."""
+        from ...core.errors import KasumiInputError
+
+        if self._done:
+            return
+        if self._cancel:
+            self._steps.close()
+            self._stopped = self._done = True
+            return
+        try:
+            fraction, message = next(self._steps)
+        except StopIteration as stop:
+            self.result, self._done = stop.value, True
+        except KasumiError as exc:
+            self.error, self._done = exc, True
+        except Exception as exc:
+            self.error, self._done = KasumiInputError(f"{self.failure}: {one_line(exc)}"), True
+        else:
+            self.fraction, self.message = float(fraction), str(message)
+
+    def cancel(self) -> None:
+        self._cancel = True
+
+    def cancelled(self) -> bool:
+        return self._stopped
+
+    def done(self) -> bool:
+        return self._done
 
 
 class ModalJobOperator:
@@ -190,10 +282,10 @@ class ModalJobOperator:
 
         def job_finished(self, context: Any, result: Any) -> set[str]: ...
 
-    def start_job(self, context, job: Job) -> set:
+    def start_job(self, context, job: Job | SteppedJob) -> set:
         self._job = job.start()
         wm = context.window_manager
-        wm.progress_begin(0, 100)
+        progress_bar(wm, "begin")
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.modal_handler_add(self)
         status_text(context, f"Kasumi: {self.job_title}… (Esc cancels)")
@@ -207,16 +299,17 @@ class ModalJobOperator:
             job.cancel()
         elif event.type != "TIMER":
             return {"PASS_THROUGH"}
-        context.window_manager.progress_update(int(100 * min(max(job.fraction, 0.0), 1.0)))
+        job.step()  # a SteppedJob's next step; a thread's Job runs by itself
+        progress_bar(context.window_manager, "update", job.fraction)
         status_text(context, f"Kasumi: {job.message} ({100 * job.fraction:.0f}%; Esc cancels)")
         if not job.done():
             return {"RUNNING_MODAL"}
         return self.end_job(context, job)
 
-    def end_job(self, context, job: Job) -> set:
+    def end_job(self, context, job: Job | SteppedJob) -> set:
         wm = context.window_manager
         wm.event_timer_remove(self._timer)
-        wm.progress_end()
+        progress_bar(wm, "end")
         status_text(context, None)
         if job.cancelled():  # Esc: nothing applied, even when the worker had just finished
             self.report({"WARNING"}, self.cancelled_report)

@@ -44,15 +44,17 @@ import math
 
 import bpy
 
-from ...core.errors import one_line
 from .. import compat
+from .jobs import ModalJobOperator, SteppedJob, run_in_foreground
 
 __all__ = [
     "CLASSES",
     "HDRI_SUN_CONE_DEG",
     "LAMP_NAME",
     "WORLD_NAME",
+    "lighting_job",
     "match_lighting",
+    "match_lighting_steps",
     "plate_exposure",
     "resolve_sun",
     "sky_texture_choice",
@@ -221,14 +223,14 @@ def _densities(sky_type: str, T: float, sun: dict, profile: dict | None):
     return bs.densities_for_turbidity(sky_type, T, sun["zenith"]), "model"
 
 
-def _physical_sky(sky, b, T: float, sun: dict, scale: float, profile: dict | None = None) -> tuple:
-    """A MULTIPLE_SCATTERING / NISHITA texture with the densities that fit the photo's sky (``profile``) or, when
-    there is none, those of the measured T (:func:`_densities`); returns (Background strength, words, status
-    words) -- the strength gives the model's sky illuminance on a horizontal plane."""
+def _physical_sky(sky, b, T: float, sun: dict, scale: float, densities: tuple) -> tuple:
+    """A MULTIPLE_SCATTERING / NISHITA texture with the densities that fit the photo's sky or, when there is
+    none, those of the measured T (``densities``: :func:`_densities`' answer); returns (Background strength,
+    words, status words) -- the strength gives the model's sky illuminance on a horizontal plane."""
     from ...core.sky import blender_sky as bs
     from ...core.sky.sunlight import BLENDER_RENDER_UNITS_PER_LUX
 
-    fit, against = _densities(sky.sky_type, T, sun, profile)
+    fit, against = densities
     elevation = math.pi / 2 - sun["zenith"]
     sky.sun_disc = False  # the lamp is the sun
     sky.sun_elevation, sky.sun_rotation = elevation, sun["world_az"]
@@ -281,7 +283,18 @@ def _legacy_sky(sky, b, T: float, sun: dict, scale: float) -> tuple:
     return strength, words, f"Hosek / Wilkie T {t_hw:.2f}"
 
 
-def _sky_world(scene, b, T: float, sun: dict, scale: float) -> tuple:
+def _sky_densities(scene, T: float, sun: dict):
+    """:func:`_densities` of the preferences' physical sky (the fit to the photo's sky), or None for the
+    Preetham and Hosek / Wilkie textures."""
+    sky_type = sky_texture_choice()
+    if sky_type in ("PREETHAM", "HOSEK_WILKIE"):
+        return None
+    from .estimate import sky_profile
+
+    return _densities(sky_type, T, sun, sky_profile(scene.kasumi, T, math.degrees(sun["zenith"])))
+
+
+def _sky_world(scene, b, T: float, sun: dict, scale: float, densities) -> tuple:
     """Create or update the "Kasumi Sky" world (Sky Texture -> Background -> output) with the preferences'
     sky (:func:`sky_texture_choice`); make it the scene's world, keeping the artist's world with a fake user.
     Returns (what changed, a few words for the status line)."""
@@ -302,10 +315,7 @@ def _sky_world(scene, b, T: float, sun: dict, scale: float) -> tuple:
     if sky.sky_type in ("PREETHAM", "HOSEK_WILKIE"):
         strength, words, status = _legacy_sky(sky, b, T, sun, scale)
     else:
-        from .estimate import sky_profile
-
-        profile = sky_profile(scene.kasumi, T, math.degrees(sun["zenith"]))
-        strength, words, status = _physical_sky(sky, b, T, sun, scale, profile)
+        strength, words, status = _physical_sky(sky, b, T, sun, scale, densities)
     bg.inputs["Strength"].default_value = float(strength)
     compat.link(nt, sky.outputs["Color"], bg.inputs["Color"])
     compat.link(nt, bg.outputs["Background"], out.inputs["Surface"])
@@ -376,11 +386,11 @@ def _hdri_irradiance(env, mapping, sun) -> dict:
     return {"sky": total - near, "sun": near, "north": north, "note": note}
 
 
-def _match_hdri(scene, env, mapping, sun, b) -> tuple:
-    """Lamp strength against the HDRI world (kept as it is); returns (strength, changes, notes)."""
+def _match_hdri(scene, env, e: dict, sun: dict, b) -> tuple:
+    """Lamp strength against the HDRI world (kept as it is; ``e``: its :func:`_hdri_irradiance`); returns
+    (strength, notes)."""
     from ...core.sky.sunlight import lamp_strength_for_sky
 
-    e = _hdri_irradiance(env, mapping, sun)
     y_c = 0.2126 * b.lamp_colour[0] + 0.7152 * b.lamp_colour[1] + 0.0722 * b.lamp_colour[2]
     # the HDRI's own sun pixels count as sun: the lamp makes up the rest of the model's ratio
     wanted = lamp_strength_for_sky(b.ratio, sun["zenith"], e["sky"], y_c)
@@ -436,6 +446,13 @@ def match_lighting(scene) -> dict:
     KasumiError
         With a one-line reason, before anything changed.
     """
+    return compat.run_steps(match_lighting_steps(scene))
+
+
+def match_lighting_steps(scene):
+    """:func:`match_lighting` as a generator of ``(fraction, message)`` (``addon.sky.jobs.SteppedJob``): the
+    sun, the model, the HDRI's light or the sky texture's fit before its last yield, the lamp and the world
+    after it (a cancel changes nothing)."""
     from ...core.sky.sunlight import blender_lighting
     from ..compositor import wiring
     from . import sky_sources
@@ -464,8 +481,13 @@ def match_lighting(scene) -> dict:
         )
     ]
     sky_status = ""
+    yield 0.2, "measuring the world's light" if found is not None else "fitting the sky texture"
+    e = _hdri_irradiance(found[0], found[1], sun) if found is not None else None
+    densities = _sky_densities(scene, T, sun) if found is None else None
+    yield 0.8, "lighting the scene"
     if found is not None:
-        strength, hdri_notes = _match_hdri(scene, found[0], found[1], sun, b)
+        assert e is not None
+        strength, hdri_notes = _match_hdri(scene, found[0], e, sun, b)
         notes += hdri_notes
         world_changes = []
         notes.append("exposure: your HDRI world's brightness is kept (the lamp is set against it)")
@@ -474,7 +496,7 @@ def match_lighting(scene) -> dict:
         notes.append(exposure_note)
         if scale is not None:
             b = dataclasses.replace(b, lamp_strength=b.lamp_strength * scale, sky_strength=b.sky_strength * scale)
-        world_changes, sky_status = _sky_world(scene, b, T, sun, 1.0 if scale is None else scale)
+        world_changes, sky_status = _sky_world(scene, b, T, sun, 1.0 if scale is None else scale, densities)
         strength = b.lamp_strength
         if b.sky_turbidity != T and sky_texture_choice() == "PREETHAM":
             notes.append(
@@ -493,11 +515,11 @@ def match_lighting(scene) -> dict:
     return {"changes": changes, "notes": notes, "summary": summary, "strength": strength, "lighting": b}
 
 
-class KASUMI_OT_match_lighting(bpy.types.Operator):
+class KASUMI_OT_match_lighting(ModalJobOperator, bpy.types.Operator):
     """Light the scene with the sun and sky Kasumi measured: a Sun lamp along the estimated sun with the
     strength and color the atmosphere at T transmits, and a sky matched to T (Blender's physical sky, or the
     Sky Texture of the preferences; or your HDRI world kept), so that the sun/sky ratio on a horizontal white
-    plane is the sky model's; reports what it changed"""
+    plane is the sky model's; reports what it changed (Esc cancels and changes nothing)"""
 
     bl_idname = "kasumi.match_lighting"
     bl_label = "Match the Lighting"
@@ -507,25 +529,39 @@ class KASUMI_OT_match_lighting(bpy.types.Operator):
     )
     bl_options = {"REGISTER", "UNDO"}
 
+    job_title = "matching the lighting"
+    cancelled_report = "match the lighting cancelled; nothing changed"
+
     @classmethod
     def poll(cls, context):
         return context.scene is not None and hasattr(context.scene, "kasumi")
 
     def execute(self, context):
-        from ...core.errors import KasumiError
+        ok, res = run_in_foreground(
+            self,
+            context,
+            lambda progress: compat.run_steps(match_lighting_steps(context.scene), progress),
+            "match the lighting failed",
+        )
+        return self.job_finished(context, res) if ok else res
 
-        try:
-            res = match_lighting(context.scene)
-        except KasumiError as exc:
-            self.report({"ERROR"}, one_line(exc))
-            return {"CANCELLED"}
-        except (RuntimeError, ValueError, TypeError, AttributeError) as exc:  # a report, never a traceback
-            self.report({"ERROR"}, f"match the lighting failed: {one_line(exc)}")
-            return {"CANCELLED"}
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        return self.start_job(context, lighting_job(context.scene))
+
+    def job_finished(self, context, result):
         self.report(
-            {"INFO"}, "Matched the lighting. Changed: " + "; ".join(res["changes"]) + ". " + "; ".join(res["notes"])
+            {"INFO"},
+            "Matched the lighting. Changed: " + "; ".join(result["changes"]) + ". " + "; ".join(result["notes"]),
         )
         return {"FINISHED"}
+
+
+def lighting_job(scene) -> SteppedJob:
+    """Match the Lighting of ``scene`` as a :class:`addon.sky.jobs.SteppedJob` (a cancel before its last step
+    changes nothing)."""
+    return SteppedJob(match_lighting_steps(scene), failure="match the lighting failed")
 
 
 CLASSES = (KASUMI_OT_match_lighting,)

@@ -54,6 +54,7 @@ __all__ = [
     "estimate_for_batch",
     "run",
     "sequence_inputs",
+    "sequence_job",
 ]
 
 MARKER_PREFIX = "Kasumi "
@@ -334,21 +335,28 @@ class KASUMI_OT_estimate_sequence(ModalJobOperator, bpy.types.Operator):
             self.report({"ERROR"}, _one_line(exc))
             return {"CANCELLED"}
 
-        def work(progress, cancelled):
-            from ...core.sequence import SequenceCancelled
-
-            try:
-                return run(inputs, progress, cancel=cancelled)
-            except SequenceCancelled:
-                raise Cancelled from None
-
-        return self.start_job(context, Job(work, failure="sequence estimate failed"))
+        return self.start_job(context, sequence_job(inputs))
 
     def job_finished(self, context, result):
         applied = apply_sequence(context.scene, result)
         _store(context.scene, result, applied)
         _report_result(self, context.scene, result, applied)
         return {"FINISHED"}
+
+
+def sequence_job(inputs) -> Job:
+    """The sequence's estimate (``inputs``: :func:`sequence_inputs`) as a :class:`addon.sky.jobs.Job`; a cancel
+    stops it between photos and nothing is keyed (the operator applies the result only when it ends)."""
+
+    def work(progress, cancelled):
+        from ...core.sequence import SequenceCancelled
+
+        try:
+            return run(inputs, progress, cancel=cancelled)
+        except SequenceCancelled:
+            raise Cancelled from None
+
+    return Job(work, failure="sequence estimate failed")
 
 
 def draw(layout, context) -> None:

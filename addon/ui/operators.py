@@ -10,7 +10,9 @@ Kasumi operators
 - :class:`KASUMI_OT_setup_compositor`: wire the "Kasumi Aerial Perspective"
   group between Render Layers and the artist's plate comp or the output (no
   render); safe to run again; an ERROR report (a RuntimeError for scripts)
-  names the node when it cannot tell where the group goes.
+  names the node when it cannot tell where the group goes. Interactive runs
+  step through :func:`setup_job` with the progress bar (Esc cancels before
+  anything changes).
 - :class:`KASUMI_OT_remove_compositor`: undo Set Up, settings included; the
   artist's nodes stay; on a scene Kasumi did not change it succeeds doing nothing.
 - :class:`KASUMI_OT_use_standard_view`: the explicit choice of the Standard
@@ -31,9 +33,9 @@ import os
 import bpy
 from bl_operators.presets import AddPresetBase
 
-from ..sky.jobs import Job, ModalJobOperator, one_line, report_line, run_in_foreground
+from ..sky.jobs import Job, ModalJobOperator, SteppedJob, report_line, run_in_foreground, run_steps
 
-__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR", "estimate_job", "refused_linked"]
+__all__ = ["CLASSES", "VISIBILITY_PRESET_DIR", "estimate_job", "refused_linked", "setup_job"]
 
 VISIBILITY_PRESET_DIR = "kasumi/visibility"
 """Visibility presets saved by the artist, under Blender's user presets folder."""
@@ -125,44 +127,57 @@ def estimate_job(sky: str, kwargs: dict) -> Job:
     return Job(work)
 
 
-class KASUMI_OT_setup_compositor(bpy.types.Operator):
+class KASUMI_OT_setup_compositor(ModalJobOperator, bpy.types.Operator):
     """Wire the Kasumi Aerial Perspective group between Render Layers and the output (no render): F12 and
-    animation renders then composite the haze, driven by T"""
+    animation renders then composite the haze, driven by T; Esc cancels and changes nothing"""
 
     bl_idname = "kasumi.setup_compositor"
     bl_label = "Set Up Aerial Perspective"
     bl_description = (
         "Insert the Kasumi Aerial Perspective group between Render Layers and your compositing, so"
-        " every render hazes the CG by T"
+        " every render hazes the CG by T (Esc cancels while the maps are made)"
     )
     bl_options = {"REGISTER", "UNDO"}
+
+    job_title = "setting up the aerial perspective"
+    cancelled_report = "set-up cancelled; nothing changed"
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def execute(self, context):
-        from ...core.errors import KasumiError
         from ..compositor import wiring
 
-        try:
-            res = wiring.setup(context.scene)
-        except KasumiError as exc:
-            self.report({"ERROR"}, report_line(exc))
-            return {"CANCELLED"}
-        except (RuntimeError, OSError) as exc:
-            self.report({"ERROR"}, f"set-up failed: {one_line(exc)}")
-            return {"CANCELLED"}
+        ok, res = run_in_foreground(
+            self, context, lambda progress: run_steps(wiring.setup_steps(context.scene), progress), "set-up failed"
+        )
+        return self.job_finished(context, res) if ok else res
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        return self.start_job(context, setup_job(context.scene))
+
+    def job_finished(self, context, result):
         st = context.scene.kasumi
-        changed = "; ".join(res["changes"]) or "no settings changed"
+        changed = "; ".join(result["changes"]) or "no settings changed"
         st.status = f"Set up. Changed: {changed}"
-        where = {"layer": "before your Alpha Over (its Layer output)", "keep": "where it was"}.get(res["mode"], "")
+        where = {"layer": "before your Alpha Over (its Layer output)", "keep": "where it was"}.get(result["mode"], "")
         self.report({"INFO"}, f"Kasumi aerial perspective is set up{' ' + where if where else ''}; changed: {changed}")
-        for line in res["warnings"]:
+        for line in result["warnings"]:
             self.report({"WARNING"}, line)
-        if res["left"]:
-            self.report({"INFO"}, f"left to your animation: {', '.join(res['left'])}")
+        if result["left"]:
+            self.report({"INFO"}, f"left to your animation: {', '.join(result['left'])}")
         return {"FINISHED"}
+
+
+def setup_job(scene) -> SteppedJob:
+    """Set Up of ``scene`` as a :class:`addon.sky.jobs.SteppedJob` (the operator's modal run; a cancel before
+    its last step changes nothing)."""
+    from ..compositor import wiring
+
+    return SteppedJob(wiring.setup_steps(scene), failure="set-up failed")
 
 
 class KASUMI_OT_remove_compositor(bpy.types.Operator):

@@ -27,6 +27,7 @@ from batch import purge_session_tempdir as _purge_session_tempdir
 from check_io import load_kasumi
 from check_io import result as _result
 from group_checks import *  # noqa: F403  (the node-group checks: test_node_group.py)
+from jobs_checks import *  # noqa: F403  (long work, progress and cancel: test_jobs.py)
 from lighting_checks import *  # noqa: F403  (Match the Lighting: test_lighting.py)
 from own_file_checks import *  # noqa: F403  (the artist's own file: test_own_file.py)
 from sequence_checks import *  # noqa: F403  (Estimate Sky Sequence: test_sequence.py)

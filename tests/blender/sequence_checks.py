@@ -12,13 +12,15 @@ prints one ``RESULT`` line.
 from __future__ import annotations
 
 import os
+import time
+from importlib import import_module
 
 import bpy
 from check_io import load_kasumi
 from check_io import result as _result
 from small_scene import build_test_scene
 
-__all__ = ["check_sequence_operator", "check_sequence_socket"]
+__all__ = ["check_sequence_cancel", "check_sequence_operator", "check_sequence_socket"]
 
 
 _load = load_kasumi
@@ -108,3 +110,67 @@ def check_sequence_socket(args):
     fc = _fcurve(mod, owner, prop)
     scene_keys = [fc2.data_path for fc2 in mod.addon.compat.fcurves_of(sc) if fc2.data_path == "kasumi.turbidity"]
     _result(ret=ret, owner=owner.path_from_id(prop), keys=_keys(fc), scene_keys=scene_keys)
+
+
+class _Event:
+    def __init__(self, kind, value="PRESS"):
+        self.type, self.value = kind, value
+
+
+class _WindowManager:
+    def __init__(self):
+        self.calls = []
+
+    def event_timer_remove(self, timer):
+        self.calls.append("timer removed")
+
+    def progress_update(self, value):
+        self.calls.append(value)
+
+    def progress_end(self):
+        self.calls.append("end")
+
+
+class _Context:
+    def __init__(self, scene):
+        self.scene, self.window_manager, self.workspace = scene, _WindowManager(), None
+
+
+def check_sequence_cancel(args):
+    """The sequence's job (the operator's modal run) cancelled once a photo is done: it stops between photos,
+    the modal half reports the cancel and nothing is keyed; the execute path's progress bar, recorded."""
+    name, _mod = _load()
+    seq = import_module(name + ".addon.sky.sequence")
+    jobs = import_module(name + ".addon.sky.jobs")
+    sc = bpy.context.scene
+    st = sc.kasumi
+    _settings(st, args)
+    fake = type(
+        "Op", (), {k: getattr(seq.KASUMI_OT_estimate_sequence, k) for k in ("modal", "end_job", "cancelled_report")}
+    )()
+    fake.job_finished = lambda context, result: {"FINISHED"}
+    fake._job, fake._timer, reports = seq.sequence_job(seq.sequence_inputs(sc)).start(), object(), []
+    fake.report = lambda kind, text: reports.append([sorted(kind), text])
+    deadline = time.monotonic() + 120  # a hang guard, not a speed check
+    while fake._job.fraction <= 0.0 and not fake._job.done() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    fraction = fake._job.fraction
+    ctx = _Context(sc)
+    rets = [sorted(fake.modal(ctx, _Event("ESC")))]
+    fake._job.thread.join(120)
+    rets.append(sorted(fake.modal(ctx, _Event("TIMER"))))
+    keyed = [fc.data_path for fc in import_module(name + ".addon.compat").fcurves_of(sc)]
+    with jobs.record_progress() as calls:
+        ret = sorted(bpy.ops.kasumi.estimate_sequence())
+    _result(
+        fraction=fraction,
+        rets=rets,
+        reports=reports,
+        result=fake._job.result,
+        error=None if fake._job.error is None else str(fake._job.error),
+        keyed=keyed,
+        wm_calls=ctx.window_manager.calls,
+        op=ret,
+        stages=[c[0] for c in calls],
+        fractions=[c[1] for c in calls if c[0] == "update"],
+    )

@@ -106,6 +106,21 @@ def test_operator_keys_the_sequence_and_marks_the_bridged_photos(python, sequenc
 
 
 @pytest.mark.parametrize("python", INTERPRETERS)
+def test_sequence_job_cancels_between_photos(python, sequence, tmp_path):
+    """Through the job API (issue 18): a cancel after the first photo stops the sequence, the operator's modal
+    half reports it and nothing is keyed; the execute path shows the progress bar photo by photo."""
+    r = run_check(python, "sequence_cancel", _args(sequence, tmp_path), timeout=240)
+    assert 0.0 < r["fraction"] < 1.0, r["fraction"]
+    assert r["rets"][-1] == ["CANCELLED"] and r["reports"] == [
+        [["WARNING"], "sequence estimate cancelled; nothing changed"]
+    ]
+    assert r["result"] is None and r["error"] is None and r["keyed"] == []
+    assert r["wm_calls"][-2:] == ["timer removed", "end"], r["wm_calls"]
+    assert r["op"] == ["FINISHED"] and r["stages"][0] == "begin" and r["stages"][-1] == "end"
+    assert len(r["fractions"]) >= 5 and r["fractions"] == sorted(r["fractions"]), r["fractions"]
+
+
+@pytest.mark.parametrize("python", INTERPRETERS)
 def test_operator_keys_the_socket_the_artist_animates(python, sequence, tmp_path):
     r = run_check(python, "sequence_socket", _args(sequence, tmp_path), timeout=240)
     assert r["ret"] == ["FINISHED"]
