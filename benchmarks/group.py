@@ -28,6 +28,7 @@ Prints the tables, writes ``group_cost.csv``, ``group_ablation.csv`` and
 from __future__ import annotations
 
 import csv
+import statistics
 import json
 import subprocess
 import sys
@@ -61,6 +62,9 @@ def add_parser(subparsers) -> None:
         "(e.g. from `git show REV:addon/compositor/node_group.py`)",
     )
     p.add_argument("--setup-sizes", default="7680x4320,3840x2160,1920x1080", help="'' for none")
+    p.add_argument(
+        "--setup-rounds", type=int, default=5, help="fresh processes per Set Up size, sizes interleaved (default 5)"
+    )
     p.add_argument("--skip-cost", action="store_true", help="only the Set Up sizes")
     p.add_argument("--timeout", type=float, default=1800.0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -240,16 +244,33 @@ def run(args) -> dict:
                             "saved_cpu_median_s": a["group"]["cpu_median_s"] - a["without"]["cpu_median_s"],
                         }
                     )
-        for w, h in sizes:
-            plate = {"background": grainy_plate(out, w, h), "sky": inputs["sky"]}
-            r = _blender(py, {"job": "setup", "out": str(out), "width": w, "height": h, "samples": 1, **plate}, 1800)
-            res["setup"].append({k: v for k, v in r.items() if k != "maps"} | {"maps": json.dumps(r["maps"])})
+        res["setup"] += _setup_rows(py, out, sizes, inputs["sky"], args.setup_rounds)
     _write_csv(out / "group_cost.csv", res["cost"])
     _write_csv(out / "group_ablation.csv", res["ablation"])
     _write_csv(out / "group_setup.csv", res["setup"])
     _plot(res["cost"], out / "group_cost.png")
     res["out"] = str(out)
     return res
+
+
+def _setup_rows(py: str, out: Path, sizes: list, sky: str, rounds: int) -> list[dict]:
+    """Set Up per size in a fresh process, ``rounds`` times with the sizes interleaved round by round: one row
+    per size with its seconds (min / median), the largest peak RSS and the .blend sizes (the same every round)."""
+    runs: dict = {size: [] for size in sizes}
+    for _ in range(max(1, rounds)):
+        for w, h in sizes:
+            plate = {"background": grainy_plate(out, w, h), "sky": sky}
+            payload = {"job": "setup", "out": str(out), "width": w, "height": h, "samples": 1, **plate}
+            runs[(w, h)].append(_blender(py, payload, 1800))
+    rows = []
+    for rs in runs.values():
+        secs = sorted(r["setup_s"] for r in rs)
+        row = {k: v for k, v in rs[0].items() if k != "maps"} | {"maps": json.dumps(rs[0]["maps"])}
+        row |= {"setup_s": secs[0], "setup_median_s": statistics.median(secs), "rounds": len(rs)}
+        for k in ("rss_peak_mb", "rss_peak_with_save_mb", "blend_setup_mb"):
+            row[k] = max(r[k] for r in rs)
+        rows.append(row)
+    return rows
 
 
 def summary(res: dict) -> str:
@@ -294,12 +315,13 @@ def summary(res: dict) -> str:
             )
     if res["setup"]:
         lines.append(
-            f"\n{'blender':<8} {'size':>10} {'Set Up s':>9} {'RSS before':>11} {'RSS peak (with save)':>9} "
+            f"\n{'blender':<8} {'size':>10} {'Set Up s (min/med)':>19} {'RSS before':>11} {'RSS peak (with save)':>9} "
             f"{'.blend bare':>12} {'with maps':>10} {'growth':>8}  maps"
         )
         for s in res["setup"]:
             lines.append(
-                f"{s['blender']:<8} {s['width']:>5}x{s['height']:<5} {s['setup_s']:>8.2f} "
+                f"{s['blender']:<8} {s['width']:>5}x{s['height']:<5} {s['setup_s']:>8.2f} / {s['setup_median_s']:<5.2f}"
+                f" ({s['rounds']})"
                 f"{s['rss_before_mb']:>9.0f}MB {s['rss_peak_mb']:>7.0f}MB ({s['rss_peak_with_save_mb']:.0f}) "
                 f"{s['blend_bare_mb']:>10.1f}MB "
                 f"{s['blend_setup_mb']:>8.1f}MB {s['blend_setup_mb'] - s['blend_bare_mb']:>6.1f}MB  {s['maps']}"

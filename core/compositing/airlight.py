@@ -317,7 +317,12 @@ def _refuse_flat_grey(img: NDArray[np.float32], ok: NDArray[np.bool_], lum: NDAr
         return float(np.sum(a, where=ok, dtype=np.float64)) / n
 
     m_lum = mean(lum)
-    var = max(float(np.sum(np.square(lum, dtype=np.float64), where=ok)) / n - m_lum * m_lum, 0.0)
+    step = max(1, (1 << 22) // max(lum.shape[1], 1))  # squares of a few rows at a time (an 8K plane: 265 MB)
+    sq = sum(
+        float(np.sum(np.square(lum[r : r + step], dtype=np.float64), where=ok[r : r + step]))
+        for r in range(0, lum.shape[0], step)
+    )
+    var = max(sq / n - m_lum * m_lum, 0.0)
     spread = float(np.sqrt(var) / max(m_lum, 1e-30))
     blueness = float(np.log(max(mean(img[..., 2]), 1e-30) / max(mean(img[..., 0]), 1e-30)))
     if abs(blueness) < FLAT_GREY_BLUENESS and spread < FLAT_GREY_SPREAD:
