@@ -6,7 +6,8 @@ Runs ``kasumi estimate-sequence`` on a 24-photo all-sky sequence (tests/sequence
 times, every 15 minutes from 09:00, 1536 px by default, the size of the shipped UCEEB photo; the shipped
 SKIPP'D photo is 2048 px) with ``--workers 1`` and ``--workers 2``, each as the user runs it: a fresh
 ``python -m core`` process timed from its start to its exit (interpreter, imports, reading the inputs, the
-pool, smoothing and the JSON all counted). One untimed run of each first (disk cache, ``.pyc``), then
+pool, smoothing and the JSON all counted), with bytecode as an installed package has it (:data:`PYCACHE`).
+One untimed run of each first (disk cache, ``.pyc``), then
 ``--repeat`` rounds, each running both, the order alternating from round to round. It checks that the two
 give the same JSON values and prints and writes ``sequence_workers.csv`` under ``--out`` (default
 ``out/bench/sequence``): one row per run with the whole command's seconds and frames per second, the
@@ -36,6 +37,12 @@ from typing import Any
 __all__ = ["add_parser", "run", "summary"]
 
 ROOT = Path(__file__).resolve().parent.parent
+
+PYCACHE = ROOT / "out" / "bench" / "pycache"
+"""Where the measured commands keep the checkout's bytecode (``PYTHONPYCACHEPREFIX``), so that they start as an
+installed Kasumi does (pip compiles it) even where ``PYTHONDONTWRITEBYTECODE`` is set (this machine sets it:
+each command then compiled every module of the checkout again, 0.1-0.2 s of its start-up), without
+``__pycache__`` folders in the tree; the untimed first runs write it."""
 GEO = ["--lat", "35.68", "--lon", "139.77", "--utc-offset", "9"]
 SKIES_VERSION = 1
 """Bumped when the sequence written changes (a cached one of another version is written again)."""
@@ -74,7 +81,8 @@ def _run(pattern: str, workers: int) -> dict[str, Any]:
     """One whole ``estimate-sequence`` command: its seconds, the JSON's, the machine's other load, the values."""
     from core.errors import KasumiEstimationError
 
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONPYCACHEPREFIX": str(PYCACHE)}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # the bytecode an installed package has (pip compiles it)
     cmd = [sys.executable, "-m", "core", "estimate-sequence", pattern, "--json", "--workers", str(workers), *GEO]
     load, busy, own = os.getloadavg()[0], _busy_s(), _children_s()
     t0 = time.perf_counter()
