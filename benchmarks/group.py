@@ -28,8 +28,8 @@ Prints the tables, writes ``group_cost.csv``, ``group_ablation.csv`` and
 from __future__ import annotations
 
 import csv
-import statistics
 import json
+import statistics
 import subprocess
 import sys
 from pathlib import Path
