@@ -145,9 +145,10 @@ CORNER_SAMPLES = ((4, 2),)
 """Series whose Scale node puts sample j of a map scaled by s at pixel j s (4.2); later ones put it at
 (j + 0.5) s - 0.5, as 5.x's Stretch does."""
 
-ROW_STEP = 64
-"""Blender 4.x: a one-row map (values per column) is stored as ceil(H / 64) + 2 identical rows (and one
-padding column each side), scaled by (1, 64): every pixel reads between identical rows."""
+PAD_4X_FROM = 2560 * 1440
+"""Blender 4.x pads and reduces its maps from this many pixels up (1440p, 4K, 8K), where full-size float maps
+cost memory (8K: 2.4 GB and 440 MB of .blend); below, the maps stay at the render's size, since 4.5's Scale
+nodes cost per frame (1080p, airlight from the background: +0.29 s with full-size maps, +0.62 s padded)."""
 
 
 def map_layout(w: int, h: int, source: str) -> dict:
@@ -159,9 +160,11 @@ def map_layout(w: int, h: int, source: str) -> dict:
     Blender 5.x scales its maps to the render (Scale node, Render Size,
     Stretch, Extend: sample j of n lies at pixel (j + 0.5) W / n - 0.5, for
     even n). 4.x's Stretch fades to zero at the frame's edge, so a 4.x map
-    (:data:`PADDED_4X`; w and h multiples of 4) holds one sample more on
-    every side and is scaled by a constant factor about the centre
-    (:data:`ROW_STEP` for the rows). A photo's per-column sky reference is
+    (:data:`PADDED_4X`, from :data:`PAD_4X_FROM` pixels; w and h multiples
+    of 4) holds one sample more on every side and is scaled by a constant
+    factor about the centre; its per-column sky reference is then a map of
+    the same layout (the columns interpolated at the samples: the reference
+    is box-smoothed over 5+ columns), not a row. A photo's per-column sky reference is
     exact as a row; a sky photo's reference is looked up by the nearest
     azimuth bin per pixel (steps, not smooth), so it stays full size; the
     plate is the plate.
@@ -170,11 +173,10 @@ def map_layout(w: int, h: int, source: str) -> dict:
     full = {"view": (w, h), "row": False, "pad": 0, "scale": None, "corner": False}
     if not compat.IS50:
         series = tuple(bpy.app.version[:2])
-        if series not in PADDED_4X or not big or w % REDUCTION or h % REDUCTION:
+        if series not in PADDED_4X or w * h < PAD_4X_FROM or w % REDUCTION or h % REDUCTION:
             return full
-        row = source == "background"
         corner = series in CORNER_SAMPLES
-        return {"view": (w // REDUCTION, h // REDUCTION), "row": row, "pad": 1, "scale": REDUCTION, "corner": corner}
+        return {"view": (w // REDUCTION, h // REDUCTION), "row": False, "pad": 1, "scale": REDUCTION, "corner": corner}
     row = bpy.app.version >= ROWS_FROM and source == "background" and w % 2 == 0
     if not (big and (row or source != "background")):
         return {**full, "row": row}
@@ -194,6 +196,21 @@ def sample_positions(w: int, h: int, lw: int, lh: int, pad: int = 0, corner: boo
     )
 
 
+def at_columns(values, at, width: int):
+    """Per-column values (1, W[, C]) at a reduced map's sample columns (``at``: :func:`sample_positions`;
+    linear between columns, the edge value beyond), as (1, n[, C]); ``values`` as they are at full size (or a
+    scalar, which has no columns)."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=np.float32)
+    if at is None or v.ndim < 2 or v.shape[1] != width:
+        return v
+    cols, x = np.asarray(at[0], dtype=np.float64), np.arange(width, dtype=np.float64)
+    if v.ndim == 2:
+        return np.interp(cols, x, v[0]).astype(np.float32)[None, :]
+    return np.stack([np.interp(cols, x, v[0, :, c]) for c in range(v.shape[2])], axis=-1).astype(np.float32)[None]
+
+
 SCALE_PROP = "kasumi_scale"
 """Custom property of a padded Blender 4.x map: the (x, y) factor of its Scale node (Relative)."""
 
@@ -202,16 +219,6 @@ def map_scale(img):
     """The (x, y) factor a padded 4.x map is scaled by (:data:`SCALE_PROP`), or None (render size)."""
     v = img.get(SCALE_PROP) if img is not None else None
     return None if v is None else (float(v[0]), float(v[1]))
-
-
-def padded_row(values, layout: dict, height: int):
-    """A one-row map's (1, W, ...) values as the image rows stored (:data:`ROW_STEP` on 4.x; as is on 5.x)."""
-    import numpy as np
-
-    if not layout["pad"]:
-        return values
-    v = np.concatenate([values[:, :1], values, values[:, -1:]], axis=1)
-    return np.broadcast_to(v, (-(-height // ROW_STEP) + 2,) + v.shape[1:])
 
 
 def image_names(scene) -> dict:
@@ -520,7 +527,8 @@ def _view_planes(view, layout, ref) -> list:
     if ref is None or layout["row"]:
         theta_b = zen  # colour: unused; background: the Reference Zenith row
     else:
-        theta_b = np.broadcast_to(np.minimum(ref[1], np.float32(HORIZON_CLAMP)), zen.shape)
+        theta_b = np.minimum(at_columns(ref[1], at, view.width), np.float32(HORIZON_CLAMP))
+        theta_b = np.broadcast_to(theta_b, zen.shape)
     return [ray_length_factor(view, at=at), zen, theta_b]
 
 
@@ -651,11 +659,14 @@ def prepare_steps(scene, camera=None, *, force: bool = False):
     sky_ref = None
     if ref is not None:
         sky_ref = ref[0] if layout["row"] or ref[0].shape[0] > 1 else np.broadcast_to(ref[0], shape + (3,))
-        sky_ref = padded_row(sky_ref, layout, view.height) if layout["row"] else sky_ref
+        if pad and ref[0].shape[0] == 1:  # 4.x, airlight from the background: in the View map's layout
+            lw, lh = layout["view"]
+            at = sample_positions(view.width, view.height, lw, lh, pad, layout["corner"])
+            sky_ref = np.broadcast_to(at_columns(ref[0], at, view.width), (lh + 2 * pad, lw + 2 * pad, 3))
     zen_row = None
     if ref is not None and layout["row"]:
-        zen_row = padded_row(np.minimum(ref[1], np.float32(HORIZON_CLAMP)), layout, view.height)
-    row_scale = (1, ROW_STEP) if pad and layout["row"] else None
+        zen_row = np.minimum(ref[1], np.float32(HORIZON_CLAMP))
+    sky_scale = view_scale if pad and ref is not None and ref[0].shape[0] == 1 else None
     sources = {
         "Sky Reference": None if sky_ref is None else _colour_planes(sky_ref, m),
         "Plate": None if plate is None or as_file is not None else _colour_planes(plate[0], m),
@@ -667,7 +678,7 @@ def prepare_steps(scene, camera=None, *, force: bool = False):
         if kind == "Plate" and as_file is not None:
             continue
         if planes is not None:
-            out[kind] = _upload(names[kind], planes, "Non-Color", key, row_scale if kind != "Plate" else None)
+            out[kind] = _upload(names[kind], planes, "Non-Color", key, sky_scale if kind == "Sky Reference" else None)
         elif out[kind] is not None:  # no longer an input (plate cleared, airlight a color): never left stale
             bpy.data.images.remove(out[kind])
             out[kind] = None

@@ -309,15 +309,17 @@ def test_rebuilding_the_group_keeps_socket_keys(python, tmp_path):
 
 @pytest.mark.parametrize("source", ["color", "background", "background-png"])
 @pytest.mark.parametrize("python", INTERPRETERS)
-def test_reduced_maps_match_the_core(python, source, tmp_path):
-    """1280x720: the View map is stored at 1/4 and the per-column sky reference as one row, scaled up in the
-    compositor; the frame stays within 1e-3 of `kasumi composite`. Blender 5.x scales with Render Size /
-    Stretch; 4.2 and 4.5 store one sample more beyond each edge and scale by a constant factor (their
-    Stretch fades at the frame's edge, and 4.2 places samples at j s). A group of the previous layout
+def test_reduced_maps_match_the_core(python, source, tmp_path, request):
+    """1280x720 (4.x: 2560x1440): the View map is stored at 1/4, scaled up in the compositor; the frame stays
+    within 1e-3 of `kasumi composite`. Blender 5.x scales with Render Size / Stretch and keeps the per-column sky
+    reference as one row (5.1+); 4.2 and 4.5, from 1440p up, store one sample more beyond each edge and scale by
+    a constant factor (their Stretch fades at the frame's edge, and 4.2 places samples at j s), with the sky
+    reference in the View map's layout. A group of the previous layout
     (version 3, a node deleted) is rebuilt when the file is opened."""
     from core.io.images import write_exr
 
-    w, h = 1280, 720
+    four = any(f"[{v}" in request.node.name or f"-{v}]" in request.node.name for v in ("bpy42", "bpy45"))
+    w, h = (2560, 1440) if four else (1280, 720)  # 4.x pads from 1440p up
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     bg = np.stack([0.2 + 0.3 * xx / w, 0.4 + 0.2 * yy / h, 0.6 - 0.2 * xx / w], axis=-1).astype(np.float32)
     png = source.endswith("-png")  # a photo Blender decodes as the core does: the Plate is the file itself
@@ -334,18 +336,19 @@ def test_reduced_maps_match_the_core(python, source, tmp_path):
     args = {"cache": str(tmp_path), "background": str(plate), "width": w, "height": h}
     r = run_check(python, "reduced_maps", {**args, "airlight_from": source, "turbidity": T})
     assert r["plate_is_file"] == png, "a PNG of the render's size is the plate as it is, not a float copy"
-    if r["blender"][0] < 5:  # padded: one sample beyond each edge; rows as ceil(h / 64) + 2 identical rows
+    if r["blender"][0] < 5:  # padded: one sample beyond each edge; the sky reference in the View map's layout
         assert r["sizes"]["View"] == [w // 4 + 2, h // 4 + 2], r["sizes"]
-        if source == "background":
-            assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w + 2, -(-h // 64) + 2]
         assert r["scales"]["View"] == [4.0, 4.0], r["scales"]
+        if source == "background":
+            assert r["sizes"]["Sky Reference"] == r["sizes"]["View"] and "Reference Zenith" not in r["sizes"]
+            assert r["scales"]["Sky Reference"] == [4.0, 4.0], r["scales"]
     elif source == "color" or r["blender"][:2] >= [5, 1]:
         assert r["sizes"]["View"] == [w // 4, h // 4], r["sizes"]
         if source == "background" and r["blender"][:2] >= [5, 1]:
             assert r["sizes"]["Sky Reference"] == r["sizes"]["Reference Zenith"] == [w, 1], r["sizes"]
     else:  # 5.0 with a background photo (its one-row maps rendered wrong): full size
         assert r["sizes"]["View"] == [w, h], r["sizes"]
-    small = r["resized"]  # 640x360, below the reduced size: rebuilt by the frame handler at full size
+    small = r["resized"]  # half size, below the reduced size: rebuilt by the frame handler at full size
     assert small["sizes"]["View"] == [w // 2, h // 2], small
     assert small["current_after"] and small["verdict"] in ("ok", "rebuilt"), small
     if r["blender"][0] < 5:  # no Scale node left scaling a full-size map by 4
