@@ -7,21 +7,10 @@ from __future__ import annotations
 
 import pytest
 
-collect_ignore = [
-    "bpy_checks.py",
-    "check_io.py",
-    "group_checks.py",
-    "sidebar_checks.py",
-    "lighting_checks.py",
-    "sequence_checks.py",
-    "own_file_checks.py",
-    "artist_tree_checks.py",
-    "words_checks.py",
-    "fixtures",
-]
-"""bpy_checks.py (and group_checks.py, which it imports) import bpy: they only ever run in a
-subprocess, never in pytest's process (--doctest-modules would import them); so does the
-fixture generator in fixtures/."""
+collect_ignore = ["bpy_checks.py", "check_io.py", "fixtures"]
+collect_ignore_glob = ["*_checks.py"]
+"""bpy_checks.py and every ``*_checks.py`` it imports import bpy: they only ever run in a subprocess, never in
+pytest's process (--doctest-modules would import them); so does the fixture generator in fixtures/."""
 
 
 @pytest.fixture(scope="session")
