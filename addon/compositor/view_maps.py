@@ -655,14 +655,7 @@ def prepare_steps(scene, camera=None, *, force: bool = False):
     # identity before) and tagged Non-Color: the values are final, and Blender 5.x then skips a per-run
     # colour conversion that cost 0.2 s per 1080p image
     m = np.asarray(compat.working_space_matrix(), dtype=np.float32)
-    shape = (view.height, view.width)
-    sky_ref = None
-    if ref is not None:
-        sky_ref = ref[0] if layout["row"] or ref[0].shape[0] > 1 else np.broadcast_to(ref[0], shape + (3,))
-        if pad and ref[0].shape[0] == 1:  # 4.x, airlight from the background: in the View map's layout
-            lw, lh = layout["view"]
-            at = sample_positions(view.width, view.height, lw, lh, pad, layout["corner"])
-            sky_ref = np.broadcast_to(at_columns(ref[0], at, view.width), (lh + 2 * pad, lw + 2 * pad, 3))
+    sky_ref = _sky_reference_map(view, layout, ref)
     zen_row = None
     if ref is not None and layout["row"]:
         zen_row = np.minimum(ref[1], np.float32(HORIZON_CLAMP))
@@ -683,6 +676,23 @@ def prepare_steps(scene, camera=None, *, force: bool = False):
             bpy.data.images.remove(out[kind])
             out[kind] = None
     return out
+
+
+def _sky_reference_map(view, layout: dict, ref):
+    """The Sky Reference map's linear Rec.709 values (None for a constant colour): a sky photo's at full size;
+    a background photo's per-column reference as one row (5.1+), in the padded View map's layout (4.x from
+    :data:`PAD_4X_FROM`) or broadcast to the render's size."""
+    import numpy as np
+
+    if ref is None:
+        return None
+    if layout["row"] or ref[0].shape[0] > 1:
+        return ref[0]
+    if not layout["pad"]:
+        return np.broadcast_to(ref[0], (view.height, view.width, 3))
+    (lw, lh), pad = layout["view"], layout["pad"]
+    at = sample_positions(view.width, view.height, lw, lh, pad, layout["corner"])
+    return np.broadcast_to(at_columns(ref[0], at, view.width), (lh + 2 * pad, lw + 2 * pad, 3))
 
 
 def _plate(scene, view):
