@@ -14,7 +14,7 @@ import math
 from dataclasses import replace
 from typing import TYPE_CHECKING, cast
 
-from .checks import check_clear_fraction, check_colour_match
+from .checks import check_clear_fraction, check_colour_match, check_grey
 from .state import Run, frozen_mapping
 from .uncertainty import perturbation_sigma, sigma_parts, sky_parts_sigma, sun_disc_sigma, view_sigma
 
@@ -28,6 +28,7 @@ def stage_accept(run: Run) -> Run:
     """Acceptance checks: enough clear sky, a clear sky's colour; the final fit and its sigma."""
     run.report(0.85, "fitting T (Levenberg-Marquardt)")
     check_clear_fraction(run)
+    check_grey(run)  # before the sigma terms: a grey sky is refused without them
     l, th, _, az, _ = run.used()
     assert run.consensus is not None  # check_clear_fraction passed: a consensus with a fit
     fit = cast("FitResult", run.consensus.fit)

@@ -4,9 +4,10 @@ Acceptance checks
 
 - :func:`check_clear_fraction`: enough clear sky (:data:`MIN_INLIERS`, :data:`MIN_INLIER_FRACTION`),
   with a diagnostics image saying why when refused.
-- :func:`check_colour_match`, :func:`colour_mismatch`: a clear sky's colour, not a grey or
-  mis-coloured deck (:data:`MAX_COLOUR_MISMATCH`, :data:`GREY_SKY_BLUENESS`, :data:`GREY_SKY_RATIO`,
-  :data:`MIN_MODEL_BLUENESS`).
+- :func:`check_grey`: refuse a grey or colourless 'clear sky' (:data:`GREY_SKY_BLUENESS`,
+  :data:`GREY_SKY_RATIO`, :data:`MIN_MODEL_BLUENESS`), before the sigma is worked out;
+  :func:`check_colour_match`, :func:`colour_mismatch`: how much of a clear sky's colour departs
+  (:data:`MAX_COLOUR_MISMATCH`).
 - :func:`will_be_grey`: a grey sky told from one consensus, so that it is refused before the
   perturbed ensemble members run (:data:`EARLY_GREY_MARGIN`; :func:`is_grey`, :func:`sky_blueness`).
 - :func:`refusal_diagnostics`: the diagnostics PNG of a refused estimate.
@@ -39,6 +40,7 @@ __all__ = [
     "MIN_MODEL_BLUENESS",
     "check_clear_fraction",
     "check_colour_match",
+    "check_grey",
     "colour_mismatch",
     "is_grey",
     "refusal_diagnostics",
@@ -118,16 +120,22 @@ def colour_mismatch(run: Run) -> float:
     return mismatch
 
 
+def check_grey(run: Run) -> None:
+    """Refuse a grey or colourless 'clear sky' (:func:`_check_sky_colour`) at the consensus fit's T (the T the
+    final fit keeps: the acceptance stage changes only its sigma)."""
+    R = run.consensus
+    if not run.use_chroma or R is None or R.fit is None:
+        return
+    _, th, ga, _, ch = run.used()
+    _check_sky_colour(R, ch, th, ga, run.sun_zenith, cast("F64", run.xyz_to_rgb), R.fit.turbidity)
+
+
 def check_colour_match(run: Run) -> tuple[float | None, tuple[str, ...]]:
     """(the fraction of samples whose luminance but not colour fits, or None without colour; the
-    warnings); refuse a grey or mis-coloured 'clear sky'."""
+    warnings), once the sky passed :func:`check_grey`."""
     if not run.use_chroma:
         return None, ()
-    R = run.consensus
-    assert R is not None and run.fit is not None  # called by stage_accept once the fit is final
-    _, th, ga, _, ch = run.used()
-    xyz_to_rgb = cast("F64", run.xyz_to_rgb)  # stage_colour set it
-    _check_sky_colour(R, ch, th, ga, run.sun_zenith, xyz_to_rgb, run.fit.turbidity)
+    assert run.consensus is not None and run.fit is not None  # called by stage_accept once the fit is final
     mismatch = colour_mismatch(run)
     if mismatch > 0.2:
         return mismatch, (
@@ -210,10 +218,14 @@ def will_be_grey(run: Run) -> bool:
 
 def refusal_diagnostics(run: Run) -> None:
     """Diagnostics of a refused estimate, so the user can see why."""
+    from .consensus import sample_blocks
     from .diagnostics import write_diagnostics
+    from .fit import complete_uncertainty
 
     R = run.consensus
     assert R is not None  # check_clear_fraction, after stage_consensus
+    l, th, ga, az, _ = run.used()  # the fit's full sigma (members are fitted without it), for the picture only
+    R = complete_uncertainty(R, l, th, ga, *run.t_range, blocks=sample_blocks(th, az, run.sun_azimuth))
     partial = {
         "turbidity": R.fit.turbidity if R.fit is not None else R.turbidity,
         "turbidity_sigma": R.fit.sigma if R.fit is not None else float("nan"),

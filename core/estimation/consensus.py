@@ -100,6 +100,6 @@ def stage_consensus(run: Run) -> Run:
         max_iterations=int(run.opts.ransac_max_iterations),
         seed=int(run.opts.seed) * ENSEMBLE_SIZE + run.member,
         blocks=sample_blocks(th, az, run.sun_azimuth),
-        uncertainty=run.member == 0,  # a member's sigma is completed if it reports (stage_ensemble)
+        uncertainty=False,  # completed for the member that reports, once it is known to (stage_ensemble)
     )
     return replace(run, consensus=R)

@@ -76,8 +76,10 @@ def _needs_ensemble(m0: Run) -> bool:
 
 
 def _with_uncertainty(m: Run) -> Run:
-    """An ensemble member with its final fit's full sigma (members other than 0 are fitted without it)."""
-    if m.member == 0:
+    """The reporting member with its final fit's full sigma (every member is fitted without it, so a refused
+    sky never pays for it): not for a sky the acceptance stage refuses as grey (:func:`.checks.will_be_grey`),
+    whose refusal needs none."""
+    if m.member == 0 and will_be_grey(m):
         return m
     from .fit import complete_uncertainty
 
