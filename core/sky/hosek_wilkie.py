@@ -161,6 +161,23 @@ def _check(turbidity: NDArray[np.float64], albedo: float) -> None:
         raise ValueError(f"ground albedo {albedo!r}: expected a value in [0, 1]")
 
 
+@functools.lru_cache(maxsize=32)
+def _integer_tables(sun_zenith: float, albedo: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A..I (3, 9, 10) and L (3, 10) at every integer turbidity 1-10 for this sun and albedo: the
+    elevation curve and the albedo blend, which :func:`coefficients` then interpolates in T (a fit
+    evaluates hundreds of T for one sun: made once, read-only)."""
+    ds = load_dataset()
+    w = _bernstein(sun_zenith)
+    cfg_t = np.einsum("k,catkp->capt", w, ds.config)  # (3, 2, 9, 10): the elevation curve at every table T
+    rad_t = np.einsum("k,catk->cat", w, ds.radiance)  # (3, 2, 10)
+    a_w = np.array([1.0 - albedo, albedo])
+    cfg_a = np.einsum("a,capt->cpt", a_w, cfg_t)
+    rad_a = np.einsum("a,cat->ct", a_w, rad_t)
+    cfg_a.setflags(write=False)
+    rad_a.setflags(write=False)
+    return cfg_a, rad_a
+
+
 def coefficients(
     turbidity: ArrayLike, sun_zenith: float, albedo: float = DEFAULT_ALBEDO, *, extrapolate: bool = False
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -195,16 +212,10 @@ def coefficients(
     T = np.asarray(turbidity, dtype=np.float64)
     albedo = float(albedo)
     _check(np.clip(T, *TURBIDITY_RANGE) if extrapolate else T, albedo)
-    ds = load_dataset()
-    w = _bernstein(sun_zenith)
-    cfg_t = np.einsum("k,catkp->capt", w, ds.config)  # (3, 2, 9, 10): the elevation curve at every table T
-    rad_t = np.einsum("k,catk->cat", w, ds.radiance)  # (3, 2, 10)
+    cfg_a, rad_a = _integer_tables(float(sun_zenith), albedo)
     i0 = np.clip(np.floor(T).astype(int), 1, 9 if extrapolate else 10)
     rem = T - i0  # in [0, 1), or beyond it on the end segments when extrapolating
     i1 = np.minimum(i0 + 1, 10)  # T = 10 (not extrapolating): rem = 0, the upper table has no weight
-    a_w = np.array([1.0 - albedo, albedo])
-    cfg_a = np.einsum("a,capt->cpt", a_w, cfg_t)
-    rad_a = np.einsum("a,cat->ct", a_w, rad_t)
     config = cfg_a[:, :, i0 - 1] * (1.0 - rem) + cfg_a[:, :, i1 - 1] * rem
     radiance = rad_a[:, i0 - 1] * (1.0 - rem) + rad_a[:, i1 - 1] * rem
     return config, radiance
@@ -220,13 +231,27 @@ def radiance_distribution(config: ArrayLike, theta: ArrayLike, gamma: ArrayLike)
     >>> bool(radiance_distribution(cfg[1], 0.2, 0.1) > radiance_distribution(cfg[1], 0.2, 1.5))
     True
     """
-    A, B, C, D, E, F, G, I, H = np.asarray(config, dtype=np.float64)
-    th = np.minimum(np.asarray(theta, dtype=np.float64), HORIZON_CLAMP)
+    return _distribution(np.asarray(config, dtype=np.float64), _geometry(theta, gamma))
+
+
+def _geometry(theta: ArrayLike, gamma: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+    """What F needs of the view alone, once for every channel and T: 1 / (cos theta + 0.01), sqrt(cos
+    theta), gamma, cos gamma and 1 + cos^2 gamma (theta clamped to :data:`HORIZON_CLAMP`)."""
+    ct = np.cos(np.minimum(np.asarray(theta, dtype=np.float64), HORIZON_CLAMP))
     ga = np.asarray(gamma, dtype=np.float64)
-    ct, cg = np.cos(th), np.cos(ga)
-    mie = (1.0 + cg * cg) / (1.0 + H * H - 2.0 * H * cg) ** 1.5
-    f: NDArray[np.float64] = (1.0 + A * np.exp(B / (ct + 0.01))) * (
-        C + D * np.exp(E * ga) + F * cg * cg + G * mie + I * np.sqrt(ct)
+    cg = np.cos(ga)
+    cg2 = cg * cg
+    return 1.0 / (ct + 0.01), np.sqrt(ct), ga, cg, cg2, 1.0 + cg2
+
+
+def _distribution(config: NDArray[np.float64], geometry: tuple[NDArray[np.float64], ...]) -> NDArray[np.float64]:
+    """F of one channel's parameters (9, ...) at a :func:`_geometry`: the same formula, each term once
+    (a power of 1.5 as d * sqrt(d), five times cheaper)."""
+    A, B, C, D, E, F, G, I, H = config
+    inv, sct, ga, cg, cg2, one_cg2 = geometry
+    den = (1.0 + H * H) - (2.0 * H) * cg
+    f: NDArray[np.float64] = (1.0 + A * np.exp(B * inv)) * (
+        C + D * np.exp(E * ga) + F * cg2 + G * (one_cg2 / (den * np.sqrt(den))) + I * sct
     )
     return f
 
@@ -241,7 +266,8 @@ def _channels(
 ) -> NDArray[np.float64]:
     """X, Y, Z (..., 3) at (theta, gamma) for T broadcasting with them."""
     config, radiance = coefficients(turbidity, sun_zenith, albedo, extrapolate=extrapolate)
-    return np.stack([radiance_distribution(config[c], theta, gamma) * radiance[c] for c in range(3)], axis=-1)
+    geometry = _geometry(theta, gamma)
+    return np.stack([_distribution(config[c], geometry) * radiance[c] for c in range(3)], axis=-1)
 
 
 def sky_XYZ(
@@ -310,14 +336,16 @@ def chroma(
     >>> bool(c[1] > 0)  # a blue zenith
     True
     """
-    T = np.asarray(turbidity, dtype=np.float64)
-    XYZ = _channels(T, theta, gamma, sun_zenith, albedo, extrapolate)
-    rgb = XYZ @ np.asarray(xyz_to_rgb, dtype=np.float64).T
-    bad = (rgb <= 0).any(axis=-1)
+    config, radiance = coefficients(
+        np.asarray(turbidity, dtype=np.float64), sun_zenith, albedo, extrapolate=extrapolate
+    )
+    geometry = _geometry(theta, gamma)
+    X, Y, Z = (_distribution(config[c], geometry) * radiance[c] for c in range(3))
+    M = np.asarray(xyz_to_rgb, dtype=np.float64)
+    r, g, b = (M[k, 0] * X + M[k, 1] * Y + M[k, 2] * Z for k in range(3))  # plane sums, not (..., 3) @ M.T
+    bad = (r <= 0) | (g <= 0) | (b <= 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out: NDArray[np.float64] = np.stack(
-            [np.log(rgb[..., 0] / rgb[..., 1]), np.log(rgb[..., 2] / rgb[..., 1])], axis=-1
-        )
+        out: NDArray[np.float64] = np.stack([np.log(r / g), np.log(b / g)], axis=-1)
     out[bad] = np.nan
     return out
 
