@@ -15,7 +15,8 @@ extension zip or the wheel, and ``core/`` never imports from here.
 - :mod:`.sequence`: ``estimate-sequence --workers 2`` against ``--workers 1`` (frames per second).
 - :mod:`.cold`: a cold ``kasumi estimate`` process against the numpy + OpenCV import-and-decode floor.
 - :mod:`.group`: the node group's per-frame cost (F12 with it against it muted) and Set Up at 8K/4K.
+- :mod:`.readme`: runs the ones a user feels and writes the README's speed table from their results.
 """
 
-BENCHMARKS = ("estimate", "composite", "recomposite", "sequence", "cold", "group")
+BENCHMARKS = ("estimate", "composite", "recomposite", "sequence", "cold", "group", "readme")
 """Modules of this package that register a benchmark each."""
