@@ -54,6 +54,7 @@ __all__ = [
     "Job",
     "ModalJobOperator",
     "SteppedJob",
+    "SteppedJobOperator",
     "one_line",
     "progress_bar",
     "record_progress",
@@ -318,3 +319,34 @@ class ModalJobOperator:
             self.report({"ERROR"}, report_line(job.error))
             return {"CANCELLED"}
         return self.job_finished(context, job.result)
+
+
+class SteppedJobOperator(ModalJobOperator):
+    """A :class:`ModalJobOperator` whose work is a :class:`SteppedJob`: the operator defines ``job_steps(scene)``
+    (the generator) and ``job_failure`` (the words before an unexpected error). ``invoke`` runs it as a modal job
+    that Esc cancels; ``execute`` (scripts, ``--background``, no window) runs it at once with the progress bar."""
+
+    job_failure = "failed"
+
+    if TYPE_CHECKING:
+
+        @staticmethod
+        def job_steps(scene: Any) -> Generator[tuple[float, str], None, Any]: ...
+
+    @classmethod
+    def stepped_job(cls, scene: Any) -> SteppedJob:
+        """The operator's work on ``scene`` as a :class:`SteppedJob` (what ``invoke`` starts)."""
+        return SteppedJob(cls.job_steps(scene), failure=cls.job_failure)
+
+    def execute(self, context):
+        ok, res = run_in_foreground(
+            self, context, lambda progress: run_steps(self.job_steps(context.scene), progress), self.job_failure
+        )
+        return self.job_finished(context, res) if ok else res
+
+    def invoke(self, context, event):
+        import bpy
+
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        return self.start_job(context, self.stepped_job(context.scene))

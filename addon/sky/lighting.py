@@ -45,7 +45,7 @@ import math
 import bpy
 
 from .. import compat
-from .jobs import ModalJobOperator, SteppedJob, run_in_foreground
+from .jobs import SteppedJob, SteppedJobOperator
 
 __all__ = [
     "CLASSES",
@@ -515,7 +515,7 @@ def match_lighting_steps(scene):
     return {"changes": changes, "notes": notes, "summary": summary, "strength": strength, "lighting": b}
 
 
-class KASUMI_OT_match_lighting(ModalJobOperator, bpy.types.Operator):
+class KASUMI_OT_match_lighting(SteppedJobOperator, bpy.types.Operator):
     """Light the scene with the sun and sky Kasumi measured: a Sun lamp along the estimated sun with the
     strength and color the atmosphere at T transmits, and a sky matched to T (Blender's physical sky, or the
     Sky Texture of the preferences; or your HDRI world kept), so that the sun/sky ratio on a horizontal white
@@ -530,25 +530,14 @@ class KASUMI_OT_match_lighting(ModalJobOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     job_title = "matching the lighting"
+    job_failure = "match the lighting failed"
     cancelled_report = "match the lighting cancelled; nothing changed"
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None and hasattr(context.scene, "kasumi")
 
-    def execute(self, context):
-        ok, res = run_in_foreground(
-            self,
-            context,
-            lambda progress: compat.run_steps(match_lighting_steps(context.scene), progress),
-            "match the lighting failed",
-        )
-        return self.job_finished(context, res) if ok else res
-
-    def invoke(self, context, event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        return self.start_job(context, lighting_job(context.scene))
+    job_steps = staticmethod(match_lighting_steps)
 
     def job_finished(self, context, result):
         self.report(
@@ -561,7 +550,7 @@ class KASUMI_OT_match_lighting(ModalJobOperator, bpy.types.Operator):
 def lighting_job(scene) -> SteppedJob:
     """Match the Lighting of ``scene`` as a :class:`addon.sky.jobs.SteppedJob` (a cancel before its last step
     changes nothing)."""
-    return SteppedJob(match_lighting_steps(scene), failure="match the lighting failed")
+    return KASUMI_OT_match_lighting.stepped_job(scene)
 
 
 CLASSES = (KASUMI_OT_match_lighting,)

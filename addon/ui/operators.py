@@ -33,7 +33,7 @@ import os
 import bpy
 from bl_operators.presets import AddPresetBase
 
-from ..sky.jobs import Job, ModalJobOperator, SteppedJob, report_line, run_in_foreground, run_steps
+from ..sky.jobs import Job, ModalJobOperator, SteppedJob, SteppedJobOperator, report_line, run_in_foreground
 
 __all__ = ["CLASSES", "VISIBILITY_PRESET_DIR", "estimate_job", "refused_linked", "setup_job"]
 
@@ -127,7 +127,7 @@ def estimate_job(sky: str, kwargs: dict) -> Job:
     return Job(work)
 
 
-class KASUMI_OT_setup_compositor(ModalJobOperator, bpy.types.Operator):
+class KASUMI_OT_setup_compositor(SteppedJobOperator, bpy.types.Operator):
     """Wire the Kasumi Aerial Perspective group between Render Layers and the output (no render): F12 and
     animation renders then composite the haze, driven by T; Esc cancels and changes nothing"""
 
@@ -140,24 +140,18 @@ class KASUMI_OT_setup_compositor(ModalJobOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     job_title = "setting up the aerial perspective"
+    job_failure = "set-up failed"
     cancelled_report = "set-up cancelled; nothing changed"
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
-    def execute(self, context):
+    @staticmethod
+    def job_steps(scene):
         from ..compositor import wiring
 
-        ok, res = run_in_foreground(
-            self, context, lambda progress: run_steps(wiring.setup_steps(context.scene), progress), "set-up failed"
-        )
-        return self.job_finished(context, res) if ok else res
-
-    def invoke(self, context, event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        return self.start_job(context, setup_job(context.scene))
+        return wiring.setup_steps(scene)
 
     def job_finished(self, context, result):
         st = context.scene.kasumi
@@ -175,9 +169,7 @@ class KASUMI_OT_setup_compositor(ModalJobOperator, bpy.types.Operator):
 def setup_job(scene) -> SteppedJob:
     """Set Up of ``scene`` as a :class:`addon.sky.jobs.SteppedJob` (the operator's modal run; a cancel before
     its last step changes nothing)."""
-    from ..compositor import wiring
-
-    return SteppedJob(wiring.setup_steps(scene), failure="set-up failed")
+    return KASUMI_OT_setup_compositor.stepped_job(scene)
 
 
 class KASUMI_OT_remove_compositor(bpy.types.Operator):

@@ -16,33 +16,10 @@ from importlib import import_module
 import bpy
 from check_io import load_kasumi
 from check_io import result as _result
+from modal_fakes import Context, Event
 from small_scene import build_test_scene
 
 __all__ = ["check_long_work_jobs"]
-
-
-class _Event:
-    def __init__(self, kind, value="PRESS"):
-        self.type, self.value = kind, value
-
-
-class _WindowManager:
-    def __init__(self):
-        self.calls = []
-
-    def event_timer_remove(self, timer):
-        self.calls.append("timer removed")
-
-    def progress_update(self, value):
-        self.calls.append(value)
-
-    def progress_end(self):
-        self.calls.append("end")
-
-
-class _Context:
-    def __init__(self, scene):
-        self.scene, self.window_manager, self.workspace = scene, _WindowManager(), None
 
 
 def _snapshot(compat, sc) -> dict:
@@ -76,8 +53,8 @@ def _cancelled_after_one_step(job_fn, op_cls, compat, sc) -> dict:
     fake = type("Op", (), {k: getattr(op_cls, k) for k in ("modal", "end_job", "job_finished", "cancelled_report")})()
     fake._job, fake._timer, reports = job_fn(sc).start(), object(), []
     fake.report = lambda kind, text: reports.append([sorted(kind), text])
-    ctx = _Context(sc)
-    out["modal"] = [sorted(fake.modal(ctx, _Event("TIMER"))), sorted(fake.modal(ctx, _Event("ESC")))]
+    ctx = Context(sc)
+    out["modal"] = [sorted(fake.modal(ctx, Event("TIMER"))), sorted(fake.modal(ctx, Event("ESC")))]
     out["reports"], out["wm_calls"] = reports, ctx.window_manager.calls
     out["unchanged_after_esc"] = _snapshot(compat, sc) == before
     return out

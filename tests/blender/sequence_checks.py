@@ -18,6 +18,7 @@ from importlib import import_module
 import bpy
 from check_io import load_kasumi
 from check_io import result as _result
+from modal_fakes import Context, Event
 from small_scene import build_test_scene
 
 __all__ = ["check_sequence_cancel", "check_sequence_operator", "check_sequence_socket"]
@@ -112,30 +113,6 @@ def check_sequence_socket(args):
     _result(ret=ret, owner=owner.path_from_id(prop), keys=_keys(fc), scene_keys=scene_keys)
 
 
-class _Event:
-    def __init__(self, kind, value="PRESS"):
-        self.type, self.value = kind, value
-
-
-class _WindowManager:
-    def __init__(self):
-        self.calls = []
-
-    def event_timer_remove(self, timer):
-        self.calls.append("timer removed")
-
-    def progress_update(self, value):
-        self.calls.append(value)
-
-    def progress_end(self):
-        self.calls.append("end")
-
-
-class _Context:
-    def __init__(self, scene):
-        self.scene, self.window_manager, self.workspace = scene, _WindowManager(), None
-
-
 def check_sequence_cancel(args):
     """The sequence's job (the operator's modal run) cancelled once a photo is done: it stops between photos,
     the modal half reports the cancel and nothing is keyed; the execute path's progress bar, recorded."""
@@ -155,10 +132,10 @@ def check_sequence_cancel(args):
     while fake._job.fraction <= 0.0 and not fake._job.done() and time.monotonic() < deadline:
         time.sleep(0.005)
     fraction = fake._job.fraction
-    ctx = _Context(sc)
-    rets = [sorted(fake.modal(ctx, _Event("ESC")))]
+    ctx = Context(sc)
+    rets = [sorted(fake.modal(ctx, Event("ESC")))]
     fake._job.thread.join(120)
-    rets.append(sorted(fake.modal(ctx, _Event("TIMER"))))
+    rets.append(sorted(fake.modal(ctx, Event("TIMER"))))
     keyed = [fc.data_path for fc in import_module(name + ".addon.compat").fcurves_of(sc)]
     with jobs.record_progress() as calls:
         ret = sorted(bpy.ops.kasumi.estimate_sequence())
