@@ -254,11 +254,52 @@ def test_auto_on_the_sunset_hdri():
     pano = load("sunset")
     r = estimate_turbidity(pano, EstimateOptions(projection="equirectangular", sky_model="auto", details=True))
     m = r["models"]
-    assert r["sky_model"] == min(m, key=lambda k: m[k]["residual"])
+    assert r["sky_model"] == min(m, key=lambda k: m[k]["residual"]) == "preetham"
+    assert "screened" in m["hosek-wilkie"]  # even its best T explains the sunset worse: not fitted
     bands = _part_turbidities(pano, r)["bands"]
     assert len(bands) == 5 and max(bands) - min(bands) <= 2 * r["turbidity_sigma"], (bands, r["turbidity_sigma"])
-    att = [v["attenuation_turbidity"] for v in m.values()]
+    hw = estimate_turbidity(pano, EstimateOptions(projection="equirectangular", sky_model="hosek-wilkie"))
+    att = [r["attenuation_turbidity"], hw["attenuation_turbidity"]]
     assert max(att) - min(att) <= r["turbidity_sigma"], att
+
+
+@pytest.mark.parametrize("name", ["sunrise", "sunset"])
+def test_auto_screen_gives_the_answer_of_both_fits(name, monkeypatch):
+    """``auto`` skips a model that even at its best T cannot be kept (sky_models.SCREEN_MARGIN): the answer is
+    the one of both models fitted in full, bit for bit, and the screened model's best residual is (within the
+    search's resolution) a lower bound of the residual its full fit gets. Measured: both bpy skies screen
+    Hosek-Wilkie (its full fit runs 5 members on each)."""
+    from hdri import load
+
+    from core.estimation import sky_models
+
+    pano = load(name)
+    o = EstimateOptions(projection="equirectangular", sky_model="auto")
+    fast = estimate_turbidity(pano, o)
+    monkeypatch.setattr(sky_models, "SCREEN_MARGIN", math.inf)  # never screen: every model fitted
+    full = estimate_turbidity(pano, o)
+    keys = ("sky_model", "turbidity", "turbidity_sigma", "attenuation_turbidity", "attenuation_turbidity_sigma")
+    assert [fast[k] for k in keys] == [full[k] for k in keys]
+    assert fast["models"]["preetham"] == full["models"]["preetham"]
+    screened = fast["models"]["hosek-wilkie"]
+    assert "screened" in screened and "screened" not in full["models"]["hosek-wilkie"]
+    if "refused" not in full["models"]["hosek-wilkie"]:
+        assert screened["residual"] <= full["models"]["hosek-wilkie"]["residual"] * (1 + 1e-5)
+
+
+def test_best_residual_finds_the_model_sky_own_turbidity():
+    """On samples of a model's own sky (plus an exposure and 10 % clouds) the best residual is its T's."""
+    from core.estimation.sky_models import best_residual
+
+    th, ga = np.linspace(0.05, 1.35, 400), np.linspace(0.3, 2.8, 400)
+    with F.sky_scope(SKY_MODELS["hosek-wilkie"].bind(0.9, 0.3)):
+        l = F.log_luminance_model(4.3, th, ga) + 1.5
+        l[::10] += 0.8
+        r, t_best = best_residual(l, th, ga, (1.0, 10.0))
+        assert abs(t_best - 4.3) <= 0.01, t_best
+        assert r == pytest.approx(explained_residual(l, th, ga, 4.3), abs=1e-6)
+        # within the search's resolution of the true minimum, far inside SCREEN_MARGIN (0.01 relative)
+        assert r <= explained_residual(l, th, ga, 4.3) * (1 + 1e-5)
 
 
 @pytest.mark.xfail(

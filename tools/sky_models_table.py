@@ -6,7 +6,8 @@ every sky HDRI inside bpy and Blender's own PREETHAM / HOSEK_WILKIE renders of t
 Renders come from the test cache (tests/skyrender.py; missing ones are skipped, not rendered); the bpy HDRIs
 from the bpy wheel of ``.venv`` (tests/hdri.py). Prints Markdown: per sky the model kept and, per model, T,
 sigma, the attenuation ("haze") T, the residual that ``auto`` compares
-(:func:`core.estimation.sky_models.explained_residual`) and the inlier fraction, or the refusal.
+(:func:`core.estimation.sky_models.explained_residual`) and the inlier fraction, or the refusal. A model that
+``auto`` screened (not fitted: it could not be kept) is fitted alone for its cells, and the cell says so.
 """
 
 from __future__ import annotations
@@ -68,11 +69,12 @@ def _renders():
 def _cell(m: dict | None) -> str:
     if m is None:
         return "–"
+    alone = " (fitted alone: `auto` screened it)" if m.get("screened_by_auto") else ""
     if "refused" in m:
-        return "refused"
+        return "refused" + alone
     return (
         f"{m['turbidity']:.3f} ± {m['turbidity_sigma']:.3f} (haze T {m['attenuation_turbidity']:.3f}), "
-        f"res {m['residual']:.4f}, inl {m['inlier_fraction']:.2f}"
+        f"res {m['residual']:.4f}, inl {m['inlier_fraction']:.2f}{alone}"
     )
 
 
@@ -92,7 +94,14 @@ def main() -> int:
         except KasumiEstimationError as exc:
             print(f"| {name} | refused: {str(exc)[:80]}… | | |")
             continue
-        m = r["models"]
+        m = dict(r["models"])
+        for model, entry in r["models"].items():  # auto did not need this fit: the model fitted alone, for the table
+            if "screened" in entry:
+                try:
+                    alone = estimate_turbidity(path, replace(opts, sky_model=model))["models"][model]
+                except KasumiEstimationError as exc:
+                    alone = {"refused": str(exc)}
+                m[model] = {**alone, "screened_by_auto": True}
         print(f"| {name} | {r['sky_model']} | {_cell(m.get('preetham'))} | {_cell(m.get('hosek-wilkie'))} |")
     return 0
 
