@@ -672,17 +672,17 @@ def scales_current(scene) -> bool:
         return True
     for n in nt.nodes:
         role = n.get(MARK, "")
-        if not role.endswith("_scale"):
-            continue
-        src = next((lk.from_node for lk in n.inputs[0].links), None)
-        factor = view_maps.map_scale(getattr(src, "image", None))
-        if factor is None or tuple(float(s.default_value) for s in (n.inputs[1], n.inputs[2])) != factor:
-            return False
-    for n in nt.nodes:  # a padded map fed straight in (no Scale node yet)
-        role = n.get(MARK, "")
-        padded = n.bl_idname == "CompositorNodeImage" and view_maps.map_scale(n.image) is not None
-        if padded and not any(lk.to_node.get(MARK) == role + "_scale" for lk in n.outputs["Image"].links):
-            return False
+        if role.endswith("_scale"):  # scales its map by the map's factor
+            src = next((lk.from_node for lk in n.inputs[0].links), None)
+            factor = view_maps.map_scale(getattr(src, "image", None))
+            if factor is None or tuple(float(s.default_value) for s in (n.inputs[1], n.inputs[2])) != factor:
+                return False
+        elif (
+            n.bl_idname == "CompositorNodeImage"
+            and view_maps.map_scale(n.image) is not None
+            and not any(lk.to_node.get(MARK) == role + "_scale" for lk in n.outputs["Image"].links)
+        ):
+            return False  # a padded map fed straight in (no Scale node yet)
     return True
 
 

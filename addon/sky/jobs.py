@@ -61,7 +61,6 @@ __all__ = [
     "refuse_linked",
     "report_line",
     "run_in_foreground",
-    "run_steps",
     "sidebar_words",
     "status_text",
 ]

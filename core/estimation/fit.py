@@ -57,6 +57,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from ..sky.chroma import log_chroma_ratios
 from ..sky.preetham import (
     HORIZON_CLAMP,
     perez_coefficients,
@@ -176,19 +177,7 @@ def _chroma_of(T: ArrayLike, perez: Callable[[F64], F64], sun_zenith: float, xyz
     zero = np.zeros_like(T)
     x = xz * perez(cx) / perez_function(zero, sun_zenith, cx)
     y = yz * perez(cy) / perez_function(zero, sun_zenith, cy)
-    X = x / y
-    Z = (1.0 - x - y) / y
-    M = xyz_to_rgb
-    r = M[0, 0] * X + M[0, 1] + M[0, 2] * Z
-    g = M[1, 0] * X + M[1, 1] + M[1, 2] * Z
-    b = M[2, 0] * X + M[2, 1] + M[2, 2] * Z
-    # out of gamut (a channel <= 0): the model's colour is not physical there,
-    # so it predicts nothing (NaN) and such samples cannot pass the colour test
-    bad = (r <= 0) | (g <= 0) | (b <= 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out: F64 = np.stack([np.log(r / g), np.log(b / g)], axis=-1)
-    out[bad] = np.nan
-    return out
+    return log_chroma_ratios(x / y, 1.0, (1.0 - x - y) / y, xyz_to_rgb)
 
 
 def projected_residual(T: ArrayLike, l: F64, theta: ArrayLike, gamma: ArrayLike) -> F64:

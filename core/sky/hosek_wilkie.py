@@ -55,6 +55,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .chroma import log_chroma_ratios
 from .preetham import angle_between
 
 if TYPE_CHECKING:
@@ -265,9 +266,18 @@ def _channels(
     extrapolate: bool = False,
 ) -> NDArray[np.float64]:
     """X, Y, Z (..., 3) at (theta, gamma) for T broadcasting with them."""
-    config, radiance = coefficients(turbidity, sun_zenith, albedo, extrapolate=extrapolate)
+    return np.stack(_planes(turbidity, theta, gamma, sun_zenith, albedo, extrapolate), axis=-1)
+
+
+def _planes(
+    turbidity: ArrayLike, theta: ArrayLike, gamma: ArrayLike, sun_zenith: float, albedo: float, extrapolate: bool
+) -> list[NDArray[np.float64]]:
+    """[X, Y, Z] at (theta, gamma), each channel's F times its L (the view's terms computed once)."""
+    config, radiance = coefficients(
+        np.asarray(turbidity, dtype=np.float64), sun_zenith, albedo, extrapolate=extrapolate
+    )
     geometry = _geometry(theta, gamma)
-    return np.stack([_distribution(config[c], geometry) * radiance[c] for c in range(3)], axis=-1)
+    return [_distribution(config[c], geometry) * radiance[c] for c in range(3)]
 
 
 def sky_XYZ(
@@ -336,18 +346,8 @@ def chroma(
     >>> bool(c[1] > 0)  # a blue zenith
     True
     """
-    config, radiance = coefficients(
-        np.asarray(turbidity, dtype=np.float64), sun_zenith, albedo, extrapolate=extrapolate
-    )
-    geometry = _geometry(theta, gamma)
-    X, Y, Z = (_distribution(config[c], geometry) * radiance[c] for c in range(3))
-    M = np.asarray(xyz_to_rgb, dtype=np.float64)
-    r, g, b = (M[k, 0] * X + M[k, 1] * Y + M[k, 2] * Z for k in range(3))  # plane sums, not (..., 3) @ M.T
-    bad = (r <= 0) | (g <= 0) | (b <= 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out: NDArray[np.float64] = np.stack([np.log(r / g), np.log(b / g)], axis=-1)
-    out[bad] = np.nan
-    return out
+    X, Y, Z = _planes(turbidity, theta, gamma, sun_zenith, albedo, extrapolate)
+    return log_chroma_ratios(X, Y, Z, xyz_to_rgb)
 
 
 def render_fisheye_sky(

@@ -36,6 +36,7 @@ import numpy as np
 from ..errors import KasumiInputError
 from . import hosek_wilkie as _hw
 from . import preetham as _pr
+from .chroma import log_chroma_ratios
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -119,15 +120,8 @@ def _preetham_chroma(
     xz, yz = _pr.zenith_chromaticity(T, sun_zenith)
     x = xz * _pr.perez_function(theta, gamma, coeffs["x"]) / _pr.perez_function(0.0, sun_zenith, coeffs["x"])
     y = yz * _pr.perez_function(theta, gamma, coeffs["y"]) / _pr.perez_function(0.0, sun_zenith, coeffs["y"])
-    XYZ = np.stack(np.broadcast_arrays(x / y, np.ones_like(x / y), (1.0 - x - y) / y), axis=-1)
-    rgb = XYZ @ np.asarray(xyz_to_rgb, dtype=np.float64).T
-    bad = (rgb <= 0).any(axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out: NDArray[np.float64] = np.stack(
-            [np.log(rgb[..., 0] / rgb[..., 1]), np.log(rgb[..., 2] / rgb[..., 1])], axis=-1
-        )
-    out[bad] = np.nan
-    return out
+    X, Y, Z = np.broadcast_arrays(x / y, 1.0, (1.0 - x - y) / y)
+    return log_chroma_ratios(X, Y, Z, xyz_to_rgb)
 
 
 def _preetham_range(sun_zenith: float) -> tuple[float, float] | None:
