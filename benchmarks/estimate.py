@@ -340,12 +340,18 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
     ``cv2.imread(path, IMREAD_UNCHANGED)``, interleaved round by round in the same run so both see the
     same load; min and median of each. One untimed estimate of each first (imports, caches: warm).
     With ``against`` (another checkout), its estimator is timed too, interleaved the same way (rows with
-    ``tree`` "against"; this checkout's "this")."""
+    ``tree`` "against"; this checkout's "this").
+
+    The process runs one thread, as ``kasumi estimate`` does (:func:`core.threads.pin_threads`), so the
+    ensemble's members may run in a second process (:mod:`core.estimation.members`) on an idle machine."""
     import os
 
     os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
     import cv2
 
+    from core.threads import pin_threads
+
+    pin_threads()
     trees = [("this", _estimator())] + ([("against", _estimator(against))] if against else [])
     jobs = [(str(p[0]), p[1], p[2] if len(p) > 2 else "given", m, t) for p in photos for m in sky_models for t in trees]
     times: list[list[float]] = [[] for _ in jobs]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from core import threads
 from core.cli import main as cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,15 +64,13 @@ def test_unexpected_exception_is_one_line_exit_1(monkeypatch, capsys):
 
 def test_cli_pins_blas_threads_unless_the_user_set_them():
     """A CLI process runs numpy's BLAS on one thread by default; a user's own setting wins."""
-    code = "import os, core.cli.main as m; print(','.join(os.environ[n] for n in m.BLAS_THREAD_VARIABLES))"
-    env = {
-        k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-    }
+    code = "import os, core.cli.main, core.threads as t; print(','.join(os.environ[n] for n in t.THREAD_VARIABLES[:3]))"
+    env = {k: v for k, v in os.environ.items() if k not in threads.THREAD_VARIABLES}
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
     assert p.stdout.strip() == "1,1,1", p.stderr
     env["OPENBLAS_NUM_THREADS"] = "2"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
-    assert p.stdout.strip() == "2,1,1", p.stderr
+    assert p.stdout.strip() == "1,2,1", p.stderr
 
 
 HEAVY = ("colour", "scipy", "matplotlib", "OpenEXR", "yaml", "openjd", "rawpy")

@@ -73,8 +73,10 @@ def options_from_args(args: argparse.Namespace) -> EstimateOptions:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from ..estimation import estimate_turbidity
     from ..estimation.sky_input import load_sky, unscale_result
+    from ..threads import pin_opencv
 
     opts = options_from_args(args)
+    pin_opencv()  # one thread: the ensemble's members may then run in a second process (core.estimation.members)
     paths = list(args.sky) if isinstance(args.sky, (list, tuple)) else [args.sky]
     extra = {
         k: getattr(args, k, None)

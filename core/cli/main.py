@@ -38,14 +38,10 @@ import warnings
 from typing import Any, NoReturn
 
 from ..errors import EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR, EXIT_INTERRUPTED, KasumiError, one_line
+from ..threads import THREAD_VARIABLES
 
-BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-"""Kasumi's numerics are small vectorised arrays, never BLAS-bound: a CLI process pins these to one
-thread unless the user set them (idle OpenBLAS threads spinning cost CPU a ``--workers`` pool needs).
-Set before numpy is first imported, which the sub-commands do lazily."""
-
-for _name in BLAS_THREAD_VARIABLES:
-    os.environ.setdefault(_name, "1")
+for _name in THREAD_VARIABLES:  # one thread unless the user set them, before numpy first loads (lazily, below)
+    os.environ.setdefault(_name, "1")  # Kasumi is never BLAS-bound; idle BLAS threads spin on cores a pool needs
 
 __all__ = ["SUBCOMMANDS", "SUBCOMMAND_MODULES", "Parser", "build_parser", "console", "dumps", "main", "number"]
 

@@ -5,19 +5,19 @@ Stage 6: ensemble
 - :func:`stage_ensemble`: samples -> colour -> consensus for the photo as given and, where the
   consensus found a rival basin of T (:data:`ENSEMBLE_RIVAL`) and the sky is not one the acceptance
   stage will refuse as grey (:func:`.checks.will_be_grey`), for :data:`ENSEMBLE_SIZE` - 1
-  perturbed sample sets; the median member goes on.
+  perturbed sample sets (half of them in a second process where a core is free: :mod:`.members`); the
+  median member goes on.
 """
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import replace
 
 import numpy as np
 
-from ..errors import KasumiEstimationError
 from .checks import check_clear_fraction, will_be_grey
 from .consensus import sample_blocks, stage_colour, stage_consensus
+from .members import run_members
 from .samples import stage_samples
 from .state import ENSEMBLE_SIZE, Run
 
@@ -41,9 +41,8 @@ def stage_ensemble(run: Run) -> Run:
     give an estimate goes on, with all their T (see :data:`ENSEMBLE_SIZE`); a sky whose
     consensus has one basin keeps member 0 alone (:data:`ENSEMBLE_RIVAL`)."""
     members = [_run_member(run, 0)]
-    for k in range(1, ENSEMBLE_SIZE if _needs_ensemble(members[0]) else 1):
-        with contextlib.suppress(KasumiEstimationError):  # a perturbed member may find no estimate
-            members.append(_run_member(run, k))
+    if _needs_ensemble(members[0]):  # a perturbed member may find no estimate (None)
+        members += [m for m in run_members(run, range(1, ENSEMBLE_SIZE), _run_member) if m is not None]
     Ts = np.array([_member_turbidity(m) for m in members])
     chosen = members[int(np.argsort(Ts, kind="stable")[(len(Ts) - 1) // 2])]  # the median member reports
     ensemble = tuple(float(t) for t in Ts)

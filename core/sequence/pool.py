@@ -22,8 +22,8 @@ deadlock); elsewhere it is spawned.
 Every process, the command's with ``--workers 1`` included, runs with one
 thread: OpenBLAS / MKL / OpenMP and OpenCV are pinned to one thread
 (:func:`pin_threads`), and the estimator runs its ensemble members one after
-another, so a photo's estimate is the same bit for bit whichever process
-computed it; the caller stores each by its index, so the order is kept. A
+another (:func:`core.estimation.members.serial_members`), so a photo's estimate is
+the same bit for bit whichever process computed it; the caller stores each by its index, so the order is kept. A
 photo whose worker died before it answered is estimated by this process.
 
 Ctrl-C: the workers ignore SIGINT (it is blocked from before the fork until
@@ -45,6 +45,8 @@ import sys
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from ..threads import THREAD_VARIABLES, pin_threads, threads_running
+from ..threads import available_cpus as default_workers
 from .estimate import SequenceCancelled, estimate_photo
 
 __all__ = [
@@ -58,71 +60,10 @@ __all__ = [
     "warm_up",
 ]
 
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
-"""Set to 1 before a worker starts (read by the BLAS libraries when numpy loads)."""
-
-_BLAS_SETTERS = (
-    "openblas_set_num_threads64_",
-    "openblas_set_num_threads",
-    "scipy_openblas_set_num_threads64_",
-    "scipy_openblas_set_num_threads",
-    "MKL_Set_Num_Threads",
-)
-
 Job = tuple[int, str, Any]
 """``(index, path, when)``: a photo of the sequence, its index in the plan and its time (or None)."""
 Done = Callable[[int, dict[str, Any]], None]
 Cancel = Callable[[], bool] | None
-
-
-def default_workers() -> int:
-    """The CPU cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def threads_running() -> int:
-    """The OS threads of this process (Linux: ``/proc/self/task``, native threads counted); 0 when unknown."""
-    try:
-        return len(os.listdir("/proc/self/task"))
-    except OSError:
-        return 0
-
-
-def _loaded_blas() -> list[str]:
-    """Paths of the BLAS libraries loaded in this process (Linux: /proc/self/maps), else []."""
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
-            paths = {ln.split()[-1] for ln in f if ln.rstrip().endswith(".so") or ".so." in ln}
-    except OSError:
-        return []
-    return sorted(p for p in paths if "blas" in os.path.basename(p).lower() or "mkl_rt" in p)
-
-
-def pin_threads() -> None:
-    """One thread for BLAS (already loaded or not), OpenMP and OpenCV in this process."""
-    import ctypes
-
-    for name in THREAD_VARIABLES:
-        os.environ[name] = "1"
-    for lib in _loaded_blas():
-        try:
-            handle = ctypes.CDLL(lib)
-        except OSError:
-            continue
-        for sym in _BLAS_SETTERS:
-            fn = getattr(handle, sym, None)
-            if fn is not None:
-                fn(1)
-                break
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except ImportError:  # pragma: no cover - the core needs OpenCV to read photos
-        pass
 
 
 def warm_up() -> None:
@@ -176,15 +117,23 @@ def _serve(conn: Any, counter: Any) -> None:
     try:
         pin_threads()
         warm_up()
-        while not conn.poll(0.5):
-            if os.getppid() != parent:  # the command has gone (killed) before it sent the photos
-                return
-        jobs, options = conn.recv()
-        while os.getppid() == parent and (k := _claim(counter, len(jobs))) is not None:
-            _, path, when = jobs[k]
-            conn.send((k, estimate_photo(path, when, options)))
+        from ..estimation.members import serial_members
+
+        with serial_members():  # the photos use the cores
+            _estimate_claimed(conn, counter, parent)
     except Exception:  # the parent has gone, or estimates this photo itself and reports its error
         return
+
+
+def _estimate_claimed(conn: Any, counter: Any, parent: int) -> None:
+    """A worker's photos: wait for the jobs, then estimate one claimed photo after another."""
+    while not conn.poll(0.5):
+        if os.getppid() != parent:  # the command has gone (killed) before it sent the photos
+            return
+    jobs, options = conn.recv()
+    while os.getppid() == parent and (k := _claim(counter, len(jobs))) is not None:
+        _, path, when = jobs[k]
+        conn.send((k, estimate_photo(path, when, options)))
 
 
 class Workers:
@@ -355,9 +304,12 @@ def estimate_photos(
     ``skipped`` record (:func:`.estimate.estimate_photo`); :class:`SequenceCancelled` is raised when
     ``cancel()`` turns true, and so is KeyboardInterrupt.
     """
+    from ..estimation.members import serial_members
+
     pin_threads()  # this process estimates photos too
-    if isinstance(workers, Workers):
-        workers.estimate(jobs, options, done=done, cancel=cancel)
-        return
-    with Workers(workers) as pool:
-        pool.estimate(jobs, options, done=done, cancel=cancel)
+    with serial_members():  # the photos use the cores
+        if isinstance(workers, Workers):
+            workers.estimate(jobs, options, done=done, cancel=cancel)
+            return
+        with Workers(workers) as pool:
+            pool.estimate(jobs, options, done=done, cancel=cancel)

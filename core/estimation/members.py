@@ -1,0 +1,191 @@
+"""
+Ensemble members in a second process
+====================================
+
+The perturbed members of stage 6 (:mod:`.ensemble`) are independent of one another. Where a sky needs them
+(member 0 found a rival basin of T) and the machine has a free core, :func:`run_members` runs the first half
+of them here while a forked child runs the second half and sends back what each of its members found. The
+answer is the same bit for bit: the same code on the same data, one thread in each process. A child that
+cannot start, fails or dies leaves its members to this process, which then computes them itself (and reports
+an error one of them raises as it would have without the child).
+
+When (:func:`member_processes`): on Linux, in a process that runs one OS thread (a fork copies the calling
+thread alone; the CLI pins OpenCV to one thread for it, :func:`core.threads.pin_opencv`), not inside Blender,
+with two CPUs this process may run on (``taskset -c 0``, or a farm's CPU affinity, keeps an estimate on one)
+and one of them idle at that moment (:func:`others_running`), and not within :func:`serial_members` (a sequence's
+photos already use the cores, :mod:`core.sequence.pool`).
+
+Public: :func:`run_members`, :func:`member_processes`, :func:`others_running`, :func:`serial_members`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pickle
+import signal
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import fields, replace
+from typing import TYPE_CHECKING, Any, NoReturn
+
+from ..errors import KasumiEstimationError
+from ..threads import available_cpus, threads_running
+
+if TYPE_CHECKING:
+    from .state import Run
+
+__all__ = ["member_processes", "others_running", "run_members", "serial_members"]
+
+Member = Callable[["Run", int], "Run"]
+"""An ensemble member: ``member(run, k)`` -> the state member ``k`` reached (raises KasumiEstimationError where
+its sample set gives no estimate)."""
+
+Found = tuple[dict[str, Any], Any] | None
+"""What a child sends for a member: (the fields of its state that differ from the parent's, its entry of
+``Run.member_samples``), or None for a member that gave no estimate."""
+
+_serial_depth = 0
+
+
+@contextlib.contextmanager
+def serial_members() -> Iterator[None]:
+    """Within it, every estimate in this process runs its members here, one after another."""
+    global _serial_depth
+    _serial_depth += 1
+    try:
+        yield
+    finally:
+        _serial_depth -= 1
+
+
+def member_processes() -> int:
+    """2 where the members may run in a forked child as well as here (see the module docstring), else 1."""
+    if _serial_depth or not sys.platform.startswith("linux") or not hasattr(os, "fork") or "bpy" in sys.modules:
+        return 1
+    cpus = available_cpus()
+    if cpus < 2 or threads_running() != 1:
+        return 1
+    return 2 if others_running() < cpus - 1 else 1
+
+
+def others_running() -> int:
+    """The threads of other processes running or ready to run now (Linux: ``/proc/loadavg``, whose fourth
+    field counts this one's too; a load average would count this process's own child and lag by a minute);
+    a large number where unknown."""
+    try:
+        with open("/proc/loadavg", encoding="ascii") as f:
+            return int(f.read().split()[3].split("/")[0]) - 1
+    except (OSError, IndexError, ValueError):
+        return 1 << 30
+
+
+def run_members(run: Run, ks: Sequence[int], member: Member) -> list[Run | None]:
+    """``member(run, k)`` for every ``k`` of ``ks``, None where it gave no estimate; the second half of ``ks``
+    in a forked child where :func:`member_processes` allows it."""
+    ks = list(ks)
+    half = (len(ks) + 1) // 2
+    mine, theirs = (ks[:half], ks[half:]) if len(ks) > 1 and member_processes() > 1 else (ks, [])
+    child = _fork(run, theirs, member) if theirs else None
+    try:
+        out = {k: _member_or_none(run, k, member) for k in mine}
+        found = _collect(child) if child is not None else {}
+    finally:
+        if child is not None:
+            _end(child)
+    for k in theirs:
+        out[k] = _rebuilt(run, k, found[k]) if k in found else _member_or_none(run, k, member)
+    return [out[k] for k in ks]
+
+
+def _member_or_none(run: Run, k: int, member: Member) -> Run | None:
+    with contextlib.suppress(KasumiEstimationError):  # a perturbed member may find no estimate
+        return member(run, k)
+    return None
+
+
+def _found(run: Run, k: int, member: Member) -> Found:
+    """What the child sends for member ``k`` (an error other than no estimate is raised)."""
+    m = _member_or_none(run, k, member)
+    if m is None:
+        return None
+    changed = {f.name: getattr(m, f.name) for f in fields(m) if f.name != "member_samples"}
+    changed = {name: v for name, v in changed.items() if v is not getattr(run, name)}
+    return changed, run.member_samples.get(k)
+
+
+def _rebuilt(run: Run, k: int, found: Found) -> Run | None:
+    """Member ``k``'s state in this process from what the child sent."""
+    if found is None:
+        return None
+    changed, samples = found
+    if samples is not None:
+        run.member_samples.setdefault(k, samples)  # shared by the estimate's states, as stage_samples fills it
+    return replace(run, **changed)
+
+
+def _fork(run: Run, ks: list[int], member: Member) -> tuple[int, int] | None:
+    """(pid, read end of its pipe) of a child computing members ``ks``; None where none could start."""
+    r, w = os.pipe()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # until the child ignores Ctrl-C
+    try:
+        pid = os.fork()
+    except OSError:  # a process limit: this process computes them
+        pid = -1
+    if pid == 0:
+        _child(run, ks, member, w)
+    signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a Ctrl-C that came meanwhile is raised here
+    os.close(w)
+    if pid < 0:
+        os.close(r)
+        return None
+    return pid, r
+
+
+def _child(run: Run, ks: list[int], member: Member, w: int) -> NoReturn:
+    """The forked child: compute members ``ks`` (up to the first that fails), send them and end; prints
+    nothing, runs no exit handler of the parent."""
+    code = 1
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's, which ends this child
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        quiet = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(quiet, 1)
+        os.dup2(quiet, 2)
+        found: dict[int, Found] = {}
+        for k in ks:
+            try:
+                found[k] = _found(run, k, member)
+            except Exception:  # the parent computes this member itself, and reports its error
+                break
+        data = pickle.dumps(found, protocol=pickle.HIGHEST_PROTOCOL)
+        with os.fdopen(w, "wb") as f:
+            f.write(data)
+        code = 0
+    finally:
+        os._exit(code)
+
+
+def _collect(child: tuple[int, int]) -> dict[int, Found]:
+    """What the child sent, once it has ended; {} from a child that failed or died."""
+    pid, r = child
+    with os.fdopen(os.dup(r), "rb") as f:
+        data = f.read()
+    _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        return {}
+    try:
+        found = pickle.loads(data)
+    except Exception:
+        return {}
+    return found if isinstance(found, dict) else {}
+
+
+def _end(child: tuple[int, int]) -> None:
+    """Close the child's pipe and, where it has not ended (this process was interrupted), end it."""
+    pid, r = child
+    os.close(r)
+    with contextlib.suppress(ChildProcessError, ProcessLookupError):
+        if os.waitpid(pid, os.WNOHANG) == (0, 0):
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)

@@ -1,0 +1,75 @@
+"""Ensemble members in a second process (core.estimation.members): the same answer bit for bit, a child that
+fails or dies leaves its members to the parent, Ctrl-C leaves no child, and the rules that keep the members
+here (a sequence, threads, one CPU, a busy machine, Blender). Checked in a fresh interpreter
+(tests/members_check.py), pinned to one thread as the CLI is."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from core import threads
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(
+    not sys.platform.startswith("linux") or threads.available_cpus() < 2, reason="members fork on Linux, with 2 CPUs"
+)
+
+
+@pytest.fixture(scope="module")
+def report() -> dict:
+    p = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "members_check.py"), "preetham", "auto"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+def test_members_run_in_a_child_and_give_the_serial_answer(report):
+    """SKIPP'D needs all five members; forked, every field of the result but its timings is the serial one's
+    (with auto, Hosek-Wilkie's fit reads the samples the child's members found)."""
+    for model, est in report["estimate"].items():
+        assert est["members"] == 5, model
+        assert est["forks"] >= 1, model
+        assert est["same"], model
+
+
+def test_run_members_keeps_the_order_and_the_members_without_an_estimate(report):
+    values = report["fake"]["values"]
+    assert values == [[1, 1.0, False], [2, 4.0, False], None, [4, 16.0, True]]
+    assert report["fake"]["samples_merged"] == [1, 2, 4]  # the child's member_samples reach the parent
+
+
+def test_a_child_that_dies_or_fails_leaves_its_members_to_the_parent(report):
+    assert report["fake"]["dies"] == [[1, 1.0, False], [2, 4.0, False], None, [4, 16.0, False]]
+    assert report["fake"]["fails"] == [[1, 1.0, False], [2, 4.0, False], None, [4, 16.0, False]]
+
+
+def test_an_interrupt_ends_the_child(report):
+    assert report["fake"]["interrupt"] == "raised, no child left"
+
+
+def test_members_stay_here_where_the_cores_are_not_free(report):
+    assert report["rules"] == {
+        "free": 2,
+        "serial_members": 1,
+        "after_serial_members": 2,
+        "loaded": 1,
+        "two_threads": 1,
+        "one_cpu": 1,
+        "in_blender": 1,
+    }
+
+
+def test_others_running_reads_the_machine(report):
+    """The count of other runnable threads is a number (this interpreter's own is not in it)."""
+    assert isinstance(report["others_running"], int) and 0 <= report["others_running"] < 1 << 20
