@@ -61,6 +61,7 @@ def test_property_incremental_row_sort_is_the_sort(G, n, drift, seed):
     rng = np.random.default_rng(seed)
     base = rng.normal(size=n)
     u = (base[None, :] + drift * rng.normal(size=(G, n)).cumsum(axis=0)).astype(np.float32)
+    assert np.array_equal(F._merged_rows(u), np.sort(u, axis=1))  # numpy 1.x's path
     assert np.array_equal(F._sorted_rows(u), np.sort(u, axis=1))
 
 

@@ -907,11 +907,33 @@ def _window_offsets(u: F32) -> F32:
     return cast("F32", (np.add.reduceat(flat, np.minimum(edges, G * n))[0::2] / np.maximum(c, 1)).astype(u.dtype))
 
 
+def _simd_sort() -> bool:
+    """Whether numpy sorts float32 with SIMD here: numpy 2 on a CPU with AVX2, AVX-512 or NEON
+    (x86-simd-sort, Highway VQSort)."""
+    if int(np.__version__.split(".")[0]) < 2:
+        return False
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # pragma: no cover - numpy 2 has it
+        return False
+    return any(features.get(k, False) for k in ("AVX2", "AVX512_SKX", "ASIMD"))
+
+
+SIMD_SORT = _simd_sort()
+""":func:`_sorted_rows` is ``np.sort``: numpy 2's SIMD sort of 61 x 2000 float32 rows takes 0.5 ms against the
+row-by-row merge's 3.1 ms (numpy 2.3, AVX2; measured), where numpy 1.26's quicksort takes 6.1 ms."""
+
+
 def _sorted_rows(u: F32) -> F32:
+    """``np.sort(u, axis=1)``: numpy's where it sorts with SIMD (:data:`SIMD_SORT`), else :func:`_merged_rows`."""
+    return np.sort(u, axis=1) if SIMD_SORT else _merged_rows(u)
+
+
+def _merged_rows(u: F32) -> F32:
     """``np.sort(u, axis=1)`` for rows that change little from one to the next (ln Y less the model at
-    neighbouring T): each row is sorted starting from the previous row's order, and a stable sort
-    (timsort) of nearly sorted values merges a few runs. The same values, about 1.5x faster on 121 x 2000
-    (measured, interleaved: 7.0 against 10.6 ms)."""
+    neighbouring T): each row is sorted starting from the previous row's order, and a stable sort (timsort)
+    of nearly sorted values merges a few runs. The same values, 2x faster than numpy 1.26's sort on 61 x 2000
+    (measured: 3.1 against 6.1 ms)."""
     G = u.shape[0]
     us = np.empty_like(u)
     if G == 0:
