@@ -300,3 +300,23 @@ def test_estimator_reduced_copy_is_the_reduced_photo(tmp_path, kind):
     assert work.saturated[115, 180] and work.saturated[501 // 2, 777 // 2] != kind.endswith("grey")
     assert work.saturated.sum() == 30 * 60 + (not kind.endswith("grey"))
     np.testing.assert_allclose(work.rgb, ref.rgb, rtol=1e-6 if deep else 0, atol=1e-7 if deep else 1.0 / 65535)
+
+
+@settings(max_examples=60, deadline=None)
+@given(h=st.integers(1, 40), w=st.integers(1, 40), seed=st.integers(0, 2**32 - 1), strided=st.booleans())
+def test_property_exr_conversions_are_numpy_s(h, w, seed, strided):
+    """Half channels become float32 by OpenCV and RGB planes are interleaved by OpenCV's merge: the values of
+    numpy's astype and stack, bit for bit (NaN, infinities and subnormals included), contiguous."""
+    from core.io import exr
+
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2**16, size=(h, 2 * w if strided else w), dtype=np.uint16)
+    half = bits.view(np.float16)[:, ::2] if strided else bits.view(np.float16)
+    out = exr._as_float32(half)
+    assert out.dtype == np.float32 and out.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(out, half.astype(np.float32))
+    assert np.array_equal(np.isnan(out), np.isnan(half))
+    planes = [exr._as_float32(half), rng.normal(size=half.shape).astype(np.float32), out * 2]
+    rgb = exr._interleaved(planes)
+    assert rgb.dtype == np.float32 and rgb.shape == (h, w, 3) and rgb.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(rgb, np.stack(planes, axis=-1))

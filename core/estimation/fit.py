@@ -912,11 +912,13 @@ def _simd_sort() -> bool:
     (x86-simd-sort, Highway VQSort)."""
     if int(np.__version__.split(".")[0]) < 2:
         return False
+    import importlib
+
     try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:  # pragma: no cover - numpy 2 has it
+        features = importlib.import_module("numpy._core._multiarray_umath").__cpu_features__
+    except (ImportError, AttributeError):  # pragma: no cover - numpy 2 has it
         return False
-    return any(features.get(k, False) for k in ("AVX2", "AVX512_SKX", "ASIMD"))
+    return any(bool(features.get(k, False)) for k in ("AVX2", "AVX512_SKX", "ASIMD"))
 
 
 SIMD_SORT = _simd_sort()
