@@ -199,7 +199,7 @@ def _write_single_csv(rows, path: Path) -> Path:
 
 def _write_csv(path: Path, head: list, table: list) -> Path:
     """A CSV of ``table``'s rows under ``head``, floats to 6 significant digits, written atomically."""
-    from core.io.images import write_bytes_atomic
+    from core.io import write_bytes_atomic
 
     lines = [",".join(head)] + [
         ",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in vals) for vals in table
@@ -213,7 +213,7 @@ def rendered_photos(folder, *, size: int = 2048, turbidity: float = 2.0, cover: 
     import cv2
 
     from core.fisheye import FisheyeCamera
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.sky import render_fisheye_sky
 
     cam = FisheyeCamera.centered(size, size)
@@ -387,7 +387,7 @@ def record_answers(rows, path: Path) -> Path:
     """``--record``: this checkout's T and sigma (or refusal) per file and sky model, as JSON."""
     import json
 
-    from core.io.images import write_bytes_atomic
+    from core.io import write_bytes_atomic
 
     return write_bytes_atomic(path, (json.dumps(_answers(rows, "this"), indent=1, sort_keys=True) + "\n").encode())
 
@@ -441,7 +441,7 @@ def compare_answers(rows, before: dict) -> list:
 def _time_decode(rgb, repeats):
     import cv2
 
-    from core.io.images import read_image, write_exr
+    from core.io import read_image, write_exr
 
     out = {}
     with tempfile.TemporaryDirectory() as d:
@@ -561,7 +561,7 @@ def run_benchmark(
 def _plot(rows, path, size, decode):
     import cv2
 
-    from core.io.images import write_png
+    from core.io import write_png
 
     W, H, m = 760, 520, 70
     img = np.full((H, W, 3), 255, np.uint8)

@@ -71,7 +71,7 @@ def make_inputs(out: Path, width: int, height: int, sky_size: int) -> dict:
     import cv2
 
     from core.fisheye import FisheyeCamera
-    from core.io.images import write_png
+    from core.io import write_png
     from core.sky.preetham import render_fisheye_sky
 
     out.mkdir(parents=True, exist_ok=True)

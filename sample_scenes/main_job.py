@@ -511,7 +511,7 @@ def stage_composite(
     """Collect the per-T composites that addon/batch.py wrote (PNG copies for
     viewing) and make the no-aerial-perspective tile from the same passes."""
     progress.start("composite")
-    from core.io.images import read_image, write_png
+    from core.io import read_image, write_png
 
     outs = []
     figure = [e for e in estimates if e["figure"]]
@@ -537,7 +537,7 @@ def stage_composite(
         )
     # panel 1: the CG object over the photo without aerial perspective (plain premultiplied over)
     from core.compositing import alpha_over
-    from core.io.images import exr_layer_rgba, read_exr_channels, write_exr
+    from core.io import exr_layer_rgba, read_exr_channels, write_exr
 
     rgb, alpha, _ = exr_layer_rgba(read_exr_channels(passes))
     import numpy as np
@@ -567,7 +567,7 @@ def make_panel(tiles, labels, out_png: Path, alpha=None, tile_width: int | None 
     import cv2
     import numpy as np
 
-    from core.io.images import write_png
+    from core.io import write_png
 
     h, w = tiles[0].shape[:2]
     y0, y1, x0, x1 = 0, h, 0, w
@@ -612,7 +612,7 @@ def run(args) -> dict:
     """Run the main job with parsed ``args``; returns the summary dict."""
     import numpy as np
 
-    from core.io.images import exr_layer_rgba, read_exr_channels, read_image
+    from core.io import exr_layer_rgba, read_exr_channels, read_image
 
     out = Path(args.out).resolve()
     cache = out / "cache"
@@ -706,7 +706,7 @@ def write_readme_images(summary: dict, folder: Path, max_width: int = 1600) -> l
     the first real capture's."""
     import cv2
 
-    from core.io.images import write_bytes_atomic
+    from core.io import write_bytes_atomic
 
     folder.mkdir(parents=True, exist_ok=True)
     figure_skies = [e for e in summary["estimates"] if e["figure"] and e.get("diagnostics")]

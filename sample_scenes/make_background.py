@@ -88,7 +88,7 @@ def render_plate(blend: str, out: str, resolution=None, samples: int | None = No
     repo = Path(__file__).resolve().parents[1]
     if str(repo) not in sys.path:
         sys.path.insert(0, str(repo))
-    from core.io.images import exr_find_channel, exr_layer_rgba, read_exr_channels, write_png
+    from core.io import exr_find_channel, exr_layer_rgba, read_exr_channels, write_png
 
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     sc = bpy.context.scene

@@ -184,7 +184,7 @@ def write_skies(
     different days."""
     import cv2
 
-    from core.io.images import write_bytes_atomic
+    from core.io import write_bytes_atomic
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ import pytest
 
 from core.cli.main import main
 from core.compositing import CameraView
-from core.io.images import read_exr_channels, read_image, write_exr, write_png
+from core.io import read_exr_channels, read_image, write_exr, write_png
 from core.scattering import gamma_spectral
 
 H, W = 48, 64

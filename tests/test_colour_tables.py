@@ -22,9 +22,9 @@ from blockers import NO_SCIPY_NO_COLOUR
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import core.io as io
 from core import colour_tables as ct
 from core.errors import KasumiInputError
-from core.io import images as io
 from core.scattering import cameras
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,7 +221,7 @@ BLOCKED = (
     + """
 import json
 sys.path.insert(0, {root!r})
-from core.io.images import rgb_to_XYZ_matrix
+from core.io.colour import rgb_to_XYZ_matrix
 from core.scattering.cameras import load_camera, list_cameras
 from core.errors import KasumiInputError
 out = {{'srgb': rgb_to_XYZ_matrix('sRGB').tolist(), 'acescg': rgb_to_XYZ_matrix('ACEScg').tolist()}}
@@ -265,10 +265,10 @@ def test_file_path_works_with_colour_blocked(table_file):
 def test_no_tables_and_no_colour_is_one_clear_line():
     """Neither a file nor colour-science: the shipped cameras still work, the rest says why not."""
     code = (
-        BLOCKED.split("from core.io.images")[0] + "from core.errors import KasumiInputError\n"
+        BLOCKED.split("from core.io.colour")[0] + "from core.errors import KasumiInputError\n"
         "import pathlib, core.colour_tables as ct\n"
         "ct.DEFAULT_PATH = pathlib.Path('/nonexistent/colour_tables.json')\n"
-        "from core.io.images import rgb_to_XYZ_matrix\n"
+        "from core.io.colour import rgb_to_XYZ_matrix\n"
         "from core.scattering.cameras import load_camera, list_cameras\n"
         "print(load_camera('Canon EOS 5D').name, len(list_cameras()))\n"
         "try:\n    rgb_to_XYZ_matrix('sRGB')\nexcept KasumiInputError as e:\n    print('ERR', e)\n"

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from core.cli.main import main
 from core.compositing import CameraView, composite_files
 from core.errors import KasumiEstimationError, KasumiInputError
-from core.io.images import read_exr_channels, write_exr, write_png
+from core.io import read_exr_channels, write_exr, write_png
 
 H, W = 48, 64
 COLOR = ["--airlight-from", "color", "--airlight-color", "0.5", "0.6", "0.8"]

@@ -129,7 +129,7 @@ def test_a_small_image_circle_is_found(size, fraction):
 
 
 def test_a_small_circle_gives_the_estimate(capsys, tmp_path):
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     cam = FisheyeCamera(640, 360, 319.5, 179.5, 0.25 * 360)
     write_exr(tmp_path / "small.exr", np.asarray(render_fisheye_sky(cam, 3.0, math.radians(40), math.radians(120))))

@@ -14,7 +14,7 @@ import pytest
 
 from core import options as O
 from core.cli.main import main
-from core.io.images import read_image, write_exr, write_png
+from core.io import read_image, write_exr, write_png
 
 SIZE = 160
 SUN = ["--sun-zenith", "40", "--sun-azimuth", "120"]

@@ -11,7 +11,7 @@ import pytest
 from core.cli.main import main
 from core.compositing import CameraView
 from core.compositing.depth_check import count_invalid_depth, invalid_depth_warning
-from core.io.images import write_exr
+from core.io import write_exr
 
 H, W = 48, 64
 

@@ -16,7 +16,7 @@ import pytest
 from core.cli.main import main
 from core.estimation import RESULT_KEYS
 from core.fisheye import FisheyeCamera
-from core.io.images import write_exr
+from core.io import write_exr
 from core.sky import render_fisheye_sky
 
 SIZE = 256

@@ -12,7 +12,7 @@ from core.estimation import EstimateOptions, estimate_turbidity
 from core.estimation.fit import chroma_model, fit_lm, log_luminance_model, projected_residual, ransac
 from core.estimation.sampling import dome_directions, patch_half_size
 from core.fisheye import FisheyeCamera
-from core.io.images import rgb_to_XYZ_matrix
+from core.io import rgb_to_XYZ_matrix
 from core.sky import angle_between, render_fisheye_sky, sky_xyY, valid_turbidity_range
 
 XYZ_TO_RGB = np.linalg.inv(rgb_to_XYZ_matrix("sRGB"))

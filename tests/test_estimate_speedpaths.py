@@ -19,7 +19,7 @@ from core.estimation.checks import is_grey
 from core.estimation.ensemble import ENSEMBLE_RIVAL
 from core.estimation.fit import chroma_model, log_luminance_model, ransac
 from core.estimation.sampling import dome_directions
-from core.io.images import rgb_to_XYZ_matrix
+from core.io import rgb_to_XYZ_matrix
 from core.sky import angle_between
 
 XYZ_TO_RGB = np.linalg.inv(rgb_to_XYZ_matrix("sRGB"))

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from core import options as O
 from core.cli.main import main
-from core.io.images import read_exr_channels, read_image, write_exr, write_png
+from core.io import read_exr_channels, read_image, write_exr, write_png
 
 H, W = 40, 56
 

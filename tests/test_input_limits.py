@@ -28,8 +28,8 @@ from core.cli.main import main
 from core.compositing import CameraView
 from core.errors import KasumiInputError
 from core.fisheye import FisheyeCamera
+from core.io import read_exr_channels, read_image, write_exr
 from core.io.headers import read_header
-from core.io.images import read_exr_channels, read_image, write_exr
 from core.sky import render_fisheye_sky
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import core.io as io
 from core.errors import KasumiInputError
 from core.io import files, outputs
-from core.io import images as io
 
 
 def _srgb_decode_reference(v):
@@ -271,7 +271,7 @@ def test_unreadable_permissions_are_one_line_input_errors(tmp_path, monkeypatch)
     def denied(*a, **k):
         raise PermissionError(errno.EACCES, "Permission denied")
 
-    monkeypatch.setattr(io.np, "fromfile", denied)
+    monkeypatch.setattr(np, "fromfile", denied)
     with pytest.raises(KasumiInputError, match=r"cannot read the file .Permission denied"):
         io.read_image(p)
 

@@ -57,7 +57,7 @@ def demo(tmp_path_factory):
 
 
 def _passes(summary):
-    from core.io.images import exr_layer_rgba, read_exr_channels
+    from core.io import exr_layer_rgba, read_exr_channels
 
     rgb, alpha, _ = exr_layer_rgba(read_exr_channels(summary["passes"]))
     assert alpha is not None, "the render has no alpha"

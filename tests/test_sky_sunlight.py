@@ -277,7 +277,7 @@ def test_direction_axes():
 
 @pytest.mark.parametrize("T,zenith_deg", [(2.5, 25.0), (4.0, 55.0), (9.0, 75.0)])
 def test_lighting_gives_the_model_ratio_in_blender_units(T, zenith_deg):
-    from core.io.images import rgb_to_XYZ_matrix
+    from core.io import rgb_to_XYZ_matrix
 
     b = S.blender_lighting(T, RAD(zenith_deg), RAD(200.0))
     y_c = float(rgb_to_XYZ_matrix("ITU-R BT.709")[1] @ np.array(b.lamp_colour))

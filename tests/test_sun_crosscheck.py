@@ -144,7 +144,7 @@ def test_a_few_degrees_off_warns_and_widens_sigma(sky, capsys):
 
 def test_hdr_sky_without_clipping_is_not_cross_checked(tmp_path, capsys):
     """No clipped pixel, so no confident disc: a given sun is taken as given (and no time is spent looking)."""
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.sky import render_fisheye_sky
 
     cam = FisheyeCamera.centered(256, 256)

@@ -17,7 +17,7 @@ import pytest
 
 from core.estimation import EstimateOptions, estimate_turbidity
 from core.fisheye import EquirectCamera, FisheyeCamera
-from core.io.images import SkyImage, srgb_to_linear
+from core.io import SkyImage, srgb_to_linear
 from core.sky import render_fisheye_sky
 from core.sun.detect import AUREOLE_MIN_FALLOFF, detect_sun
 

@@ -16,7 +16,7 @@ import pytest
 from core.cli.main import main
 from core.estimation import EstimateOptions, estimate_turbidity
 from core.fisheye import FisheyeCamera
-from core.io.images import SkyImage, write_exr
+from core.io import SkyImage, write_exr
 from core.io.vignetting import correct_lens_profile, correct_polynomial, polynomial_gain
 from core.sky import render_fisheye_sky
 

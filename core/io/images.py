@@ -2,9 +2,8 @@
 Image input
 ===========
 
-Reads every image a Kasumi user hands in (and, for the callers that know it by this name,
-re-exports the colour, EXR and output functions of :mod:`.colour`, :mod:`.exr` and
-:mod:`.outputs`).
+Reads every image a Kasumi user hands in (the colour, EXR and output functions are
+:mod:`.colour`'s, :mod:`.exr`'s and :mod:`.outputs`'; :mod:`core.io` gathers them all).
 
 - :func:`read_image`: any sky or background photo -> linear float32 RGB plus
   masks of saturated and invalid pixels.
@@ -32,20 +31,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import KasumiInputError
-from .colour import (
-    INTEGER_BITS,
-    any_channel,
-    decode_lut,
-    gamma_to_linear,
-    max_channel,
-    rgb_luminance,
-    rgb_to_XYZ_matrix,
-    srgb_to_linear,
-)
-from .exr import exr_find_channel, exr_layer_rgba, read_exr_channels
+from .colour import INTEGER_BITS, any_channel, decode_lut, max_channel
+from .exr import exr_layer_rgba, read_exr_channels
 from .files import c_stderr_silenced, check_readable
 from .headers import ImageHeader, check_image_size
-from .outputs import check_output_path, make_output_folder, write_bytes_atomic, write_exr, write_image, write_png
 
 __all__ = [
     "HDR_EXTENSIONS",
@@ -53,26 +42,12 @@ __all__ = [
     "WORK_SIDE",
     "CodedPixels",
     "SkyImage",
-    "check_image_size",
     "check_jpeg_complete",
-    "check_output_path",
-    "exr_find_channel",
-    "exr_layer_rgba",
-    "gamma_to_linear",
     "imdecode",
-    "make_output_folder",
-    "read_exr_channels",
     "read_image",
     "read_sky_pixels",
     "reduce_image",
     "reduction_factor",
-    "rgb_luminance",
-    "rgb_to_XYZ_matrix",
-    "srgb_to_linear",
-    "write_bytes_atomic",
-    "write_exr",
-    "write_image",
-    "write_png",
 ]
 
 

@@ -19,7 +19,7 @@ def synthetic_sky(tmp_path_factory):
     import numpy as np
 
     from core.fisheye import FisheyeCamera
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.sky.preetham import render_fisheye_sky
 
     d = tmp_path_factory.mktemp("kasumi_sky")

@@ -21,7 +21,7 @@ from .test_node_group import _composite, _rgba
 @pytest.fixture
 def plate(tmp_path):
     """A 64x36 linear EXR plate with gradients (the small scene's size)."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     yy, xx = np.mgrid[0:36, 0:64].astype(np.float32)
     bg = np.stack([0.2 + 0.3 * xx / 64, 0.4 + 0.2 * yy / 36, 0.6 - 0.2 * xx / 64], axis=-1)

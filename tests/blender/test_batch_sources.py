@@ -26,7 +26,7 @@ COLOR = ["--airlight-from", "color", "--airlight-color", "0.6", "0.65", "0.8"]
 @pytest.fixture(scope="module")
 def world_blend(tmp_path_factory):
     from core.fisheye import EquirectCamera
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.sky.preetham import render_fisheye_sky
 
     d = tmp_path_factory.mktemp("batch_sources")

@@ -40,7 +40,7 @@ COLOR = ["--airlight-from", "color", "--airlight-color", "0.6", "0.65", "0.8"]
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
     """The test scene, another one (same size, other image), slow ones (320x180) and a background photo."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     d = tmp_path_factory.mktemp("strict_blends")
     args = {

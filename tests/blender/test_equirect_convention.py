@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from core.fisheye import EquirectCamera
-from core.io.images import SkyImage, read_image, write_exr
+from core.io import SkyImage, read_image, write_exr
 from core.sun.detect import detect_sun
 
 from .bpy_harness import BPY_TIMEOUT_S, _has_bpy

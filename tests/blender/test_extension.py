@@ -79,7 +79,7 @@ def test_estimate_operator_sets_turbidity(python, synthetic_sky, tmp_path):
 
 
 def _read_rgb(path):
-    from core.io.images import exr_layer_rgba, read_exr_channels
+    from core.io import exr_layer_rgba, read_exr_channels
 
     rgb, _alpha, _ = exr_layer_rgba(read_exr_channels(path))
     return rgb
@@ -111,7 +111,7 @@ def _core_composite(r, T, background, airlight_args, out):
 
 def _regions(passes):
     """Masks of the object, the background and the silhouette (partly covered) pixels of a render."""
-    from core.io.images import exr_layer_rgba, read_exr_channels
+    from core.io import exr_layer_rgba, read_exr_channels
 
     _rgb, alpha, _ = exr_layer_rgba(read_exr_channels(passes))
     return {"object": alpha >= 1 - 1e-4, "background": alpha <= 0, "edges": (alpha > 0) & (alpha < 1 - 1e-4)}
@@ -121,7 +121,7 @@ def _regions(passes):
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, synthetic_sky, tmp_path):
     """F12 through Render Layers -> Kasumi group matches `kasumi composite` on the same passes (1e-3)."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     h, w = 36, 64
     yy, xx = np.mgrid[0 : h * bg_scale, 0 : w * bg_scale].astype(np.float32) / bg_scale
@@ -185,7 +185,7 @@ def test_compositor_matches_kasumi_composite(python, airlight_from, bg_scale, sy
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_setup_keeps_the_artists_chain(python, tmp_path):
     """Render Layers -> the artist's Blur -> Composite: the group goes after the Blur; Remove puts it back."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     write_exr(tmp_path / "background.exr", np.full((36, 64, 3), 0.3, np.float32))
     r = run_check(
@@ -229,7 +229,7 @@ def test_setup_failure_leaves_scene_unchanged(python, tmp_path):
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_airlight_source_switch_relinks(python, tmp_path):
     """Colour -> background photo -> colour after the set-up: the group follows at once, no second Set Up."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     h, w = 36, 64
     yy = np.mgrid[0:h, 0:w][0].astype(np.float32) / h
@@ -273,7 +273,7 @@ _batch_env = _batch
 def test_batch_renders_frames_with_json_lines(python, test_blends, synthetic_sky, tmp_path):
     import json
 
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     if not python:
         pytest.skip("no interpreter")
@@ -330,7 +330,7 @@ def test_turbidity_names_stay_distinct():
 @pytest.mark.parametrize("python", LINES)
 def test_batch_uses_the_active_view_layer(python, test_blends, tmp_path):
     """A .blend with a second (empty, alphabetically first) view layer composites like the one-layer scene."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     if not python:
         pytest.skip("no interpreter")
@@ -363,7 +363,7 @@ def test_batch_uses_the_active_view_layer(python, test_blends, tmp_path):
 
 @pytest.mark.parametrize("python", LINES)
 def test_batch_exit_codes(python, test_blends, tmp_path):
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     if not python:
         pytest.skip("no interpreter")

@@ -37,7 +37,7 @@ STABLE_OUTPUTS = ["Image", "Layer", "Distance"]
 
 
 def _rgba(path):
-    from core.io.images import exr_layer_rgba, read_exr_channels
+    from core.io import exr_layer_rgba, read_exr_channels
 
     rgb, alpha, _ = exr_layer_rgba(read_exr_channels(str(path)))
     return rgb, alpha
@@ -70,7 +70,7 @@ def _composite(passes, view, T, h0, out, background=None, airlight=(0.55, 0.62, 
 
 @pytest.fixture
 def plate(tmp_path):
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     h, w = 36, 64
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -154,7 +154,7 @@ def test_exr_is_the_same_under_every_view_transform(python, tmp_path):
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_gamma_in_nodes_matches_the_core(python, tmp_path):
     """Gamma_c(T, s, h0) computed in the group's nodes within 1e-4 of the core's spectral integral."""
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.scattering.attenuation import gamma_spectral
 
     w, h = 128, 4
@@ -225,7 +225,7 @@ def test_working_space_acescg(python, plate, tmp_path):
     assert r["space"] == "ACEScg" and "ACEScg" in r["group"]
     M = np.array(r["matrix"])
     assert np.abs(M - np.eye(3)).max() > 0.1
-    from core.io.images import exr_layer_rgba, read_exr_channels
+    from core.io import exr_layer_rgba, read_exr_channels
 
     planes = read_exr_channels(r["passes"])
     rgb0, alpha, _ = exr_layer_rgba(planes)
@@ -256,7 +256,7 @@ def test_shadow_catcher_and_holdout(python, plate, tmp_path):
     ref = _composite(r["passes"], r["view"], T, r["height_m"], tmp_path / "core.exr", plate)
     assert np.abs(got - ref).max() <= 1e-3
     from core.compositing import CameraView, prepare_distance
-    from core.io.images import read_exr_channels
+    from core.io import read_exr_channels
     from core.scattering.attenuation import gamma_spectral
 
     bg = _rgba(plate)[0]
@@ -316,7 +316,7 @@ def test_reduced_maps_match_the_core(python, source, tmp_path, request):
     a constant factor (their Stretch fades at the frame's edge, and 4.2 places samples at j s), with the sky
     reference in the View map's layout. A group of the previous layout
     (version 3, a node deleted) is rebuilt when the file is opened."""
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     four = any(f"[{v}" in request.node.name or f"-{v}]" in request.node.name for v in ("bpy42", "bpy45"))
     w, h = (2560, 1440) if four else (1280, 720)  # 4.x pads from 1440p up

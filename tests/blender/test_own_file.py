@@ -19,7 +19,7 @@ MEAN_TOLERANCE = 1e-4
 
 
 def _rgba(path):
-    from core.io.images import exr_layer_rgba, read_exr_channels
+    from core.io import exr_layer_rgba, read_exr_channels
 
     rgb, alpha, _ = exr_layer_rgba(read_exr_channels(str(path)))
     return np.dstack([rgb, alpha])
@@ -31,7 +31,7 @@ def _mean_diff(a, b) -> float:
 
 @pytest.fixture
 def plate(tmp_path):
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     h, w = 36, 64
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)

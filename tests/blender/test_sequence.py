@@ -132,7 +132,7 @@ def test_operator_keys_the_socket_the_artist_animates(python, sequence, tmp_path
 
 @pytest.fixture(scope="module")
 def blend(tmp_path_factory):
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     d = tmp_path_factory.mktemp("sequence_blend")
     args = {"blend": str(d / "scene.blend"), "blend_nocam": str(d / "nocam.blend")}

@@ -27,7 +27,7 @@ SUN_ZENITH, SUN_AZIMUTH, T_TRUE = 40.0, 135.0, 3.0
 
 
 def _sky_rgb(zen, az):
-    from core.io.images import rgb_to_XYZ_matrix
+    from core.io import rgb_to_XYZ_matrix
     from core.sky.preetham import sky_xyY, xyY_to_XYZ
 
     up = zen <= np.radians(89.5)
@@ -41,7 +41,7 @@ def _sky_rgb(zen, az):
 @pytest.fixture(scope="module")
 def skies(tmp_path_factory):
     from core.fisheye import EquirectCamera, FisheyeCamera
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.sky.preetham import render_fisheye_sky
 
     d = tmp_path_factory.mktemp("sidebar_skies")
@@ -173,7 +173,7 @@ def test_estimate_from_the_world_hdri(python, skies, tmp_path):
 @pytest.mark.parametrize("python", INTERPRETERS)
 def test_estimate_from_the_background_photo(python, skies, tmp_path):
     from core.compositing.camera_view import CameraView, world_directions
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     w, h, lens, rot = 480, 270, 20.0, (78.0, -3.0, -150.0)  # 12 degrees up, rolled, heading 150 (south-east)
     view = CameraView(

@@ -37,7 +37,7 @@ W, H, LENS, ROT = 480, 270, 20.0, (102.0, -3.0, -150.0)
 def skies(tmp_path_factory):
     """A Preetham fisheye sky and panorama at T_TRUE (the sun at SUN_ZENITH, SUN_AZIMUTH), linear EXR."""
     from core.fisheye import EquirectCamera, FisheyeCamera
-    from core.io.images import write_exr
+    from core.io import write_exr
     from core.sky.preetham import render_fisheye_sky
 
     d = tmp_path_factory.mktemp("sidebar_data_skies")
@@ -52,7 +52,7 @@ def skies(tmp_path_factory):
 
 def _plate(path):
     from core.compositing.camera_view import CameraView, world_directions
-    from core.io.images import write_exr
+    from core.io import write_exr
 
     view = CameraView(
         width=W, height=H, focal_mm=LENS, sensor_width_mm=36.0, matrix_world=_euler_matrix(*map(math.radians, ROT))
