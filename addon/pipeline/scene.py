@@ -132,16 +132,11 @@ def _open_scene(a, errors):
     return scene
 
 
-def _check_height(scene, compat, errors) -> None:
-    O = core_module()
-    h = compat.observer_height(scene)
-    try:
-        O.check_value(O.option("height_m"), h)
-    except Exception:
-        raise errors.KasumiInputError(
-            f"the camera's height {h:g} m (the observer height h0) is outside [{O.HEIGHT_MIN_M:g}, "
-            f"{O.HEIGHT_MAX_M:g}] m; give --height"
-        ) from None
+def _check_height(scene, wiring, errors) -> None:
+    """h0 inside the core's range (the sidebar's check, ``wiring.observer_height_problem``), else exit 2."""
+    problem = wiring.observer_height_problem(scene)
+    if problem:
+        raise errors.KasumiInputError(f"{problem}; give --height")
 
 
 def prepare(a, interrupts, overrides):
@@ -178,7 +173,7 @@ def prepare(a, interrupts, overrides):
     # .blend's nodes, and must not write into the folder next to that .blend
     st.cache_dir = os.path.join(cache, "")
     apply_options(st, a, sys.modules.get(addon + ".ui.properties"))
-    _check_height(scene, ext["compat"], errors)
+    _check_height(scene, ext["wiring"], errors)
     ext["wiring"].check_scene(scene)  # a perspective camera, no crop-to-region, a view layer: or exit 2 now
     run = {"frames": frames, "template": out_abs, "turbidities": turbidities, "cache": cache, "overrides": overrides}
     return {"scene": scene, "addon": addon, **ext, "verify": verify, **run}

@@ -518,7 +518,8 @@ def check_save_scene(args):
         empty = sc.view_layers.new("AAA Empty")
         empty.layer_collection.children["Stuff"].exclude = True
         bpy.ops.wm.save_as_mainfile(filepath=args["blend_two_layers"])
-    for key, change in (("blend_other", _other_scene), ("blend_slow", _slow_scene), ("blend_slower", _slow_scene)):
+    changes = (("blend_other", _other_scene), ("blend_slow", _slow_scene), ("blend_slower", _slow_scene))
+    for key, change in changes + (("blend_high", _high_scene),):
         if args.get(key):
             bpy.ops.wm.read_factory_settings(use_empty=True)
             change(build_test_scene(), args.get(key.replace("blend_", "") + "_samples"))
@@ -534,6 +535,11 @@ def _other_scene(sc, _samples):
     near = min((ob for ob in sc.objects if ob.type == "MESH"), key=lambda ob: ob.dimensions.x)
     near.location.x -= 60.0
     sc.camera.rotation_euler.z += math.radians(6.0)
+
+
+def _high_scene(sc, _samples):
+    """The test scene with its camera 12 km up (above the model's heights; the observer height from the camera)."""
+    sc.camera.location.z = 12000.0
 
 
 def _slow_scene(sc, samples):

@@ -51,6 +51,7 @@ def scenes(tmp_path_factory):
         "slow_samples": 50,
         "blend_slower": str(d / "slower.blend"),
         "slower_samples": 4000,
+        "blend_high": str(d / "high.blend"),
     }
     run_check(sys.executable, "save_scene", args)
     write_exr(d / "bg.exr", np.full((36, 64, 3), 0.3, np.float32))
@@ -310,6 +311,20 @@ def test_heights_the_cli_takes_are_used_as_given(height, scenes, tmp_path):
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert [r["height_m"] for r in recs] == [height]
+
+
+def test_a_camera_above_the_model_is_exit_2_in_the_sidebars_words(scenes, tmp_path):
+    """The batch refuses an observer height from a camera 12 km up with the sidebar's reason (one check of h0:
+    ``wiring.observer_height_problem``) and says what to give; nothing is written."""
+    proc, recs = _batch(
+        _python(BPY45), "--blend", scenes["blend_high"], "--background", scenes["bg"], "--turbidity", "3", *COLOR,
+        "--output", tmp_path / "o.exr",
+    )  # fmt: skip
+    assert proc.returncode == 2 and recs == [], proc.stderr[-2000:]
+    why = _message(_kasumi_lines(proc.stderr)[-1])
+    assert why.startswith("the camera's height 12000 m (the observer height h0) is outside [-500, 9000] m"), why
+    assert why.endswith("; give --height"), why
+    assert [p.name for p in tmp_path.iterdir()] == []
 
 
 # ------------------------------------------------------------------ item 9: --camera
