@@ -129,23 +129,22 @@ PIPELINE_ALIAS = "_kasumi_batch"
 """Module name of ``pipeline/`` beside this file, loaded as a private package: the options are parsed and
 checked (standard library and the core only) before the .blend is opened or the extension enabled."""
 
+LOADER_ALIAS = "_kasumi_batch_loader"
+"""Module name of ``pipeline/loader.py``, loaded by its path (:func:`_pipeline`)."""
+
 
 def _pipeline(module: str):
     """``pipeline.<module>`` of the add-on folder this file sits in (a checkout or the installed extension)."""
-    if PIPELINE_ALIAS not in sys.modules:
-        root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "pipeline")
-        init = os.path.join(root, "__init__.py")
-        spec = importlib.util.spec_from_file_location(PIPELINE_ALIAS, init, submodule_search_locations=[root])
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "pipeline")
+    loader = sys.modules.get(LOADER_ALIAS)
+    if loader is None:  # pipeline/loader.py by its path: the one module that loads the others
+        spec = importlib.util.spec_from_file_location(LOADER_ALIAS, os.path.join(root, "loader.py"))
         if spec is None or spec.loader is None:
-            raise ImportError(f"cannot load {init} as a package")
-        pkg = importlib.util.module_from_spec(spec)
-        sys.modules[PIPELINE_ALIAS] = pkg
-        try:
-            spec.loader.exec_module(pkg)
-        except BaseException:
-            del sys.modules[PIPELINE_ALIAS]
-            raise
-    return importlib.import_module(f"{PIPELINE_ALIAS}.{module}")
+            raise ImportError(f"cannot load {root}/loader.py")
+        loader = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(loader)
+        sys.modules[LOADER_ALIAS] = loader
+    return loader.private_package(PIPELINE_ALIAS, root, module)
 
 
 _run = _pipeline("run")

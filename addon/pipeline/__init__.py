@@ -10,8 +10,9 @@ Two halves (see README.md here):
   (output names, checks, the private cache), :mod:`.scene` (the scene
   prepared, the options applied), :mod:`.extension` (which Kasumi runs),
   :mod:`.interrupts` (Ctrl-C), :mod:`.common` (exit codes, the core beside the
-  add-on). They import only each other, the standard library and that core;
-  the extension's modules they reach by name once it is enabled;
+  add-on), :mod:`.loader` (a folder loaded as a private package). They import
+  only each other, the standard library and that core; the extension's modules
+  they reach by name once it is enabled;
 - :mod:`.render`: the render steps in Blender (a frame through the Kasumi
   group, passes rendered once and re-composited, checked writes), part of the
   extension.

@@ -20,9 +20,10 @@ Public: :func:`core_module`, :func:`one_line`, :data:`CORE_ALIAS`,
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import os
 import sys
+
+from .loader import private_package
 
 __all__ = [
     "CORE_ALIAS",
@@ -48,22 +49,12 @@ def core_module(module: str = "options"):
     if CORE_ALIAS not in sys.modules:
         addon = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         root = os.path.join(os.path.dirname(addon), "core")
-        init = os.path.join(root, "__init__.py")
-        if not os.path.isfile(init):
+        if not os.path.isfile(os.path.join(root, "__init__.py")):
             raise ValueError(
                 f"cannot find Kasumi's core next to {addon}; run the batch.py of the installed "
                 "extension or of a Kasumi checkout"
             )
-        spec = importlib.util.spec_from_file_location(CORE_ALIAS, init, submodule_search_locations=[root])
-        if spec is None or spec.loader is None:
-            raise ImportError(f"cannot load {init} as a package")
-        pkg = importlib.util.module_from_spec(spec)
-        sys.modules[CORE_ALIAS] = pkg
-        try:
-            spec.loader.exec_module(pkg)
-        except BaseException:
-            del sys.modules[CORE_ALIAS]
-            raise
+        private_package(CORE_ALIAS, root)
     return importlib.import_module(f"{CORE_ALIAS}.{module}")
 
 
