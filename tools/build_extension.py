@@ -48,6 +48,7 @@ Options: ``--platform NAME`` and ``--line NAME`` (repeatable; default all),
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import glob
 import json
@@ -58,6 +59,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -342,12 +344,38 @@ def zip_report(path: Path, line: Line) -> dict:
     }
 
 
+@contextlib.contextmanager
+def _staging_lock(stage_dir: Path) -> Iterator[None]:
+    """Hold ``<stage_dir>.lock`` while a line is staged and zipped: two builds of one line at once (two test
+    workers) would otherwise empty each other's staging folder (a FileNotFoundError half-way)."""
+    stage_dir.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # Windows: no advisory locks; builds of one line there run one at a time
+        yield
+        return
+    with open(stage_dir.with_suffix(".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def build_line(line: Line, platforms: list[str], output_dir: Path, cache_dir: Path, offline: bool) -> list[dict]:
-    """Build, rename and validate the zips of one line."""
+    """Build, rename and validate the zips of one line (one build of a line at a time: :func:`_staging_lock`)."""
+    stage_dir = ROOT / "build" / "extension" / line.name
+    with _staging_lock(stage_dir):
+        return _build_line(line, platforms, output_dir, cache_dir, offline, stage_dir)
+
+
+def _build_line(
+    line: Line, platforms: list[str], output_dir: Path, cache_dir: Path, offline: bool, stage_dir: Path
+) -> list[dict]:
     python = validator_python(line)
     cli = blender_ext_cli(python)
     wheels = {p: fetch_wheels(line, p, cache_dir, offline) for p in platforms}
-    pkg = stage(ROOT / "build" / "extension" / line.name, line, platforms, wheels)
+    pkg = stage(stage_dir, line, platforms, wheels)
     version = re.search(r'^version\s*=\s*"([^"]+)"', (pkg / "blender_manifest.toml").read_text(), re.M).group(1)
     reports = []
     with tempfile.TemporaryDirectory(prefix="kasumi_build_") as tmp:

@@ -655,11 +655,10 @@ def prepare_steps(scene, camera=None, *, force: bool = False):
     # identity before) and tagged Non-Color: the values are final, and Blender 5.x then skips a per-run
     # colour conversion that cost 0.2 s per 1080p image
     m = np.asarray(compat.working_space_matrix(), dtype=np.float32)
-    sky_ref = _sky_reference_map(view, layout, ref)
+    sky_ref, sky_scale = _sky_reference_map(view, layout, ref)
     zen_row = None
     if ref is not None and layout["row"]:
         zen_row = np.minimum(ref[1], np.float32(HORIZON_CLAMP))
-    sky_scale = view_scale if pad and ref is not None and ref[0].shape[0] == 1 else None
     sources = {
         "Sky Reference": None if sky_ref is None else _colour_planes(sky_ref, m),
         "Plate": None if plate is None or as_file is not None else _colour_planes(plate[0], m),
@@ -679,20 +678,21 @@ def prepare_steps(scene, camera=None, *, force: bool = False):
 
 
 def _sky_reference_map(view, layout: dict, ref):
-    """The Sky Reference map's linear Rec.709 values (None for a constant colour): a sky photo's at full size;
-    a background photo's per-column reference as one row (5.1+), in the padded View map's layout (4.x from
-    :data:`PAD_4X_FROM`) or broadcast to the render's size."""
+    """(the Sky Reference map's linear Rec.709 values, the scale its image is stored at): None for a constant
+    colour; a sky photo's at full size; a background photo's per-column reference as one row (5.1+), in the
+    padded View map's layout (4.x from :data:`PAD_4X_FROM`, stored at the View map's scale) or broadcast to the
+    render's size. The scale is None where the image is the render's size."""
     import numpy as np
 
     if ref is None:
-        return None
+        return None, None
     if layout["row"] or ref[0].shape[0] > 1:
-        return ref[0]
+        return ref[0], None
     if not layout["pad"]:
-        return np.broadcast_to(ref[0], (view.height, view.width, 3))
+        return np.broadcast_to(ref[0], (view.height, view.width, 3)), None
     (lw, lh), pad = layout["view"], layout["pad"]
     at = sample_positions(view.width, view.height, lw, lh, pad, layout["corner"])
-    return np.broadcast_to(at_columns(ref[0], at, view.width), (lh + 2 * pad, lw + 2 * pad, 3))
+    return np.broadcast_to(at_columns(ref[0], at, view.width), (lh + 2 * pad, lw + 2 * pad, 3)), (layout["scale"],) * 2
 
 
 def _plate(scene, view):
