@@ -136,8 +136,35 @@ def estimates(members, sky_model: str) -> dict:
     return {"forks": len(forks), "same": strip(forked) == strip(serial), "members": len(serial["ensemble_turbidities"])}
 
 
+def orphan(folder: str) -> None:
+    """Members whose child sends more than a pipe holds while the parent computes for a minute: the test kills
+    this process and looks for the child (its pid in ``folder``/child)."""
+    from core.estimation import members
+
+    members.others_running = lambda: 0
+    me = os.getpid()
+
+    def member(run: FakeRun, k: int) -> FakeRun:
+        if os.getpid() == me:
+            Path(folder, "parent").write_text("computing")
+            import time
+
+            time.sleep(60)
+        Path(folder, "child").write_text(str(os.getpid()))
+        run.member_samples[k] = b"x" * (1 << 20)  # more than a pipe's buffer
+        return replace(run, member=k)
+
+    members.run_members(FakeRun(), [1, 2], member)
+
+
 def main() -> None:
     sys.path.insert(0, str(ROOT))
+    if sys.argv[1:2] == ["--orphan"]:
+        from core import threads
+
+        threads.pin_threads()
+        orphan(sys.argv[2])
+        return
     from core import threads
 
     threads.pin_threads()

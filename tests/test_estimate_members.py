@@ -73,3 +73,35 @@ def test_members_stay_here_where_the_cores_are_not_free(report):
 def test_others_running_reads_the_machine(report):
     """The count of other runnable threads is a number (this interpreter's own is not in it)."""
     assert isinstance(report["others_running"], int) and 0 <= report["others_running"] < 1 << 20
+
+
+def test_a_child_whose_parent_was_killed_ends(tmp_path):
+    """SIGKILL of the estimating process (a farm's timeout) while its child waits to send: the child ends
+    (it does not hold the pipe's reading end, so its write fails) instead of waiting forever."""
+    import signal
+    import time
+
+    p = subprocess.Popen(
+        [sys.executable, str(ROOT / "tests" / "members_check.py"), "--orphan", str(tmp_path)], cwd=ROOT
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not ((tmp_path / "child").exists() and (tmp_path / "parent").exists()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        child = int((tmp_path / "child").read_text())
+        time.sleep(0.2)  # the child is blocked in its write (1 MB into a pipe nobody reads yet)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=30)
+
+    def running(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    deadline = time.monotonic() + 10
+    while running(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not running(child), "the child of a killed estimate is still running"

@@ -133,6 +133,7 @@ def _fork(run: Run, ks: list[int], member: Member) -> tuple[int, int] | None:
     except OSError:  # a process limit: this process computes them
         pid = -1
     if pid == 0:
+        os.close(r)  # the parent's end: with it open here, a write to a parent that died would wait forever
         _child(run, ks, member, w)
     signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a Ctrl-C that came meanwhile is raised here
     os.close(w)
