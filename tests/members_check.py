@@ -73,6 +73,11 @@ def fake_checks(members) -> dict:
         "dies": listed(members.run_members(FakeRun(), [1, 2, 3, 4], dies_in_child(me))),
         "fails": listed(members.run_members(FakeRun(), [1, 2, 3, 4], fails_in_child(me))),
     }
+    import signal
+
+    old = signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # children reaped by the kernel: no status to wait for
+    out["sigchld_ignored"] = listed(members.run_members(FakeRun(), [1, 2, 3, 4], square))
+    signal.signal(signal.SIGCHLD, old)
     try:
         members.run_members(FakeRun(), [1, 2, 3, 4], interrupted)
         out["interrupt"] = "not raised"

@@ -54,6 +54,11 @@ def test_a_child_that_dies_or_fails_leaves_its_members_to_the_parent(report):
     assert report["fake"]["fails"] == [[1, 1.0, False], [2, 4.0, False], None, [4, 16.0, False]]
 
 
+def test_a_process_that_ignores_sigchld_still_gets_the_childs_members(report):
+    """With SIGCHLD ignored the kernel reaps the child before it can be waited for: its complete answer counts."""
+    assert report["fake"]["sigchld_ignored"] == [[1, 1.0, False], [2, 4.0, False], None, [4, 16.0, True]]
+
+
 def test_an_interrupt_ends_the_child(report):
     assert report["fake"]["interrupt"] == "raised, no child left"
 

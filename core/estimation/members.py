@@ -172,11 +172,14 @@ def _collect(child: tuple[int, int]) -> dict[int, Found]:
     pid, r = child
     with os.fdopen(os.dup(r), "rb") as f:
         data = f.read()
-    _, status = os.waitpid(pid, 0)
+    try:
+        _, status = os.waitpid(pid, 0)
+    except ChildProcessError:  # reaped already (SIGCHLD ignored here): a complete pickle is the child's answer
+        status = 0
     if os.waitstatus_to_exitcode(status) != 0:
         return {}
     try:
-        found = pickle.loads(data)
+        found = pickle.loads(data)  # a child that died mid-write left a truncated pickle: an error here
     except Exception:
         return {}
     return found if isinstance(found, dict) else {}
