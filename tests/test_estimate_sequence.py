@@ -588,3 +588,28 @@ def test_when_no_worker_can_start_this_process_estimates_every_photo(sky_sequenc
         assert w._procs == []
         r = _with_workers(sky_sequence, w)
     assert _values(r) == _values(one_process)
+
+
+@pytest.mark.parametrize("workers", [None, 1, 2])
+def test_a_sequence_runs_each_photos_members_in_its_own_process(sky_sequence, workers, monkeypatch):
+    """The photos are the sequence's parallelism: every photo this process estimates runs its ensemble members
+    one after another (core.estimation.members.serial_members), for every --workers."""
+    from core.estimation import members
+    from core.sequence import estimate as seq_estimate
+    from core.sequence import pool
+
+    seen = []
+    real = seq_estimate.estimate_photo
+
+    def spy(*a, **kw):
+        seen.append(members.member_processes())
+        return real(*a, **kw)
+
+    monkeypatch.setattr(seq_estimate, "estimate_photo", spy)
+    monkeypatch.setattr(pool, "estimate_photo", spy)  # the photos this process takes beside its workers
+    monkeypatch.setattr(members, "threads_running", lambda: 1)  # as if this process could fork
+    monkeypatch.setattr(members, "others_running", lambda: 0)
+    monkeypatch.setattr(members, "available_cpus", lambda: 2)
+    assert members.member_processes() == 2  # outside a sequence it would fork
+    _with_workers(sky_sequence, workers)
+    assert seen and set(seen) == {1}, seen

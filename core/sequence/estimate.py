@@ -382,10 +382,13 @@ def _estimate_all(
             )
             return raw
         pin_threads()
-    for i in left:
-        if cancel is not None and cancel():
-            raise SequenceCancelled()
-        done(i, estimate_photo(plan.photos[i].path, plan.times[i], options))
+    from ..estimation.members import serial_members
+
+    with serial_members():  # a sequence's parallelism is its photos (and --workers 1 is one process)
+        for i in left:
+            if cancel is not None and cancel():
+                raise SequenceCancelled()
+            done(i, estimate_photo(plan.photos[i].path, plan.times[i], options))
     return raw
 
 
@@ -398,9 +401,28 @@ def _said(r: Record) -> str:
 def _estimate_each(
     plan: _Plan, options: EstimateOptions, progress: Progress | None, cancel: Callable[[], bool] | None
 ) -> list[Record | None]:
-    """The sequence's photos one after another in this process, with progress inside each photo."""
+    """The sequence's photos one after another in this process, with progress inside each photo (each photo's
+    ensemble members one after another too: a sequence's parallelism is its photos)."""
+    from ..estimation.members import serial_members
+
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
     raw: list[Record | None] = [None] * len(plan.photos)
+    with serial_members():
+        _estimate_in_turn(plan, options, progress, cancel, todo, raw)
+    if progress is not None:
+        progress(1.0, "smoothing")
+    return raw
+
+
+def _estimate_in_turn(
+    plan: _Plan,
+    options: EstimateOptions,
+    progress: Progress | None,
+    cancel: Callable[[], bool] | None,
+    todo: list[int],
+    raw: list[Record | None],
+) -> None:
+    """Estimate the photos ``todo`` into ``raw``, one after another, each with its share of the progress."""
     for n, i in enumerate(todo):
         if cancel is not None and cancel():
             raise SequenceCancelled()
@@ -415,9 +437,6 @@ def _estimate_each(
                 )
 
         raw[i] = estimate_photo(path, plan.times[i], options, sub)
-    if progress is not None:
-        progress(1.0, "smoothing")
-    return raw
 
 
 # ----------------------------------------------------------------- assembling

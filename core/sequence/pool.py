@@ -22,9 +22,10 @@ deadlock); elsewhere it is spawned.
 Every process, the command's with ``--workers 1`` included, runs with one
 thread: OpenBLAS / MKL / OpenMP and OpenCV are pinned to one thread
 (:func:`pin_threads`), and the estimator runs its ensemble members one after
-another (:func:`core.estimation.members.serial_members`), so a photo's estimate is
-the same bit for bit whichever process computed it; the caller stores each by its index, so the order is kept. A
-photo whose worker died before it answered is estimated by this process.
+another in it (:func:`core.estimation.members.serial_members`), so a photo's
+estimate is the same bit for bit whichever process computed it; the caller
+stores each by its index, so the order is kept. A photo whose worker died
+before it answered is estimated by this process.
 
 Ctrl-C: the workers ignore SIGINT (it is blocked from before the fork until
 they ignore it, so none prints a traceback); this process takes the answers
