@@ -407,22 +407,6 @@ def _estimate_each(
 
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
     raw: list[Record | None] = [None] * len(plan.photos)
-    with serial_members():
-        _estimate_in_turn(plan, options, progress, cancel, todo, raw)
-    if progress is not None:
-        progress(1.0, "smoothing")
-    return raw
-
-
-def _estimate_in_turn(
-    plan: _Plan,
-    options: EstimateOptions,
-    progress: Progress | None,
-    cancel: Callable[[], bool] | None,
-    todo: list[int],
-    raw: list[Record | None],
-) -> None:
-    """Estimate the photos ``todo`` into ``raw``, one after another, each with its share of the progress."""
     for n, i in enumerate(todo):
         if cancel is not None and cancel():
             raise SequenceCancelled()
@@ -436,7 +420,11 @@ def _estimate_in_turn(
                     f"photo {_n + 1}/{len(todo)} {_name}: {message}",
                 )
 
-        raw[i] = estimate_photo(path, plan.times[i], options, sub)
+        with serial_members():
+            raw[i] = estimate_photo(path, plan.times[i], options, sub)
+    if progress is not None:
+        progress(1.0, "smoothing")
+    return raw
 
 
 # ----------------------------------------------------------------- assembling
