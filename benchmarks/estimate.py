@@ -182,7 +182,7 @@ def _write_single_csv(rows, path: Path) -> Path:
     """``bench_single.csv``: per file and sky model, the estimate's and imread's min and median (ms), the
     ratio of the minima, the answer and the time of each stage in the fastest round (ms)."""
     head = ["file", "kind", "sky_model", "tree", "rounds", "estimate_min_ms", "estimate_median_ms", "imread_min_ms"]
-    head += ["imread_median_ms", "ratio", "turbidity", "sigma", "members", "refused"]
+    head += ["imread_median_ms", "ratio", "turbidity", "sigma", "members", "forked_rounds", "refused"]
     head += [f"{s}_ms" for s in STAGES]
     table = []
     for row in rows:
@@ -191,7 +191,7 @@ def _write_single_csv(rows, path: Path) -> Path:
             [Path(row["path"]).name, row["kind"], row["sky_model_asked"], row["tree"], row["rounds"]]
             + [1000 * row[k] for k in ("estimate_s", "estimate_median_s", "imread_s", "imread_median_s")]
             + [row["ratio"], row.get("turbidity", float("nan")), row.get("sigma", float("nan"))]
-            + [row.get("members", 0), "yes" if "refused" in row else ""]
+            + [row.get("members", 0), row.get("forked_rounds", 0), "yes" if "refused" in row else ""]
             + [1000 * st.get(s, float("nan")) for s in STAGES]
         )
     return _write_csv(path, head, table)
@@ -352,9 +352,11 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
     from core.threads import pin_threads
 
     pin_threads()
+    forks = _fork_counter()
     trees = [("this", _estimator())] + ([("against", _estimator(against))] if against else [])
     jobs = [(str(p[0]), p[1], p[2] if len(p) > 2 else "given", m, t) for p in photos for m in sky_models for t in trees]
     times: list[list[float]] = [[] for _ in jobs]
+    forked: list[int] = [0 for _ in jobs]  # rounds in which the estimate forked (its members' child)
     reads: dict[str, list[float]] = {job[0]: [] for job in jobs}
     ok = {path: cv2.imread(path, cv2.IMREAD_UNCHANGED) is not None for path in reads}
     answers = [_one_round(path, kw, m, t[1])[1:] for path, kw, _, m, t in jobs]  # the untimed warm-up round
@@ -365,12 +367,29 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
                 t0 = time.perf_counter()
                 cv2.imread(path, cv2.IMREAD_UNCHANGED)
                 reads[path].append(time.perf_counter() - t0)
+            before = forks[0]
             sec, ans, st = _one_round(path, kw, m, t[1])
+            forked[k] += forks[0] > before
             times[k].append(sec)
             best[k] = min(best[k], (sec, st), key=lambda v: v[0])
             if ans != answers[k][0]:  # an estimate is deterministic: flag it, do not hide it
                 answers[k] = ({**answers[k][0], "changed_between_rounds": True}, answers[k][1])
-    return [_single_row(job, times[k], reads, ok, answers[k][0], best[k][1]) for k, job in enumerate(jobs)]
+    rows = [_single_row(job, times[k], reads, ok, answers[k][0], best[k][1]) for k, job in enumerate(jobs)]
+    return [{**row, "forked_rounds": forked[k]} for k, row in enumerate(rows)]
+
+
+_FORKS = [0]
+
+
+def _fork_counter() -> list[int]:
+    """A one-element list counting this process's forks from now on (``os.register_at_fork``, registered
+    once): a round whose count grew ran ensemble members in a second process."""
+    import os
+
+    if not getattr(_fork_counter, "registered", False) and hasattr(os, "register_at_fork"):
+        os.register_at_fork(after_in_parent=lambda: _FORKS.__setitem__(0, _FORKS[0] + 1))
+        _fork_counter.registered = True  # type: ignore[attr-defined]
+    return _FORKS
 
 
 def _single_row(job, times, reads, ok, answer, stages) -> dict:
@@ -671,6 +690,8 @@ def _single_summary(r: dict) -> list:
         if "turbidity" in row:
             s = "s" if row["members"] > 1 else ""
             what = f"T {row['turbidity']:.4f} +- {row['sigma']:.4f} ({row['sky_model']}), {row['members']} member{s}"
+            if row.get("forked_rounds"):
+                what += f", in 2 processes in {row['forked_rounds']}/{row['rounds']} rounds"
         else:
             what = "refused: " + row["refused"][:60]
         lines.append(

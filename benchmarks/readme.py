@@ -200,6 +200,13 @@ def _cold_rows(res: dict[str, Any]) -> list[Row]:
     return out
 
 
+def _processes(row: dict[str, Any]) -> str:
+    """ ", 2 processes" where every round ran members in a second process, ", 2 processes in K of N rounds" where
+    some did, "" where none did (core.estimation.members)."""
+    k, n = int(row.get("forked_rounds", 0)), int(row.get("rounds", 0))
+    return "" if k == 0 else ", 2 processes" if k >= n else f", 2 processes in {k} of {n} rounds"
+
+
 def _estimate_rows(res: dict[str, Any]) -> list[Row]:
     rows = res["single_estimates"]
     by = {(Path(r["path"]).name, r["sky_model_asked"]): r for r in rows}
@@ -209,7 +216,7 @@ def _estimate_rows(res: dict[str, Any]) -> list[Row]:
         if p is None:
             continue
         cv = f"`cv2.imread` {_ms(p['imread_s'], p['imread_median_s'])}"
-        members = f"{p.get('members', 1)} member{'s' if p.get('members', 1) != 1 else ''}"
+        members = f"{p.get('members', 1)} member{'s' if p.get('members', 1) != 1 else ''}" + _processes(p)
         out.append((
             f"warm estimate, {label} ({members})", _ms(p["estimate_s"], p["estimate_median_s"]), cv,
             f"{p['ratio']:.0f}× the decode", "≤ 150 ms", _met(p["estimate_median_s"] <= 0.150),

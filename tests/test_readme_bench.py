@@ -45,7 +45,22 @@ RESULTS = {
     "estimate": {
         "single_estimates": [
             _estimate_row(
-                "stanford_skippd_20170520080000.jpg", "preetham", 0.268, 0.272, members=5, sky_model="preetham"
+                "stanford_skippd_20170520080000.jpg",
+                "preetham",
+                0.268,
+                0.272,
+                members=5,
+                sky_model="preetham",
+                forked_rounds=5,
+            ),
+            _estimate_row(
+                "uceeb_20180321085500_11.jpg",
+                "preetham",
+                0.22,
+                0.23,
+                members=5,
+                sky_model="preetham",
+                forked_rounds=3,
             ),
             _estimate_row(
                 "stanford_skippd_20170520080000.jpg", "auto", 0.500, 0.508, members=5, sky_model="hosek-wilkie"
@@ -95,7 +110,9 @@ def test_table_judges_each_median_against_its_target():
         "≤ 3× the floor", "yes",
     ]  # fmt: skip
     skippd = _row(t, "warm estimate, SKIPP'D")
-    assert skippd[0].endswith("(5 members)") and skippd[1] == "268 / 272 ms" and skippd[-1] == "**no**"
+    assert skippd[0].endswith("(5 members, 2 processes)") and skippd[1] == "268 / 272 ms" and skippd[-1] == "**no**"
+    assert _row(t, "warm estimate, UCEEB")[0].endswith("(5 members, 2 processes in 3 of 5 rounds)")
+    assert _row(t, "warm estimate, bpy `sunrise.exr`")[0].endswith("(1 member)")  # no fork: no word of one
     assert _row(t, "warm estimate, bpy `sunrise.exr`")[-1] == "yes"
     auto = _row(t, "the same, `--sky-model auto` (kept: hosek-wilkie)")
     assert auto[3] == "1.87× Preetham (median)" and auto[-1] == "**no**"
