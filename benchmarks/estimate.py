@@ -29,6 +29,7 @@ file's T and sigma (or refusal): |dT| in sigma units, a refusal's words without 
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 import tempfile
@@ -378,18 +379,16 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
     return [{**row, "forked_rounds": forked[k]} for k, row in enumerate(rows)]
 
 
-_FORKS = [0]
-
-
+@functools.cache
 def _fork_counter() -> list[int]:
-    """A one-element list counting this process's forks from now on (``os.register_at_fork``, registered
-    once): a round whose count grew ran ensemble members in a second process."""
+    """A one-element list counting this process's forks from the first call on (``os.register_at_fork``,
+    registered once): a round whose count grew ran ensemble members in a second process."""
     import os
 
-    if not getattr(_fork_counter, "registered", False) and hasattr(os, "register_at_fork"):
-        os.register_at_fork(after_in_parent=lambda: _FORKS.__setitem__(0, _FORKS[0] + 1))
-        _fork_counter.registered = True  # type: ignore[attr-defined]
-    return _FORKS
+    count = [0]
+    if hasattr(os, "register_at_fork"):
+        os.register_at_fork(after_in_parent=lambda: count.__setitem__(0, count[0] + 1))
+    return count
 
 
 def _single_row(job, times, reads, ok, answer, stages) -> dict:

@@ -594,19 +594,17 @@ def test_when_no_worker_can_start_this_process_estimates_every_photo(sky_sequenc
 def test_a_sequence_runs_each_photos_members_in_its_own_process(sky_sequence, workers, monkeypatch):
     """The photos are the sequence's parallelism: every photo this process estimates runs its ensemble members
     one after another (core.estimation.members.serial_members), for every --workers."""
+    import core.estimation
     from core.estimation import members
-    from core.sequence import estimate as seq_estimate
-    from core.sequence import pool
 
     seen = []
-    real = seq_estimate.estimate_photo
+    real = core.estimation.estimate_turbidity
 
     def spy(*a, **kw):
         seen.append(members.member_processes())
         return real(*a, **kw)
 
-    monkeypatch.setattr(seq_estimate, "estimate_photo", spy)
-    monkeypatch.setattr(pool, "estimate_photo", spy)  # the photos this process takes beside its workers
+    monkeypatch.setattr(core.estimation, "estimate_turbidity", spy)  # what each photo's estimate calls
     monkeypatch.setattr(members, "threads_running", lambda: 1)  # as if this process could fork
     monkeypatch.setattr(members, "others_running", lambda: 0)
     monkeypatch.setattr(members, "available_cpus", lambda: 2)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,15 +84,11 @@ def read_exr_channels(path: str | os.PathLike[str], *, max_pixels: int | None = 
 def _as_float32(px: NDArray[np.generic]) -> NDArray[np.float32]:
     """``px`` as float32; half by OpenCV's F16C conversion (exact, as numpy's: 3.5 against 13 ms for a 2048 px
     channel with numpy 1.26, measured)."""
-    if px.dtype == np.float16 and hasattr(_cv2(), "convertFp16"):
-        return cast("NDArray[np.float32]", _cv2().convertFp16(np.ascontiguousarray(px)))
-    return px.astype(np.float32, copy=False)
-
-
-def _cv2() -> Any:
     import cv2
 
-    return cv2
+    if px.dtype == np.float16 and hasattr(cv2, "convertFp16"):
+        return cast("NDArray[np.float32]", cv2.convertFp16(np.ascontiguousarray(px)))
+    return px.astype(np.float32, copy=False)
 
 
 def exr_find_channel(channels: Mapping[str, NDArray[np.float32]], *names: str) -> str | None:
@@ -162,7 +158,9 @@ def exr_layer_rgba(
 def _interleaved(planes: list[NDArray[np.float32]]) -> NDArray[np.float32]:
     """``np.stack(planes, axis=-1)`` as float32, by OpenCV's merge where the planes are float32 of one shape
     (5 against 12 ms for 2048 px RGB, measured)."""
+    import cv2
+
     if all(p.dtype == np.float32 and p.shape == planes[0].shape and p.ndim == 2 for p in planes):
-        merged = _cv2().merge([np.ascontiguousarray(p) for p in planes])
+        merged = cv2.merge([np.ascontiguousarray(p) for p in planes])
         return cast("NDArray[np.float32]", merged.reshape(*planes[0].shape, len(planes)))
     return np.stack(planes, axis=-1).astype(np.float32, copy=False)

@@ -291,13 +291,17 @@ def estimate_photo(
 
     ``options`` are the sequence's (:func:`photo_options` applies the photo's time); ``status`` is ``ok``
     (``turbidity``, ``sigma``, the sun, ``inlier_fraction``) or ``refused`` (``reason``); ``seconds``.
+    Its ensemble members run one after another in this process (:func:`core.estimation.members.serial_members`):
+    a sequence's parallelism is its photos, whichever process estimates them.
     """
     from ..estimation import estimate_turbidity
+    from ..estimation.members import serial_members
 
     opts = photo_options(options, when)
     t0 = _time.perf_counter()
     try:
-        r = estimate_turbidity(path, opts, progress=progress)
+        with serial_members():
+            r = estimate_turbidity(path, opts, progress=progress)
     except KasumiEstimationError as exc:
         return {
             "status": "refused",
@@ -382,13 +386,10 @@ def _estimate_all(
             )
             return raw
         pin_threads()
-    from ..estimation.members import serial_members
-
-    with serial_members():  # a sequence's parallelism is its photos (and --workers 1 is one process)
-        for i in left:
-            if cancel is not None and cancel():
-                raise SequenceCancelled()
-            done(i, estimate_photo(plan.photos[i].path, plan.times[i], options))
+    for i in left:
+        if cancel is not None and cancel():
+            raise SequenceCancelled()
+        done(i, estimate_photo(plan.photos[i].path, plan.times[i], options))
     return raw
 
 
@@ -401,10 +402,7 @@ def _said(r: Record) -> str:
 def _estimate_each(
     plan: _Plan, options: EstimateOptions, progress: Progress | None, cancel: Callable[[], bool] | None
 ) -> list[Record | None]:
-    """The sequence's photos one after another in this process, with progress inside each photo (each photo's
-    ensemble members one after another too: a sequence's parallelism is its photos)."""
-    from ..estimation.members import serial_members
-
+    """The sequence's photos one after another in this process, with progress inside each photo."""
     todo = [i for i, s in enumerate(plan.slots) if s.frame is not None]
     raw: list[Record | None] = [None] * len(plan.photos)
     for n, i in enumerate(todo):
@@ -420,8 +418,7 @@ def _estimate_each(
                     f"photo {_n + 1}/{len(todo)} {_name}: {message}",
                 )
 
-        with serial_members():
-            raw[i] = estimate_photo(path, plan.times[i], options, sub)
+        raw[i] = estimate_photo(path, plan.times[i], options, sub)
     if progress is not None:
         progress(1.0, "smoothing")
     return raw

@@ -22,7 +22,7 @@ deadlock); elsewhere it is spawned.
 Every process, the command's with ``--workers 1`` included, runs with one
 thread: OpenBLAS / MKL / OpenMP and OpenCV are pinned to one thread
 (:func:`pin_threads`), and the estimator runs its ensemble members one after
-another in it (:func:`core.estimation.members.serial_members`), so a photo's
+another in it (:func:`.estimate.estimate_photo`), so a photo's
 estimate is the same bit for bit whichever process computed it; the caller
 stores each by its index, so the order is kept. A photo whose worker died
 before it answered is estimated by this process.
@@ -118,23 +118,15 @@ def _serve(conn: Any, counter: Any) -> None:
     try:
         pin_threads()
         warm_up()
-        from ..estimation.members import serial_members
-
-        with serial_members():  # the photos use the cores
-            _estimate_claimed(conn, counter, parent)
+        while not conn.poll(0.5):
+            if os.getppid() != parent:  # the command has gone (killed) before it sent the photos
+                return
+        jobs, options = conn.recv()
+        while os.getppid() == parent and (k := _claim(counter, len(jobs))) is not None:
+            _, path, when = jobs[k]
+            conn.send((k, estimate_photo(path, when, options)))
     except Exception:  # the parent has gone, or estimates this photo itself and reports its error
         return
-
-
-def _estimate_claimed(conn: Any, counter: Any, parent: int) -> None:
-    """A worker's photos: wait for the jobs, then estimate one claimed photo after another."""
-    while not conn.poll(0.5):
-        if os.getppid() != parent:  # the command has gone (killed) before it sent the photos
-            return
-    jobs, options = conn.recv()
-    while os.getppid() == parent and (k := _claim(counter, len(jobs))) is not None:
-        _, path, when = jobs[k]
-        conn.send((k, estimate_photo(path, when, options)))
 
 
 class Workers:
@@ -305,12 +297,9 @@ def estimate_photos(
     ``skipped`` record (:func:`.estimate.estimate_photo`); :class:`SequenceCancelled` is raised when
     ``cancel()`` turns true, and so is KeyboardInterrupt.
     """
-    from ..estimation.members import serial_members
-
     pin_threads()  # this process estimates photos too
-    with serial_members():  # the photos use the cores
-        if isinstance(workers, Workers):
-            workers.estimate(jobs, options, done=done, cancel=cancel)
-            return
-        with Workers(workers) as pool:
-            pool.estimate(jobs, options, done=done, cancel=cancel)
+    if isinstance(workers, Workers):
+        workers.estimate(jobs, options, done=done, cancel=cancel)
+        return
+    with Workers(workers) as pool:
+        pool.estimate(jobs, options, done=done, cancel=cancel)
