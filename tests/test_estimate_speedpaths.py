@@ -5,6 +5,7 @@ No timings here (the speed is measured by ``python -m benchmarks estimate``)."""
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -135,12 +136,18 @@ def test_coarse_to_fine_consensus_is_the_exhaustive_consensus(seed):
     assert b.iterations < a.iterations == 121  # rows searched
 
 
+SKIPPD = Path(__file__).resolve().parents[1] / "sample_scenes" / "sky_photos" / "stanford_skippd_20170520080000.jpg"
+UCEEB = SKIPPD.parent / "uceeb_20180321085500_11.jpg"
+
+
 def test_coarse_to_fine_on_the_photo_every_member(monkeypatch):
     """On the SKIPP'D photo (five members, basins four to ten rows apart): every member's
-    coarse-to-fine first pass finds the exhaustive pass's basins and rival."""
-    from pathlib import Path
+    coarse-to-fine first pass, each searching the grid as member 0 does, finds the exhaustive pass's
+    basins and rival."""
+    from core.estimation import consensus
 
-    photo = Path(__file__).resolve().parents[1] / "sample_scenes" / "sky_photos" / "stanford_skippd_20170520080000.jpg"
+    photo = SKIPPD
+    monkeypatch.setattr(consensus, "_start_rows", lambda run: None)  # members 1-4 search the grid too
     seen = []
     real = F._grid_hypotheses
 
@@ -158,6 +165,59 @@ def test_coarse_to_fine_on_the_photo_every_member(monkeypatch):
         assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(fast[0], every[0], strict=True))
         assert_same_rival(fast[3], every[3])
         assert fast[1] < every[1]
+
+
+def ransac_calls(monkeypatch):
+    """Every consensus search of an estimate: (start_rows given, the grid, the result)."""
+    calls = []
+    real = F.ransac
+
+    def spy(*a, **k):
+        R = real(*a, **k)
+        calls.append((k.get("start_rows"), R.tables["grid"], R))
+        return R
+
+    monkeypatch.setattr(F, "ransac", spy)
+    return calls
+
+
+@pytest.mark.parametrize("photo, kw", [(SKIPPD, {}), (UCEEB, {"sun_pixel": (415.0, 1235.0)})], ids=["skippd", "uceeb"])
+def test_members_start_from_member_0s_basins(monkeypatch, photo, kw):
+    """Members 1-4 refine their own samples from the rows where member 0's search started its refinements
+    (ensemble._basins) instead of searching the T grid, and the answer stays within 0.1 sigma of the one
+    each member's own search gives (issue 22's stability rule), with sigma within 10 %."""
+    from core.estimation import consensus
+
+    calls = ransac_calls(monkeypatch)
+    shared = estimate_turbidity(str(photo), EstimateOptions(**kw))
+    assert len(calls) == 5 and calls[0][0] is None and calls[0][2].iterations > 10
+    rows = [int(c[0]) for c in calls[0][2].candidates]
+    for start, grid, R in calls[1:]:
+        assert start == rows and R.iterations == len(rows)  # the first pass at those rows only
+        assert np.array_equal(grid, calls[0][1])  # a sun moved one pixel keeps the T range here
+    calls.clear()
+    monkeypatch.setattr(consensus, "_start_rows", lambda run: None)
+    own = estimate_turbidity(str(photo), EstimateOptions(**kw))
+    assert all(start is None for start, _, _ in calls)
+    assert abs(shared["turbidity"] - own["turbidity"]) <= 0.1 * own["turbidity_sigma"]
+    assert shared["turbidity_sigma"] == pytest.approx(own["turbidity_sigma"], rel=0.1)
+    assert shared["ensemble_rival"] == own["ensemble_rival"] == calls[0][2].rival  # member 0's: it ran the ensemble
+    assert shared["ensemble_turbidities"][0] == own["ensemble_turbidities"][0]  # member 0 unchanged
+
+
+def test_a_member_start_row_is_the_nearest_of_its_own_grid():
+    """A member whose T range differs from member 0's (a sun moved one pixel near the horizon changes the
+    model's valid range) starts at the rows of its own grid nearest member 0's basins, each once."""
+    from dataclasses import replace
+
+    from core.estimation import consensus
+    from core.estimation.state import Run
+
+    grid = F.turbidity_grid(1.7, 20.0)
+    run = replace(Run(EstimateOptions()), member=2, t_range=(1.7, 20.0), basins=(grid[10] * 1.004, grid[40], grid[40]))
+    assert consensus._start_rows(run) == [10, 40]
+    assert consensus._start_rows(replace(run, member=0)) is None
+    assert consensus._start_rows(replace(run, basins=())) is None
 
 
 @settings(max_examples=300, deadline=None)

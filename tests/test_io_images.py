@@ -303,6 +303,38 @@ def test_estimator_reduced_copy_is_the_reduced_photo(tmp_path, kind):
 
 
 @settings(max_examples=60, deadline=None)
+@given(
+    f=st.sampled_from([2, 4, 8]),
+    h=st.integers(1, 70),
+    w=st.integers(1, 40),
+    channels=st.sampled_from([1, 3]),
+    deep=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_property_reduced_clipped_blocks_are_any_code_at_the_clip(f, h, w, channels, deep, seed):
+    """The reduced copy's saturated blocks (all channels averaged as one, io.images._reduce_codes) are the
+    blocks holding a code at the clip level in any channel: a numpy block-any, even for one clipped code among
+    f x f x C (the mean that must round above 0) and over more rows than one strip."""
+    import cv2
+
+    from core.io import images
+
+    rng = np.random.default_rng(seed)
+    full = 65535 if deep else 255
+    codes = rng.integers(0, full - 5, (h * f, w * f, channels)).astype(np.uint16 if deep else np.uint8)
+    hits = rng.integers(0, codes.size, rng.integers(0, 6))
+    codes.reshape(-1)[hits] = full  # isolated clipped codes, one channel of one pixel each
+    from core.io.colour import decode_lut
+
+    bits = 16 if deep else 8
+    px = images.CodedPixels(codes, decode_lut(bits, "srgb", None), 0.98 * full, "p", bits, channels)
+    lin, sat = images._reduce_codes(cv2, px, codes, f)
+    ref = (codes >= px.clip).reshape(h, f, w, f, channels).any(axis=(1, 3, 4))
+    assert sat.shape == (h, w) and lin.shape == (h, w, channels)
+    np.testing.assert_array_equal(sat, ref)
+
+
+@settings(max_examples=60, deadline=None)
 @given(h=st.integers(1, 40), w=st.integers(1, 40), seed=st.integers(0, 2**32 - 1), strided=st.booleans())
 def test_property_exr_conversions_are_numpy_s(h, w, seed, strided):
     """Half channels become float32 by OpenCV and RGB planes are interleaved by OpenCV's merge: the values of

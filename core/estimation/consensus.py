@@ -101,5 +101,18 @@ def stage_consensus(run: Run) -> Run:
         seed=int(run.opts.seed) * ENSEMBLE_SIZE + run.member,
         blocks=sample_blocks(th, az, run.sun_azimuth),
         uncertainty=False,  # completed for the member that reports, once it is known to (stage_ensemble)
+        start_rows=_start_rows(run),
     )
     return replace(run, consensus=R)
+
+
+def _start_rows(run: Run) -> list[int] | None:
+    """The grid rows nearest the T where member 0 started its refinements (``Run.basins``), for the other
+    members; None (search the grid) for member 0."""
+    if run.member == 0 or not run.basins:
+        return None
+    from .fit import turbidity_grid
+
+    grid = turbidity_grid(*run.t_range)
+    rows = [int(np.argmin(np.abs(np.log(grid / t)))) for t in run.basins]
+    return list(dict.fromkeys(rows))

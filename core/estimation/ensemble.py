@@ -42,11 +42,32 @@ def stage_ensemble(run: Run) -> Run:
     consensus has one basin keeps member 0 alone (:data:`ENSEMBLE_RIVAL`)."""
     members = [_run_member(run, 0)]
     if _needs_ensemble(members[0]):  # a perturbed member may find no estimate (None)
+        run = replace(run, basins=_basins(members[0]))
         members += [m for m in run_members(run, range(1, ENSEMBLE_SIZE), _run_member) if m is not None]
     Ts = np.array([_member_turbidity(m) for m in members])
     chosen = members[int(np.argsort(Ts, kind="stable")[(len(Ts) - 1) // 2])]  # the median member reports
     ensemble = tuple(float(t) for t in Ts)
-    return replace(_with_uncertainty(chosen), member=0, warnings=members[0].warnings, ensemble=ensemble)
+    chosen = _with_uncertainty(chosen)
+    assert chosen.consensus is not None and members[0].consensus is not None  # _run_member ran stage_consensus
+    R = replace(chosen.consensus, rival=members[0].consensus.rival)  # the rival that ran the ensemble
+    return replace(chosen, member=0, warnings=members[0].warnings, ensemble=ensemble, consensus=R)
+
+
+def _basins(m0: Run) -> tuple[float, ...]:
+    """T of the grid rows where member 0's consensus search started its refinements (the best of each
+    basin of T it refined, ``RansacResult.candidates``): members 1-4 start their consensus there
+    (``Run.basins``, ``fit.ransac(start_rows=...)``) instead of searching the T grid again.
+
+    Each member still draws its own samples (the lattice turned, the sun moved one pixel), takes each
+    start's own densest window, refines it and keeps the candidate that then holds the most samples, so
+    it still jumps between the basins; it now also refines the basins its own search would have left
+    below ``fit.CANDIDATE_FRACTION`` (on the sunset, members 2 and 3 then keep T 2.37, a basin with more
+    support than the one they chose alone). Measured against each member's own search: T moved 0.0000
+    (SKIPP'D), 0.0054 (UCEEB, 0.007 sigma) and 0.0057 (sunset, 0.024 sigma); sigma 0.073, 0.726 -> 0.764,
+    0.235 -> 0.233; a member's consensus costs 40-60 % less (the first pass over the grid was most of it)."""
+    R = m0.consensus
+    assert R is not None and R.tables is not None  # _run_member ran stage_consensus
+    return tuple(float(R.tables["grid"][c[0]]) for c in R.candidates)
 
 
 def _member_turbidity(m: Run) -> float:

@@ -54,7 +54,9 @@ or detected) moved one pixel (up, right, down, left). The reported T is the medi
 few clear samples the consensus set, and T with it, jumps between such
 near-equal choices (measured on the SKIPP'D photo: 2.01-2.65 for the sun
 one pixel away or another seed), so no single run's sigma covers it. Where the consensus has one
-basin of T the other members are skipped (:data:`core.estimation.ensemble.ENSEMBLE_RIVAL`)."""
+basin of T the other members are skipped (:data:`core.estimation.ensemble.ENSEMBLE_RIVAL`); where they
+run, they refine their own samples from member 0's basins instead of searching the T grid again
+(``core.estimation.ensemble._basins``)."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,7 @@ class Run:
     colour_mismatch: float | None = None
     member: int = 0  # which perturbed copy of the sampling and consensus (0: as given)
     ensemble: tuple[float, ...] = ()  # T of every member that gave an estimate
+    basins: tuple[float, ...] = ()  # T where member 0's search started its refinements (the other members start there)
     used_arrays: UsedArrays | None = None  # usable_arrays(samples), once the samples are final
     stage_times: tuple[tuple[str, float], ...] = ()  # (stage name, seconds) of the stages run so far
     # the samples stage's result per ensemble member, shared by every state of one estimate (every sky

@@ -400,10 +400,11 @@ def _disc_outline(
     small = _luminance(arr[scale // 2 :: scale, scale // 2 :: scale]) if scale > 1 else _luminance(arr)
     small = np.ascontiguousarray(small, dtype=np.float32)
     sh, sw = small.shape
-    dark = float(np.percentile(small, 1))
+    levels = np.percentile(small, (1, *DISC_PERCENTILES))  # one partial sort for all (the values of one call each)
+    dark = float(levels[0])
     # the sky level: the 60th percentile of a disc filling the frame; a small disc (radius 0.25 x the short
     # side of a 16:9 frame covers 11 % of it) lies above the 60th, so higher percentiles are tried in turn
-    bright = next((float(b) for b in np.percentile(small, DISC_PERCENTILES) if b > dark * 1.5 + 1e-12), None)
+    bright = next((float(b) for b in levels[1:] if b > dark * 1.5 + 1e-12), None)
     if bright is None:
         raise _circle_failure()
     mask: NDArray[np.uint8] = (small > dark + 0.1 * (bright - dark)).astype(np.uint8)

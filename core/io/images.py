@@ -344,10 +344,9 @@ def _coded_work_image(px: CodedPixels, work_side: int | None) -> SkyImage:
     codes = np.ascontiguousarray(px.codes[: h * f, : w * f])
     if f == 1:
         lin = (cv2.LUT(codes, px.lut) if px.bit_depth == 8 else px.lut[codes]).reshape(h, w, -1)
-        hot = codes.reshape(h, w, -1) >= px.clip
+        sat = any_channel(codes.reshape(h, w, -1) >= px.clip)
     else:
-        lin, hot = _reduce_codes(cv2, px, codes, f)
-    sat = any_channel(hot)
+        lin, sat = _reduce_codes(cv2, px, codes, f)
     rgb = lin[..., ::-1] if lin.shape[2] == 3 else np.repeat(lin, 3, axis=2)
     return SkyImage(
         np.ascontiguousarray(rgb, dtype=np.float32),
@@ -373,24 +372,29 @@ def _reduce_codes(
     cv2: ModuleType, px: CodedPixels, codes: NDArray[np.unsignedinteger[Any]], f: int
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """(the linear mean of each f x f block, float32 (h, w, C); whether a block holds a code at the clip
-    level, per channel) of ``codes``, strip by strip (:data:`REDUCE_STRIP_ROWS`). An 8-bit photo's
-    linear values are averaged as 16-bit fractions of its LUT's largest (within 1/65535 of the float
-    mean, in a quarter of its time: the circle and the sun are searched here, not measured)."""
+    level in any channel, (h, w)) of ``codes``, strip by strip (:data:`REDUCE_STRIP_ROWS`). An 8-bit
+    photo's linear values are averaged as 16-bit fractions of its LUT's largest (within 1/65535 of the
+    float mean, in a quarter of its time: the circle and the sun are searched here, not measured).
+
+    The clipped codes (0 or the largest code) are averaged as one channel of C x W values, a block of
+    f rows by f x C values being one reduced pixel's channels: a mean above 0 is a clipped code in
+    the block (the largest code over f x f x C <= 192 values rounds to at least 1), in a third of the
+    time of a mean per channel and their any (measured: 5.5 against 1.9 ms at 2048 px)."""
     h, w, C = codes.shape[0] // f, codes.shape[1] // f, codes.shape[2]
     lut, scale = px.lut, np.float32(1.0)
     if px.bit_depth == 8:
         top = max(float(px.lut.max()), 1e-30)
         lut, scale = np.rint(np.clip(px.lut / top, 0.0, 1.0) * 65535.0).astype(np.uint16), np.float32(top / 65535.0)
-    lin, hot = np.empty((h, w, C), lut.dtype), np.empty((h, w, C), bool)
+    lin, hot = np.empty((h, w, C), lut.dtype), np.empty((h, w), bool)
     thresh, full = math.ceil(px.clip) - 1, 2**px.bit_depth - 1
     for r in range(0, h, REDUCE_STRIP_ROWS):
         n = min(REDUCE_STRIP_ROWS, h - r)
         strip = codes[r * f : (r + n) * f]
         vals = cv2.LUT(strip, lut) if px.bit_depth == 8 else lut[strip]
         lin[r : r + n] = cv2.resize(vals, (w, n), interpolation=cv2.INTER_AREA).reshape(n, w, C)
-        # codes >= clip as 0/full (OpenCV's threshold keeps codes > thresh), then any per block and channel
-        _, clipped = cv2.threshold(strip, thresh, full, cv2.THRESH_BINARY)
-        hot[r : r + n] = cv2.resize(clipped, (w, n), interpolation=cv2.INTER_AREA).reshape(n, w, C) > 0
+        # codes >= clip as 0/full (OpenCV's threshold keeps codes > thresh), then any per block, all channels
+        _, clipped = cv2.threshold(strip.reshape(n * f, w * f * C), thresh, full, cv2.THRESH_BINARY)
+        hot[r : r + n] = cv2.resize(clipped, (w, n), interpolation=cv2.INTER_AREA) > 0
     return lin.astype(np.float32) * scale, hot
 
 
