@@ -359,3 +359,62 @@ def test_a_part_of_the_sky_keeps_the_whole_sky_basin():
     assert _basin_turbidity(grid, cost, SimpleNamespace(turbidity=2.5)) == pytest.approx(3.0, rel=1e-9)
     assert _basin_turbidity(grid, cost, SimpleNamespace(turbidity=10.0)) == pytest.approx(12.0, rel=1e-9)
     assert _basin_turbidity(grid, -x, SimpleNamespace(turbidity=4.0)) == grid[-1]  # falling to the bound
+
+
+@pytest.mark.parametrize("name", ["preetham", "hosek-wilkie"])
+def test_sky_parts_evaluate_the_model_only_where_their_search_goes(name, monkeypatch):
+    """sky_parts_sigma evaluates the model one grid row at a time where a part's downhill search goes (a
+    fraction of the 121) and gives the parts' T and the term of the formula over the whole grid (the
+    implementation it replaced), to float rounding."""
+    from types import SimpleNamespace
+
+    from core.estimation import uncertainty
+    from core.sky import angle_between
+
+    rng = np.random.default_rng(5)
+    th, ph = np.arccos(rng.uniform(0.05, 1.0, 1500)), rng.uniform(0.0, 2 * math.pi, 1500)
+    sun = (math.radians(40.0), 0.7)
+    gam = np.asarray(angle_between(th, ph, *sun))
+    bound = SKY_MODELS[name].bind(sun[0])
+    with F.sky_scope(bound):
+        l = F.log_luminance_model(3.0, th, gam) + 0.05 * rng.standard_normal(len(th)) + 0.3 * (th > 1.0)
+        grid = F.turbidity_grid(1.7, 9.5)
+        resid = l[None, :] - F.log_luminance_model(grid[:, None], th, gam)
+    run = SimpleNamespace(
+        camera=SimpleNamespace(projection="fisheye"),
+        consensus=SimpleNamespace(inliers=np.ones(len(th), bool)),
+        used=lambda: (l, th, gam, ph, None),
+        sun_azimuth=sun[1],
+        t_range=(1.7, 9.5),
+    )
+    fit = SimpleNamespace(turbidity=3.0)
+    calls = []
+    real = F.log_luminance_model
+
+    def counted(T, theta, gamma):
+        calls.append(np.size(T))
+        return real(T, theta, gamma)
+
+    monkeypatch.setattr(F, "log_luminance_model", counted)
+    with F.sky_scope(bound):
+        worst, parts = uncertainty.sky_parts_sigma(run, fit)
+    assert 0 < len(calls) <= 60 and set(calls) == {1}  # rows, one at a time, at most half the grid
+    rel = np.mod(ph - sun[1], 2 * math.pi)
+    sunward = (rel < 0.5 * math.pi) | (rel >= 1.5 * math.pi)
+    bands = {f"{a:g}-{b:g}": (th >= math.radians(a)) & (th < math.radians(b)) for a, b in uncertainty.ZENITH_BANDS_DEG}
+    masks = {
+        "zenith_bands": bands,
+        "azimuth_sides": {"0-180": rel < math.pi, "180-360": rel >= math.pi},
+        "azimuth_sun": {"towards": sunward, "away": ~sunward},
+    }
+    spread = 0.0
+    for family, ms in masks.items():
+        ts = {}
+        for part, m in ms.items():
+            u = resid[:, m]
+            ts[part] = uncertainty._basin_turbidity(grid, np.sum((u - u.mean(axis=1, keepdims=True)) ** 2, axis=1), fit)
+        assert parts[family].keys() == ts.keys()
+        for part, t in ts.items():
+            assert parts[family][part] == pytest.approx(t, rel=1e-12, abs=0), (family, part)
+        spread = max(spread, 0.5 * (max(ts.values()) - min(ts.values())))
+    assert worst == pytest.approx(spread, rel=1e-12) and worst > 0.01

@@ -15,8 +15,9 @@ The uncertainty's extra terms
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -76,31 +77,50 @@ def sky_parts_sigma(run: Run, fit: FitResult) -> tuple[float, dict[str, dict[str
     }
     lo, hi = run.t_range
     grid = turbidity_grid(lo, hi)
-    resid = l[None, :] - log_luminance_model(grid[:, None], th, ga)  # the model over the T grid, once
+    rows: dict[int, F64] = {}
+
+    def resid(i: int) -> F64:  # ln Y less the model at grid[i], once per row any part's search reaches
+        if i not in rows:
+            rows[i] = l - log_luminance_model(grid[i : i + 1, None], th, ga)[0]
+        return rows[i]
+
     worst, parts = 0.0, {}
     for family, masks in partitions.items():
         ts = {}
         for name, m in masks.items():
             if m.sum() >= MIN_PART:
-                u = resid[:, m]
-                ts[name] = _basin_turbidity(grid, np.sum((u - u.mean(axis=1, keepdims=True)) ** 2, axis=1), fit)
+                ts[name] = _basin_turbidity(grid, functools.partial(_part_cost, resid, m), fit)
         parts[family] = ts
         if len(ts) >= 2:
             worst = max(worst, 0.5 * (max(ts.values()) - min(ts.values())))
     return float(min(worst, hi - lo)), parts
 
 
-def _basin_turbidity(grid: F64, cost: F64, fit: FitResult) -> float:
-    """T at the minimum of ``cost`` (over ``grid``) reached downhill from the grid point nearest the whole sky's
-    T, refined by the parabola in ln T through it and its neighbours (a bound when the cost falls to it)."""
+def _part_cost(resid: Callable[[int], F64], part: Mask, i: int) -> float:
+    """A part's cost at grid row ``i``: the sum of its squared residuals about their mean (its own exposure)."""
+    u = resid(i)[part]
+    return float(np.sum((u - u.mean()) ** 2))
+
+
+def _basin_turbidity(grid: F64, cost: F64 | Callable[[int], float], fit: FitResult) -> float:
+    """T at the minimum of ``cost`` (over ``grid``; an array, or the cost of row i as ``cost(i)``, evaluated only
+    where the search goes) reached downhill from the grid point nearest the whole sky's T, refined by the parabola
+    in ln T through it and its neighbours (a bound when the cost falls to it)."""
+    memo: dict[int, float] = {}
+
+    def at(j: int) -> float:
+        if j not in memo:
+            memo[j] = float(cost(j) if callable(cost) else cost[j])
+        return memo[j]
+
     i = int(np.argmin(np.abs(grid - fit.turbidity)))
-    step = -1 if i > 0 and cost[i - 1] < cost[i] else 1
-    while 0 <= i + step < len(grid) and cost[i + step] < cost[i]:
+    step = -1 if i > 0 and at(i - 1) < at(i) else 1
+    while 0 <= i + step < len(grid) and at(i + step) < at(i):
         i += step
     if i == 0 or i == len(grid) - 1:
         return float(grid[i])
     x = np.log(grid[i - 1 : i + 2])
-    a, b, _ = np.polyfit(x - x[1], cost[i - 1 : i + 2], 2)
+    a, b, _ = np.polyfit(x - x[1], np.array([at(i - 1), at(i), at(i + 1)]), 2)
     if a <= 0:
         return float(grid[i])
     return float(np.exp(x[1] + float(np.clip(-b / (2 * a), x[0] - x[1], x[2] - x[1]))))
