@@ -352,3 +352,37 @@ def test_property_exr_conversions_are_numpy_s(h, w, seed, strided):
     rgb = exr._interleaved(planes)
     assert rgb.dtype == np.float32 and rgb.shape == (h, w, 3) and rgb.flags["C_CONTIGUOUS"]
     np.testing.assert_array_equal(rgb, np.stack(planes, axis=-1))
+    halves = [half, bits[:, ::-1][:, : half.shape[1]].view(np.float16), half[::-1]]  # as stored: merged, then float32
+    rgb = exr._interleaved(halves)
+    assert rgb.dtype == np.float32 and rgb.shape == (h, w, 3) and rgb.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(rgb, np.stack(halves, axis=-1).astype(np.float32))
+    assert np.array_equal(np.isnan(rgb), np.isnan(np.stack(halves, axis=-1)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    n=st.integers(1, 300),
+    seed=st.integers(0, 2**32 - 1),
+    special=st.sampled_from(["none", "nan", "inf", "-inf", "neg", "-0", "max"]),
+)
+def test_property_the_fast_clean_test_is_the_float_test(n, seed, special):
+    """A float image is clean (nothing to flag) when it has no NaN, infinity or negative value (-0.0 is clean): the
+    integer maximum of its bits says so where every sign bit is clear, and _finish_float flags the same pixels
+    as the float sum and minimum did."""
+    from core.io import images
+
+    rng = np.random.default_rng(seed)
+    rgb = (rng.random((n, 3)) * 10.0 ** rng.integers(-40, 38)).astype(np.float32).reshape(n, 1, 3)
+    value = {"nan": np.nan, "inf": np.inf, "-inf": -np.inf, "neg": -1e-30, "-0": -0.0, "max": 3.4028235e38}
+    if special in value:
+        rgb.reshape(-1)[rng.integers(0, rgb.size)] = np.float32(value[special])
+    with np.errstate(over="ignore", invalid="ignore"):
+        exact = bool(np.isfinite(rgb).all() and (rgb >= 0).all())
+    fast = images._all_positive_finite(rgb)
+    assert fast == (exact and not np.signbit(rgb).any())
+    assert not fast or exact  # (the float sum may overflow where every value is finite: then it is the slow test)
+    img = images._finish_float(rgb.copy(), None, "p", 32, 3)
+    with np.errstate(invalid="ignore"):
+        bad = (~(rgb >= 0.0) | np.isinf(rgb)).any(axis=-1)
+    np.testing.assert_array_equal(img.invalid, bad)
+    assert np.isfinite(img.rgb).all() and (img.rgb >= 0).all()

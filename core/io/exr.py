@@ -2,7 +2,8 @@
 OpenEXR input
 =============
 
-- :func:`read_exr_channels`: all channels of a (multi-layer, multi-part) OpenEXR file.
+- :func:`read_exr_channels`: all channels of a (multi-layer, multi-part) OpenEXR file as float32;
+  :func:`read_exr_stored`: as stored (half, float, uint).
 - :func:`exr_layer_rgba`, :func:`exr_find_channel`: pick a layer/pass out of the channels
   Blender writes (``ViewLayer.Combined.R``, ``Depth.Z``, ...).
 
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,11 +27,20 @@ from ..errors import KasumiInputError, one_line
 from .files import c_stderr_silenced, check_readable
 from .headers import check_image_size
 
-__all__ = ["exr_find_channel", "exr_layer_rgba", "read_exr_channels"]
+__all__ = ["exr_find_channel", "exr_layer_rgba", "read_exr_channels", "read_exr_stored"]
 
 
 def read_exr_channels(path: str | os.PathLike[str], *, max_pixels: int | None = None) -> dict[str, NDArray[np.float32]]:
-    """Read every channel of an OpenEXR file as float32 2-D arrays.
+    """Every channel of an OpenEXR file as float32 2-D arrays (:func:`read_exr_stored`, each converted).
+
+    Raises as :func:`read_exr_stored`.
+    """
+    return {name: _as_float32(px) for name, px in read_exr_stored(path, max_pixels=max_pixels).items()}
+
+
+def read_exr_stored(path: str | os.PathLike[str], *, max_pixels: int | None = None) -> dict[str, NDArray[np.generic]]:
+    """Read every channel of an OpenEXR file as 2-D arrays of the type stored (half, float or uint): what
+    :func:`exr_layer_rgba` assembles (half RGB interleaved before it becomes float32, the cheaper order).
 
     Handles half and float channels, single- and multi-layer files and the
     first part of multi-part files (what Blender writes).
@@ -72,10 +82,7 @@ def read_exr_channels(path: str | os.PathLike[str], *, max_pixels: int | None = 
         raise KasumiInputError(
             f"{p}: cannot read as OpenEXR ({one_line(exc)}); the file may be truncated or not an EXR"
         ) from None
-    out: dict[str, NDArray[np.float32]] = {}
-    for name, px in channels.items():
-        if px.ndim == 2:  # UINT channels (object index etc.) become float too
-            out[name] = _as_float32(px)
+    out = {name: px for name, px in channels.items() if px.ndim == 2}  # UINT channels (object index etc.) too
     if not out:
         raise KasumiInputError(f"{p}: the EXR has no image channels")
     return out
@@ -107,9 +114,10 @@ def exr_find_channel(channels: Mapping[str, NDArray[np.float32]], *names: str) -
 
 
 def exr_layer_rgba(
-    channels: Mapping[str, NDArray[np.float32]], layer: str | None = None
+    channels: Mapping[str, NDArray[Any]], layer: str | None = None
 ) -> tuple[NDArray[np.float32], NDArray[np.float32] | None, str]:
-    """Assemble an (H, W, 3) RGB image and optional alpha from EXR channels.
+    """Assemble an (H, W, 3) float32 RGB image and optional float32 alpha from EXR channels (float32, or as stored:
+    :func:`read_exr_stored`).
 
     Looks for, in order: the named ``layer`` (e.g. ``"Combined"``), Blender's
     ``*.Combined.*`` / ``*.Image.*``, plain ``R,G,B``, any ``*.R,*.G,*.B``
@@ -142,12 +150,12 @@ def exr_layer_rgba(
         if all(pre + c in channels for c in "RGB"):
             rgb = _interleaved([channels[pre + c] for c in "RGB"])
             alpha = channels.get(pre + "A")
-            return rgb, alpha, pre
+            return rgb, None if alpha is None else _as_float32(alpha), pre
     mono = exr_find_channel(channels, "Y", "V")
     if mono is None and len(channels) == 1:
         mono = next(iter(channels))
     if mono is not None:
-        y = channels[mono]
+        y = _as_float32(channels[mono])
         return np.repeat(y[..., None], 3, axis=-1), None, mono[:-1] if mono.endswith(("Y", "V")) else ""
     raise KasumiInputError(
         "the EXR has no RGB layer (channels: " + ", ".join(sorted(channels)[:8]) + "); "
@@ -155,12 +163,20 @@ def exr_layer_rgba(
     )
 
 
-def _interleaved(planes: list[NDArray[np.float32]]) -> NDArray[np.float32]:
-    """``np.stack(planes, axis=-1)`` as float32, by OpenCV's merge where the planes are float32 of one shape
-    (5 against 12 ms for 2048 px RGB, measured)."""
+def _interleaved(planes: list[NDArray[Any]]) -> NDArray[np.float32]:
+    """``np.stack(planes, axis=-1)`` as float32, by OpenCV's merge where the planes are float32, or all half, of
+    one shape (5 against 12 ms for 2048 px float32 RGB; half planes are merged as 16-bit codes and then converted,
+    10 against 16 ms for converting each first, measured); numpy's stack otherwise."""
     import cv2
 
-    if all(p.dtype == np.float32 and p.shape == planes[0].shape and p.ndim == 2 for p in planes):
-        merged = cv2.merge([np.ascontiguousarray(p) for p in planes])
-        return cast("NDArray[np.float32]", merged.reshape(*planes[0].shape, len(planes)))
-    return np.stack(planes, axis=-1).astype(np.float32, copy=False)
+    same = all(p.shape == planes[0].shape and p.ndim == 2 for p in planes)
+    if same and all(p.dtype == np.float16 for p in planes) and hasattr(cv2, "convertFp16"):
+        codes = cv2.merge([np.ascontiguousarray(p).view(np.uint16) for p in planes])
+        h, w = planes[0].shape
+        half = codes.reshape(h, w * len(planes)).view(np.float16)
+        return cast("NDArray[np.float32]", cv2.convertFp16(half).reshape(h, w, len(planes)))
+    floats = [_as_float32(p) for p in planes]
+    if same:
+        merged = cv2.merge([np.ascontiguousarray(p) for p in floats])
+        return cast("NDArray[np.float32]", merged.reshape(*floats[0].shape, len(floats)))
+    return np.stack(floats, axis=-1).astype(np.float32, copy=False)

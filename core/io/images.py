@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import KasumiInputError
 from .colour import INTEGER_BITS, any_channel, decode_lut, max_channel
-from .exr import exr_layer_rgba, read_exr_channels
+from .exr import exr_layer_rgba, read_exr_stored
 from .files import c_stderr_silenced, check_readable
 from .headers import ImageHeader, check_image_size
 
@@ -399,7 +399,7 @@ def _reduce_codes(
 
 
 def _read_exr_image(p: Path, layer: str | None, max_pixels: int | None) -> SkyImage:
-    channels = read_exr_channels(p, max_pixels=max_pixels)
+    channels = read_exr_stored(p, max_pixels=max_pixels)
     rgb, alpha, _ = exr_layer_rgba(channels, layer)
     n_in = 1 if rgb.shape[-1] == 3 and len(channels) == 1 else 3
     return _finish_float(rgb, alpha, p, bit_depth=32, channels_in_file=n_in)
@@ -629,12 +629,25 @@ def check_jpeg_complete(data: NDArray[np.uint8], p: Path) -> None:
         raise KasumiInputError(f"{p}: the JPEG is truncated (no end-of-image marker); copy the file again")
 
 
+def _all_positive_finite(rgb: NDArray[np.floating[Any]]) -> bool:
+    """Whether every value of a float32 array has its sign bit clear and is finite: its bits as unsigned integers
+    all lie below +infinity's (one integer maximum; 2.4 against 6 ms for the float sum and minimum of a 2048 px
+    RGB image, measured). False, for the caller's own test, where one is negative (-0.0 too), infinite or NaN,
+    or the array is not contiguous float32."""
+    if rgb.dtype != np.float32 or not rgb.flags.c_contiguous or rgb.size == 0:
+        return False
+    return bool(rgb.reshape(-1).view(np.uint32).max() < np.uint32(0x7F800000))
+
+
 def _finish_float(
     rgb: NDArray[np.float32], alpha: NDArray[np.float32] | None, p: str | Path, bit_depth: int, channels_in_file: int
 ) -> SkyImage:
-    with np.errstate(over="ignore", invalid="ignore"):
-        finite = bool(np.isfinite(rgb.sum()))  # no NaN or infinity (a fast pass)
-        clean = finite and float(rgb.min()) >= 0.0  # nothing to flag
+    clean = _all_positive_finite(rgb)
+    finite = True
+    if not clean:
+        with np.errstate(over="ignore", invalid="ignore"):
+            finite = bool(np.isfinite(rgb.sum()))  # no NaN or infinity (a fast pass)
+            clean = finite and float(rgb.min()) >= 0.0  # nothing to flag (-0.0 included)
     if clean:
         invalid = np.zeros(rgb.shape[:2], dtype=bool)
     else:
