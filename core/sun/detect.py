@@ -462,7 +462,7 @@ def _aureole(
     step = max(1, int((y1 - y0) // 96))  # a large aureole is traced on a grid of at most ~100 x 100 pixels
     yy, xx = np.mgrid[y0:y1:step, x0:x1:step]
     dx, dy = xx - x, yy - y
-    d = np.hypot(dx, dy)
+    d = np.sqrt(dx * dx + dy * dy)  # pixel offsets: np.hypot's overflow guard is 8x the time here
     ring = np.full(d.shape, -1, np.int64)
     for k, e in enumerate(edges):
         ring[(d >= e) & (d <= e + w)] = k
