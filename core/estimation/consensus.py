@@ -44,9 +44,8 @@ def _check_gradient(run: Run) -> None:
     l, th, ga, _, _ = run.used()
     lo, hi = run.t_range
     spread = float(np.subtract(*np.percentile(l, [95, 5])))
-    model_spreads = [
-        float(np.subtract(*np.percentile(log_luminance_model(t, th, ga), [95, 5]))) for t in np.geomspace(lo, hi, 5)
-    ]
+    models = log_luminance_model(np.geomspace(lo, hi, 5)[:, None], th, ga)  # five T at once
+    model_spreads = [float(v) for v in np.subtract(*np.percentile(models, [95, 5], axis=1))]
     if spread < 0.25 * min(model_spreads):
         raise KasumiEstimationError(
             f"the sky is nearly uniform (luminance spread {spread:.3f} vs >= {min(model_spreads):.3f} "
