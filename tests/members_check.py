@@ -89,6 +89,19 @@ def fake_checks(members) -> dict:
     return out
 
 
+def _until_one_thread(limit_s: float = 5.0) -> None:
+    """Wait until the OS has ended a joined thread: join returns when its Python code is done, and its OS thread
+    may still be counted for a moment (on a busy machine long enough for the next check to find two threads
+    and keep the members here: a flaky test, seen once in four runs beside another pytest worker)."""
+    import time
+
+    from core.threads import threads_running
+
+    end = time.monotonic() + limit_s
+    while threads_running() != 1 and time.monotonic() < end:
+        time.sleep(0.001)
+
+
 def rules(members) -> dict:
     out = {"free": members.member_processes()}
     with members.serial_members():
@@ -104,6 +117,7 @@ def rules(members) -> dict:
     out["two_threads"] = members.member_processes()
     stop.set()
     t.join()
+    _until_one_thread()
     cpus = os.sched_getaffinity(0)
     os.sched_setaffinity(0, {min(cpus)})
     out["one_cpu"] = members.member_processes()
