@@ -385,6 +385,8 @@ def _circle_failure() -> KasumiInputError:
 
 def _luminance(a: NDArray[np.floating[Any]]) -> NDArray[np.floating[Any]]:
     y = a if a.ndim == 2 else a[..., 0] * 0.2126 + a[..., 1] * 0.7152 + a[..., 2] * 0.0722
+    if a.ndim != 2 and np.isfinite(y).all():  # a fresh array with nothing to replace (nan_to_num: four passes)
+        return y
     return np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
 
 

@@ -335,9 +335,10 @@ def _blob_features(blob: NDArray[np.bool_]) -> tuple[float, float, float, float,
     area = float(blob.sum())
     contours, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     pts = np.concatenate([c.reshape(-1, 2) for c in contours]) if contours else np.zeros((1, 2), np.int32)
-    hull_area = float(cv2.contourArea(cv2.convexHull(pts)))
+    hull = cv2.convexHull(pts)
+    hull_area = float(cv2.contourArea(hull))
     # contour areas are measured between pixel centres: add the half-pixel rim
-    hull_area += 0.5 * float(cv2.arcLength(cv2.convexHull(pts), True)) + 1.0
+    hull_area += 0.5 * float(cv2.arcLength(hull, True)) + 1.0
     solidity = min(1.0, area / max(hull_area, 1.0))
     ys, xs = np.nonzero(blob)
     if len(xs) >= 3:
