@@ -247,7 +247,7 @@ def _part_turbidities(pano, r) -> dict:
 
 def test_auto_on_the_sunset_hdri():
     """The bpy sunset (sun 3.7 deg above the horizon): measured, auto keeps Preetham (residual 0.076 against
-    Hosek-Wilkie's 0.094; T 2.43 +- 0.235 against 8.9 +- 0.85), its zenith bands inside 2 sigma; both
+    Hosek-Wilkie's 0.094; T 2.43 +- 0.233 against 8.9 +- 0.85), its zenith bands inside 2 sigma; both
     models' attenuation turbidity agree within that sigma."""
     from hdri import load
 
@@ -304,8 +304,8 @@ def test_best_residual_finds_the_model_sky_own_turbidity():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 21's number is not reached: Preetham's zenith halves of the sunset give T 2.17 | 2.64 (0-44 | "
-    "44-80 deg, jackknife 0.07 | 0.05), so an honest sigma is >= 0.235; Hosek-Wilkie's bands span T 1-9.2",
+    reason="issue 21's number is not reached: Preetham's zenith halves of the sunset are 0.46 apart (T 2.17 | 2.64, "
+    "0-44 | 44-80 deg, jackknife 0.07 | 0.05), so an honest sigma is >= 0.23; Hosek-Wilkie's bands span T 1-9.2",
 )
 def test_sunset_sigma_reaches_the_issue_number():
     """Issue 21: the bpy sunset with --sky-model auto, sigma <= 0.2 with its zenith-band spread inside 2 sigma."""
