@@ -304,6 +304,34 @@ def test_estimator_reduced_copy_is_the_reduced_photo(tmp_path, kind):
 
 @settings(max_examples=60, deadline=None)
 @given(
+    n=st.integers(0, 50),
+    p=st.integers(1, 30),
+    channels=st.sampled_from([1, 3]),
+    deep=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_property_coded_pixels_read_is_the_table_lookup(n, p, channels, deep, seed):
+    """CodedPixels.read (8-bit colour swapped and looked up by OpenCV) gives the table's values of each code, RGB
+    order, and saturation where any channel reaches the clip level."""
+    from core.io import images
+    from core.io.colour import decode_lut
+
+    rng = np.random.default_rng(seed)
+    bits = 16 if deep else 8
+    codes = rng.integers(0, 2**bits, (40, 50, channels)).astype(np.uint16 if deep else np.uint8)
+    px = images.CodedPixels(codes, decode_lut(bits, "srgb", None), 0.9 * (2**bits - 1), "p", bits, channels)
+    ys, xs = rng.integers(0, 40, (n, p)), rng.integers(0, 50, (n, p))
+    rgb, sat, inv = px.read(ys, xs)
+    c = codes[ys, xs]
+    want = px.lut[c[..., ::-1]] if channels == 3 else np.repeat(px.lut[c], 3, axis=-1)
+    assert rgb.dtype == np.float32 and rgb.shape == (n, p, 3)
+    np.testing.assert_array_equal(rgb, want)
+    np.testing.assert_array_equal(sat, (c >= px.clip).any(axis=-1))
+    assert not inv.any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
     f=st.sampled_from([2, 4, 8]),
     h=st.integers(1, 70),
     w=st.integers(1, 40),
