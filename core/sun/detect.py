@@ -561,10 +561,23 @@ def detect_sun(
         )
     if valid_mask is not None and np.shape(valid_mask) != (H, W):
         raise KasumiInputError(f"the valid-pixel mask has shape {np.shape(valid_mask)}, expected ({H}, {W})")
-    shift = _seam_shift(image, camera)
+    return _detect(image, camera, valid_mask, expected, near)
+
+
+def _detect(
+    image: _Pixels,
+    camera: _Camera,
+    valid_mask: NDArray[np.bool_] | None,
+    expected: tuple[float, float] | None,
+    near: tuple[float, float, float] | None,
+    lum: NDArray[np.float32] | None = None,
+) -> SunDetection | None:
+    """:func:`detect_sun` of checked arguments; ``lum`` the image's :func:`_luminance` where known already
+    (a panorama's seam test computes it, and its columns turned are those of the turned panorama)."""
+    shift, lum = _seam_shift(image, camera, lum)
     if shift:
-        return _detect_rolled(image, camera, valid_mask, expected, shift, near)
-    ctx = _prepare(image, camera, valid_mask)
+        return _detect_rolled(image, camera, valid_mask, expected, shift, near, lum)
+    ctx = _prepare(image, camera, valid_mask, lum)
     if ctx is None:
         return None
     ctx["near"] = near
@@ -584,23 +597,26 @@ def _is_panorama(camera: _Camera) -> bool:
     return hasattr(camera, "sky_mask") and getattr(camera, "projection", "") == "equirectangular"
 
 
-def _seam_shift(image: _Pixels, camera: _Camera) -> int:
+def _seam_shift(
+    image: _Pixels, camera: _Camera, lum: NDArray[np.float32] | None = None
+) -> tuple[int, NDArray[np.float32] | None]:
     """For a panorama whose left and right edges hold bright pixels (a blob across the seam): the
-    column to turn to the left edge, one with none (0 when no turn is needed or none is free)."""
+    column to turn to the left edge, one with none (0 when no turn is needed or none is free); and the
+    image's luminance where it was needed for that (``lum`` where given), for the search to reuse."""
     if not _is_panorama(camera):
-        return 0
+        return 0, lum
     sat = np.asarray(image.saturated, dtype=bool)
     if sat.any():
         cols = sat.any(axis=0)
     else:
-        lum = _luminance(np.asarray(image.rgb))
+        lum = _luminance(np.asarray(image.rgb)) if lum is None else lum
         cols = (lum >= 0.25 * float(lum.max())).any(axis=0) if lum.max() > 0 else np.zeros(lum.shape[1], bool)
     if not (cols[0] or cols[-1]) or cols.all():
-        return 0
+        return 0, lum
     free, bright, W = np.flatnonzero(~cols), np.flatnonzero(cols), len(cols)
     # the free column farthest (around the panorama) from any bright one
     dist = np.abs((bright[None, :] - free[:, None] + W // 2) % W - W // 2).min(axis=1)
-    return int(free[int(np.argmax(dist))])
+    return int(free[int(np.argmax(dist))]), lum
 
 
 def _detect_rolled(
@@ -610,8 +626,10 @@ def _detect_rolled(
     expected: tuple[float, float] | None,
     shift: int,
     near: tuple[float, float, float] | None = None,
+    lum: NDArray[np.float32] | None = None,
 ) -> SunDetection | None:
-    """:func:`detect_sun` on the panorama turned so that column ``shift`` is its left edge."""
+    """:func:`detect_sun` on the panorama turned so that column ``shift`` is its left edge (``lum``, the
+    panorama's luminance where known, turned with it)."""
     from ..io.images import SkyImage
 
     W = np.asarray(image.rgb).shape[1]
@@ -627,16 +645,20 @@ def _detect_rolled(
     cam = _WindowSkyMask(camera, 0, cols, np.asarray(image.rgb).shape[0])
     if near is not None:
         near = ((near[0] - shift) % W, near[1], near[2])
-    det = detect_sun(rolled, cam, None if valid_mask is None else np.asarray(valid_mask)[:, cols], expected, near)
+    turned = None if lum is None else np.ascontiguousarray(lum[:, cols])
+    det = _detect(rolled, cam, None if valid_mask is None else np.asarray(valid_mask)[:, cols], expected, near, turned)
     if det is None:
         return None
     return replace(det, x=float(cam._x(det.x)))
 
 
-def _prepare(image: _Pixels, camera: _Camera, valid_mask: NDArray[np.bool_] | None) -> _Search | None:
-    """The pixels the search looks at: luminance, the allowed (sky) mask, the sky's median and the
-    clipped pixels; None when there is no sky to search."""
+def _prepare(
+    image: _Pixels, camera: _Camera, valid_mask: NDArray[np.bool_] | None, known: NDArray[np.float32] | None = None
+) -> _Search | None:
+    """The pixels the search looks at: luminance (``known`` where computed already), the allowed (sky) mask, the
+    sky's median and the clipped pixels; None when there is no sky to search."""
     lum = _Luminance(np.asarray(image.rgb).astype(np.float32, copy=False))
+    lum.full = known
     H, W = lum.shape
     disc, r_use = _sky_disc_mask(camera, (H, W))
     if r_use < 3:
