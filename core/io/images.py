@@ -248,18 +248,13 @@ class CodedPixels:
 
     def window(self, y0: int, y1: int, cols: ArrayLike) -> SkyImage:
         """Rows [y0, y1) and the columns ``cols`` (any indices, e.g. wrapped around a panorama) as a SkyImage."""
-        import cv2
-
         cols = np.asarray(cols, dtype=np.intp)
         c = self.codes[int(y0) : int(y1)]
         contiguous = len(cols) and cols[-1] - cols[0] + 1 == len(cols) and (np.diff(cols) == 1).all()
         c = np.ascontiguousarray(c[:, cols[0] : cols[-1] + 1] if contiguous else c[:, cols])
         peak = max_channel(c)
-        lin = cv2.LUT(c, self.lut) if self.bit_depth == 8 else self.lut[c]
-        lin = lin.reshape(c.shape)
-        rgb = _rgb_of_bgr(lin) if c.shape[2] == 3 else np.repeat(lin, 3, axis=2)
         return SkyImage(
-            rgb,
+            self._linear_rgb(c),
             peak >= self.clip,
             np.zeros(peak.shape, bool),
             None,
@@ -275,17 +270,20 @@ class CodedPixels:
         """(linear RGB float32 (..., 3), saturated (...), invalid (...)) of the pixels (ys, xs)."""
         c = self.codes[ys, xs]
         sat = max_channel(c) >= self.clip
-        if c.shape[-1] == 3 and c.dtype == np.uint8 and c.size:
-            import cv2
+        return self._linear_rgb(c), sat, np.zeros(sat.shape, dtype=bool)
 
-            # the channels swapped and looked up by OpenCV: the same values, 0.2 against 0.7 ms for 2000 samples
-            swapped = cv2.cvtColor(np.ascontiguousarray(c).reshape(-1, 1, 3), cv2.COLOR_BGR2RGB)
-            rgb = cast("NDArray[np.float32]", cv2.LUT(swapped, self.lut).reshape(c.shape))
-        elif c.shape[-1] == 3:
-            rgb = self.lut[c[..., ::-1]]
-        else:
-            rgb = np.repeat(self.lut[c], 3, axis=-1)
-        return rgb, sat, np.zeros(sat.shape, dtype=bool)
+    def _linear_rgb(self, c: NDArray[np.unsignedinteger[Any]]) -> NDArray[np.float32]:
+        """Codes (..., C) in the file's channel order (BGR, or grey) as linear RGB float32 (..., 3). 8-bit colour is
+        swapped and looked up by OpenCV: the table's values, 0.2 against 0.7 ms for 2000 samples' patches and
+        0.3 against 3.7 ms (numpy's reversed-stride copy) for the sun's 620 px window, measured."""
+        if c.shape[-1] == 1:
+            return np.repeat(self.lut[c], 3, axis=-1)
+        if c.dtype != np.uint8 or not c.size:
+            return cast("NDArray[np.float32]", self.lut[c[..., ::-1]])
+        import cv2
+
+        swapped = cv2.cvtColor(np.ascontiguousarray(c).reshape(-1, 1, 3), cv2.COLOR_BGR2RGB)
+        return cast("NDArray[np.float32]", cv2.LUT(swapped, self.lut).reshape(c.shape))
 
 
 def read_sky_pixels(
