@@ -103,14 +103,16 @@ def _until_one_thread(limit_s: float = 5.0) -> None:
 
 
 def rules(members) -> dict:
+    from core import threads
+
     out = {"free": members.member_processes()}
-    with members.serial_members():
-        out["serial_members"] = members.member_processes()
-    out["after_serial_members"] = members.member_processes()
-    idle = members.others_running
-    members.others_running = lambda: 1
+    with threads.one_core():
+        out["one_core"] = members.member_processes()
+    out["after_one_core"] = members.member_processes()
+    idle = threads.others_running
+    threads.others_running = lambda: 1
     out["loaded"] = members.member_processes()
-    members.others_running = idle
+    threads.others_running = idle
     stop = threading.Event()
     t = threading.Thread(target=stop.wait)
     t.start()
@@ -144,7 +146,9 @@ def estimates(members, sky_model: str) -> dict:
     os.fork = counted
     forked = estimate_turbidity(str(path), opts)
     os.fork = fork
-    with members.serial_members():
+    from core.threads import one_core
+
+    with one_core():
         serial = estimate_turbidity(str(path), opts)
 
     def strip(d):
@@ -158,9 +162,10 @@ def estimates(members, sky_model: str) -> dict:
 def orphan(folder: str) -> None:
     """Members whose child sends more than a pipe holds while the parent computes for a minute: the test kills
     this process and looks for the child (its pid in ``folder``/child)."""
+    from core import threads
     from core.estimation import members
 
-    members.others_running = lambda: 0
+    threads.others_running = lambda: 0
     me = os.getpid()
 
     def member(run: FakeRun, k: int) -> FakeRun:
@@ -191,8 +196,8 @@ def main() -> None:
 
     from core.estimation import members
 
-    out = {"others_running": members.others_running()}
-    members.others_running = lambda: 0
+    out = {"others_running": threads.others_running()}
+    threads.others_running = lambda: 0
 
     report = {**out, "rules": rules(members), "fake": fake_checks(members)}
     report["estimate"] = {m: estimates(members, m) for m in sys.argv[1:]}

@@ -218,6 +218,9 @@ def test_ransac_without_uncertainty_then_completed_is_the_full_fit():
     assert quick.fit.turbidity == full.fit.turbidity and np.array_equal(quick.inliers, full.inliers)
     assert np.isnan(quick.fit.sigma_jackknife) and np.isnan(quick.fit.sigma_split)
     assert full.fit.sigma_jackknife > 0 and full.fit.sigma_split > 0
+    from core.estimation.fit import RESULT_TABLES
+
+    assert set(quick.tables) == set(RESULT_TABLES)  # what crosses the members' pipe: the chroma tables end here
     done = complete_uncertainty(quick, l, z, g, 1.65, 20.0, blocks=blocks).fit
     for k in ("turbidity", "sigma", "sigma_gauss_newton", "sigma_jackknife", "sigma_split"):
         assert getattr(done, k) == getattr(full.fit, k), k

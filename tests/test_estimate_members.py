@@ -66,8 +66,8 @@ def test_an_interrupt_ends_the_child(report):
 def test_members_stay_here_where_the_cores_are_not_free(report):
     assert report["rules"] == {
         "free": 2,
-        "serial_members": 1,
-        "after_serial_members": 2,
+        "one_core": 1,
+        "after_one_core": 2,
         "loaded": 1,
         "two_threads": 1,
         "one_cpu": 1,

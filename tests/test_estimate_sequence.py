@@ -593,8 +593,9 @@ def test_when_no_worker_can_start_this_process_estimates_every_photo(sky_sequenc
 @pytest.mark.parametrize("workers", [None, 1, 2])
 def test_a_sequence_runs_each_photos_members_in_its_own_process(sky_sequence, workers, monkeypatch):
     """The photos are the sequence's parallelism: every photo this process estimates runs its ensemble members
-    one after another (core.estimation.members.serial_members), for every --workers."""
+    one after another (core.threads.one_core), for every --workers."""
     import core.estimation
+    from core import threads
     from core.estimation import members
 
     seen = []
@@ -605,9 +606,9 @@ def test_a_sequence_runs_each_photos_members_in_its_own_process(sky_sequence, wo
         return real(*a, **kw)
 
     monkeypatch.setattr(core.estimation, "estimate_turbidity", spy)  # what each photo's estimate calls
-    monkeypatch.setattr(members, "threads_running", lambda: 1)  # as if this process could fork
-    monkeypatch.setattr(members, "others_running", lambda: 0)
-    monkeypatch.setattr(members, "available_cpus", lambda: 2)
+    monkeypatch.setattr(threads, "threads_running", lambda: 1)  # as if this process could fork
+    monkeypatch.setattr(threads, "others_running", lambda: 0)
+    monkeypatch.setattr(threads, "available_cpus", lambda: 2)
     assert members.member_processes() == 2  # outside a sequence it would fork
     _with_workers(sky_sequence, workers)
     assert seen and set(seen) == {1}, seen

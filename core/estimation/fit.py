@@ -623,7 +623,7 @@ class RansacResult:
         rival below :data:`FIRST_PASS_REFINE` is searched on the coarse first pass's rows only (it may
         then read lower than a pass over every T would; from 0.5, where it runs the ensemble, the same).
     tables : dict
-        The model tables of the search (:func:`complete_uncertainty` reuses them).
+        The model tables of the search that :func:`complete_uncertainty` reuses (:data:`RESULT_TABLES`).
     """
 
     inliers: Mask
@@ -743,6 +743,7 @@ def ransac(
     inliers, tolL, tolC, resid, cres, _, _ = refined[order[0]]
     fit = _final_fit(tab, l, theta, gamma, lo, hi, grid, inliers, blocks if uncertainty else None, uncertainty)
     cands = [(int(starts[k][0]), float(refined[k][5]), int(refined[k][6])) for k in order]
+    kept = {k: tab[k] for k in RESULT_TABLES}  # the chroma tables end with the search
     return RansacResult(
         inliers,
         float(grid[starts[order[0]][0]]),
@@ -755,8 +756,15 @@ def ransac(
         fit,
         cands,
         rival,
-        tab,
+        kept,
     )
+
+
+RESULT_TABLES = ("grid", "rows", "Mc", "l_ref", "chroma_ok")
+"""The tables of the search a :class:`RansacResult` keeps: the luminance table :func:`complete_uncertainty` fits
+with (:func:`_masked_costs`; its square made again there, the same values). The chromaticity tables and the
+square end with the search: an ensemble member's result crosses a pipe from its process (:mod:`.members`), and
+the child's two members sent 3.6 MB with them, 1.5 MB without (SKIPP'D, 2000 samples a member)."""
 
 
 def complete_uncertainty(
@@ -766,9 +774,8 @@ def complete_uncertainty(
     sigma (the same fit as ``uncertainty=True`` gives)."""
     if R.fit is None or R.tables is None:
         return R
-    fit = _final_fit(
-        R.tables, np.asarray(l, dtype=np.float64), theta, gamma, lo, hi, R.tables["grid"], R.inliers, blocks
-    )
+    tab = {**R.tables, "Mc2": R.tables["Mc"] * R.tables["Mc"]}  # as _ransac_tables made it (RESULT_TABLES)
+    fit = _final_fit(tab, np.asarray(l, dtype=np.float64), theta, gamma, lo, hi, tab["grid"], R.inliers, blocks)
     return replace(R, fit=fit)
 
 

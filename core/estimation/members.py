@@ -11,11 +11,11 @@ an error one of them raises as it would have without the child).
 
 When (:func:`member_processes`): on Linux, in a process that runs one OS thread (a fork copies the calling
 thread alone; the CLI pins OpenCV to one thread for it, :func:`core.threads.pin_opencv`), not inside Blender,
-with two CPUs this process may run on (``taskset -c 0``, or a farm's CPU affinity, keeps an estimate on one)
-and one of them idle at that moment (:func:`others_running`), and not within :func:`serial_members` (a sequence's
-photos already use the cores, :mod:`core.sequence.pool`).
+where a second core is free (:func:`core.threads.spare_core`: two CPUs this process may run on, ``taskset -c 0``
+or a farm's CPU affinity keeping an estimate on one, one of them idle at that moment, and not within
+:func:`core.threads.one_core`, which a sequence's photos run in: :mod:`core.sequence.pool`).
 
-Public: :func:`run_members`, :func:`member_processes`, :func:`others_running`, :func:`serial_members`.
+Public: :func:`run_members`, :func:`member_processes`.
 """
 
 from __future__ import annotations
@@ -25,17 +25,17 @@ import os
 import pickle
 import signal
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import fields, replace
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from .. import threads
 from ..errors import KasumiEstimationError
-from ..threads import available_cpus, threads_running
 
 if TYPE_CHECKING:
     from .state import Run
 
-__all__ = ["member_processes", "others_running", "run_members", "serial_members"]
+__all__ = ["member_processes", "run_members"]
 
 Member = Callable[["Run", int], "Run"]
 """An ensemble member: ``member(run, k)`` -> the state member ``k`` reached (raises KasumiEstimationError where
@@ -45,39 +45,12 @@ Found = tuple[dict[str, Any], Any] | None
 """What a child sends for a member: (the fields of its state that differ from the parent's, its entry of
 ``Run.member_samples``), or None for a member that gave no estimate."""
 
-_serial_depth = 0
-
-
-@contextlib.contextmanager
-def serial_members() -> Iterator[None]:
-    """Within it, every estimate in this process runs its members here, one after another."""
-    global _serial_depth
-    _serial_depth += 1
-    try:
-        yield
-    finally:
-        _serial_depth -= 1
-
 
 def member_processes() -> int:
     """2 where the members may run in a forked child as well as here (see the module docstring), else 1."""
-    if _serial_depth or not sys.platform.startswith("linux") or not hasattr(os, "fork") or "bpy" in sys.modules:
+    if not sys.platform.startswith("linux") or not hasattr(os, "fork") or "bpy" in sys.modules:
         return 1
-    cpus = available_cpus()
-    if cpus < 2 or threads_running() != 1:
-        return 1
-    return 2 if others_running() < cpus - 1 else 1
-
-
-def others_running() -> int:
-    """The threads of other processes running or ready to run now (Linux: ``/proc/loadavg``, whose fourth
-    field counts this one's too; a load average would count this process's own child and lag by a minute);
-    a large number where unknown."""
-    try:
-        with open("/proc/loadavg", encoding="ascii") as f:
-            return int(f.read().split()[3].split("/")[0]) - 1
-    except (OSError, IndexError, ValueError):
-        return 1 << 30
+    return 2 if threads.threads_running() == 1 and threads.spare_core() else 1
 
 
 def run_members(run: Run, ks: Sequence[int], member: Member) -> list[Run | None]:

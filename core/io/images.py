@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import KasumiInputError
+from ..threads import in_halves
 from .colour import INTEGER_BITS, any_channel, decode_lut, max_channel
 from .exr import exr_layer_rgba, read_exr_stored
 from .files import c_stderr_silenced, check_readable
@@ -404,14 +405,18 @@ def _reduce_codes(
         lut, scale = np.rint(np.clip(px.lut / top, 0.0, 1.0) * 65535.0).astype(np.uint16), np.float32(top / 65535.0)
     lin, hot = np.empty((h, w, C), lut.dtype), np.empty((h, w), bool)
     thresh, full = math.ceil(px.clip) - 1, 2**px.bit_depth - 1
-    for r in range(0, h, REDUCE_STRIP_ROWS):
-        n = min(REDUCE_STRIP_ROWS, h - r)
-        strip = codes[r * f : (r + n) * f]
-        vals = cv2.LUT(strip, lut) if px.bit_depth == 8 else lut[strip]
-        lin[r : r + n] = cv2.resize(vals, (w, n), interpolation=cv2.INTER_AREA).reshape(n, w, C)
-        # codes >= clip as 0/full (OpenCV's threshold keeps codes > thresh), then any per block, all channels
-        _, clipped = cv2.threshold(strip.reshape(n * f, w * f * C), thresh, full, cv2.THRESH_BINARY)
-        hot[r : r + n] = cv2.resize(clipped, (w, n), interpolation=cv2.INTER_AREA) > 0
+
+    def rows(a: int, b: int) -> None:
+        for r in range(a, b, REDUCE_STRIP_ROWS):
+            n = min(REDUCE_STRIP_ROWS, b - r)
+            strip = codes[r * f : (r + n) * f]
+            vals = cv2.LUT(strip, lut) if px.bit_depth == 8 else lut[strip]
+            lin[r : r + n] = cv2.resize(vals, (w, n), interpolation=cv2.INTER_AREA).reshape(n, w, C)
+            # codes >= clip as 0/full (OpenCV's threshold keeps codes > thresh), then any per block, all channels
+            _, clipped = cv2.threshold(strip.reshape(n * f, w * f * C), thresh, full, cv2.THRESH_BINARY)
+            hot[r : r + n] = cv2.resize(clipped, (w, n), interpolation=cv2.INTER_AREA) > 0
+
+    in_halves(rows, h, REDUCE_STRIP_ROWS)  # the strips of each half on its own core where one is free
     return lin.astype(np.float32) * scale, hot
 
 
@@ -580,7 +585,14 @@ def reduce_image(img: SkyImage, factor: int) -> SkyImage:
     H, W = img.rgb.shape[:2]
     h, w = H // factor, W // factor
     rgb = np.ascontiguousarray(img.rgb[: h * factor, : w * factor], dtype=np.float32)
-    small = cast("NDArray[np.float32]", cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA))  # float32 kept
+    small = np.empty((h, w, *rgb.shape[2:]), np.float32)
+
+    def rows(a: int, b: int) -> None:  # an output row is the mean of its own factor input rows
+        small[a:b] = cv2.resize(rgb[a * factor : b * factor], (w, b - a), interpolation=cv2.INTER_AREA).reshape(
+            small[a:b].shape
+        )
+
+    in_halves(rows, h)
     alpha = None
     if img.alpha is not None:
         a = np.ascontiguousarray(img.alpha[: h * factor, : w * factor], dtype=np.float32)

@@ -291,16 +291,16 @@ def estimate_photo(
 
     ``options`` are the sequence's (:func:`photo_options` applies the photo's time); ``status`` is ``ok``
     (``turbidity``, ``sigma``, the sun, ``inlier_fraction``) or ``refused`` (``reason``); ``seconds``.
-    Its ensemble members run one after another in this process (:func:`core.estimation.members.serial_members`):
+    Its ensemble members run one after another in this process (:func:`core.threads.one_core`):
     a sequence's parallelism is its photos, whichever process estimates them.
     """
     from ..estimation import estimate_turbidity
-    from ..estimation.members import serial_members
+    from ..threads import one_core
 
     opts = photo_options(options, when)
     t0 = _time.perf_counter()
     try:
-        with serial_members():
+        with one_core():
             r = estimate_turbidity(path, opts, progress=progress)
     except KasumiEstimationError as exc:
         return {
