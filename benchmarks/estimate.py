@@ -340,8 +340,9 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
     ``sky_models``, ``rounds`` full estimates (decode included, a refusal timed too) and as many
     ``cv2.imread(path, IMREAD_UNCHANGED)``, interleaved round by round in the same run so both see the
     same load; min and median of each. One untimed estimate of each first (imports, caches: warm).
-    With ``against`` (another checkout), its estimator is timed too, interleaved the same way (rows with
-    ``tree`` "against"; this checkout's "this").
+    With ``against`` (another checkout), its estimator is timed too, interleaved the same way, which of the
+    two goes first alternating round by round (:func:`_round_order`; rows with ``tree`` "against", this
+    checkout's "this").
 
     The process runs one thread, as ``kasumi estimate`` does (:func:`core.threads.pin_threads`), so the
     ensemble's members may run in a second process (:mod:`core.estimation.members`) on an idle machine."""
@@ -362,9 +363,10 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
     ok = {path: cv2.imread(path, cv2.IMREAD_UNCHANGED) is not None for path in reads}
     answers = [_one_round(path, kw, m, t[1])[1:] for path, kw, _, m, t in jobs]  # the untimed warm-up round
     best = [(math.inf, {}) for _ in jobs]
-    for _ in range(max(1, int(rounds))):
-        for k, (path, kw, _, m, t) in enumerate(jobs):
-            if m == sky_models[0] and t is trees[0]:
+    for r in range(max(1, int(rounds))):
+        for k in _round_order(len(jobs), len(trees), r):
+            path, kw, _, m, t = jobs[k]
+            if m == sky_models[0] and k % len(trees) == (0 if r % 2 == 0 else len(trees) - 1):  # before the first
                 t0 = time.perf_counter()
                 cv2.imread(path, cv2.IMREAD_UNCHANGED)
                 reads[path].append(time.perf_counter() - t0)
@@ -377,6 +379,17 @@ def single_estimates(photos, rounds: int = 5, sky_models=("preetham",), against:
                 answers[k] = ({**answers[k][0], "changed_between_rounds": True}, answers[k][1])
     rows = [_single_row(job, times[k], reads, ok, answers[k][0], best[k][1]) for k, job in enumerate(jobs)]
     return [{**row, "forked_rounds": forked[k]} for k, row in enumerate(rows)]
+
+
+def _round_order(n_jobs: int, n_trees: int, r: int) -> list[int]:
+    """The jobs of round ``r`` (each file's trees side by side): this checkout first in even rounds, the
+    ``--against`` one first in odd rounds, so neither always runs just after the file's imread or the other.
+
+    >>> _round_order(4, 2, 0), _round_order(4, 2, 1), _round_order(3, 1, 1)
+    ([0, 1, 2, 3], [1, 0, 3, 2], [0, 1, 2])
+    """
+    groups = [list(range(g, g + n_trees)) for g in range(0, n_jobs, n_trees)]
+    return [k for grp in groups for k in (grp if r % 2 == 0 else grp[::-1])]
 
 
 @functools.cache

@@ -94,8 +94,8 @@ def test_an_error_in_either_half_is_raised_here_after_the_join(free, which):
     seed=st.integers(0, 2**32 - 1),
 )
 def test_property_reduced_copies_in_halves_are_the_whole_bit_for_bit(f, h, w, channels, deep, seed):
-    """The reduced copy of coded pixels (io.images._reduce_codes, strip by strip) and of a float image
-    (io.images.reduce_image) made in two halves on two threads equal the copy made in one thread."""
+    """The reduced copy of coded pixels (io.images._reduce_codes, strip by strip) made in two halves on two
+    threads equals the copy made in one thread."""
     import cv2
 
     from core.io import images
@@ -106,11 +106,8 @@ def test_property_reduced_copies_in_halves_are_the_whole_bit_for_bit(f, h, w, ch
     codes = rng.integers(0, full + 1, (h * f, w * f, channels)).astype(np.uint16 if deep else np.uint8)
     bits = 16 if deep else 8
     px = images.CodedPixels(codes, decode_lut(bits, "srgb", None), 0.98 * full, "p", bits, channels)
-    rgb = rng.gamma(0.5, 1.0, (h * f + 1, w * f + 2, 3)).astype(np.float32)
-    img = images.SkyImage(rgb, rgb[..., 0] > 2.0, ~np.isfinite(rgb[..., 0]), None, "p", True, 32, 3)
     with threads.one_core():
         lin1, sat1 = images._reduce_codes(cv2, px, codes, f)
-        small1 = images.reduce_image(img, f)
     old = threads.available_cpus, threads.others_running, threading.Thread.start
     started = []
 
@@ -122,11 +119,8 @@ def test_property_reduced_copies_in_halves_are_the_whole_bit_for_bit(f, h, w, ch
     threads.available_cpus, threads.others_running, threading.Thread.start = (lambda: 2), (lambda: 0), start
     try:
         lin2, sat2 = images._reduce_codes(cv2, px, codes, f)
-        small2 = images.reduce_image(img, f)
     finally:
         threads.available_cpus, threads.others_running, threading.Thread.start = old
-    assert len(started) == (h >= 2 * images.REDUCE_STRIP_ROWS) + (h >= 2)  # halved wherever a half has rows
+    assert len(started) == (h >= 2 * images.REDUCE_STRIP_ROWS)  # halved wherever each half has a strip
     np.testing.assert_array_equal(lin2, lin1)
     np.testing.assert_array_equal(sat2, sat1)
-    np.testing.assert_array_equal(small2.rgb, small1.rgb)
-    np.testing.assert_array_equal(small2.saturated, small1.saturated)

@@ -585,14 +585,9 @@ def reduce_image(img: SkyImage, factor: int) -> SkyImage:
     H, W = img.rgb.shape[:2]
     h, w = H // factor, W // factor
     rgb = np.ascontiguousarray(img.rgb[: h * factor, : w * factor], dtype=np.float32)
-    small = np.empty((h, w, *rgb.shape[2:]), np.float32)
-
-    def rows(a: int, b: int) -> None:  # an output row is the mean of its own factor input rows
-        small[a:b] = cv2.resize(rgb[a * factor : b * factor], (w, b - a), interpolation=cv2.INTER_AREA).reshape(
-            small[a:b].shape
-        )
-
-    in_halves(rows, h)
+    # in one thread: two halves of a float image measured no faster (5.6 against 6.0 ms median at 2048 px: the
+    # resize waits on memory), where the coded pixels' lookup and resize gain (_reduce_codes)
+    small = cast("NDArray[np.float32]", cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA))  # float32 kept
     alpha = None
     if img.alpha is not None:
         a = np.ascontiguousarray(img.alpha[: h * factor, : w * factor], dtype=np.float32)
