@@ -285,3 +285,25 @@ def test_sun_at_the_zenith_keeps_a_tight_split_term(T):
     r = estimate_turbidity(img, o)
     assert r["turbidity"] == pytest.approx(T, abs=0.01 * T)
     assert r["turbidity_sigma"] < 0.05
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    t0=st.floats(1.0, 20.0),
+    ratio=st.floats(1.001, 1.5),
+    costs=st.lists(st.floats(-1e3, 1e3, allow_subnormal=False), min_size=3, max_size=3),
+)
+def test_property_grid_vertex_is_the_fitted_parabola_s(t0, ratio, costs):
+    """core.sky.models.grid_vertex (the consensus's quick fits, the sky parts' T, Hosek-Wilkie's Preetham T) is the
+    vertex of numpy's least-squares parabola in ln T through the three points, kept within them; the middle T
+    where that parabola does not open upwards."""
+    from core.sky.models import grid_vertex
+
+    grid = np.array([t0 / ratio, t0, t0 * ratio])
+    x = np.log(grid)
+    a, b, _ = np.polyfit(x - x[1], np.array(costs), 2)
+    scale = max(abs(c) for c in costs)
+    assume(abs(a) > 1e-9 * max(scale, 1.0) / (x[2] - x[1]) ** 2)  # clearly curved either way: the sign is numpy's too
+    want = float(np.exp(x[1] + np.clip(-b / (2 * a), x[0] - x[1], x[2] - x[1]))) if a > 0 else t0
+    assert grid_vertex(grid, costs, 1) == pytest.approx(want, rel=1e-9)
+    assert grid_vertex(grid, costs, 0) == grid[0] and grid_vertex(grid, costs, 2) == grid[2]  # the ends: as given

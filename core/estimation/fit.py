@@ -48,7 +48,6 @@ References
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -58,6 +57,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from ..sky.chroma import log_chroma_ratios
+from ..sky.models import grid_vertex
 from ..sky.preetham import (
     HORIZON_CLAMP,
     perez_coefficients,
@@ -321,21 +321,6 @@ def _jackknife_sigma(T: float, l: F64, pts: _Points, blocks: Index, h: float = 1
     return float(np.sqrt((k - 1) / k * np.sum((ests - ests.mean()) ** 2)))
 
 
-def _parabolic_vertex(grid: F64, cost: F64, i0: int) -> float:
-    """T at the vertex of the parabola (in ln T) through the coarse minimum and its neighbours."""
-    T = float(grid[i0])
-    if 0 < i0 < len(grid) - 1:
-        # the parabola through the three points (in ln T), in closed form
-        a, b = math.log(grid[i0 - 1]) - math.log(T), math.log(grid[i0 + 1]) - math.log(T)
-        fa, f0, fb = (float(v) for v in cost[i0 - 1 : i0 + 2])
-        da, db = (fa - f0) / a, (fb - f0) / b
-        c2 = (db - da) / (b - a)
-        if c2 > 0:
-            c1 = da - c2 * a
-            T = float(np.exp(math.log(T) + min(max(-c1 / (2 * c2), a), b)))
-    return T
-
-
 def _refine(fun: Callable[[float], F64], grid: F64, i0: int, lo: float, hi: float) -> tuple[float, int]:
     """LM from the coarse minimum grid[i0]; Brent on its grid cell if LM leaves [lo, hi] or jumps basins.
 
@@ -479,7 +464,7 @@ def fit_lm(
         return pts.residual(t, l)
 
     if quick:
-        T = _parabolic_vertex(vgrid, vcost, vj)
+        T = grid_vertex(vgrid, vcost, vj)
         r = fun(T)
         return FitResult(T, float("nan"), float("nan"), float("nan"), float(np.sqrt(np.mean(r * r))), None, None, 0, T0)
 

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..sky.models import grid_vertex
 from .checks import MIN_INLIERS
 from .state import Run
 
@@ -105,7 +106,9 @@ def _part_cost(resid: Callable[[int], F64], part: Mask, i: int) -> float:
 def _basin_turbidity(grid: F64, cost: F64 | Callable[[int], float], fit: FitResult) -> float:
     """T at the minimum of ``cost`` (over ``grid``; an array, or the cost of row i as ``cost(i)``, evaluated only
     where the search goes) reached downhill from the grid point nearest the whole sky's T, refined by the parabola
-    in ln T through it and its neighbours (a bound when the cost falls to it)."""
+    in ln T through it and its neighbours (a bound when the cost falls to it). A row's cost is kept as asked
+    for (the search asks for most rows twice); the model rows behind a part's cost are the caller's cache
+    (:func:`sky_parts_sigma`): without this one the parts took 0.5 ms more (3.0 -> 3.5 ms on SKIPP'D)."""
     memo: dict[int, float] = {}
 
     def at(j: int) -> float:
@@ -119,11 +122,7 @@ def _basin_turbidity(grid: F64, cost: F64 | Callable[[int], float], fit: FitResu
         i += step
     if i == 0 or i == len(grid) - 1:
         return float(grid[i])
-    x = np.log(grid[i - 1 : i + 2])
-    a, b, _ = np.polyfit(x - x[1], np.array([at(i - 1), at(i), at(i + 1)]), 2)
-    if a <= 0:
-        return float(grid[i])
-    return float(np.exp(x[1] + float(np.clip(-b / (2 * a), x[0] - x[1], x[2] - x[1]))))
+    return grid_vertex(grid[i - 1 : i + 2], [at(i - 1), at(i), at(i + 1)], 1)
 
 
 def sigma_parts(

@@ -27,7 +27,8 @@ reports it as ``attenuation_turbidity``; ``turbidity`` stays in the fitted model
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -47,6 +48,7 @@ __all__ = [
     "SKY_MODEL_CHOICES",
     "BoundSky",
     "SkyModel",
+    "grid_vertex",
     "preetham_equivalent_turbidity",
     "sky_model",
 ]
@@ -194,13 +196,30 @@ def _closest_preetham(target: NDArray[np.float64], sun_zenith: float) -> float:
     _, _, grid, table = _preetham_dome(sun_zenith)
     u = (target - target.mean())[None, :] - table
     cost = np.sum(u * u, axis=1)
-    i = int(np.argmin(cost))
-    if 0 < i < len(grid) - 1:
-        x = np.log(grid[i - 1 : i + 2])
-        c2, c1, _ = np.polyfit(x - x[1], cost[i - 1 : i + 2], 2)
-        if c2 > 0:
-            return float(np.exp(x[1] + np.clip(-c1 / (2 * c2), x[0] - x[1], x[2] - x[1])))
-    return float(grid[i])
+    return grid_vertex(grid, cost, int(np.argmin(cost)))
+
+
+def grid_vertex(
+    grid: Sequence[float] | NDArray[np.float64], cost: Sequence[float] | NDArray[np.float64], i: int
+) -> float:
+    """T at the vertex of the parabola in ln T through ``cost`` at ``grid[i]`` and its two neighbours (a T grid, its
+    cost), kept within them; ``grid[i]`` at an end of the grid or where the parabola does not open upwards.
+    In closed form (numpy's polyfit gave the same vertex to 1e-15 in a 17th of the time: 5 against 83 us).
+
+    >>> round(grid_vertex([1.0, 2.0, 4.0], [1.0, 0.0, 1.0], 1), 12), grid_vertex([1.0, 2.0], [1.0, 0.0], 1)
+    (2.0, 2.0)
+    """
+    T = float(grid[i])
+    if not 0 < i < len(grid) - 1:
+        return T
+    a, b = math.log(float(grid[i - 1])) - math.log(T), math.log(float(grid[i + 1])) - math.log(T)
+    fa, f0, fb = (float(cost[j]) for j in (i - 1, i, i + 1))
+    da, db = (fa - f0) / a, (fb - f0) / b
+    c2 = (db - da) / (b - a)
+    if not c2 > 0:
+        return T
+    c1 = da - c2 * a
+    return float(np.exp(math.log(T) + min(max(-c1 / (2 * c2), a), b)))
 
 
 PREETHAM = SkyModel(
