@@ -48,6 +48,7 @@ References
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -243,15 +244,23 @@ class _Points:
 
 
 def turbidity_grid(lo: float, hi: float, n: int = 121) -> F64:
-    """Geometric grid on [lo, hi] (the ratio curves change fastest at low T).
+    """Geometric grid on [lo, hi] (the ratio curves change fastest at low T), read-only: made once per range
+    (an estimate asks for its grid about ten times, numpy's geomspace 40 us each).
 
     Examples
     --------
     >>> g = turbidity_grid(1.65, 20.0, 5)
-    >>> round(float(g[0]), 2), round(float(g[-1]), 2)
-    (1.65, 20.0)
+    >>> round(float(g[0]), 2), round(float(g[-1]), 2), g.flags.writeable
+    (1.65, 20.0, False)
     """
-    return np.geomspace(lo, hi, int(n))
+    return _grid(float(lo), float(hi), int(n))
+
+
+@functools.lru_cache(maxsize=64)
+def _grid(lo: float, hi: float, n: int) -> F64:
+    g = np.geomspace(lo, hi, n)
+    g.flags.writeable = False
+    return g
 
 
 def coarse_scan(grid: F64, l: F64, theta: F64, gamma: F64) -> F64:
