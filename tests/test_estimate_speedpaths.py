@@ -275,3 +275,30 @@ def test_clear_skies_are_not_grey_early(monkeypatch):
     monkeypatch.setattr(ensemble_module, "_run_member", lambda run, m: members.append(m) or real(run, m))
     r = estimate_turbidity(str(hdri_path("sunset")), EstimateOptions(projection="equirectangular"))
     assert members == [0, 1, 2, 3, 4] and len(r["ensemble_turbidities"]) == 5
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    T=st.floats(1.8, 15.0),
+    sun_zen=st.floats(10.0, 80.0),
+    clouds=st.floats(0.0, 0.6),
+    rows=st.lists(st.integers(0, 120), min_size=1, max_size=4),
+    seed=st.integers(0, 10**6),
+)
+def test_property_start_rows_tabulate_only_their_colour_and_test_the_same(T, sun_zen, clouds, rows, seed):
+    """A member that starts from member 0's rows (``ransac(start_rows=...)``) tabulates the chromaticity at those
+    rows' nearest coarse rows only: its first pass there (inliers, costs) equals the one on the whole table."""
+    sz = math.radians(sun_zen)
+    l, c, z, g = sky_samples(T, sz, clouds, 0.2, seed)
+    grid = F.turbidity_grid(1.65, 20.0, 121)
+    r = np.asarray(rows, dtype=np.intp)
+    whole = F._ransac_tables(np.asarray(l, float), c, z, g, sz, grid, XYZ_TO_RGB, True)
+    some = F._ransac_tables(np.asarray(l, float), c, z, g, sz, grid, XYZ_TO_RGB, True, r)
+    assert len(some["C0"]) == len(np.unique(whole["nearest"][r])) < len(whole["C0"])
+    a, b = F._first_pass_rows(whole, l, z, g, r), F._first_pass_rows(some, l, z, g, r)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    other = np.setdiff1d(np.arange(121), np.flatnonzero(np.isin(whole["nearest"], whole["nearest"][r])))
+    assert (some["nearest"][other] == -1).all()  # a row never tabulated cannot be read by mistake
+    with pytest.raises(AssertionError):
+        F._first_pass_rows(some, l, z, g, other[:1])

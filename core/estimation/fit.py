@@ -719,10 +719,11 @@ def ransac(
     """
     l = np.asarray(l, dtype=np.float64)
     grid = turbidity_grid(lo, hi, grid_size)
-    tab = _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma)
     n = len(l)
-    if start_rows is not None and n >= 2 * _MIN_SET:
-        rows = np.asarray(list(start_rows), dtype=np.intp)
+    starting = start_rows is not None and n >= 2 * _MIN_SET
+    rows = np.asarray(list(start_rows), dtype=np.intp) if starting and start_rows is not None else None
+    tab = _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma, rows)
+    if rows is not None:
         starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows)
     elif exhaustive and n >= 2 * _MIN_SET:
         starts, it, required, rival = _grid_hypotheses(tab, l, theta, gamma, exhaustive=every_row)
@@ -839,9 +840,12 @@ def _ransac_tables(
     grid: F64,
     xyz_to_rgb: F64 | None,
     use_chroma: bool,
+    start_rows: Index | None = None,
 ) -> Tables:
     """Model tables of every sample on the coarse T grid (:func:`coarse_rows`): luminance (rows centred,
-    and squared, for :func:`_masked_costs`) and chromaticity."""
+    and squared, for :func:`_masked_costs`) and chromaticity. With ``start_rows`` (the only grid rows the first
+    pass will test, ``ransac(start_rows=...)``) the chromaticity is tabulated at their nearest coarse rows alone
+    (the same values: 0.35 against 1.3 ms for 31 rows of 1900 samples); ``nearest`` is then -1 elsewhere."""
     rows = coarse_rows(len(grid))
     Mt = log_luminance_model(grid[rows][:, None], theta[None, :], gamma[None, :])  # (Gc, n)
     Mc = Mt - Mt.mean(axis=1, keepdims=True)
@@ -856,9 +860,13 @@ def _ransac_tables(
     if tab["chroma_ok"]:
         tab["cvalid"] = np.isfinite(chroma).all(axis=1)
         rgb_of = cast("F64", xyz_to_rgb)  # chroma_ok: given
-        tab["C0"], tab["C1"] = _chroma_model32(grid[rows], theta, gamma, sun_zenith, rgb_of)  # (Gc, n) each
         # nearest chroma-grid row for every luminance-grid row
-        tab["nearest"] = np.abs(np.log(grid)[:, None] - np.log(grid[rows])[None, :]).argmin(axis=1)
+        nearest = np.abs(np.log(grid)[:, None] - np.log(grid[rows])[None, :]).argmin(axis=1)
+        crows = np.arange(len(rows)) if start_rows is None else np.unique(nearest[start_rows])
+        if start_rows is not None:  # only the start rows' own: an index into crows, -1 (none) for the others
+            nearest = np.where(np.isin(nearest, crows), np.searchsorted(crows, nearest), -1)
+        tab["C0"], tab["C1"] = _chroma_model32(grid[rows[crows]], theta, gamma, sun_zenith, rgb_of)  # (Gc, n) each
+        tab["nearest"] = nearest
         tab["cobs"] = np.where(np.isfinite(chroma), chroma, 0.0)
         for c in (0, 1):
             tab[f"cobs{c}"] = tab["cobs"][:, c].astype(np.float32)
@@ -1068,6 +1076,7 @@ def _first_pass_rows(tab: Tables, l: F64, theta: F64, gamma: F64, rows: Index) -
     if tab["chroma_ok"]:
         cv = tab["cvalid"]
         near = tab["nearest"][rows]
+        assert (near >= 0).all()  # the rows ransac(start_rows=...) tabulated, or every row
         d0 = tab["cobs0"][None, :] - tab["C0"][near]  # (G, n): NaN where the model has no colour
         d1 = tab["cobs1"][None, :] - tab["C1"][near]
         valid = inl & cv[None, :]
