@@ -73,6 +73,16 @@ def fake_checks(members) -> dict:
         "dies": listed(members.run_members(FakeRun(), [1, 2, 3, 4], dies_in_child(me))),
         "fails": listed(members.run_members(FakeRun(), [1, 2, 3, 4], fails_in_child(me))),
     }
+    members._reap(block=True)
+    members.run_members(FakeRun(), [1, 2, 3, 4], square)
+    out["ending_after_a_run"] = len(members._ending)  # its child's answer taken, the child not waited for
+    members.run_members(FakeRun(), [1, 2, 3, 4], square)
+    out["ending_after_the_next"] = len(members._ending)  # the first child reaped at the next start once it ended
+    members._reap(block=True)
+    try:
+        out["reaped"] = f"child left: {os.waitpid(-1, os.WNOHANG)}"
+    except ChildProcessError:
+        out["reaped"] = "no child left"
     import signal
 
     old = signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # children reaped by the kernel: no status to wait for

@@ -63,6 +63,14 @@ def test_an_interrupt_ends_the_child(report):
     assert report["fake"]["interrupt"] == "raised, no child left"
 
 
+def test_a_child_that_answered_is_reaped_later_not_waited_for(report):
+    """The parent takes a child's whole answer without waiting for the child to end (3-5 ms of teardown); the
+    child is reaped at the next estimate's start once it has ended, or on request: never more than two left."""
+    assert report["fake"]["ending_after_a_run"] == 1
+    assert report["fake"]["ending_after_the_next"] in (1, 2)
+    assert report["fake"]["reaped"] == "no child left"
+
+
 def test_members_stay_here_where_the_cores_are_not_free(report):
     assert report["rules"] == {
         "free": 2,

@@ -58,11 +58,15 @@ def run_members(run: Run, ks: Sequence[int], member: Member) -> list[Run | None]
     in a forked child where :func:`member_processes` allows it."""
     ks = list(ks)
     half = (len(ks) + 1) // 2
+    _reap()  # an earlier estimate's child, ended since
     mine, theirs = (ks[:half], ks[half:]) if len(ks) > 1 and member_processes() > 1 else (ks, [])
     child = _fork(run, theirs, member) if theirs else None
     try:
         out = {k: _member_or_none(run, k, member) for k in mine}
         found = _collect(child) if child is not None else {}
+    except BaseException:
+        _reap(block=True)  # interrupted: no child is left behind
+        raise
     finally:
         if child is not None:
             _end(child)
@@ -140,29 +144,48 @@ def _child(run: Run, ks: list[int], member: Member, w: int) -> NoReturn:
         os._exit(code)
 
 
+_ending: list[int] = []
+"""Children that sent their whole answer and are ending by themselves: reaped once ended (:func:`_reap`), not
+waited for. Waiting for one took 3-5 ms of every estimate that forked (the kernel tearing down its copy of this
+process, measured on SKIPP'D), after its answer was already here."""
+
+
 def _collect(child: tuple[int, int]) -> dict[int, Found]:
-    """What the child sent, once it has ended; {} from a child that failed or died."""
+    """What the child sent: its whole answer (the pickle it writes once all its members are done, then ends), or
+    {} from a child that failed or died (a truncated pickle, or none)."""
     pid, r = child
     with os.fdopen(os.dup(r), "rb") as f:
-        data = f.read()
-    try:
-        _, status = os.waitpid(pid, 0)
-    except ChildProcessError:  # reaped already (SIGCHLD ignored here): a complete pickle is the child's answer
-        status = 0
-    if os.waitstatus_to_exitcode(status) != 0:
-        return {}
+        data = f.read()  # to the end of the pipe: the child closes it as it ends
     try:
         found = pickle.loads(data)  # a child that died mid-write left a truncated pickle: an error here
     except Exception:
+        found = None
+    if not isinstance(found, dict):
+        with contextlib.suppress(ChildProcessError):  # reaped already where SIGCHLD is ignored
+            os.waitpid(pid, 0)
         return {}
-    return found if isinstance(found, dict) else {}
+    _ending.append(pid)
+    return found
 
 
 def _end(child: tuple[int, int]) -> None:
-    """Close the child's pipe and, where it has not ended (this process was interrupted), end it."""
+    """Close the child's pipe and, where it has not sent its answer (this process was interrupted), end it."""
     pid, r = child
     os.close(r)
+    if pid in _ending:
+        return
     with contextlib.suppress(ChildProcessError, ProcessLookupError):
         if os.waitpid(pid, os.WNOHANG) == (0, 0):
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
+
+
+def _reap(block: bool = False) -> None:
+    """Reap the children of :data:`_ending` that have ended (all of them, waiting, with ``block``)."""
+    for pid in list(_ending):
+        try:
+            done, _ = os.waitpid(pid, 0 if block else os.WNOHANG)
+        except ChildProcessError:  # reaped already (SIGCHLD ignored)
+            done = pid
+        if done:
+            _ending.remove(pid)
