@@ -330,15 +330,19 @@ def test_property_coded_pixels_read_is_the_table_lookup(n, p, channels, deep, se
     assert not inv.any()
 
 
+CODED_BLOCKS = {
+    "f": st.sampled_from([2, 4, 8]),
+    "h": st.integers(1, 90),  # past two strips of io.images.REDUCE_STRIP_ROWS: halved where a core is free
+    "w": st.integers(1, 40),
+    "channels": st.sampled_from([1, 3]),
+    "deep": st.booleans(),
+    "seed": st.integers(0, 2**32 - 1),
+}
+"""A reduced copy's inputs: factor, blocks down and across, grey or colour, 8 or 16 bits (tests/test_threads.py too)."""
+
+
 @settings(max_examples=60, deadline=None)
-@given(
-    f=st.sampled_from([2, 4, 8]),
-    h=st.integers(1, 70),
-    w=st.integers(1, 40),
-    channels=st.sampled_from([1, 3]),
-    deep=st.booleans(),
-    seed=st.integers(0, 2**32 - 1),
-)
+@given(**CODED_BLOCKS)
 def test_property_reduced_clipped_blocks_are_any_code_at_the_clip(f, h, w, channels, deep, seed):
     """The reduced copy's saturated blocks (all channels averaged as one, io.images._reduce_codes) are the
     blocks holding a code at the clip level in any channel: a numpy block-any, even for one clipped code among

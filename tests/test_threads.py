@@ -5,9 +5,9 @@ import threading
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from core import threads
+from tests.test_io_images import CODED_BLOCKS
 
 
 @pytest.fixture
@@ -85,14 +85,7 @@ def test_an_error_in_either_half_is_raised_here_after_the_join(free, which):
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    f=st.sampled_from([2, 4, 8]),
-    h=st.integers(1, 90),
-    w=st.integers(1, 30),
-    channels=st.sampled_from([1, 3]),
-    deep=st.booleans(),
-    seed=st.integers(0, 2**32 - 1),
-)
+@given(**CODED_BLOCKS)
 def test_property_reduced_copies_in_halves_are_the_whole_bit_for_bit(f, h, w, channels, deep, seed):
     """The reduced copy of coded pixels (io.images._reduce_codes, strip by strip) made in two halves on two
     threads equals the copy made in one thread."""
