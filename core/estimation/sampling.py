@@ -220,11 +220,13 @@ def gather_samples(
     code[(gamma < sun_exclusion) & (code == 0)] = 3
     code[outside] = 1
     ok = code == 0
-    xs, ys = _patch_pixels(xi, yi, patch, W, H, wrap)
+    # the boxes of the samples still in, and their means in float64 without a float64 copy of every pixel (the
+    # same values; less fresh memory: after the ensemble's fork every page written is a page fault)
+    xs, ys = _patch_pixels(xi[ok], yi[ok], patch, W, H, wrap)
     rgb = np.zeros((n, 3))
     sat, inv = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    vals, s_px, i_px = _read_pixels(image, ys[ok], xs[ok])  # (m, P, 3), (m, P), (m, P): the samples still in
-    rgb[ok] = vals.astype(np.float64).mean(axis=1)
+    vals, s_px, i_px = _read_pixels(image, ys, xs)  # (m, P, 3), (m, P), (m, P)
+    rgb[ok] = vals.mean(axis=1, dtype=np.float64)
     sat[ok] = s_px.any(axis=1)
     inv[ok] = i_px.any(axis=1)
     inv |= ~np.isfinite(rgb).all(axis=1)
@@ -250,8 +252,12 @@ def _patch_pixels(xi: Index, yi: Index, patch: int, W: int, H: int, wrap: bool) 
     offs = np.arange(-patch, patch + 1)
     oy, ox = np.meshgrid(offs, offs, indexing="ij")
     xs = xi[:, None] + ox.ravel()[None, :]
-    xs = np.mod(xs, W) if wrap else np.clip(xs, 0, W - 1)
-    ys = np.clip(yi[:, None] + oy.ravel()[None, :], 0, H - 1)
+    if wrap:
+        np.mod(xs, W, out=xs)
+    else:
+        np.clip(xs, 0, W - 1, out=xs)
+    ys = yi[:, None] + oy.ravel()[None, :]
+    np.clip(ys, 0, H - 1, out=ys)  # in place: half the fresh memory (pages a forked member pays for)
     return xs, ys
 
 
