@@ -103,7 +103,7 @@ def spare_core() -> bool:
 
 def in_halves(job: Callable[[int, int], None], n: int, step: int = 1) -> None:
     """``job(a, b)`` over ``[0, n)``: the second half (from a multiple of ``step``) on a second thread where
-    :func:`spare_core` allows and ``job`` is worth it, else ``job(0, n)`` here. The thread has ended when this
+    :func:`spare_core` allows and both halves hold rows, else ``job(0, n)`` here. The thread has ended when this
     returns; an error either half raised is raised here (this thread's first).
 
     For work that releases the GIL (OpenCV's filters, its lookups and resizes) and writes disjoint outputs:

@@ -720,8 +720,7 @@ def ransac(
     l = np.asarray(l, dtype=np.float64)
     grid = turbidity_grid(lo, hi, grid_size)
     n = len(l)
-    starting = start_rows is not None and n >= 2 * _MIN_SET
-    rows = np.asarray(list(start_rows), dtype=np.intp) if starting and start_rows is not None else None
+    rows = np.asarray(list(start_rows), dtype=np.intp) if start_rows is not None and n >= 2 * _MIN_SET else None
     tab = _ransac_tables(l, chroma, theta, gamma, sun_zenith, grid, xyz_to_rgb, use_chroma, rows)
     if rows is not None:
         starts, it, required, rival = _first_pass(tab, l, theta, gamma, rows)
